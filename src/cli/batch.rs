@@ -1,0 +1,466 @@
+//! The batch pipeline. Decoding runs on a few threads ahead of the GPU, the GPU stage (one
+//! device, pipelines built once) estimates and corrects one image at a time, and encoding and
+//! writing run on other threads behind it; bounded channels keep at most a few images in memory.
+//! Results are reported in input order.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use image::{DynamicImage, ImageReader};
+
+use straighten::diagnostics;
+use straighten::summary::{parse_model, EstimateSummary, FailureSummary, ModelFile};
+use straighten::{BackendChoice, CorrectParams, Corrector, Error, Estimate, EstimateParams, GreyImage, RemapPlan};
+
+use super::inputs::{expand, Input};
+use super::output::{commit, encode, plan, stage, Planned};
+use super::report::{Collector, Log, Outcome};
+use crate::{InputArgs, OutputArgs};
+
+enum Mode {
+    Correct { params: EstimateParams, correct: CorrectParams, diagnostics: bool },
+    Estimate { params: EstimateParams },
+    Apply { model: ModelFile, model_path: PathBuf, correct: CorrectParams },
+}
+
+/// A validated command, ready to run.
+pub struct Job {
+    mode: Mode,
+    json: bool,
+    output: Option<OutputArgs>,
+    planned: Vec<Planned>,
+    list_errors: Vec<String>,
+    timings: bool,
+}
+
+fn prepare(input: &InputArgs, output: Option<&OutputArgs>) -> Result<(Vec<Planned>, Vec<String>), String> {
+    let (inputs, errors): (Vec<Input>, Vec<String>) = expand(input)?;
+    let planned = plan(&inputs, output.and_then(|o| o.output_dir.as_deref()));
+    Ok((planned, errors))
+}
+
+impl Job {
+    /// `straighten correct`.
+    pub fn correct(input: InputArgs, params: EstimateParams, output: OutputArgs, diagnostics: bool, json: bool) -> Result<Job, String> {
+        params.validate().map_err(|e| e.to_string())?;
+        let correct = output.correct_params();
+        let (planned, list_errors) = prepare(&input, Some(&output))?;
+        Ok(Job { mode: Mode::Correct { params, correct, diagnostics }, json, output: Some(output), planned, list_errors, timings: false })
+    }
+
+    /// `straighten estimate`.
+    pub fn estimate(input: InputArgs, params: EstimateParams, json: bool) -> Result<Job, String> {
+        params.validate().map_err(|e| e.to_string())?;
+        let (planned, list_errors) = prepare(&input, None)?;
+        Ok(Job { mode: Mode::Estimate { params }, json, output: None, planned, list_errors, timings: false })
+    }
+
+    /// `straighten apply`.
+    pub fn apply(input: InputArgs, model_path: PathBuf, output: OutputArgs, json: bool) -> Result<Job, String> {
+        let text = std::fs::read_to_string(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
+        let model = parse_model(&text).map_err(|e| format!("{}: {e}", model_path.display()))?;
+        if let Some((w, h)) = model.size {
+            model.model.check_invertible(w, h).map_err(|e| format!("{}: {e}", model_path.display()))?;
+        }
+        let correct = output.correct_params();
+        let (planned, list_errors) = prepare(&input, Some(&output))?;
+        Ok(Job { mode: Mode::Apply { model, model_path, correct }, json, output: Some(output), planned, list_errors, timings: false })
+    }
+
+    fn verb(&self) -> &'static str {
+        match self.mode {
+            Mode::Estimate { .. } => "estimated",
+            _ => "corrected",
+        }
+    }
+
+    /// Run every input and return the exit status.
+    pub fn run(mut self, backend: BackendChoice, log: &Log) -> ExitCode {
+        self.timings = log.timings;
+        let total = self.planned.len();
+        let mut collector = Collector::new(log, self.json, total + self.list_errors.len());
+        // Inputs that need no GPU work: unreadable directories, existing outputs.
+        let mut todo: Vec<usize> = Vec::new();
+        let skip = self.output.as_ref().is_some_and(|o| o.skip_existing);
+        for (i, p) in self.planned.iter().enumerate() {
+            if skip && p.corrected().exists() {
+                collector.push(i, display(&p.input), Outcome::Skipped { message: format!("skipped, {} exists", p.corrected().display()) });
+            } else {
+                todo.push(i);
+            }
+        }
+        let mut corrector = None;
+        if !todo.is_empty() {
+            let t = Instant::now();
+            match Corrector::with_backend(backend) {
+                Ok(c) => {
+                    log.verbose(&format!("adapter: {} (ready in {} ms)", c.context().describe(), t.elapsed().as_millis()));
+                    corrector = Some(c);
+                }
+                Err(e) => {
+                    log.error(&e.to_string());
+                    return ExitCode::from(1);
+                }
+            }
+        }
+        if let Some(c) = corrector {
+            collector = self.pipeline(c, backend, &todo, collector, log);
+        }
+        for (k, e) in self.list_errors.iter().enumerate() {
+            let name = e.split(": ").next().unwrap_or("").to_string();
+            let reason = e.split_once(": ").map_or(e.as_str(), |x| x.1).to_string();
+            collector.push(total + k, name.clone(), failed(&name, reason));
+        }
+        let (_, failures) = collector.finish(self.verb());
+        if failures > 0 {
+            ExitCode::from(1)
+        } else {
+            ExitCode::SUCCESS
+        }
+    }
+
+    fn pipeline(&self, corrector: Corrector, backend: BackendChoice, todo: &[usize], mut collector: Collector, log: &Log) -> Collector {
+        let decoders = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
+        let writers = 2;
+        let planned = &self.planned;
+        std::thread::scope(|s| {
+            let (dec_tx, dec_rx) = sync_channel::<(usize, Result<(DynamicImage, Duration), String>)>(decoders);
+            let next = Arc::new(AtomicUsize::new(0));
+            for _ in 0..decoders {
+                let tx = dec_tx.clone();
+                let next = next.clone();
+                s.spawn(move || loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&i) = todo.get(k) else { break };
+                    let t = Instant::now();
+                    let r = decode(&planned[i].input).map(|img| (img, t.elapsed()));
+                    if tx.send((i, r)).is_err() {
+                        break;
+                    }
+                });
+            }
+            drop(dec_tx);
+
+            let (out_tx, out_rx) = channel::<(usize, String, Outcome)>();
+            let (wr_tx, wr_rx) = sync_channel::<WriteJob>(writers);
+            let wr_rx = Arc::new(Mutex::new(wr_rx));
+            let force = self.output.as_ref().is_some_and(|o| o.force);
+            let quality = self.output.as_ref().map_or(95, |o| o.quality);
+            let timings = log.timings;
+            for _ in 0..writers {
+                let rx = wr_rx.clone();
+                let tx = out_tx.clone();
+                s.spawn(move || writer(rx, tx, force, quality, timings));
+            }
+            let collect = s.spawn(move || {
+                for (i, name, o) in out_rx {
+                    collector.push(i, name, o);
+                }
+                collector
+            });
+
+            let mut corrector = Some(corrector);
+            let mut plans: HashMap<(u32, u32), Result<RemapPlan, String>> = HashMap::new();
+            for (i, decoded) in dec_rx {
+                let p = &planned[i];
+                let name = display(&p.input);
+                let (img, decode_time) = match decoded {
+                    Ok(x) => x,
+                    Err(reason) => {
+                        let _ = out_tx.send((i, name.clone(), failed(&name, reason)));
+                        continue;
+                    }
+                };
+                let Some(c) = corrector.as_ref() else {
+                    let _ = out_tx.send((i, name.clone(), failed(&name, "not processed: the GPU device was lost".into())));
+                    continue;
+                };
+                match self.process(c, i, &name, img, decode_time, &mut plans) {
+                    Ok(Step::Write(job)) => {
+                        let _ = wr_tx.send(job);
+                    }
+                    Ok(Step::Done(o)) => {
+                        let _ = out_tx.send((i, name, o));
+                    }
+                    Err(e) => {
+                        let lost = matches!(e, Error::DeviceLost { .. });
+                        let _ = out_tx.send((i, name.clone(), failed(&name, e.to_string())));
+                        if lost {
+                            // One attempt at a new device; if it fails, the rest are reported as
+                            // not processed instead of hanging.
+                            plans.clear();
+                            corrector = Corrector::with_backend(backend).ok();
+                            match &corrector {
+                                Some(_) => log.info("the GPU device was lost; continuing on a new device"),
+                                None => log.error("the GPU device was lost and no new one could be created; stopping"),
+                            }
+                        }
+                    }
+                }
+            }
+            drop(wr_tx);
+            drop(out_tx);
+            collect.join().unwrap_or_else(|_| Collector::new(log, false, 0))
+        })
+    }
+
+    fn process(
+        &self,
+        c: &Corrector,
+        index: usize,
+        name: &str,
+        img: DynamicImage,
+        decode_time: Duration,
+        plans: &mut HashMap<(u32, u32), Result<RemapPlan, String>>,
+    ) -> Result<Step, Error> {
+        let p = &self.planned[index];
+        let (w, h) = (img.width(), img.height());
+        match &self.mode {
+            Mode::Estimate { params } => {
+                let e = c.estimate(&img, params)?;
+                let s = EstimateSummary::new(name, &e);
+                Ok(Step::Done(Outcome::Done {
+                    message: describe(&e),
+                    json: serde_json::to_string(&s).unwrap_or_default(),
+                    timings: self.timings_line(&e, decode_time, None),
+                }))
+            }
+            Mode::Correct { params, correct, diagnostics } => {
+                let e = c.estimate(&img, params)?;
+                let t = Instant::now();
+                let corrected = c.correct(&img, &e.model, correct)?;
+                let correct_time = t.elapsed();
+                let mut s = EstimateSummary::new(name, &e);
+                let mut files = vec![p.corrected(), p.json()];
+                let mut extra = Vec::new();
+                if *diagnostics {
+                    let grey = GreyImage::from_image(&img);
+                    extra.push((p.edges(), DynamicImage::ImageRgb8(diagnostics::edges_image(w, h, &e.edges))));
+                    extra.push((p.lines(), DynamicImage::ImageRgb8(diagnostics::lines_image(&grey, &e.lines))));
+                    files.extend(extra.iter().map(|(f, _)| f.clone()));
+                }
+                s.outputs = files.iter().map(|f| f.display().to_string()).collect();
+                Ok(Step::Write(WriteJob {
+                    index,
+                    name: name.to_string(),
+                    planned: p.clone(),
+                    image: corrected,
+                    json_file: Some(serde_json::to_string_pretty(&s).unwrap_or_default() + "\n"),
+                    json_line: serde_json::to_string(&s).unwrap_or_default(),
+                    extra,
+                    message: format!("{} -> {}", describe(&e), p.corrected().display()),
+                    timings: self.timings_line(&e, decode_time, Some(correct_time)),
+                }))
+            }
+            Mode::Apply { model, model_path, correct } => {
+                if let Some((mw, mh)) = model.size {
+                    if (mw, mh) != (w, h) {
+                        return Err(Error::InvalidModel {
+                            reason: format!("{} was estimated on a {mw}x{mh} image, this one is {w}x{h}", model_path.display()),
+                        });
+                    }
+                }
+                let plan = plans
+                    .entry((w, h))
+                    .or_insert_with(|| RemapPlan::new(&model.model, w, h, correct).map_err(|e| e.to_string()))
+                    .clone()
+                    .map_err(|reason| Error::InvalidModel { reason })?;
+                let t = Instant::now();
+                let corrected = c.correct_with_plan(&img, &plan)?;
+                let correct_time = t.elapsed();
+                let line = serde_json::json!({
+                    "input": name,
+                    "width": w,
+                    "height": h,
+                    "model": straighten::summary::ModelSummary::new(&model.model, w, h),
+                    "outputs": [p.corrected().display().to_string()],
+                });
+                Ok(Step::Write(WriteJob {
+                    index,
+                    name: name.to_string(),
+                    planned: p.clone(),
+                    image: corrected,
+                    json_file: None,
+                    json_line: line.to_string(),
+                    extra: Vec::new(),
+                    message: format!("-> {}", p.corrected().display()),
+                    timings: self.log_timings().then(|| format!("decode {} ms, correct {} ms", decode_time.as_millis(), correct_time.as_millis())),
+                }))
+            }
+        }
+    }
+
+    fn log_timings(&self) -> bool {
+        self.timings
+    }
+
+    fn timings_line(&self, e: &Estimate, decode: Duration, correct: Option<Duration>) -> Option<String> {
+        if !self.log_timings() {
+            return None;
+        }
+        let t = &e.report.timings;
+        let ms = |d: Duration| format!("{:.1}", d.as_secs_f64() * 1e3);
+        let mut s = format!(
+            "decode {} ms, gradient (GPU) {} ms, canny {} ms, cleaning {} ms, first hough {} ms, optimisation {} ms (of which hough {} ms)",
+            ms(decode),
+            ms(t.gradient),
+            ms(t.canny),
+            ms(t.cleaning),
+            ms(t.first_hough),
+            ms(t.optimisation),
+            ms(t.refinement_hough)
+        );
+        if let Some(c) = correct {
+            s += &format!(", correct (GPU) {} ms", ms(c));
+        }
+        Some(s)
+    }
+}
+
+enum Step {
+    Write(WriteJob),
+    Done(Outcome),
+}
+
+struct WriteJob {
+    index: usize,
+    name: String,
+    planned: Planned,
+    image: DynamicImage,
+    json_file: Option<String>,
+    json_line: String,
+    extra: Vec<(PathBuf, DynamicImage)>,
+    message: String,
+    timings: Option<String>,
+}
+
+fn writer(rx: Arc<Mutex<Receiver<WriteJob>>>, tx: Sender<(usize, String, Outcome)>, force: bool, quality: u8, timings: bool) {
+    loop {
+        let job = {
+            let Ok(guard) = rx.lock() else { return };
+            match guard.recv() {
+                Ok(j) => j,
+                Err(_) => return,
+            }
+        };
+        let t = Instant::now();
+        let r = write_job(&job, force, quality);
+        let outcome = match r {
+            Ok(()) => Outcome::Done {
+                message: job.message.clone(),
+                json: job.json_line.clone(),
+                timings: job.timings.clone().map(|s| if timings { format!("{s}, encode+write {} ms", t.elapsed().as_millis()) } else { s }),
+            },
+            Err(reason) => failed(&job.name, reason),
+        };
+        if tx.send((job.index, job.name.clone(), outcome)).is_err() {
+            return;
+        }
+    }
+}
+
+fn write_job(job: &WriteJob, force: bool, quality: u8) -> Result<(), String> {
+    let p = &job.planned;
+    let target = p.corrected();
+    refuse_overwriting_input(&target, &p.input)?;
+    let mut staged = vec![stage(&target, &encode(&job.image, p.format, quality)?)?];
+    if let Some(j) = &job.json_file {
+        refuse_overwriting_input(&p.json(), &p.input)?;
+        staged.push(stage(&p.json(), j.as_bytes())?);
+    }
+    for (path, img) in &job.extra {
+        refuse_overwriting_input(path, &p.input)?;
+        staged.push(stage(path, &encode(img, image::ImageFormat::Png, quality)?)?);
+    }
+    commit(staged, force).map(|_| ())
+}
+
+fn refuse_overwriting_input(output: &Path, input: &Path) -> Result<(), String> {
+    let same = match (std::fs::canonicalize(output), std::fs::canonicalize(input)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => output == input,
+    };
+    if same {
+        Err(format!("refusing to overwrite the input with the output {}", output.display()))
+    } else {
+        Ok(())
+    }
+}
+
+fn failed(name: &str, reason: String) -> Outcome {
+    let json = serde_json::to_string(&FailureSummary { input: name.to_string(), failed: true, reason: reason.clone() }).unwrap_or_default();
+    Outcome::Failed { reason, json }
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn describe(e: &Estimate) -> String {
+    let (p1, p2) = e.normalized();
+    format!(
+        "{} lines, {} points, {} p1 = {:.4} p2 = {:.4}, centre ({:.1}, {:.1}), error {:.3}",
+        e.lines.len(),
+        e.point_count(),
+        e.model.kind,
+        p1,
+        p2,
+        e.model.cx,
+        e.model.cy,
+        e.error
+    )
+}
+
+/// Read and decode an image file, applying its EXIF orientation; errors name the cause in words.
+pub fn decode(path: &Path) -> Result<DynamicImage, String> {
+    let meta = std::fs::metadata(path).map_err(|e| io_reason(&e))?;
+    if meta.is_dir() {
+        return Err("is a directory".into());
+    }
+    let bytes = std::fs::read(path).map_err(|e| io_reason(&e))?;
+    if bytes.is_empty() {
+        return Err("empty file (0 bytes)".into());
+    }
+    let reader = ImageReader::new(std::io::Cursor::new(&bytes)).with_guessed_format().map_err(|e| io_reason(&e))?;
+    let Some(format) = reader.format() else {
+        return Err("not an image this program can read (unrecognised format)".into());
+    };
+    let fmt = format!("{format:?}").to_uppercase();
+    let mut decoder = reader.into_decoder().map_err(|e| image_reason(&fmt, &e))?;
+    let orientation = image::ImageDecoder::orientation(&mut decoder).unwrap_or(image::metadata::Orientation::NoTransforms);
+    let mut img = DynamicImage::from_decoder(decoder).map_err(|e| image_reason(&fmt, &e))?;
+    img.apply_orientation(orientation);
+    Ok(img)
+}
+
+fn io_reason(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => "no such file".into(),
+        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
+        std::io::ErrorKind::IsADirectory => "is a directory".into(),
+        _ => e.to_string(),
+    }
+}
+
+fn image_reason(format: &str, e: &image::ImageError) -> String {
+    use image::ImageError as E;
+    let text = e.to_string();
+    let truncated = matches!(e, E::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof)
+        || text.contains("end of file")
+        || text.contains("EOF")
+        || text.contains("unexpected end")
+        || text.contains("No more data")
+        || text.contains("fill whole buffer");
+    match e {
+        _ if truncated => format!("truncated {format} (unexpected end of file)"),
+        E::Unsupported(u) => format!("unsupported {format} ({u})"),
+        E::Limits(l) => format!("image too large to decode ({l})"),
+        E::Decoding(d) => format!("corrupt {format} ({d})"),
+        _ => format!("cannot decode {format} ({text})"),
+    }
+}

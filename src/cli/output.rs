@@ -1,0 +1,168 @@
+//! Output names, encoding, and atomic writes: every file is written to a temporary file in its
+//! target directory and renamed into place, so a reader never sees half a file and an
+//! interrupted run leaves nothing but complete outputs.
+
+use std::collections::HashSet;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use image::{DynamicImage, ImageFormat};
+
+use super::inputs::Input;
+
+/// Where the outputs of one input go.
+#[derive(Clone, Debug)]
+pub struct Planned {
+    /// The input.
+    pub input: PathBuf,
+    /// Directory of the outputs.
+    pub dir: PathBuf,
+    /// Stem of the output names (the input's stem, made unique).
+    pub stem: String,
+    /// Format of the corrected image.
+    pub format: ImageFormat,
+    /// Extension of the corrected image.
+    pub ext: String,
+}
+
+impl Planned {
+    /// `<stem>_corrected.<ext>`.
+    pub fn corrected(&self) -> PathBuf {
+        self.dir.join(format!("{}_corrected.{}", self.stem, self.ext))
+    }
+    /// `<stem>.json`.
+    pub fn json(&self) -> PathBuf {
+        self.dir.join(format!("{}.json", self.stem))
+    }
+    /// `<stem>_edges.png`.
+    pub fn edges(&self) -> PathBuf {
+        self.dir.join(format!("{}_edges.png", self.stem))
+    }
+    /// `<stem>_lines.png`.
+    pub fn lines(&self) -> PathBuf {
+        self.dir.join(format!("{}_lines.png", self.stem))
+    }
+}
+
+/// Formats we write; others are written as PNG.
+fn output_format(path: &Path) -> (ImageFormat, String) {
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    match ImageFormat::from_extension(&ext) {
+        Some(f @ (ImageFormat::Png | ImageFormat::Jpeg | ImageFormat::Tiff | ImageFormat::WebP | ImageFormat::Bmp)) => (f, ext),
+        _ => (ImageFormat::Png, "png".to_string()),
+    }
+}
+
+/// Plan the outputs of every input. Names are the input's stem; when two inputs would write the
+/// same file, the later one gets `-2`, `-3`, … added to its stem.
+pub fn plan(inputs: &[Input], output_dir: Option<&Path>) -> Vec<Planned> {
+    let mut used: HashSet<PathBuf> = HashSet::new();
+    inputs
+        .iter()
+        .map(|inp| {
+            let dir = match output_dir {
+                Some(d) => d.join(&inp.relative_dir),
+                None => inp.path.parent().map(Path::to_path_buf).filter(|p| !p.as_os_str().is_empty()).unwrap_or_else(|| PathBuf::from(".")),
+            };
+            let base = inp.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "image".into());
+            let (format, ext) = output_format(&inp.path);
+            let mut stem = base.clone();
+            let mut n = 1;
+            while !used.insert(dir.join(&stem)) {
+                n += 1;
+                stem = format!("{base}-{n}");
+            }
+            Planned { input: inp.path.clone(), dir, stem, format, ext }
+        })
+        .collect()
+}
+
+/// Encode an image in `format` (JPEG: 8-bit without alpha, at `quality`).
+pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    let mut cursor = std::io::Cursor::new(&mut bytes);
+    let result = match format {
+        ImageFormat::Jpeg => {
+            let rgb = match img {
+                DynamicImage::ImageLuma8(_) | DynamicImage::ImageRgb8(_) => img.clone(),
+                DynamicImage::ImageLuma16(_) | DynamicImage::ImageLumaA8(_) | DynamicImage::ImageLumaA16(_) => DynamicImage::ImageLuma8(img.to_luma8()),
+                _ => DynamicImage::ImageRgb8(img.to_rgb8()),
+            };
+            let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut cursor, quality);
+            rgb.write_with_encoder(enc)
+        }
+        ImageFormat::WebP | ImageFormat::Bmp => {
+            let eight = match img {
+                DynamicImage::ImageRgba16(_) | DynamicImage::ImageLumaA16(_) | DynamicImage::ImageLumaA8(_) | DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba8(img.to_rgba8()),
+                DynamicImage::ImageLuma8(_) if format == ImageFormat::WebP => DynamicImage::ImageRgb8(img.to_rgb8()),
+                DynamicImage::ImageLuma8(_) | DynamicImage::ImageRgb8(_) | DynamicImage::ImageRgba8(_) => img.clone(),
+                _ => DynamicImage::ImageRgb8(img.to_rgb8()),
+            };
+            eight.write_to(&mut cursor, format)
+        }
+        ImageFormat::Png => {
+            let ok = match img {
+                DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb16(img.to_rgb16()),
+                DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba16(img.to_rgba16()),
+                _ => img.clone(),
+            };
+            ok.write_to(&mut cursor, format)
+        }
+        _ => img.write_to(&mut cursor, format),
+    };
+    result.map_err(|e| format!("cannot encode the corrected image: {e}"))?;
+    Ok(bytes)
+}
+
+/// A file written to a temporary name, to be renamed into place by [`commit`].
+pub struct Staged {
+    temp: tempfile::NamedTempFile,
+    target: PathBuf,
+}
+
+/// Write `bytes` to a temporary file next to `target`.
+pub fn stage(target: &Path, bytes: &[u8]) -> Result<Staged, String> {
+    let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".straighten-").suffix(".tmp");
+    // Like any new file: 0666 less the umask (tempfile's default is 0600).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut temp = builder
+        .tempfile_in(dir)
+        .map_err(|e| format!("cannot write in {}: {e}", dir.display()))?;
+    temp.write_all(bytes).and_then(|_| temp.as_file().sync_all()).map_err(|e| format!("cannot write {}: {e}", target.display()))?;
+    Ok(Staged { temp, target: target.to_path_buf() })
+}
+
+/// Rename every staged file into place. Without `force`, an existing file is never replaced, and
+/// if a rename fails the files of this image already renamed are removed again, so an image has
+/// all its outputs or none. The temporaries are deleted in any case.
+pub fn commit(files: Vec<Staged>, force: bool) -> Result<Vec<PathBuf>, String> {
+    if !force {
+        for f in &files {
+            if f.target.exists() {
+                return Err(format!("{} exists (use --force to overwrite, --skip-existing to skip)", f.target.display()));
+            }
+        }
+    }
+    let mut done: Vec<PathBuf> = Vec::new();
+    for f in files {
+        let target = f.target.clone();
+        let r = if force { f.temp.persist(&target).map(|_| ()) } else { f.temp.persist_noclobber(&target).map(|_| ()) };
+        if let Err(e) = r {
+            if !force {
+                for d in &done {
+                    let _ = std::fs::remove_file(d);
+                }
+            }
+            return Err(format!("cannot write {}: {}", target.display(), e.error));
+        }
+        done.push(target);
+    }
+    Ok(done)
+}

@@ -1,0 +1,395 @@
+//! Stage 1 on the CPU: Canny's thresholds, non-maximum suppression and hysteresis (Alg. 2) on the
+//! gradient computed by the GPU, and the edge cleaning of Alg. 3. Also the CPU twins of the two
+//! GPU kernels of this stage (recursive Gaussian and gradient), used by the tests.
+
+use crate::params::{CleanParams, EdgeParams};
+
+/// One edge point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgePoint {
+    /// Column.
+    pub x: u32,
+    /// Row.
+    pub y: u32,
+    /// Unit tangent of the edge, x component: the gradient turned by +90°, (−g_y, g_x)/|g|.
+    /// It keeps the edge's polarity (which side is brighter), which Alg. 15–18 use.
+    pub tx: f32,
+    /// Unit tangent, y component.
+    pub ty: f32,
+    /// Edge orientation stability measure EOSM(p) of §2.1 (0 before cleaning).
+    pub eosm: f32,
+}
+
+/// The edge points of an image, in raster order.
+#[derive(Clone, Debug, Default)]
+pub struct Edges {
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Edge points after Canny, before cleaning (count only).
+    pub canny_count: usize,
+    /// The low and high gradient thresholds actually used.
+    pub thresholds: (f32, f32),
+    /// Cleaned edge points, in raster order.
+    pub points: Vec<EdgePoint>,
+}
+
+/// Filter constants of the recursive Gaussian (Alvarez–Mazorra, ref. [6] of the paper): each of
+/// the `iterations` passes is a causal and an anti-causal first-order recursion with pole λ,
+/// followed by a gain ν (applied once at the end as ν^iterations).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RecursiveGaussian {
+    /// Pole λ.
+    pub lambda: f32,
+    /// 1/(1 − λ): boundary factor (constant extension of the signal).
+    pub boundary: f32,
+    /// Total gain ν^iterations.
+    pub gain: f32,
+    /// Number of passes.
+    pub iterations: u32,
+}
+
+impl RecursiveGaussian {
+    /// The filter for standard deviation `sigma` with `iterations` passes: each pass is the
+    /// implicit discretisation of the heat equation over time t = σ²/(2·iterations).
+    pub fn new(sigma: f64, iterations: u32) -> Self {
+        let n = f64::from(iterations.max(1));
+        let t = sigma * sigma / (2.0 * n);
+        let lambda = (1.0 + 2.0 * t - (4.0 * t + 1.0).sqrt()) / (2.0 * t);
+        let nu = lambda / t;
+        RecursiveGaussian {
+            lambda: lambda as f32,
+            boundary: (1.0 / (1.0 - lambda)) as f32,
+            gain: nu.powf(n) as f32,
+            iterations: iterations.max(1),
+        }
+    }
+
+    /// Filter one line (a row or a column, reached with `stride`) in place. This is the exact
+    /// order of operations of `shaders/gauss.wgsl`.
+    pub fn filter_line(&self, data: &mut [f32], start: usize, len: usize, stride: usize) {
+        if len == 0 {
+            return;
+        }
+        let at = |i: usize| start + i * stride;
+        let l = self.lambda;
+        for _ in 0..self.iterations {
+            data[at(0)] *= self.boundary;
+            for i in 1..len {
+                data[at(i)] += l * data[at(i - 1)];
+            }
+            data[at(len - 1)] *= self.boundary;
+            for i in (0..len - 1).rev() {
+                data[at(i)] += l * data[at(i + 1)];
+            }
+        }
+        for i in 0..len {
+            data[at(i)] *= self.gain;
+        }
+    }
+
+    /// CPU twin of the GPU Gaussian: rows, then columns.
+    pub fn apply(&self, data: &mut [f32], width: usize, height: usize) {
+        for y in 0..height {
+            self.filter_line(data, y * width, width, 1);
+        }
+        for x in 0..width {
+            self.filter_line(data, x, height, width);
+        }
+    }
+}
+
+/// Coefficients of the paper's 3×3 gradient masks (§2.1 step 2), whose norm is invariant under
+/// rotations of 45°: the centre row/column weight 0.5(√2 − 1) and the corner weight
+/// 0.25(2 − √2).
+pub const GRADIENT_CENTRE: f32 = 0.207_106_78;
+/// Corner weight of the gradient masks.
+pub const GRADIENT_CORNER: f32 = 0.146_446_6;
+
+/// CPU twin of `shaders/gradient.wgsl`: the gradient of `img` with the image border replicated.
+pub fn gradient(img: &[f32], width: usize, height: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut gx = vec![0.0f32; width * height];
+    let mut gy = vec![0.0f32; width * height];
+    for y in 0..height {
+        let ym = y.saturating_sub(1);
+        let yp = (y + 1).min(height - 1);
+        for x in 0..width {
+            let xm = x.saturating_sub(1);
+            let xp = (x + 1).min(width - 1);
+            let p = |xx: usize, yy: usize| img[yy * width + xx];
+            let dx_c = p(xp, y) - p(xm, y);
+            let dx_k = (p(xp, ym) - p(xm, ym)) + (p(xp, yp) - p(xm, yp));
+            let dy_c = p(x, yp) - p(x, ym);
+            let dy_k = (p(xm, yp) - p(xm, ym)) + (p(xp, yp) - p(xp, ym));
+            gx[y * width + x] = GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k;
+            gy[y * width + x] = GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k;
+        }
+    }
+    (gx, gy)
+}
+
+/// The value of rank ⌊q·N⌋ of `values` in increasing order (the paper's `nth_element`).
+pub fn percentile(values: &[f32], q: f64) -> f32 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mut v = values.to_vec();
+    let k = ((q * values.len() as f64).floor() as usize).min(values.len() - 1);
+    let (_, x, _) = v.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    *x
+}
+
+const STRONG: u8 = 2;
+const WEAK: u8 = 1;
+
+/// Canny (Alg. 2) from the gradient: percentile thresholds, non-maximum suppression along the
+/// gradient direction quantised to 0°, 45°, 90°, 135°, and hysteresis through 8-connected
+/// neighbours. The outer one-pixel frame is never an edge.
+pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeParams) -> Edges {
+    let norm: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
+    let mut low = percentile(&norm, params.canny_low);
+    let mut high = percentile(&norm, params.canny_high);
+    low = low.max(params.min_low_threshold as f32);
+    high = high.max(params.min_high_threshold as f32);
+    let mut edges = Edges { width: width as u32, height: height as u32, thresholds: (low, high), ..Default::default() };
+    if width < 3 || height < 3 {
+        return edges;
+    }
+
+    // Non-maximum suppression: mark strong and weak local maxima.
+    let mut class = vec![0u8; width * height];
+    let diag = std::f32::consts::FRAC_1_SQRT_2;
+    for y in 1..height - 1 {
+        for x in 1..width - 1 {
+            let k = y * width + x;
+            let n = norm[k];
+            if !(n > low) {
+                continue;
+            }
+            let (a, b) = (gx[k], gy[k]);
+            let o = [a.abs(), b.abs(), (diag * (a + b)).abs(), (diag * (a - b)).abs()];
+            let mut best = 0;
+            for i in 1..4 {
+                if o[i] > o[best] {
+                    best = i;
+                }
+            }
+            let (n1, n2) = match best {
+                0 => (norm[k - 1], norm[k + 1]),
+                1 => (norm[k - width], norm[k + width]),
+                2 => (norm[k - width - 1], norm[k + width + 1]),
+                _ => (norm[k - width + 1], norm[k + width - 1]),
+            };
+            if n > n1 && n > n2 {
+                class[k] = if n >= high { STRONG } else { WEAK };
+            }
+        }
+    }
+
+    // Hysteresis: grow every strong point through connected weak local maxima.
+    let mut stack: Vec<usize> = Vec::new();
+    for k in 0..class.len() {
+        if class[k] != STRONG {
+            continue;
+        }
+        stack.push(k);
+        while let Some(p) = stack.pop() {
+            let (px, py) = (p % width, p / width);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (px as i64 + dx, py as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                        continue;
+                    }
+                    let q = ny as usize * width + nx as usize;
+                    if class[q] == WEAK {
+                        class[q] = STRONG;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+    }
+
+    for (k, &c) in class.iter().enumerate() {
+        if c == STRONG {
+            let inv = 1.0 / norm[k];
+            edges.points.push(EdgePoint {
+                x: (k % width) as u32,
+                y: (k / width) as u32,
+                tx: -gy[k] * inv,
+                ty: gx[k] * inv,
+                eosm: 0.0,
+            });
+        }
+    }
+    edges.canny_count = edges.points.len();
+    edges
+}
+
+/// Alg. 3: remove edge points whose neighbourhood is too small or whose orientation varies too
+/// much (corners), then isolated points, then keep one point, the most stable, per
+/// (2d+1)×(2d+1) window (d = `min_distance_point`), the windows tiling the image from (0, 0).
+pub fn clean(edges: &mut Edges, params: &CleanParams) {
+    let (w, h) = (edges.width as usize, edges.height as usize);
+    if edges.points.is_empty() || w == 0 || h == 0 {
+        return;
+    }
+    let mut index = vec![u32::MAX; w * h];
+    for (i, p) in edges.points.iter().enumerate() {
+        index[p.y as usize * w + p.x as usize] = i as u32;
+    }
+    let r = params.neighborhood_radius as i64;
+    let neighbours = |index: &[u32], p: &EdgePoint, f: &mut dyn FnMut(u32)| {
+        let (x0, y0) = (p.x as i64, p.y as i64);
+        for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
+            for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
+                if x == x0 && y == y0 {
+                    continue;
+                }
+                let q = index[y as usize * w + x as usize];
+                if q != u32::MAX {
+                    f(q);
+                }
+            }
+        }
+    };
+
+    // EOSM(p) and the neighbour count over the whole Canny set.
+    let pts = edges.points.clone();
+    let mut alive = vec![true; pts.len()];
+    let mut eosm = vec![0.0f64; pts.len()];
+    for (i, p) in pts.iter().enumerate() {
+        let mut sum = 0.0f64;
+        let mut count = 0u32;
+        neighbours(&index, p, &mut |q| {
+            let o = &pts[q as usize];
+            sum += f64::from(p.tx) * f64::from(o.tx) + f64::from(p.ty) * f64::from(o.ty);
+            count += 1;
+        });
+        eosm[i] = sum;
+        if count < params.min_neighbor_points || sum < f64::from(count) * params.min_orientation_value {
+            alive[i] = false;
+        }
+    }
+    let sync = |index: &mut [u32], alive: &[bool]| {
+        for (i, p) in pts.iter().enumerate() {
+            if !alive[i] {
+                index[p.y as usize * w + p.x as usize] = u32::MAX;
+            }
+        }
+    };
+    sync(&mut index, &alive);
+
+    // Isolated points, a few passes.
+    for _ in 0..params.isolated_passes {
+        let mut removed = Vec::new();
+        for (i, p) in pts.iter().enumerate() {
+            if !alive[i] {
+                continue;
+            }
+            let mut count = 0u32;
+            neighbours(&index, p, &mut |_| count += 1);
+            if count < params.isolated_min_neighbors {
+                removed.push(i);
+            }
+        }
+        if removed.is_empty() {
+            break;
+        }
+        for i in removed {
+            alive[i] = false;
+        }
+        sync(&mut index, &alive);
+    }
+
+    // One point per window: the one with the largest EOSM (the first in raster order on ties).
+    if params.min_distance_point > 0 {
+        let win = 2 * params.min_distance_point as usize + 1;
+        for ty in (0..h).step_by(win) {
+            for tx in (0..w).step_by(win) {
+                let mut best: Option<usize> = None;
+                for y in ty..(ty + win).min(h) {
+                    for x in tx..(tx + win).min(w) {
+                        let q = index[y * w + x];
+                        if q == u32::MAX {
+                            continue;
+                        }
+                        let q = q as usize;
+                        match best {
+                            Some(b) if eosm[q] <= eosm[b] => alive[q] = false,
+                            Some(b) => {
+                                alive[b] = false;
+                                best = Some(q);
+                            }
+                            None => best = Some(q),
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    let mut kept: Vec<EdgePoint> = pts
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| alive[*i])
+        .map(|(i, p)| EdgePoint { eosm: eosm[i] as f32, ..*p })
+        .collect();
+    kept.sort_by_key(|p| (p.y, p.x));
+    edges.points = kept;
+}
+
+/// Grey level of an RGB pixel as the authors weight it: 0.3 R + 0.59 G + 0.11 B.
+#[inline]
+pub fn grey(r: f32, g: f32, b: f32) -> f32 {
+    0.3 * r + 0.59 * g + 0.11 * b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recursive_gaussian_keeps_constants_and_matches_sigma() {
+        let g = RecursiveGaussian::new(2.0, 4);
+        let mut flat = vec![7.0f32; 64];
+        g.filter_line(&mut flat, 0, 64, 1);
+        for v in &flat {
+            assert!((v - 7.0).abs() < 1e-4, "{v}");
+        }
+        // An impulse far from the ends spreads with variance close to sigma^2.
+        let n = 201;
+        let mut imp = vec![0.0f32; n];
+        imp[100] = 1.0;
+        g.filter_line(&mut imp, 0, n, 1);
+        let mass: f64 = imp.iter().map(|&v| f64::from(v)).sum();
+        let var: f64 = imp.iter().enumerate().map(|(i, &v)| f64::from(v) * (i as f64 - 100.0).powi(2)).sum::<f64>() / mass;
+        assert!((mass - 1.0).abs() < 1e-4, "mass {mass}");
+        assert!((var - 4.0).abs() < 0.05, "variance {var}");
+    }
+
+    #[test]
+    fn gradient_masks_are_rotation_invariant_at_45_degrees() {
+        // A linear ramp along x and the same ramp along the diagonal give the same norm.
+        let (w, h) = (9usize, 9usize);
+        let ramp_x: Vec<f32> = (0..w * h).map(|k| (k % w) as f32).collect();
+        let ramp_d: Vec<f32> = (0..w * h).map(|k| ((k % w) as f32 + (k / w) as f32) / 2f32.sqrt()).collect();
+        let (ax, ay) = gradient(&ramp_x, w, h);
+        let (bx, by) = gradient(&ramp_d, w, h);
+        let k = 4 * w + 4;
+        let na = (ax[k] * ax[k] + ay[k] * ay[k]).sqrt();
+        let nb = (bx[k] * bx[k] + by[k] * by[k]).sqrt();
+        assert!((na - 1.0).abs() < 1e-5, "{na}");
+        assert!((na - nb).abs() < 1e-5, "{na} {nb}");
+    }
+
+    #[test]
+    fn percentile_is_nth_element() {
+        let v: Vec<f32> = (0..10).rev().map(|i| i as f32).collect();
+        assert_eq!(percentile(&v, 0.7), 7.0);
+        assert_eq!(percentile(&v, 0.0), 0.0);
+        assert_eq!(percentile(&v, 0.99), 9.0);
+    }
+}

@@ -1,0 +1,134 @@
+//! Errors returned by the library.
+
+use std::path::PathBuf;
+
+/// Result alias used throughout the crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong while estimating or correcting.
+///
+/// Each variant carries enough context to print a one-line message that names the cause; the
+/// CLI prefixes it with the file it was working on.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// No wgpu adapter could be found for the requested backends.
+    #[error(
+        "no usable GPU adapter ({backends}): install a GPU driver, or Mesa's software Vulkan \
+         (`apt-get install mesa-vulkan-drivers`), or try the GL backend (`--backend gl` / \
+         `WGPU_BACKEND=gl`)"
+    )]
+    NoAdapter {
+        /// The backends that were searched, as text.
+        backends: String,
+    },
+    /// The device could not be created from the adapter.
+    #[error("could not create a device on adapter {adapter}: {reason}")]
+    DeviceCreation {
+        /// Adapter name.
+        adapter: String,
+        /// What wgpu said.
+        reason: String,
+    },
+    /// wgpu reported an error (validation, out of memory, device lost) while running a stage.
+    #[error("GPU error during {stage}: {reason}")]
+    Gpu {
+        /// The stage that was running.
+        stage: &'static str,
+        /// What wgpu said.
+        reason: String,
+    },
+    /// The GPU device was lost; the corrector must be recreated.
+    #[error("the GPU device was lost ({reason})")]
+    DeviceLost {
+        /// What wgpu said.
+        reason: String,
+    },
+    /// The image is larger than the adapter can hold in one texture or buffer.
+    #[error(
+        "image of {width}x{height} exceeds the adapter's limit {limit_name} = {limit} \
+         (needs {needed})"
+    )]
+    TooLarge {
+        /// Image width in pixels.
+        width: u32,
+        /// Image height in pixels.
+        height: u32,
+        /// The wgpu limit that is exceeded.
+        limit_name: &'static str,
+        /// The limit's value.
+        limit: u64,
+        /// What this image would need.
+        needed: u64,
+    },
+    /// The image is too small to hold any line.
+    #[error("image of {width}x{height} is too small (at least {min}x{min} pixels are needed)")]
+    TooSmall {
+        /// Image width in pixels.
+        width: u32,
+        /// Image height in pixels.
+        height: u32,
+        /// Minimum side length.
+        min: u32,
+    },
+    /// A parameter is out of its valid range.
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// Parameter name, as the CLI spells it.
+        name: &'static str,
+        /// The offending value, as text.
+        value: String,
+        /// Which values are allowed.
+        reason: &'static str,
+    },
+    /// The estimate could not be made: too few edges, lines or points.
+    #[error("{reason}")]
+    EstimationFailed {
+        /// Why, in words (for example "no lines found").
+        reason: String,
+    },
+    /// The distortion model is not one-to-one over the image, so it cannot be inverted.
+    #[error("the {kind} model (k1 = {k1:e}, k2 = {k2:e}) is not invertible over a {width}x{height} image")]
+    NotInvertible {
+        /// Model type.
+        kind: &'static str,
+        /// First coefficient.
+        k1: f64,
+        /// Second coefficient.
+        k2: f64,
+        /// Image width.
+        width: u32,
+        /// Image height.
+        height: u32,
+    },
+    /// A model file could not be parsed.
+    #[error("invalid model: {reason}")]
+    InvalidModel {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The image could not be decoded or encoded.
+    #[error("{0}")]
+    Image(#[from] image::ImageError),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// Shorthand for [`Error::InvalidParameter`].
+    pub(crate) fn param(name: &'static str, value: impl ToString, reason: &'static str) -> Self {
+        Error::InvalidParameter { name, value: value.to_string(), reason }
+    }
+
+    /// Shorthand for [`Error::EstimationFailed`].
+    pub(crate) fn failed(reason: impl Into<String>) -> Self {
+        Error::EstimationFailed { reason: reason.into() }
+    }
+}

@@ -1,0 +1,239 @@
+//! Stage 4 on the GPU: the inverse-table remap (`shaders/remap.wgsl`), from a texture to a
+//! storage texture, for 8- and 16-bit images read back to the CPU, or between the host
+//! application's own textures.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use super::context::GpuContext;
+use super::shaders;
+use crate::correct::RemapPlan;
+use crate::error::{Error, Result};
+use crate::params::Interpolation;
+
+/// Uniforms of `remap.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct RemapParams {
+    out_width: u32,
+    out_height: u32,
+    in_width: u32,
+    in_height: u32,
+    centre: [f32; 2],
+    out_centre: [f32; 2],
+    scale: f32,
+    lut_len: u32,
+    interpolation: u32,
+    _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<RemapParams>() == 48);
+
+/// How a texture format appears in the shader: its WGSL name, whether it is read as u32 or f32,
+/// and the value of full scale.
+fn format_info(format: wgpu::TextureFormat) -> Option<(&'static str, &'static str, f64)> {
+    use wgpu::TextureFormat as F;
+    Some(match format {
+        F::Rgba8Uint => ("rgba8uint", "u32", 255.0),
+        F::Rgba16Uint => ("rgba16uint", "u32", 65535.0),
+        F::Rgba8Unorm => ("rgba8unorm", "f32", 1.0),
+        F::Rgba8Snorm => ("rgba8snorm", "f32", 1.0),
+        F::Rgba16Float => ("rgba16float", "f32", 1.0),
+        F::Rgba32Float => ("rgba32float", "f32", 1.0),
+        F::Bgra8Unorm => ("bgra8unorm", "f32", 1.0),
+        F::Rgba8UnormSrgb | F::Bgra8UnormSrgb => ("", "f32", 1.0),
+        F::R32Float => ("r32float", "f32", 1.0),
+        _ => return None,
+    })
+}
+
+/// The remap pipelines, one per (input sample type, output format), built on first use.
+#[derive(Debug)]
+pub struct RemapKernels {
+    ctx: GpuContext,
+    pipelines: Mutex<HashMap<(&'static str, wgpu::TextureFormat), wgpu::ComputePipeline>>,
+}
+
+impl RemapKernels {
+    /// Build the pipelines for 8- and 16-bit images.
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        let k = RemapKernels { ctx: ctx.clone(), pipelines: Mutex::new(HashMap::new()) };
+        k.pipeline(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint)?;
+        k.pipeline(wgpu::TextureFormat::Rgba16Uint, wgpu::TextureFormat::Rgba16Uint)?;
+        Ok(k)
+    }
+
+    /// The WGSL of the remap kernel for these formats.
+    pub fn source(src: wgpu::TextureFormat, dst: wgpu::TextureFormat) -> Result<String> {
+        let unsupported = |f: wgpu::TextureFormat| Error::InvalidParameter {
+            name: "texture format",
+            value: format!("{f:?}"),
+            reason: "is not supported by the remap kernel (use rgba8unorm, rgba8uint, rgba16uint, rgba16float, rgba32float, bgra8unorm or r32float)",
+        };
+        let (_, in_sample, _) = format_info(src).ok_or_else(|| unsupported(src))?;
+        let (out_name, out_sample, _) = format_info(dst).ok_or_else(|| unsupported(dst))?;
+        if out_name.is_empty() {
+            return Err(unsupported(dst));
+        }
+        Ok(shaders::REMAP
+            .replace("IN_SAMPLE", in_sample)
+            .replace("OUT_SAMPLE", out_sample)
+            .replace("OUT_FORMAT", out_name))
+    }
+
+    fn pipeline(&self, src: wgpu::TextureFormat, dst: wgpu::TextureFormat) -> Result<wgpu::ComputePipeline> {
+        let (_, in_sample, in_scale) = format_info(src).ok_or_else(|| Error::InvalidParameter {
+            name: "texture format",
+            value: format!("{src:?}"),
+            reason: "is not supported by the remap kernel",
+        })?;
+        let out_scale = format_info(dst).map_or(1.0, |f| f.2);
+        let mut cache = self.pipelines.lock().map_err(|_| Error::Gpu { stage: "remap", reason: "pipeline cache poisoned".into() })?;
+        if let Some(p) = cache.get(&(in_sample, dst)) {
+            return Ok(p.clone());
+        }
+        let source = Self::source(src, dst)?;
+        let constants = [("IN_SCALE", in_scale), ("OUT_SCALE", out_scale), ("OUT_INTEGER", if out_scale > 1.0 { 1.0 } else { 0.0 })];
+        let p = self.ctx.compute_pipeline("remap", &source, "main", &constants)?;
+        cache.insert((in_sample, dst), p.clone());
+        Ok(p)
+    }
+
+    fn params(plan: &RemapPlan) -> RemapParams {
+        RemapParams {
+            out_width: plan.out_size.0,
+            out_height: plan.out_size.1,
+            in_width: plan.in_size.0,
+            in_height: plan.in_size.1,
+            centre: [plan.centre.x as f32, plan.centre.y as f32],
+            out_centre: [plan.out_centre.x as f32, plan.out_centre.y as f32],
+            scale: plan.scale as f32,
+            lut_len: plan.lut.ratio.len() as u32,
+            interpolation: match plan.interpolation {
+                Interpolation::Bilinear => 0,
+                Interpolation::Bicubic => 1,
+                Interpolation::Lanczos3 => 2,
+            },
+            _pad: 0,
+        }
+    }
+
+    fn check_size(&self, w: u32, h: u32) -> Result<()> {
+        let limit = self.ctx.limits.max_texture_dimension_2d;
+        if w > limit || h > limit {
+            return Err(Error::TooLarge {
+                width: w,
+                height: h,
+                limit_name: "max_texture_dimension_2d",
+                limit: u64::from(limit),
+                needed: u64::from(w.max(h)),
+            });
+        }
+        Ok(())
+    }
+
+    /// Record the remap of `src` into `dst` (views of 2-D textures of the given formats; `dst`
+    /// needs `STORAGE_BINDING`) into `encoder`. The host submits it.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &RemapPlan,
+        src: &wgpu::TextureView,
+        src_format: wgpu::TextureFormat,
+        dst: &wgpu::TextureView,
+        dst_format: wgpu::TextureFormat,
+    ) -> Result<()> {
+        let pipeline = self.pipeline(src_format, dst_format)?;
+        let ctx = &self.ctx;
+        ctx.scoped("remap", || {
+            let params = ctx.uniform("remap.params", &Self::params(plan));
+            let lut = ctx.storage_with("remap.lut", &plan.lut.to_f32(), wgpu::BufferUsages::empty());
+            let bg = ctx.bind(
+                "remap",
+                &pipeline,
+                &[params.as_entire_binding(), wgpu::BindingResource::TextureView(src), lut.as_entire_binding(), wgpu::BindingResource::TextureView(dst)],
+            );
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: None });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(plan.out_size.0.div_ceil(16), plan.out_size.1.div_ceil(16), 1);
+            Ok(())
+        })
+    }
+
+    /// Remap an interleaved RGBA image with 1 (`u8`) or 2 (`u16`) bytes per channel and read the
+    /// result back.
+    pub fn remap_rgba<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T]) -> Result<Vec<T>> {
+        let bpc = std::mem::size_of::<T>() as u32;
+        let format = match bpc {
+            1 => wgpu::TextureFormat::Rgba8Uint,
+            2 => wgpu::TextureFormat::Rgba16Uint,
+            _ => return Err(Error::Gpu { stage: "remap", reason: "only 8- and 16-bit channels".into() }),
+        };
+        let (iw, ih) = plan.in_size;
+        let (ow, oh) = plan.out_size;
+        self.check_size(iw, ih)?;
+        self.check_size(ow, oh)?;
+        let ctx = &self.ctx;
+        let texel = 4 * bpc;
+        let row = ow * texel;
+        let padded = row.next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let rb_bytes = u64::from(padded) * u64::from(oh);
+        if rb_bytes > ctx.limits.max_buffer_size {
+            return Err(Error::TooLarge { width: ow, height: oh, limit_name: "max_buffer_size", limit: ctx.limits.max_buffer_size, needed: rb_bytes });
+        }
+        let (src, dst, rb) = ctx.scoped("remap", || {
+            let src = ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("remap.src"),
+                size: wgpu::Extent3d { width: iw, height: ih, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            });
+            ctx.queue.write_texture(
+                wgpu::TexelCopyTextureInfo { texture: &src, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                bytemuck::cast_slice(data),
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(iw * texel), rows_per_image: Some(ih) },
+                wgpu::Extent3d { width: iw, height: ih, depth_or_array_layers: 1 },
+            );
+            let dst = ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("remap.dst"),
+                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            let rb = ctx.readback("remap.readback", rb_bytes);
+            Ok((src, dst, rb))
+        })?;
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("remap") });
+        let sv = src.create_view(&wgpu::TextureViewDescriptor::default());
+        let dv = dst.create_view(&wgpu::TextureViewDescriptor::default());
+        self.encode(&mut enc, plan, &sv, format, &dv, format)?;
+        ctx.scoped("remap", || {
+            enc.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo { texture: &dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &rb,
+                    layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(oh) },
+                },
+                wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
+            );
+            ctx.queue.submit([enc.finish()]);
+            Ok(())
+        })?;
+        let bytes = ctx.read("remap readback", &rb, rb_bytes)?;
+        let mut out: Vec<T> = vec![T::default(); (ow * oh * 4) as usize];
+        let out_bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
+        for y in 0..oh as usize {
+            let s = y * padded as usize;
+            out_bytes[y * row as usize..(y + 1) * row as usize].copy_from_slice(&bytes[s..s + row as usize]);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,667 @@
+//! Stage 2, the improved Hough transform (§2.2, Alg. 4, 9–19).
+//!
+//! The distortion parameter is the third dimension of the Hough space: for every distortion
+//! slice, each edge point is corrected by that slice's one-parameter model (Alg. 10–11) and votes
+//! for the lines near it whose angle is within `max_angle` of its own orientation (Alg. 12). The
+//! vote of a point for a line is 1/(1 + d), d its distance to the line. Voting and the search for
+//! candidate cells (local maxima) run on the GPU ([`HoughVoter`]); this module prepares the
+//! points, selects the lines of each slice, computes the reliability measure v_i (eq. 4), keeps
+//! the best slice and hands its lines to line capture and joining ([`crate::lines`]).
+//!
+//! Cells: angle cell `a` holds the lines whose normal makes the angle a·Δθ with the x axis
+//! (0 ≤ a·Δθ < 180°); distance cell `d` holds ρ = (d − centre_cell)·Δρ, ρ measured from the
+//! slice's distortion centre: the line is `(x − c)·(cos θ, sin θ) = ρ`.
+
+use glam::DVec2;
+
+use crate::edges::EdgePoint;
+use crate::error::Result;
+use crate::lines::{self, CapturePoint, LineEquation, LinePoints};
+use crate::model::{max_corner_distance, DistortionModel, ModelKind};
+use crate::params::{HoughParams, VoteWeight};
+
+/// Fixed-point unit: a vote of weight 1 adds this much to a cell.
+pub const VOTE_SCALE: u32 = 1024;
+/// Alg. 11 (`id = 2`): a point votes for the distance cells within 2 of its own.
+pub const DISTANCE_WINDOW: i32 = 2;
+
+/// An edge point as the vote kernel reads it: position relative to the slice's distortion
+/// centre after the slice's correction, and its angle cell. WGSL twin: `VotePoint` in
+/// `shaders/hough_vote.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct VotePoint {
+    /// x − cx, pixels.
+    pub x: f32,
+    /// y − cy, pixels.
+    pub y: f32,
+    /// Angle cell of the point's normal.
+    pub angle: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<VotePoint>() == 16);
+
+/// One accumulator chunk: a slice's cells for `angles` consecutive angle cells starting at
+/// `first_angle`, plus a halo column on each side. WGSL twin: `ChunkInfo`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ChunkInfo {
+    /// First interior angle cell.
+    pub first_angle: u32,
+    /// Number of interior angle cells.
+    pub angles: u32,
+    /// `angles + 2`.
+    pub columns: u32,
+    /// Offset of the chunk's first cell in the accumulator buffer, in cells.
+    pub acc_offset: u32,
+    /// Offset of the slice's first point in the point buffer.
+    pub point_offset: u32,
+    /// Padding.
+    pub _pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<ChunkInfo>() == 32);
+
+/// A candidate cell: a local maximum above the minimum score. WGSL twin: `Candidate`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Candidate {
+    /// Index of the chunk in its batch (the voter replaces it with the slice index).
+    pub chunk: u32,
+    /// Angle cell.
+    pub angle: u32,
+    /// Distance cell.
+    pub distance: u32,
+    /// Score in units of 1/[`VOTE_SCALE`].
+    pub score: u32,
+}
+const _: () = assert!(std::mem::size_of::<Candidate>() == 16);
+
+/// The discretisation of one Hough call, shared by the GPU kernels and their CPU twins.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HoughGrid {
+    /// Angle cells over 180°.
+    pub angle_cells: u32,
+    /// Angle cells voted on each side of a point's own.
+    pub window: u32,
+    /// Distance cells.
+    pub distance_cells: u32,
+    /// The cell of ρ = 0.
+    pub centre_cell: u32,
+    /// Distance resolution Δρ in pixels.
+    pub resolution: f64,
+    /// Angle resolution Δθ in radians.
+    pub angle_step: f64,
+    /// (cos, sin) of every angle cell, as uploaded to the GPU.
+    pub trig: Vec<[f32; 2]>,
+    /// Fixed-point weight of a vote, by angle offset o (cells between the line's angle and the
+    /// point's own, 0..=window) and distance offset |nd| (0..=DISTANCE_WINDOW), at
+    /// `o·weight_row + |nd|`. See [`VoteWeight`].
+    pub weights: Vec<u32>,
+    /// Entries per angle offset in `weights` (DISTANCE_WINDOW + 1).
+    pub weight_row: u32,
+}
+
+impl HoughGrid {
+    /// The grid for an image whose diagonal (between the extreme pixel centres) is `diagonal`:
+    /// distances cover ±1.2 diagonals around the centre, as the authors size their score volume.
+    pub fn new(params: &HoughParams, diagonal: f64) -> Self {
+        let angle_cells = params.angle_cells();
+        let window = params.angle_window().min(angle_cells / 2 - 1);
+        let res = params.distance_resolution_in_pixels;
+        let half = (1.2 * (diagonal / res + 1.0)).ceil() as u32;
+        let angle_step = std::f64::consts::PI / f64::from(angle_cells);
+        let trig = (0..angle_cells)
+            .map(|a| {
+                let t = f64::from(a) * angle_step;
+                [t.cos() as f32, t.sin() as f32]
+            })
+            .collect();
+        let weight_row = DISTANCE_WINDOW as u32 + 1;
+        let mut weights = Vec::with_capacity(((window + 1) * weight_row) as usize);
+        for o in 0..=window {
+            for nd in 0..weight_row {
+                let mut d = f64::from(nd) * res;
+                if params.vote_weight == VoteWeight::DistanceAndAngle {
+                    d += f64::from(o) * params.angle_resolution_in_degrees;
+                }
+                weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
+            }
+        }
+        HoughGrid {
+            angle_cells,
+            window,
+            distance_cells: 2 * half + 1,
+            centre_cell: half,
+            resolution: res,
+            angle_step,
+            trig,
+            weights,
+            weight_row,
+        }
+    }
+
+    /// Cells of one chunk of `angles` interior angle cells (halo included).
+    pub fn chunk_cells(&self, angles: u32) -> u64 {
+        u64::from(angles + 2) * u64::from(self.distance_cells)
+    }
+
+    /// The angle cell of the normal of a line with unit tangent `t`.
+    pub fn angle_of_tangent(&self, t: DVec2) -> u32 {
+        // Normal (t.y, −t.x); its angle modulo π.
+        let mut theta = (-t.x).atan2(t.y);
+        if theta < 0.0 {
+            theta += std::f64::consts::PI;
+        }
+        let a = (theta / self.angle_step).round() as i64;
+        a.rem_euclid(i64::from(self.angle_cells)) as u32
+    }
+
+    /// The distance of `p` (relative to the centre) along angle cell `a`, in cells, exactly as the
+    /// vote kernel computes it.
+    #[inline]
+    pub fn rho_cells(&self, p: &VotePoint, a: u32) -> f32 {
+        let [c, s] = self.trig[a as usize];
+        p.x.mul_add(c, p.y * s) * (1.0 / self.resolution as f32)
+    }
+}
+
+/// Split a slice's accumulator into chunks of at most `max_cells` cells (halo included).
+pub fn split_slice(grid: &HoughGrid, max_cells: u64) -> Vec<(u32, u32)> {
+    let per_col = u64::from(grid.distance_cells);
+    let max_angles = (max_cells / per_col).saturating_sub(2).max(1) as u32;
+    let mut out = Vec::new();
+    let mut first = 0;
+    while first < grid.angle_cells {
+        let n = max_angles.min(grid.angle_cells - first);
+        out.push((first, n));
+        first += n;
+    }
+    out
+}
+
+/// CPU twin of `shaders/hough_vote.wgsl` for one chunk: `acc` holds `chunk.columns` columns of
+/// `distance_cells` cells.
+pub fn vote_chunk(grid: &HoughGrid, points: &[VotePoint], chunk: &ChunkInfo, acc: &mut [u32]) {
+    let a_cells = grid.angle_cells;
+    let d_cells = grid.distance_cells as i32;
+    let inv = 1.0 / grid.resolution as f32;
+    let first_column_angle = (chunk.first_angle + a_cells - 1) % a_cells;
+    for p in points {
+        for k in 0..=2 * grid.window {
+            let la = (p.angle + a_cells - grid.window + k) % a_cells;
+            let column = (la + a_cells - first_column_angle) % a_cells;
+            if column >= chunk.columns {
+                continue;
+            }
+            let [c, s] = grid.trig[la as usize];
+            let rho = p.x.mul_add(c, p.y * s) * inv;
+            let rb = rho.round_ties_even();
+            for nd in -DISTANCE_WINDOW..=DISTANCE_WINDOW {
+                let cell = rb + nd as f32;
+                let d = cell as i32 + grid.centre_cell as i32;
+                if d < 0 || d >= d_cells {
+                    continue;
+                }
+                let off = k.abs_diff(grid.window);
+                let w = grid.weights[(off * grid.weight_row + nd.unsigned_abs()) as usize];
+                let mut col = column;
+                while col < chunk.columns {
+                    acc[(col * grid.distance_cells) as usize + d as usize] += w;
+                    col += a_cells;
+                }
+            }
+        }
+    }
+}
+
+/// CPU twin of `shaders/hough_peaks.wgsl` for one chunk, sorted by cell.
+pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &[u32], min_score: u32) -> Vec<Candidate> {
+    let a_cells = grid.angle_cells;
+    let d_cells = grid.distance_cells;
+    let mut out = Vec::new();
+    for column in 1..=chunk.angles {
+        let la = (chunk.first_angle + column - 1) % a_cells;
+        for d in 0..d_cells {
+            let v = acc[(column * d_cells + d) as usize];
+            if v <= min_score {
+                continue;
+            }
+            let mut is_max = true;
+            'n: for dc in -1i32..=1 {
+                for dd in -1i32..=1 {
+                    if dc == 0 && dd == 0 {
+                        continue;
+                    }
+                    let wrapped = (dc == -1 && la == 0) || (dc == 1 && la == a_cells - 1);
+                    let mut d2 = d as i32 + dd;
+                    if wrapped {
+                        d2 = 2 * grid.centre_cell as i32 - d2;
+                    }
+                    let n = if d2 >= 0 && d2 < d_cells as i32 {
+                        acc[((column as i32 + dc) as u32 * d_cells + d2 as u32) as usize]
+                    } else {
+                        0
+                    };
+                    let la2 = match dc {
+                        -1 => (la + a_cells - 1) % a_cells,
+                        1 => (la + 1) % a_cells,
+                        _ => la,
+                    };
+                    let earlier = la2 < la || (la2 == la && (d2 as u32) < d);
+                    let ok = if earlier { v > n } else { v >= n };
+                    if !ok {
+                        is_max = false;
+                        break 'n;
+                    }
+                }
+            }
+            if is_max {
+                out.push(Candidate { chunk: chunk_index, angle: la, distance: d, score: v });
+            }
+        }
+    }
+    out
+}
+
+/// Something that votes distortion slices and returns their candidate cells: the GPU
+/// ([`crate::gpu::hough::GpuHough`]) or the CPU twin ([`CpuVoter`]).
+pub trait HoughVoter {
+    /// Vote every slice (`slices[i]` holds the points of slice i) and return the candidates of
+    /// each slice with `score > min_score`, sorted by (angle, distance), `chunk` set to the slice.
+    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>>;
+}
+
+/// The CPU twin of the GPU voter: the same chunks, the same integer sums.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuVoter {
+    /// Largest chunk in cells; 0 means one chunk per slice.
+    pub max_chunk_cells: u64,
+}
+
+impl HoughVoter for CpuVoter {
+    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>> {
+        let max_cells = if self.max_chunk_cells == 0 { u64::MAX } else { self.max_chunk_cells };
+        let parts = split_slice(grid, max_cells);
+        use rayon::prelude::*;
+        Ok(slices
+            .par_iter()
+            .enumerate()
+            .map(|(s, pts)| {
+                let mut all = Vec::new();
+                for &(first, angles) in &parts {
+                    let chunk = ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, _pad: [0; 3] };
+                    let mut acc = vec![0u32; grid.chunk_cells(angles) as usize];
+                    vote_chunk(grid, pts, &chunk, &mut acc);
+                    all.extend(peaks_chunk(grid, &chunk, s as u32, &acc, min_score));
+                }
+                all.sort_by_key(|c| (c.angle, c.distance));
+                all
+            })
+            .collect())
+    }
+}
+
+/// Alg. 9: the orientation of a tangent `t` at `p` after correction by `model`.
+pub fn orientation_update(model: &DistortionModel, p: DVec2, t: DVec2) -> DVec2 {
+    let (ax, ay) = model.undistort(p.x, p.y);
+    let (bx, by) = model.undistort(p.x + t.x, p.y + t.y);
+    let d = DVec2::new(bx - ax, by - ay);
+    let n2 = d.length_squared();
+    if n2 > 0.0 && n2.is_finite() {
+        d / n2.sqrt()
+    } else {
+        t
+    }
+}
+
+/// A line chosen in one slice.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelectedLine {
+    /// Angle cell.
+    pub angle: u32,
+    /// Distance cell.
+    pub distance: u32,
+    /// Score s_j (eq. 4), in votes.
+    pub score: f64,
+}
+
+impl SelectedLine {
+    /// The line's equation in the slice's corrected image coordinates.
+    pub fn equation(&self, grid: &HoughGrid, centre: DVec2) -> LineEquation {
+        let theta = f64::from(self.angle) * grid.angle_step;
+        let (s, c) = theta.sin_cos();
+        let rho = (f64::from(self.distance) - f64::from(grid.centre_cell)) * grid.resolution;
+        LineEquation { a: c, b: s, c: -rho - c * centre.x - s * centre.y }
+    }
+}
+
+/// The points of one slice bucketed by angle cell, to find the voters of a cell quickly.
+struct AngleBuckets {
+    order: Vec<u32>,
+    start: Vec<u32>,
+}
+
+impl AngleBuckets {
+    fn new(points: &[VotePoint], angle_cells: u32) -> Self {
+        let mut start = vec![0u32; angle_cells as usize + 1];
+        for p in points {
+            start[p.angle as usize + 1] += 1;
+        }
+        for i in 0..angle_cells as usize {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; points.len()];
+        for (i, p) in points.iter().enumerate() {
+            order[fill[p.angle as usize] as usize] = i as u32;
+            fill[p.angle as usize] += 1;
+        }
+        AngleBuckets { order, start }
+    }
+
+    fn cell(&self, a: u32) -> &[u32] {
+        &self.order[self.start[a as usize] as usize..self.start[a as usize + 1] as usize]
+    }
+}
+
+/// The region of Hough space a selected line's own points vote into (its "butterfly"): the
+/// segment's end points, so that at any angle the interval of distances between their
+/// projections, widened by a margin, holds the line's votes.
+struct Butterfly {
+    angle: u32,
+    theta: f64,
+    end1: DVec2,
+    end2: DVec2,
+}
+
+/// Select up to `max_lines` lines of one slice from its candidates (Alg. 4's "n lines with the
+/// highest score"): take candidates by decreasing score and skip those inside the butterfly of a
+/// line already taken — the cells its own points voted into, at angles within the vote window
+/// and distances within `max_distance + 2·Δρ` of the segment's projections — since they are
+/// echoes of that line, not new lines. Returns the lines and v_i (eq. 4): the sum of the scores of
+/// the lines that score at least `min_line_score`.
+pub fn select_lines(
+    grid: &HoughGrid,
+    points: &[VotePoint],
+    candidates: &[Candidate],
+    params: &HoughParams,
+) -> (Vec<SelectedLine>, f64) {
+    let mut order: Vec<&Candidate> = candidates.iter().collect();
+    order.sort_by(|a, b| b.score.cmp(&a.score).then(a.angle.cmp(&b.angle)).then(a.distance.cmp(&b.distance)));
+    let buckets = AngleBuckets::new(points, grid.angle_cells);
+    let margin = params.max_distance_in_pixels + 2.0 * grid.resolution;
+    let a_cells = grid.angle_cells as i64;
+    let half = a_cells / 2;
+    let mut taken: Vec<(SelectedLine, Butterfly)> = Vec::new();
+    let mut v = 0.0;
+    for c in order {
+        if taken.len() >= params.max_lines as usize {
+            break;
+        }
+        let rho_c = (f64::from(c.distance) - f64::from(grid.centre_cell)) * grid.resolution;
+        let suppressed = taken.iter().any(|(_, b)| {
+            let mut delta = i64::from(c.angle) - i64::from(b.angle);
+            delta = (delta + half).rem_euclid(a_cells) - half;
+            if delta.unsigned_abs() > u64::from(grid.window) {
+                return false;
+            }
+            let unwrapped = i64::from(b.angle) + delta;
+            let rho = if (0..a_cells).contains(&unwrapped) { rho_c } else { -rho_c };
+            let theta = b.theta + delta as f64 * grid.angle_step;
+            let n = DVec2::new(theta.cos(), theta.sin());
+            let (e1, e2) = (b.end1.dot(n), b.end2.dot(n));
+            rho >= e1.min(e2) - margin && rho <= e1.max(e2) + margin
+        });
+        if suppressed {
+            continue;
+        }
+        let line = SelectedLine { angle: c.angle, distance: c.distance, score: f64::from(c.score) / f64::from(VOTE_SCALE) };
+        let Some(b) = butterfly(grid, points, &buckets, &line) else { continue };
+        if line.score >= params.min_line_score {
+            v += line.score;
+        }
+        taken.push((line, b));
+    }
+    (taken.into_iter().map(|(l, _)| l).collect(), v)
+}
+
+/// The end points of the segment formed by the points that voted for `line`'s cell.
+fn butterfly(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
+    let a_cells = grid.angle_cells;
+    let theta = f64::from(line.angle) * grid.angle_step;
+    let n = DVec2::new(theta.cos(), theta.sin());
+    let t = DVec2::new(-n.y, n.x);
+    let cell = line.distance as i64 - i64::from(grid.centre_cell);
+    let rho = cell as f64 * grid.resolution;
+    let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=2 * grid.window {
+        let a = (line.angle + a_cells - grid.window + k) % a_cells;
+        for &i in buckets.cell(a) {
+            let p = &points[i as usize];
+            let rb = grid.rho_cells(p, line.angle).round_ties_even() as i64;
+            if (rb - cell).abs() > i64::from(DISTANCE_WINDOW) {
+                continue;
+            }
+            let s = DVec2::new(f64::from(p.x), f64::from(p.y)).dot(t);
+            smin = smin.min(s);
+            smax = smax.max(s);
+        }
+    }
+    if smin > smax {
+        return None;
+    }
+    Some(Butterfly { angle: line.angle, theta, end1: n * rho + t * smin, end2: n * rho + t * smax })
+}
+
+/// An edge point after the initial model of a Hough call (Alg. 10's `contours_modified`).
+#[derive(Clone, Copy, Debug)]
+struct PreparedPoint {
+    original: DVec2,
+    tangent: DVec2,
+    corrected: DVec2,
+    corrected_tangent: DVec2,
+}
+
+/// What a Hough call returns.
+#[derive(Clone, Debug)]
+pub struct HoughResult {
+    /// The lines of the best slice, after capture, consistency, joining and refitting, with
+    /// their points in the input image and in the corrected space.
+    pub lines: Vec<LinePoints>,
+    /// Normalised parameter of the best slice.
+    pub best_p: f64,
+    /// Model of the best slice, applied after the call's initial model.
+    pub slice_model: DistortionModel,
+    /// v_i of every slice (eq. 4).
+    pub scores: Vec<f64>,
+    /// Number of edge points offered.
+    pub points: usize,
+}
+
+impl HoughResult {
+    /// Total number of points on the lines.
+    pub fn point_count(&self) -> usize {
+        self.lines.iter().map(|l| l.len()).sum()
+    }
+}
+
+/// Alg. 4: one call of the improved Hough transform. The edge points are first corrected by
+/// `initial` (Alg. 10); then each distortion slice `p` of `slices` corrects them again with the
+/// one-parameter model of `kind` for `p`, centred at the initial model's centre, and votes.
+#[allow(clippy::too_many_arguments)]
+pub fn hough(
+    edges: &[EdgePoint],
+    initial: &DistortionModel,
+    kind: ModelKind,
+    slices: &[f64],
+    params: &HoughParams,
+    width: u32,
+    height: u32,
+    voter: &dyn HoughVoter,
+) -> Result<HoughResult> {
+    let centre = DVec2::new(initial.cx, initial.cy);
+    let r1 = max_corner_distance(initial.cx, initial.cy, width, height);
+    let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
+    let grid = HoughGrid::new(params, diagonal);
+
+    // Alg. 10: correct positions and orientations with the initial model.
+    let prepared: Vec<PreparedPoint> = edges
+        .iter()
+        .map(|e| {
+            let p = DVec2::new(f64::from(e.x), f64::from(e.y));
+            let t = DVec2::new(f64::from(e.tx), f64::from(e.ty));
+            let (corrected, mut ct) = if initial.is_identity() {
+                (p, t)
+            } else {
+                let (x, y) = initial.undistort(p.x, p.y);
+                (DVec2::new(x, y), orientation_update(initial, p, t))
+            };
+            if ct.y < 0.0 {
+                ct = -ct;
+            }
+            PreparedPoint { original: p, tangent: t, corrected, corrected_tangent: ct }
+        })
+        .filter(|p| p.corrected.is_finite() && p.corrected_tangent.is_finite())
+        .collect();
+
+    let slice_models: Vec<DistortionModel> =
+        slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
+
+    // Alg. 11: each slice's points, corrected by the slice's model.
+    let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
+        prepared
+            .iter()
+            .map(|pp| {
+                let (q, t) = if m.is_identity() {
+                    (pp.corrected, pp.corrected_tangent)
+                } else {
+                    let (x, y) = m.undistort(pp.corrected.x, pp.corrected.y);
+                    (DVec2::new(x, y), orientation_update(m, pp.corrected, pp.corrected_tangent))
+                };
+                let rel = q - centre;
+                VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+            })
+            .collect()
+    };
+    use rayon::prelude::*;
+    let all_points: Vec<Vec<VotePoint>> = slice_models.par_iter().map(slice_points).collect();
+
+    let min_score = (params.min_peak_score * f64::from(VOTE_SCALE)).floor().max(0.0) as u32;
+    let candidates = if prepared.is_empty() { vec![Vec::new(); slices.len()] } else { voter.vote(&grid, &all_points, min_score)? };
+    let selections: Vec<(Vec<SelectedLine>, f64)> = candidates
+        .par_iter()
+        .zip(all_points.par_iter())
+        .map(|(c, pts)| select_lines(&grid, pts, c, params))
+        .collect();
+    let scores: Vec<f64> = selections.iter().map(|s| s.1).collect();
+    let mut best = 0;
+    for (i, s) in scores.iter().enumerate() {
+        if *s > scores[best] {
+            best = i;
+        }
+    }
+    let model = slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(kind, centre.x, centre.y));
+    let equations: Vec<LineEquation> = selections
+        .get(best)
+        .map(|s| s.0.iter().map(|l| l.equation(&grid, centre)).collect())
+        .unwrap_or_default();
+
+    // Alg. 13: capture with the best slice's model; Alg. 15 inside.
+    let capture_points: Vec<CapturePoint> = prepared
+        .iter()
+        .map(|pp| {
+            let (corrected, corrected_tangent) = if model.is_identity() {
+                (pp.corrected, pp.corrected_tangent)
+            } else {
+                let (x, y) = model.undistort(pp.corrected.x, pp.corrected.y);
+                (DVec2::new(x, y), orientation_update(&model, pp.corrected, pp.corrected_tangent))
+            };
+            CapturePoint { original: pp.original, tangent: pp.tangent, corrected, corrected_tangent }
+        })
+        .collect();
+    let mut found = lines::capture(&equations, &capture_points, params.max_distance_in_pixels, params.max_angle_in_degrees);
+    // Alg. 19, then Alg. 17–18 (which refits again).
+    for l in &mut found {
+        l.refit();
+    }
+    lines::remove_and_join(&mut found, params.max_distance_in_pixels, params.max_angle_in_degrees);
+
+    Ok(HoughResult {
+        lines: found,
+        best_p: slices.get(best).copied().unwrap_or(0.0),
+        slice_model: model,
+        scores,
+        points: prepared.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> HoughGrid {
+        HoughGrid::new(&HoughParams::default(), 200.0)
+    }
+
+    #[test]
+    fn weights_follow_the_chosen_rule() {
+        let g = grid();
+        assert_eq!(g.weight_row, 3);
+        // Authors' rule: 1 / (1 + |nd| + angle offset in degrees).
+        assert_eq!(g.weights[0], VOTE_SCALE);
+        assert_eq!(g.weights[1], VOTE_SCALE / 2);
+        assert_eq!(g.weights[(10 * 3 + 1) as usize], (f64::from(VOTE_SCALE) / 3.0).round() as u32);
+        let paper = HoughGrid::new(&HoughParams { vote_weight: VoteWeight::Distance, ..Default::default() }, 200.0);
+        assert_eq!(paper.weights[(10 * 3 + 1) as usize], VOTE_SCALE / 2);
+        assert_eq!(paper.weights[(100 * 3 + 2) as usize], (f64::from(VOTE_SCALE) / 3.0).round() as u32);
+    }
+
+    #[test]
+    fn angle_of_tangent_is_the_normal_angle() {
+        let g = grid();
+        // Horizontal line: tangent (1, 0), normal along y: 90 degrees.
+        assert_eq!(g.angle_of_tangent(DVec2::new(1.0, 0.0)), 900);
+        assert_eq!(g.angle_of_tangent(DVec2::new(-1.0, 0.0)), 900);
+        // Vertical line: normal along x: 0 degrees.
+        assert_eq!(g.angle_of_tangent(DVec2::new(0.0, 1.0)), 0);
+        assert_eq!(g.angle_of_tangent(DVec2::new(0.0, -1.0)), 0);
+        let d = DVec2::new(1.0, 1.0).normalize();
+        assert_eq!(g.angle_of_tangent(d), 1350);
+    }
+
+    #[test]
+    fn a_straight_line_gives_one_line_at_its_cell() {
+        let g = grid();
+        let params = HoughParams::default();
+        // Points on the horizontal line y = 20 (relative to the centre).
+        let pts: Vec<VotePoint> = (-40..=40).map(|i| VotePoint { x: i as f32 * 1.5, y: 20.0, angle: 900, _pad: 0 }).collect();
+        let cand = CpuVoter::default().vote(&g, &[pts.clone()], params.min_peak_score as u32 * VOTE_SCALE).unwrap();
+        let (lines, v) = select_lines(&g, &pts, &cand[0], &params);
+        assert!(!lines.is_empty());
+        assert_eq!(lines[0].angle, 900);
+        assert_eq!(lines[0].distance, g.centre_cell + 20);
+        assert!((lines[0].score - 81.0).abs() < 0.1, "{}", lines[0].score);
+        // Its echoes at neighbouring angles are suppressed: one line only.
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!((v - lines[0].score).abs() < 1e-9);
+    }
+
+    #[test]
+    fn chunked_voting_equals_whole_slice_voting() {
+        let g = grid();
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 10_000) as f32 / 10_000.0
+        };
+        let pts: Vec<VotePoint> = (0..300)
+            .map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 })
+            .collect();
+        let whole = CpuVoter::default().vote(&g, &[pts.clone()], 0).unwrap();
+        let chunked = CpuVoter { max_chunk_cells: g.chunk_cells(250) }.vote(&g, &[pts], 0).unwrap();
+        assert_eq!(whole, chunked);
+    }
+}

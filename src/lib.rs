@@ -1,0 +1,53 @@
+//! # straighten
+//!
+//! Automatic estimation and correction of radial lens distortion from a single image, after
+//! Santana-Cedrés et al., *An Iterative Optimization Algorithm for Lens Distortion Correction
+//! Using Two-Parameter Models*, IPOL 2016 (doi:10.5201/ipol.2016.130).
+//!
+//! The method (Alg. 1 of the paper) has four stages:
+//!
+//! 1. **Edges** ([`edges`], GPU kernels in [`gpu::edges`]): recursive Gaussian, the paper's
+//!    rotation-invariant gradient, Canny with percentile thresholds, and the edge cleaning of
+//!    Alg. 3.
+//! 2. **Improved Hough transform** ([`hough`], [`lines`], GPU voting in [`gpu::hough`]): the
+//!    distortion parameter is a third Hough dimension; the best slice gives a one-parameter model
+//!    and a set of lines.
+//! 3. **Iterative optimisation** ([`solver`], [`pipeline`]): a damped Newton method on
+//!    (p1, p2, xc, yc) alternated with one-slice Hough calls until the lines stop growing.
+//! 4. **Correction** ([`correct`], GPU remap in [`gpu::remap`]): the inverse radial table and
+//!    resampling.
+//!
+//! [`Corrector`] creates (or borrows) a wgpu device once and runs all of it:
+//!
+//! ```no_run
+//! use straighten::{Corrector, CorrectParams, EstimateParams};
+//! # fn main() -> straighten::Result<()> {
+//! let corrector = Corrector::new()?; // or Corrector::from_device(device, queue)
+//! let img = image::open("examples/building.png")?;
+//! let estimate = corrector.estimate(&img, &EstimateParams::default())?;
+//! println!("{:?}, {} lines", estimate.model, estimate.lines.len());
+//! let corrected = corrector.correct(&img, &estimate.model, &CorrectParams::default())?;
+//! corrected.save("building_corrected.png")?;
+//! # Ok(()) }
+//! ```
+#![deny(missing_docs)]
+
+pub mod correct;
+pub mod diagnostics;
+pub mod edges;
+pub mod error;
+pub mod gpu;
+pub mod hough;
+pub mod lines;
+pub mod model;
+pub mod params;
+pub mod pipeline;
+pub mod solver;
+pub mod summary;
+
+pub use correct::RemapPlan;
+pub use error::{Error, Result};
+pub use gpu::{BackendChoice, GpuContext};
+pub use model::{DistortionModel, ModelKind};
+pub use params::{CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
+pub use pipeline::{Corrector, Estimate, EstimateReport, GreyImage, Timings};

@@ -1,0 +1,357 @@
+//! Lines and their points: total-least-squares fitting, and the CPU half of the improved Hough
+//! transform after voting — line capture (Alg. 13), orientation consistency (Alg. 15–16),
+//! removal and joining (Alg. 17–18) and the refit (Alg. 19).
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+/// A line `a x + b y + c = 0` with (a, b) a unit normal.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LineEquation {
+    /// Normal, x component.
+    pub a: f64,
+    /// Normal, y component.
+    pub b: f64,
+    /// Offset.
+    pub c: f64,
+}
+
+impl LineEquation {
+    /// Signed distance from `p` to the line.
+    #[inline]
+    pub fn eval(&self, p: DVec2) -> f64 {
+        self.a * p.x + self.b * p.y + self.c
+    }
+
+    /// Unit direction of the line, (b, −a).
+    #[inline]
+    pub fn direction(&self) -> DVec2 {
+        DVec2::new(self.b, -self.a)
+    }
+
+    /// The total-least-squares line of `points` (orthogonal regression: the normal is the
+    /// eigenvector of the smallest eigenvalue of the scatter matrix) and the sum of squared
+    /// distances. `None` with fewer than two distinct points.
+    pub fn fit(points: impl Iterator<Item = DVec2> + Clone) -> Option<(LineEquation, f64)> {
+        let mut n = 0usize;
+        let mut mean = DVec2::ZERO;
+        for p in points.clone() {
+            n += 1;
+            mean += p;
+        }
+        if n < 2 {
+            return None;
+        }
+        mean /= n as f64;
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for p in points {
+            let d = p - mean;
+            sxx += d.x * d.x;
+            sxy += d.x * d.y;
+            syy += d.y * d.y;
+        }
+        if sxx + syy <= 0.0 {
+            return None;
+        }
+        // Smallest eigenvalue of [[sxx, sxy], [sxy, syy]] and its eigenvector.
+        let half_diff = 0.5 * (sxx - syy);
+        let root = half_diff.hypot(sxy);
+        let lambda_min = 0.5 * (sxx + syy) - root;
+        // The major direction is the eigenvector of the largest eigenvalue; the normal is
+        // perpendicular to it. Pick the better-conditioned formula.
+        let major = if half_diff >= 0.0 {
+            DVec2::new(half_diff + root, sxy)
+        } else {
+            DVec2::new(sxy, -half_diff + root)
+        };
+        let major = major.normalize_or_zero();
+        let normal = if major == DVec2::ZERO { DVec2::new(1.0, 0.0) } else { DVec2::new(-major.y, major.x) };
+        let line = LineEquation { a: normal.x, b: normal.y, c: -normal.dot(mean) };
+        Some((line, lambda_min.max(0.0)))
+    }
+}
+
+/// A detected line with its points: in the input image (`original`) and as corrected by the
+/// model of the Hough call that found them (`corrected`, the space where the line is straight).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct LinePoints {
+    /// Line equation in the corrected space.
+    pub equation: Option<LineEquation>,
+    /// Points as found in the input image.
+    pub original: Vec<DVec2>,
+    /// The same points, corrected.
+    pub corrected: Vec<DVec2>,
+    /// Original unit tangent of each point's edge (with its polarity), for Alg. 16 and 18.
+    #[serde(skip)]
+    pub tangents: Vec<DVec2>,
+}
+
+impl LinePoints {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.original.len()
+    }
+
+    /// True without points.
+    pub fn is_empty(&self) -> bool {
+        self.original.is_empty()
+    }
+
+    /// Alg. 19: refit the equation on the corrected points (with more than two points).
+    pub fn refit(&mut self) {
+        if self.corrected.len() > 2 {
+            if let Some((l, _)) = LineEquation::fit(self.corrected.iter().copied()) {
+                self.equation = Some(l);
+            }
+        }
+    }
+}
+
+/// A point offered to line capture.
+#[derive(Clone, Copy, Debug)]
+pub struct CapturePoint {
+    /// Position in the input image.
+    pub original: DVec2,
+    /// Original unit tangent (with polarity), for Alg. 15–16.
+    pub tangent: DVec2,
+    /// Position corrected by the Hough call's model.
+    pub corrected: DVec2,
+    /// Tangent corrected by the same model (Alg. 9).
+    pub corrected_tangent: DVec2,
+}
+
+/// Alg. 13: give each point to the first line (in order of score) whose orientation is within
+/// `max_angle` of the point's and which passes within `max_distance` of it, then Alg. 15: in
+/// each line, drop the points whose edge polarity is the minority one.
+pub fn capture(
+    lines: &[LineEquation],
+    points: &[CapturePoint],
+    max_distance: f64,
+    max_angle_in_degrees: f64,
+) -> Vec<LinePoints> {
+    let dot_min = max_angle_in_degrees.to_radians().cos();
+    let mut out: Vec<LinePoints> =
+        lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
+    for p in points {
+        for (k, l) in lines.iter().enumerate() {
+            if l.direction().dot(p.corrected_tangent).abs() < dot_min {
+                continue;
+            }
+            if l.eval(p.corrected).abs() < max_distance {
+                let lp = &mut out[k];
+                lp.original.push(p.original);
+                lp.corrected.push(p.corrected);
+                lp.tangents.push(p.tangent);
+                break;
+            }
+        }
+    }
+    for lp in &mut out {
+        ensure_consistent_orientation(lp);
+    }
+    out
+}
+
+/// Alg. 15–16: the polarity of a point is the sign of b·cos − a·sin, its original tangent
+/// against the line's direction. If a line holds points of both polarities, keep the majority
+/// (ties keep the negative ones, as the paper's `s ← −1` branch).
+fn ensure_consistent_orientation(lp: &mut LinePoints) {
+    let Some(e) = lp.equation else { return };
+    let dir = e.direction();
+    let polarity: Vec<f64> = lp.tangents.iter().map(|t| dir.dot(*t)).collect();
+    let pos = polarity.iter().filter(|&&s| s > 0.0).count();
+    let neg = polarity.iter().filter(|&&s| s < 0.0).count();
+    if pos == 0 || neg == 0 {
+        return;
+    }
+    let s = if pos > neg { 1.0 } else { -1.0 };
+    let keep: Vec<bool> = polarity.iter().map(|&o| s * o >= 0.0).collect();
+    retain_by(&mut lp.original, &keep);
+    retain_by(&mut lp.corrected, &keep);
+    retain_by(&mut lp.tangents, &keep);
+}
+
+fn retain_by<T>(v: &mut Vec<T>, keep: &[bool]) {
+    let mut i = 0;
+    v.retain(|_| {
+        let k = keep[i];
+        i += 1;
+        k
+    });
+}
+
+/// Constants of Alg. 17.
+const MIN_POINTS_IN_LINE: f64 = 20.0;
+const MAX_DISTANCE_BETWEEN_LINES: f64 = 10.0;
+
+/// Alg. 17–18: remove lines with few points (fewer than max(20, 5 % of the first line's)) and
+/// join pairs of lines that are nearly parallel (|cos| > max(0.95, cos 2·max_angle)), have the
+/// same edge polarity, lie on each other (every point of one within 5·max_distance of the other,
+/// mean distance under 20) but do not overlap (the mean distance from the projections of one
+/// line's points to the nearest point of the other exceeds 10 px): the two pieces of a line the
+/// transform split.
+pub fn remove_and_join(lines: &mut Vec<LinePoints>, max_distance: f64, max_angle_in_degrees: f64) {
+    let dot_min = (2.0 * max_angle_in_degrees).to_radians().cos().max(0.95);
+    let min_points = match lines.first() {
+        Some(l) => (0.05 * l.len() as f64).max(MIN_POINTS_IN_LINE),
+        None => return,
+    };
+    let mut k = 0;
+    while k < lines.len() {
+        if (lines[k].len() as f64) < min_points || lines[k].equation.is_none() {
+            lines.remove(k);
+            continue;
+        }
+        let mut l = k + 1;
+        while l < lines.len() {
+            if should_join(&lines[k], &lines[l], dot_min, max_distance) {
+                let other = lines.remove(l);
+                let lk = &mut lines[k];
+                lk.original.extend(other.original);
+                lk.corrected.extend(other.corrected);
+                lk.tangents.extend(other.tangents);
+                continue;
+            }
+            l += 1;
+        }
+        k += 1;
+    }
+    for lp in lines.iter_mut() {
+        lp.refit();
+    }
+}
+
+fn should_join(k: &LinePoints, l: &LinePoints, dot_min: f64, max_distance: f64) -> bool {
+    let (Some(ek), Some(el)) = (k.equation, l.equation) else { return false };
+    if l.is_empty() || k.is_empty() || k.tangents.is_empty() || l.tangents.is_empty() {
+        return false;
+    }
+    if (ek.a * el.a + ek.b * el.b).abs() <= dot_min {
+        return false;
+    }
+    // Alg. 18: the first points of both lines must have the same polarity. The two lines are
+    // nearly parallel, so both are measured against k's direction (a refitted normal has an
+    // arbitrary sign, so each line's own would not compare).
+    let dir = ek.direction();
+    let (s1, s2) = (dir.dot(k.tangents[0]), dir.dot(l.tangents[0]));
+    if !((s1 > 0.0 && s2 > 0.0) || (s1 < 0.0 && s2 < 0.0)) {
+        return false;
+    }
+    // Every point of l close to line k, and close on average.
+    let mut sum = 0.0;
+    for p in &l.corrected {
+        let d = ek.eval(*p).abs();
+        if d > 5.0 * max_distance {
+            return false;
+        }
+        sum += d;
+    }
+    if sum / l.len() as f64 >= MIN_POINTS_IN_LINE {
+        return false;
+    }
+    // The projections of l's points onto k must be far from k's points: collinear pieces, not
+    // two overlapping parallel edges.
+    let mut gap = 0.0;
+    for p in &l.corrected {
+        let d = ek.eval(*p);
+        let proj = *p - d * DVec2::new(ek.a, ek.b);
+        gap += nearest_distance(&k.corrected, proj);
+    }
+    gap / l.len() as f64 > MAX_DISTANCE_BETWEEN_LINES
+}
+
+fn nearest_distance(points: &[DVec2], p: DVec2) -> f64 {
+    points.iter().map(|q| q.distance_squared(p)).fold(f64::INFINITY, f64::min).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tls_fit_recovers_a_line_and_its_residual() {
+        // Points on 3x - 4y + 10 = 0 (normal (0.6, -0.8), c = 2), with +-0.5 offsets along the
+        // normal: the sum of squared distances is n * 0.25.
+        let n = DVec2::new(0.6, -0.8);
+        let pts: Vec<DVec2> = (0..40)
+            .map(|i| {
+                let t = i as f64 * 3.0 - 50.0;
+                let on = DVec2::new(0.8, 0.6) * t - n * 2.0;
+                on + n * if i % 2 == 0 { 0.5 } else { -0.5 }
+            })
+            .collect();
+        let (l, ss) = LineEquation::fit(pts.iter().copied()).unwrap();
+        let s = l.a.signum() * 1.0;
+        assert!((l.a * s - 0.6).abs() < 1e-9 && (l.b * s + 0.8).abs() < 1e-9, "{l:?}");
+        assert!((l.c * s - 2.0).abs() < 1e-9, "{l:?}");
+        assert!((ss - 40.0 * 0.25).abs() < 1e-6, "{ss}");
+    }
+
+    #[test]
+    fn tls_fit_handles_axis_aligned_lines() {
+        let v: Vec<DVec2> = (0..10).map(|i| DVec2::new(5.0, i as f64)).collect();
+        let (l, ss) = LineEquation::fit(v.iter().copied()).unwrap();
+        assert!((l.a.abs() - 1.0).abs() < 1e-12 && l.b.abs() < 1e-12 && ss < 1e-12);
+        let h: Vec<DVec2> = (0..10).map(|i| DVec2::new(i as f64, -2.0)).collect();
+        let (l, _) = LineEquation::fit(h.iter().copied()).unwrap();
+        assert!((l.b.abs() - 1.0).abs() < 1e-12 && (l.eval(DVec2::new(3.0, -2.0))).abs() < 1e-12);
+        assert!(LineEquation::fit([DVec2::ONE, DVec2::ONE].into_iter()).is_none());
+    }
+
+    fn segment(y: f64, x0: f64, x1: f64, polarity: f64) -> LinePoints {
+        let t = DVec2::new(polarity, 0.0);
+        let pts: Vec<DVec2> = (0..)
+            .map(|i| x0 + i as f64 * 2.0)
+            .take_while(|&x| x <= x1)
+            .map(|x| DVec2::new(x, y))
+            .collect();
+        let mut lp = LinePoints {
+            equation: Some(LineEquation { a: 0.0, b: 1.0, c: -y }),
+            original: pts.clone(),
+            corrected: pts,
+            tangents: vec![],
+        };
+        lp.tangents = vec![t; lp.len()];
+        lp.refit();
+        lp
+    }
+
+    #[test]
+    fn collinear_pieces_join_and_parallel_edges_do_not() {
+        // Two pieces of y = 10 with a gap: joined.
+        let mut lines = vec![segment(10.0, 0.0, 100.0, 1.0), segment(10.5, 160.0, 260.0, 1.0)];
+        remove_and_join(&mut lines, 3.0, 10.0);
+        assert_eq!(lines.len(), 1);
+        assert_eq!(lines[0].len(), 51 + 51);
+        // Two overlapping parallel edges 4 px apart: kept apart.
+        let mut lines = vec![segment(10.0, 0.0, 100.0, 1.0), segment(14.0, 0.0, 100.0, 1.0)];
+        remove_and_join(&mut lines, 3.0, 10.0);
+        assert_eq!(lines.len(), 2);
+        // Opposite polarity: kept apart.
+        let mut lines = vec![segment(10.0, 0.0, 100.0, 1.0), segment(10.0, 160.0, 260.0, -1.0)];
+        remove_and_join(&mut lines, 3.0, 10.0);
+        assert_eq!(lines.len(), 2);
+        // Short lines are removed.
+        let mut lines = vec![segment(10.0, 0.0, 100.0, 1.0), segment(50.0, 0.0, 20.0, 1.0)];
+        remove_and_join(&mut lines, 3.0, 10.0);
+        assert_eq!(lines.len(), 1);
+    }
+
+    #[test]
+    fn capture_takes_the_first_matching_line_and_drops_minority_polarity() {
+        let lines = [LineEquation { a: 0.0, b: 1.0, c: -10.0 }, LineEquation { a: 0.0, b: 1.0, c: -12.0 }];
+        let mut pts = Vec::new();
+        for i in 0..30 {
+            let p = DVec2::new(i as f64, 11.0);
+            // Tangent along +x: polarity b*cos - a*sin = +1 for the first 20, -1 for the rest.
+            let t = if i < 20 { DVec2::X } else { -DVec2::X };
+            pts.push(CapturePoint { original: p, tangent: t, corrected: p, corrected_tangent: t });
+        }
+        // A point with the wrong orientation is not captured.
+        let p = DVec2::new(3.0, 10.0);
+        pts.push(CapturePoint { original: p, tangent: DVec2::Y, corrected: p, corrected_tangent: DVec2::Y });
+        let out = capture(&lines, &pts, 3.5, 10.0);
+        assert_eq!(out[0].len(), 20);
+        assert_eq!(out[1].len(), 0);
+    }
+}

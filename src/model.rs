@@ -1,0 +1,370 @@
+//! The two-parameter radial distortion models of the paper (eq. 1–3), their normalisation
+//! (eq. 12–15), the invertibility test (Alg. 6) and the inverse radial table used to correct an
+//! image (§2.4, Alg. 8, 22–23).
+//!
+//! Conventions: pixel (column i, row j) has its centre at (x, y) = (i, j); row 0 is the first row
+//! of the file. (x, y) is a distorted point, c = (cx, cy) the distortion centre and
+//! r = |(x, y) − c| in pixels. A model maps a distorted point to its undistorted position:
+//!
+//! * division: `u = c + (x − c) / (1 + k1 r² + k2 r⁴)`
+//! * polynomial: `u = c + (x − c) · (1 + k1 r² + k2 r⁴)`
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Which shape L(r) the model has (eq. 2 and 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// L(r) = 1 / (1 + k1 r² + k2 r⁴), eq. (3). Better for strong (wide-angle) distortion.
+    #[default]
+    Division,
+    /// L(r) = 1 + k1 r² + k2 r⁴, eq. (2).
+    Polynomial,
+}
+
+impl ModelKind {
+    /// The name used in JSON and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Division => "division",
+            ModelKind::Polynomial => "polynomial",
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A two-parameter radial distortion model with its centre, in pixels of the input image.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DistortionModel {
+    /// Division or polynomial.
+    #[serde(rename = "type")]
+    pub kind: ModelKind,
+    /// Coefficient of r² (pixels⁻²).
+    pub k1: f64,
+    /// Coefficient of r⁴ (pixels⁻⁴).
+    pub k2: f64,
+    /// Distortion centre, x (column).
+    pub cx: f64,
+    /// Distortion centre, y (row).
+    pub cy: f64,
+}
+
+/// Distance from `(cx, cy)` to the furthest corner of a `width`×`height` image: the paper's r₁
+/// ("the distance from the center of distortion to the furthest point in the image domain").
+/// The image domain is the rectangle of pixel centres, [0, w−1] × [0, h−1].
+pub fn max_corner_distance(cx: f64, cy: f64, width: u32, height: u32) -> f64 {
+    let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
+    let dx = cx.abs().max((w - cx).abs());
+    let dy = cy.abs().max((h - cy).abs());
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The geometric centre of a `width`×`height` image in the pixel-centre convention.
+pub fn image_centre(width: u32, height: u32) -> (f64, f64) {
+    (f64::from(width.max(1) - 1) / 2.0, f64::from(height.max(1) - 1) / 2.0)
+}
+
+/// Is `a u² + b u + c > 0` for every u in [0, u_max]?
+fn quadratic_positive_on(a: f64, b: f64, c: f64, u_max: f64) -> bool {
+    let q = |u: f64| (a * u + b) * u + c;
+    if !(q(0.0) > 0.0 && q(u_max) > 0.0) {
+        return false;
+    }
+    if a > 0.0 {
+        let vertex = -b / (2.0 * a);
+        if vertex > 0.0 && vertex < u_max {
+            return q(vertex) > 0.0;
+        }
+    }
+    // a <= 0: q is concave (or linear), so positive at both ends means positive between.
+    true
+}
+
+impl DistortionModel {
+    /// The identity model of the given kind, centred at `(cx, cy)`.
+    pub fn identity(kind: ModelKind, cx: f64, cy: f64) -> Self {
+        DistortionModel { kind, k1: 0.0, k2: 0.0, cx, cy }
+    }
+
+    /// True when both coefficients are zero.
+    pub fn is_identity(&self) -> bool {
+        self.k1 == 0.0 && self.k2 == 0.0
+    }
+
+    /// The polynomial 1 + k1 r² + k2 r⁴ evaluated at r² = `r2`.
+    #[inline]
+    pub fn poly(&self, r2: f64) -> f64 {
+        1.0 + r2 * (self.k1 + r2 * self.k2)
+    }
+
+    /// L(r) at r² = `r2` (eq. 2 or 3): undistorted radius over distorted radius.
+    #[inline]
+    pub fn factor(&self, r2: f64) -> f64 {
+        match self.kind {
+            ModelKind::Division => 1.0 / self.poly(r2),
+            ModelKind::Polynomial => self.poly(r2),
+        }
+    }
+
+    /// The radial function r̂(r) = r · L(r).
+    #[inline]
+    pub fn radial(&self, r: f64) -> f64 {
+        r * self.factor(r * r)
+    }
+
+    /// dr̂/dr.
+    pub fn radial_derivative(&self, r: f64) -> f64 {
+        let u = r * r;
+        match self.kind {
+            ModelKind::Polynomial => 1.0 + u * (3.0 * self.k1 + 5.0 * self.k2 * u),
+            ModelKind::Division => {
+                let d = self.poly(u);
+                (1.0 - u * (self.k1 + 3.0 * self.k2 * u)) / (d * d)
+            }
+        }
+    }
+
+    /// Map a distorted point to its undistorted position (eq. 1), as the paper's
+    /// `ldm.evaluation`. A division model whose denominator vanishes leaves the point alone.
+    #[inline]
+    pub fn undistort(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.cx, y - self.cy);
+        let p = self.poly(dx * dx + dy * dy);
+        match self.kind {
+            ModelKind::Division => {
+                if p == 0.0 {
+                    (x, y)
+                } else {
+                    (self.cx + dx / p, self.cy + dy / p)
+                }
+            }
+            ModelKind::Polynomial => (self.cx + dx * p, self.cy + dy * p),
+        }
+    }
+
+    /// r₁ for this model's centre and the given image size.
+    pub fn r_max(&self, width: u32, height: u32) -> f64 {
+        max_corner_distance(self.cx, self.cy, width, height)
+    }
+
+    /// Build a model from the normalised parameters (p1, p2) of eq. (13) (polynomial) or
+    /// eq. (15) (division). r₁ is the distance from the centre to the furthest image corner and
+    /// r₂ = r₁/2. For division, p1 and p2 must be greater than −1.
+    pub fn from_normalized(
+        kind: ModelKind,
+        p1: f64,
+        p2: f64,
+        cx: f64,
+        cy: f64,
+        width: u32,
+        height: u32,
+    ) -> Self {
+        let r2 = max_corner_distance(cx, cy, width, height) / 2.0;
+        let r2s = r2 * r2;
+        let (k1, k2) = match kind {
+            ModelKind::Polynomial => {
+                // eq. (13)
+                ((p1 - 16.0 * p2) / (-12.0 * r2s), (4.0 * p2 - p1) / (-12.0 * r2s * r2s))
+            }
+            ModelKind::Division => {
+                // eq. (15)
+                let a1 = p1 / (1.0 + p1);
+                let a2 = p2 / (1.0 + p2);
+                ((-a1 + 16.0 * a2) / (-12.0 * r2s), (-4.0 * a2 + a1) / (-12.0 * r2s * r2s))
+            }
+        };
+        DistortionModel { kind, k1, k2, cx, cy }
+    }
+
+    /// The normalised parameters (p1, p2) of eq. (12) (polynomial) or eq. (14) (division) for
+    /// an image of the given size. p1 is the relative correction at r₁, p2 at r₁/2.
+    pub fn normalized(&self, width: u32, height: u32) -> (f64, f64) {
+        let r1 = self.r_max(width, height);
+        let r2 = r1 / 2.0;
+        match self.kind {
+            ModelKind::Polynomial => {
+                let (a, b) = (r2 * r2, r2 * r2 * r2 * r2);
+                // eq. (12)
+                (self.k1 * 4.0 * a + self.k2 * 16.0 * b, self.k1 * a + self.k2 * b)
+            }
+            ModelKind::Division => {
+                // eq. (14)
+                (1.0 / self.poly(r1 * r1) - 1.0, 1.0 / self.poly(r2 * r2) - 1.0)
+            }
+        }
+    }
+
+    /// The one-parameter model whose normalised parameter is `p` (k2 = 0): the distortion slices
+    /// of the improved Hough transform (§2.2). For division `1/(1 + k1 r₁²) = 1 + p`; for
+    /// polynomial `k1 r₁² = p` (eq. 12 with k2 = 0). `r1` is the distance to the furthest corner.
+    pub fn one_parameter(kind: ModelKind, p: f64, cx: f64, cy: f64, r1: f64) -> Self {
+        let r1s = r1 * r1;
+        let k1 = match kind {
+            ModelKind::Division => -p / (r1s * (1.0 + p)),
+            ModelKind::Polynomial => p / r1s,
+        };
+        DistortionModel { kind, k1, k2: 0.0, cx, cy }
+    }
+
+    /// Algorithm 6: is the model one-to-one over the image? The test is exact: with u = r² on
+    /// [0, r₁²], the polynomial model needs r̂'(r) = 1 + 3k1 u + 5k2 u² > 0; the division model
+    /// needs its denominator 1 + k1 u + k2 u² > 0 and r̂'(r)·D² = 1 − k1 u − 3k2 u² > 0. Each is a
+    /// quadratic in u, checked at the ends of the interval and at its vertex.
+    pub fn is_invertible(&self, width: u32, height: u32) -> bool {
+        if !(self.k1.is_finite() && self.k2.is_finite() && self.cx.is_finite() && self.cy.is_finite())
+        {
+            return false;
+        }
+        let r1 = self.r_max(width, height);
+        let u_max = r1 * r1;
+        match self.kind {
+            ModelKind::Polynomial => {
+                quadratic_positive_on(5.0 * self.k2, 3.0 * self.k1, 1.0, u_max)
+            }
+            ModelKind::Division => {
+                quadratic_positive_on(self.k2, self.k1, 1.0, u_max)
+                    && quadratic_positive_on(-3.0 * self.k2, -self.k1, 1.0, u_max)
+            }
+        }
+    }
+
+    /// Like [`is_invertible`](Self::is_invertible) but returns a typed error.
+    pub fn check_invertible(&self, width: u32, height: u32) -> Result<()> {
+        if self.is_invertible(width, height) {
+            Ok(())
+        } else {
+            Err(Error::NotInvertible {
+                kind: self.kind.name(),
+                k1: self.k1,
+                k2: self.k2,
+                width,
+                height,
+            })
+        }
+    }
+
+    /// Solve r̂(r) = `target` for r by Newton's method from `r0`, keeping r in [lo, hi] where
+    /// r̂ is increasing (bisection safeguard). Returns `None` when `target` is outside r̂([lo, hi]).
+    pub fn inverse_radial(&self, target: f64, r0: f64, lo: f64, hi: f64) -> Option<f64> {
+        let (mut lo, mut hi) = (lo, hi);
+        if target < self.radial(lo) - 1e-12 || target > self.radial(hi) + 1e-9 {
+            return None;
+        }
+        let mut r = r0.clamp(lo, hi);
+        for _ in 0..100 {
+            let f = self.radial(r) - target;
+            if f.abs() <= 1e-12 * target.abs().max(1.0) {
+                return Some(r);
+            }
+            if f > 0.0 {
+                hi = r;
+            } else {
+                lo = r;
+            }
+            let d = self.radial_derivative(r);
+            let mut next = if d > 0.0 { r - f / d } else { f64::NAN };
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - r).abs() <= 1e-13 * r.abs().max(1.0) {
+                return Some(next);
+            }
+            r = next;
+        }
+        Some(r)
+    }
+
+    /// The inverse radial table of §2.4 (Alg. 8, 22–23): entry m holds r/m where r̂(r) = m, for
+    /// m = 0, 1, …, ⌊r̂(r₁)⌋ (entry 0 holds the limit 1/L(0) = 1). The source point of an
+    /// undistorted point u is `c + (u − c)·ratio(|u − c|)`, with the ratio linearly interpolated.
+    ///
+    /// Fails when the model is not invertible over the image.
+    pub fn inverse_lut(&self, width: u32, height: u32) -> Result<InverseLut> {
+        self.check_invertible(width, height)?;
+        let r1 = self.r_max(width, height);
+        let r_hat_max = self.radial(r1);
+        if !(r_hat_max.is_finite() && r_hat_max > 0.0) {
+            return Err(Error::NotInvertible {
+                kind: self.kind.name(),
+                k1: self.k1,
+                k2: self.k2,
+                width,
+                height,
+            });
+        }
+        let n = r_hat_max.floor() as usize;
+        let mut ratio = Vec::with_capacity(n + 1);
+        ratio.push(1.0f64);
+        let mut prev = 0.0;
+        for m in 1..=n {
+            let target = m as f64;
+            let guess = if prev > 0.0 { prev * target / (target - 1.0) } else { target };
+            let r = self.inverse_radial(target, guess, prev, r1).unwrap_or(r1);
+            ratio.push(r / target);
+            prev = r;
+        }
+        Ok(InverseLut { ratio })
+    }
+}
+
+/// Samples of r/r̂ at r̂ = 0, 1, 2, … (see [`DistortionModel::inverse_lut`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InverseLut {
+    /// `ratio[m]` = r/m where r̂(r) = m.
+    pub ratio: Vec<f64>,
+}
+
+impl InverseLut {
+    /// Linear interpolation of the table at undistorted radius `r_hat`, as Alg. 8. `None` beyond
+    /// the last full interval.
+    #[inline]
+    pub fn ratio_at(&self, r_hat: f64) -> Option<f64> {
+        let index = r_hat.floor();
+        if !(index >= 0.0) {
+            return None;
+        }
+        let i = index as usize;
+        if i + 1 >= self.ratio.len() {
+            return None;
+        }
+        let w = r_hat - index;
+        Some((1.0 - w) * self.ratio[i] + w * self.ratio[i + 1])
+    }
+
+    /// The table as f32, for the GPU.
+    pub fn to_f32(&self) -> Vec<f32> {
+        self.ratio.iter().map(|&v| v as f32).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corner_distance_uses_pixel_centres() {
+        let (cx, cy) = image_centre(101, 51);
+        assert_eq!((cx, cy), (50.0, 25.0));
+        assert!((max_corner_distance(cx, cy, 101, 51) - (50f64.hypot(25.0))).abs() < 1e-12);
+        assert!((max_corner_distance(0.0, 0.0, 101, 51) - (100f64.hypot(50.0))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn quadratic_positivity_matches_sampling() {
+        let cases = [(1.0, -3.0, 2.1, 4.0), (1.0, -3.0, 2.3, 4.0), (-1.0, 1.0, 0.5, 2.0), (0.0, -1.0, 1.0, 0.9)];
+        for &(a, b, c, u) in &cases {
+            let sampled = (0..=10_000).all(|i| {
+                let x = u * i as f64 / 10_000.0;
+                (a * x + b) * x + c > 0.0
+            });
+            assert_eq!(quadratic_positive_on(a, b, c, u), sampled, "{a} {b} {c} {u}");
+        }
+    }
+}

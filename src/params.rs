@@ -1,0 +1,398 @@
+//! Typed parameters of every stage, with the paper's defaults (Tables 3–5) and the few values
+//! that only the authors' implementation fixes (each one says so).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::model::ModelKind;
+
+/// Stage 1, edge detection with Canny (§2.1, Alg. 2, Table 3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EdgeParams {
+    /// Standard deviation of the Gaussian, in pixels. Default 2.0 (Table 3).
+    pub gaussian_sigma: f64,
+    /// Low Canny threshold as a percentile of the gradient norm, in (0, 1). Default 0.7 (Table 3).
+    pub canny_low: f64,
+    /// High Canny threshold as a percentile of the gradient norm, in (0, 1). Default 0.8
+    /// (Table 3; the online interface's `--canny-high`).
+    pub canny_high: f64,
+    /// Floor of the low threshold, in grey levels per pixel of a 0–255 image. The paper is silent;
+    /// the authors' code uses 2 so that a nearly flat image does not turn its noise into edges.
+    pub min_low_threshold: f64,
+    /// Floor of the high threshold (the authors' code: 4).
+    pub min_high_threshold: f64,
+}
+
+impl Default for EdgeParams {
+    fn default() -> Self {
+        EdgeParams {
+            gaussian_sigma: 2.0,
+            canny_low: 0.7,
+            canny_high: 0.8,
+            min_low_threshold: 2.0,
+            min_high_threshold: 4.0,
+        }
+    }
+}
+
+impl EdgeParams {
+    /// Number of passes of the recursive Gaussian filter (§2.1 step 1, ref. [6]): the authors use
+    /// precision 2, i.e. ⌊2σ⌋ passes (4 for σ = 2), at least one.
+    pub fn gaussian_iterations(&self) -> u32 {
+        ((2.0 * self.gaussian_sigma).floor() as u32).max(1)
+    }
+}
+
+/// Stage 1, edge cleaning (Alg. 3, Table 4).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CleanParams {
+    /// Radius of the square neighbourhood, in pixels. Default 2 (Table 4).
+    pub neighborhood_radius: u32,
+    /// Minimum number of edge points in the neighbourhood. Default **4**: the authors' code; the
+    /// paper's Table 4 says 2.
+    pub min_neighbor_points: u32,
+    /// Minimum mean scalar product of the neighbours' orientations (EOSM / count). Default 0.95.
+    pub min_orientation_value: f64,
+    /// Minimum distance between kept edge points; 0 keeps them all. Default 1 (Table 4): one
+    /// point, the most stable, is kept in each 3×3 window.
+    pub min_distance_point: u32,
+    /// A point with fewer neighbours than this is isolated and removed (the authors' value: 2).
+    pub isolated_min_neighbors: u32,
+    /// Passes of isolated-point removal (Alg. 3 allows 4).
+    pub isolated_passes: u32,
+}
+
+impl Default for CleanParams {
+    fn default() -> Self {
+        CleanParams {
+            neighborhood_radius: 2,
+            min_neighbor_points: 4,
+            min_orientation_value: 0.95,
+            min_distance_point: 1,
+            isolated_min_neighbors: 2,
+            isolated_passes: 4,
+        }
+    }
+}
+
+/// How much a point's vote for a line weighs (Alg. 12).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum VoteWeight {
+    /// 1 / (1 + |nd|·Δρ): the paper's Alg. 12, whose `rect_distance` is the offset of the
+    /// distance cell from the point's own cell.
+    Distance,
+    /// 1 / (1 + |nd|·Δρ + |Δθ| in degrees): the authors' implementation, which also lowers the
+    /// vote by the difference between the line's angle and the point's orientation. It sharpens
+    /// the peaks of short segments in angle; on `building.png` it gives 53 lines and a centre
+    /// 0.6 px from the authors' estimate, where the paper's rule gives 76 lines and 12 px.
+    #[default]
+    DistanceAndAngle,
+}
+
+/// Stage 2, the improved Hough transform (§2.2, Alg. 4, 9–19, Table 5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct HoughParams {
+    /// Smallest normalised distortion parameter of the first call. Default 0.0 (Table 5).
+    pub p_min: f64,
+    /// Largest normalised distortion parameter of the first call. Default 3.0 (Table 5).
+    pub p_max: f64,
+    /// Step between distortion slices. Default 0.1 (Table 5), so 31 slices.
+    pub p_step: f64,
+    /// Angle resolution of the Hough space, in degrees. Default 0.1 (Table 5).
+    pub angle_resolution_in_degrees: f64,
+    /// Distance resolution of the Hough space, in pixels. Default 1.0 (Table 5).
+    pub distance_resolution_in_pixels: f64,
+    /// Maximum distance between a point and its line, in pixels. Default 3.0 (Table 5).
+    pub max_distance_in_pixels: f64,
+    /// Maximum difference between a point's orientation and its line's, in degrees. Default 10.
+    pub max_angle_in_degrees: f64,
+    /// Maximum number of lines per slice. Default 100 (Table 5).
+    pub max_lines: u32,
+    /// A Hough cell must score above this to be a line candidate (the authors' value: 10).
+    pub min_peak_score: f64,
+    /// A line counts in the reliability measure v_i (eq. 4) only with at least this score (the
+    /// authors' value: 20, the same as Alg. 17's MIN_POINTS_IN_LINE).
+    pub min_line_score: f64,
+    /// Weight of a vote.
+    pub vote_weight: VoteWeight,
+}
+
+impl Default for HoughParams {
+    fn default() -> Self {
+        HoughParams {
+            p_min: 0.0,
+            p_max: 3.0,
+            p_step: 0.1,
+            angle_resolution_in_degrees: 0.1,
+            distance_resolution_in_pixels: 1.0,
+            max_distance_in_pixels: 3.0,
+            max_angle_in_degrees: 10.0,
+            max_lines: 100,
+            min_peak_score: 10.0,
+            min_line_score: 20.0,
+            vote_weight: VoteWeight::DistanceAndAngle,
+        }
+    }
+}
+
+impl HoughParams {
+    /// The normalised parameter of every distortion slice of the first call, p_min first.
+    pub fn slices(&self) -> Vec<f64> {
+        let n = self.slice_count();
+        (0..n).map(|i| self.p_min + i as f64 * self.p_step).collect()
+    }
+
+    /// 1 + ⌊(p_max − p_min)/p_step⌋ (with a little slack for rounding), or 1 if p_step is 0.
+    pub fn slice_count(&self) -> usize {
+        if self.p_step > 0.0 {
+            1 + ((self.p_max - self.p_min) / self.p_step + 1e-9).floor() as usize
+        } else {
+            1
+        }
+    }
+
+    /// Number of angle cells covering 180°.
+    pub fn angle_cells(&self) -> u32 {
+        (180.0 / self.angle_resolution_in_degrees).round() as u32
+    }
+
+    /// How many angle cells a point votes on each side of its own orientation.
+    pub fn angle_window(&self) -> u32 {
+        (self.max_angle_in_degrees / self.angle_resolution_in_degrees).round() as u32
+    }
+}
+
+/// Stage 3, the iterative optimisation (§2.3, Alg. 5, 7, 20, 21).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SolverParams {
+    /// Optimise the distortion centre as well as p1, p2. Default on.
+    pub optimize_center: bool,
+    /// Finite-difference step for p1 and p2 (Alg. 7: h1 = 1e-4).
+    pub h_p: f64,
+    /// Finite-difference step for the centre, in pixels (Alg. 7: h2 = 1e-2).
+    pub h_center: f64,
+    /// Initial damping γ (Alg. 7: 10); divided by 10 after an accepted step, multiplied by 10
+    /// after a rejected one.
+    pub gamma: f64,
+    /// Maximum Newton iterations per optimisation (Alg. 7: 100).
+    pub max_iterations: u32,
+    /// Convergence tolerance of the Newton steps (Alg. 7: TOL = 1e-4).
+    pub tolerance: f64,
+    /// Relative growth of the point count that counts as progress (Alg. 5: TOL = 1e-2).
+    pub growth_tolerance: f64,
+    /// Hough/optimisation rounds without growth before stopping (Alg. 5: 3).
+    pub max_fails: u32,
+    /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
+    pub max_rounds: u32,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        SolverParams {
+            optimize_center: true,
+            h_p: 1e-4,
+            h_center: 1e-2,
+            gamma: 10.0,
+            max_iterations: 100,
+            tolerance: 1e-4,
+            growth_tolerance: 1e-2,
+            max_fails: 3,
+            max_rounds: 50,
+        }
+    }
+}
+
+/// Every parameter of an estimate.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct EstimateParams {
+    /// Division (default) or polynomial model.
+    pub model: ModelKind,
+    /// Canny.
+    pub edges: EdgeParams,
+    /// Edge cleaning.
+    pub clean: CleanParams,
+    /// Improved Hough transform.
+    pub hough: HoughParams,
+    /// Iterative optimisation.
+    pub solver: SolverParams,
+}
+
+fn check_finite(name: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::param(name, v, "must be a finite number"))
+    }
+}
+
+fn check_positive(name: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::param(name, v, "must be a positive number"))
+    }
+}
+
+impl EstimateParams {
+    /// Check every parameter; the first bad one is reported with the CLI option name.
+    pub fn validate(&self) -> Result<()> {
+        let e = &self.edges;
+        check_positive("gaussian-sigma", e.gaussian_sigma)?;
+        if e.gaussian_sigma > 100.0 {
+            return Err(Error::param("gaussian-sigma", e.gaussian_sigma, "must be at most 100"));
+        }
+        for (name, v) in [("canny-low", e.canny_low), ("canny-high", e.canny_high)] {
+            if !(v > 0.0 && v < 1.0) {
+                return Err(Error::param(name, v, "must be in (0, 1)"));
+            }
+        }
+        if e.canny_low > e.canny_high {
+            return Err(Error::param("canny-low", e.canny_low, "must not exceed canny-high"));
+        }
+        check_finite("min-low-threshold", e.min_low_threshold)?;
+        check_finite("min-high-threshold", e.min_high_threshold)?;
+
+        let c = &self.clean;
+        if c.neighborhood_radius == 0 || c.neighborhood_radius > 50 {
+            return Err(Error::param("neighborhood-radius", c.neighborhood_radius, "must be in 1..=50"));
+        }
+        if !(c.min_orientation_value.is_finite() && c.min_orientation_value <= 1.0) {
+            return Err(Error::param("min-orientation-value", c.min_orientation_value, "must be at most 1"));
+        }
+        if c.min_distance_point > 50 {
+            return Err(Error::param("min-distance-point", c.min_distance_point, "must be at most 50"));
+        }
+
+        let h = &self.hough;
+        check_finite("p-min", h.p_min)?;
+        check_finite("p-max", h.p_max)?;
+        if h.p_min > h.p_max {
+            return Err(Error::param("p-min", h.p_min, "must not exceed p-max"));
+        }
+        if h.p_min <= -1.0 && self.model == ModelKind::Division {
+            return Err(Error::param("p-min", h.p_min, "must be greater than -1 for the division model"));
+        }
+        if !(h.p_step.is_finite() && h.p_step >= 0.0) {
+            return Err(Error::param("p-step", h.p_step, "must be a non-negative number"));
+        }
+        if h.p_step == 0.0 && h.p_max > h.p_min {
+            return Err(Error::param("p-step", h.p_step, "must be positive when p-max > p-min"));
+        }
+        if h.slice_count() > 10_000 {
+            return Err(Error::param("p-step", h.p_step, "gives more than 10000 distortion slices"));
+        }
+        check_positive("angle-resolution", h.angle_resolution_in_degrees)?;
+        if h.angle_resolution_in_degrees > 10.0 || h.angle_cells() < 18 {
+            return Err(Error::param("angle-resolution", h.angle_resolution_in_degrees, "must be at most 10 degrees"));
+        }
+        if h.angle_resolution_in_degrees < 0.01 {
+            return Err(Error::param("angle-resolution", h.angle_resolution_in_degrees, "must be at least 0.01 degrees"));
+        }
+        check_positive("distance-resolution", h.distance_resolution_in_pixels)?;
+        if h.distance_resolution_in_pixels < 0.05 {
+            return Err(Error::param("distance-resolution", h.distance_resolution_in_pixels, "must be at least 0.05 pixels"));
+        }
+        check_positive("max-distance", h.max_distance_in_pixels)?;
+        if h.max_distance_in_pixels > 100.0 {
+            return Err(Error::param("max-distance", h.max_distance_in_pixels, "must be at most 100 pixels"));
+        }
+        if !(h.max_angle_in_degrees > 0.0 && h.max_angle_in_degrees <= 90.0) {
+            return Err(Error::param("max-angle", h.max_angle_in_degrees, "must be in (0, 90] degrees"));
+        }
+        if h.max_lines == 0 || h.max_lines > 10_000 {
+            return Err(Error::param("max-lines", h.max_lines, "must be in 1..=10000"));
+        }
+        check_finite("min-peak-score", h.min_peak_score)?;
+        check_finite("min-line-score", h.min_line_score)?;
+
+        let s = &self.solver;
+        check_positive("h-p", s.h_p)?;
+        check_positive("h-center", s.h_center)?;
+        check_positive("gamma", s.gamma)?;
+        check_positive("tolerance", s.tolerance)?;
+        check_positive("growth-tolerance", s.growth_tolerance)?;
+        Ok(())
+    }
+}
+
+/// How the corrected image is framed in the output (§2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Framing {
+    /// As the authors' implementation: the corrected image is scaled about the distortion centre
+    /// so that it fits the input size. For the division model the middle of the top or bottom
+    /// edge (the nearer to the centre after correction) stays on the frame (their "amplification
+    /// factor" 3); for the polynomial model the middle of the left or right edge does (factor 2).
+    #[default]
+    Authors,
+    /// No rescaling: the scale at the distortion centre is kept, the corners are cropped.
+    Same,
+    /// Every input pixel is visible; the corners of the output are empty.
+    Fit,
+    /// The largest view with no empty output pixel.
+    Fill,
+}
+
+/// Resampling filter for the correction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// Bilinear, as the paper (Alg. 8).
+    #[default]
+    Bilinear,
+    /// Bicubic (Catmull-Rom).
+    Bicubic,
+    /// Lanczos, 3 lobes.
+    Lanczos3,
+}
+
+/// Parameters of the correction (stage 4).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct CorrectParams {
+    /// How the corrected image is scaled into the output.
+    pub framing: Framing,
+    /// Resampling filter.
+    pub interpolation: Interpolation,
+    /// Output size in pixels; `None` keeps the input's size.
+    pub output_size: Option<(u32, u32)>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let p = EstimateParams::default();
+        assert_eq!(p.hough.slice_count(), 31);
+        assert_eq!(p.hough.angle_cells(), 1800);
+        assert_eq!(p.hough.angle_window(), 100);
+        assert_eq!(p.edges.gaussian_iterations(), 4);
+        assert_eq!(p.clean.min_neighbor_points, 4);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn bad_values_are_rejected() {
+        let mut p = EstimateParams::default();
+        p.hough.p_min = 2.0;
+        p.hough.p_max = 1.0;
+        assert!(matches!(p.validate(), Err(Error::InvalidParameter { name: "p-min", .. })));
+        let mut p = EstimateParams::default();
+        p.hough.max_distance_in_pixels = f64::NAN;
+        assert!(matches!(p.validate(), Err(Error::InvalidParameter { name: "max-distance", .. })));
+        let mut p = EstimateParams::default();
+        p.hough.max_angle_in_degrees = 91.0;
+        assert!(p.validate().is_err());
+        let mut p = EstimateParams::default();
+        p.edges.canny_high = 1.0;
+        assert!(p.validate().is_err());
+    }
+}

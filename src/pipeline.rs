@@ -1,0 +1,386 @@
+//! The whole method (Alg. 1): [`Corrector`] holds the device and the pipelines, built once, and
+//! runs estimation and correction for as many images as you like.
+
+use std::time::{Duration, Instant};
+
+use image::DynamicImage;
+use serde::{Deserialize, Serialize};
+
+use crate::correct::RemapPlan;
+use crate::edges::{self, EdgePoint, Edges, RecursiveGaussian};
+use crate::error::{Error, Result};
+use crate::gpu::edges::EdgeKernels;
+use crate::gpu::hough::GpuHough;
+use crate::gpu::remap::RemapKernels;
+use crate::gpu::{BackendChoice, GpuContext};
+use crate::hough::{self, HoughResult, HoughVoter};
+use crate::lines::LinePoints;
+use crate::model::{image_centre, DistortionModel};
+use crate::params::{CorrectParams, EstimateParams};
+use crate::solver::{self, Minimisation};
+
+/// Smallest image side the method accepts (the cleaning and the gradient need a few pixels).
+pub const MIN_SIDE: u32 = 8;
+
+/// A grey-level image, 0–255 scale, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreyImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width × height` grey levels.
+    pub data: Vec<f32>,
+}
+
+impl GreyImage {
+    /// The grey levels of an image as the authors compute them, 0.3 R + 0.59 G + 0.11 B (alpha
+    /// ignored), on a 0–255 scale whatever the bit depth.
+    pub fn from_image(img: &DynamicImage) -> Self {
+        let (width, height) = (img.width(), img.height());
+        let data = match img {
+            DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| f32::from(v)).collect(),
+            DynamicImage::ImageLumaA8(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
+            DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect(),
+            DynamicImage::ImageLumaA16(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
+            DynamicImage::ImageRgb8(c) => {
+                c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect()
+            }
+            DynamicImage::ImageRgba8(c) => {
+                c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect()
+            }
+            DynamicImage::ImageRgb16(c) => c
+                .as_raw()
+                .chunks_exact(3)
+                .map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0)
+                .collect(),
+            DynamicImage::ImageRgba16(c) => c
+                .as_raw()
+                .chunks_exact(4)
+                .map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0)
+                .collect(),
+            other => {
+                let c = other.to_rgb32f();
+                c.as_raw().chunks_exact(3).map(|p| edges::grey(p[0], p[1], p[2]) * 255.0).collect()
+            }
+        };
+        GreyImage { width, height, data }
+    }
+}
+
+/// Wall time of each stage of an estimate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timings {
+    /// Gaussian and gradient on the GPU, with upload and readback.
+    pub gradient: Duration,
+    /// Thresholds, non-maximum suppression and hysteresis.
+    pub canny: Duration,
+    /// Edge cleaning (Alg. 3).
+    pub cleaning: Duration,
+    /// The first Hough call, over every distortion slice.
+    pub first_hough: Duration,
+    /// The iterative optimisation (Alg. 5): minimisations and one-slice Hough calls.
+    pub optimisation: Duration,
+    /// Of which the one-slice Hough calls.
+    pub refinement_hough: Duration,
+}
+
+/// How the estimate went, for diagnostics and reports.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EstimateReport {
+    /// Edge points found by Canny.
+    pub canny_points: usize,
+    /// Edge points left after cleaning.
+    pub edge_points: usize,
+    /// Normalised parameter of the best slice of the first Hough call.
+    pub first_p: f64,
+    /// v_i (eq. 4) of every slice of the first call.
+    pub slice_scores: Vec<f64>,
+    /// Lines and points after the first Hough call.
+    pub first_lines: usize,
+    /// Points after the first Hough call.
+    pub first_points: usize,
+    /// Rounds of Alg. 5 (minimisation + Hough).
+    pub rounds: u32,
+    /// Point count after each round.
+    pub round_points: Vec<usize>,
+    /// Newton iterations over all minimisations.
+    pub newton_iterations: u32,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+/// The result of an estimate.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    /// The distortion model, in pixels of the input image.
+    pub model: DistortionModel,
+    /// Input width.
+    pub width: u32,
+    /// Input height.
+    pub height: u32,
+    /// The detected lines with their points (in the input image and corrected).
+    pub lines: Vec<LinePoints>,
+    /// The cleaned edge points the lines were searched in.
+    pub edges: Vec<EdgePoint>,
+    /// Mean squared distance from the corrected points to their lines (E of eq. 5 over the
+    /// number of points) for the final model.
+    pub error: f64,
+    /// How it went.
+    pub report: EstimateReport,
+}
+
+impl Estimate {
+    /// Number of points on the lines.
+    pub fn point_count(&self) -> usize {
+        solver::count_points(&self.lines)
+    }
+
+    /// The normalised parameters (p1, p2) of the model (eq. 12–15).
+    pub fn normalized(&self) -> (f64, f64) {
+        self.model.normalized(self.width, self.height)
+    }
+}
+
+/// Estimates and corrects lens distortion with one device, created once.
+///
+/// ```no_run
+/// # fn main() -> straighten::Result<()> {
+/// let corrector = straighten::Corrector::new()?;
+/// let img = image::open("examples/building.png").map_err(straighten::Error::Image)?;
+/// let est = corrector.estimate(&img, &straighten::EstimateParams::default())?;
+/// let fixed = corrector.correct(&img, &est.model, &straighten::CorrectParams::default())?;
+/// # Ok(()) }
+/// ```
+#[derive(Debug)]
+pub struct Corrector {
+    ctx: GpuContext,
+    edges: EdgeKernels,
+    hough: GpuHough,
+    remap: RemapKernels,
+}
+
+impl Corrector {
+    /// Find an adapter ([`BackendChoice::Auto`]) and build the pipelines.
+    pub fn new() -> Result<Self> {
+        Self::with_backend(BackendChoice::Auto)
+    }
+
+    /// Use the given backends.
+    pub fn with_backend(choice: BackendChoice) -> Result<Self> {
+        Self::from_context(GpuContext::new(choice)?)
+    }
+
+    /// Share the host application's device and queue.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Result<Self> {
+        Self::from_context(GpuContext::from_device(device, queue))
+    }
+
+    /// Build the pipelines on an existing context.
+    pub fn from_context(ctx: GpuContext) -> Result<Self> {
+        Ok(Corrector {
+            edges: EdgeKernels::new(&ctx)?,
+            hough: GpuHough::new(&ctx, 0)?,
+            remap: RemapKernels::new(&ctx)?,
+            ctx,
+        })
+    }
+
+    /// The device context.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// The Hough voter (for benches and tests).
+    pub fn hough_voter(&self) -> &GpuHough {
+        &self.hough
+    }
+
+    /// The edge kernels (for benches and tests).
+    pub fn edge_kernels(&self) -> &EdgeKernels {
+        &self.edges
+    }
+
+    /// The remap kernels (for benches, tests and texture-to-texture correction).
+    pub fn remap_kernels(&self) -> &RemapKernels {
+        &self.remap
+    }
+
+    fn check_image(width: u32, height: u32) -> Result<()> {
+        if width < MIN_SIDE || height < MIN_SIDE {
+            return Err(Error::TooSmall { width, height, min: MIN_SIDE });
+        }
+        Ok(())
+    }
+
+    /// Stage 1: Canny and cleaning.
+    pub fn detect_edges(&self, grey: &GreyImage, params: &EstimateParams, timings: &mut Timings) -> Result<Edges> {
+        Self::check_image(grey.width, grey.height)?;
+        let t = Instant::now();
+        let filter = RecursiveGaussian::new(params.edges.gaussian_sigma, params.edges.gaussian_iterations());
+        let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
+        timings.gradient = t.elapsed();
+        let t = Instant::now();
+        let mut e = edges::canny(&g.gx, &g.gy, grey.width as usize, grey.height as usize, &params.edges);
+        timings.canny = t.elapsed();
+        let t = Instant::now();
+        edges::clean(&mut e, &params.clean);
+        timings.cleaning = t.elapsed();
+        Ok(e)
+    }
+
+    /// Estimate the distortion model of an image (stages 1–3).
+    pub fn estimate(&self, image: &DynamicImage, params: &EstimateParams) -> Result<Estimate> {
+        self.estimate_grey(&GreyImage::from_image(image), params)
+    }
+
+    /// Estimate from a grey image.
+    pub fn estimate_grey(&self, grey: &GreyImage, params: &EstimateParams) -> Result<Estimate> {
+        params.validate()?;
+        let mut timings = Timings::default();
+        let edges = self.detect_edges(grey, params, &mut timings)?;
+        estimate_from_edges(&edges, params, &self.hough, timings)
+    }
+
+    /// Correct an image with a model (stage 4), keeping its colour type and bit depth.
+    pub fn correct(&self, image: &DynamicImage, model: &DistortionModel, params: &CorrectParams) -> Result<DynamicImage> {
+        let (w, h) = (image.width(), image.height());
+        let plan = RemapPlan::new(model, w, h, params)?;
+        self.correct_with_plan(image, &plan)
+    }
+
+    /// Correct an image with a plan made beforehand (to reuse it for many frames).
+    pub fn correct_with_plan(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<DynamicImage> {
+        if (image.width(), image.height()) != plan.in_size {
+            return Err(Error::param(
+                "image size",
+                format!("{}x{}", image.width(), image.height()),
+                "differs from the size the correction was planned for",
+            ));
+        }
+        let (ow, oh) = plan.out_size;
+        let sixteen = matches!(
+            image,
+            DynamicImage::ImageLuma16(_)
+                | DynamicImage::ImageLumaA16(_)
+                | DynamicImage::ImageRgb16(_)
+                | DynamicImage::ImageRgba16(_)
+                | DynamicImage::ImageRgb32F(_)
+                | DynamicImage::ImageRgba32F(_)
+        );
+        let out = if sixteen {
+            let rgba = image.to_rgba16();
+            let data = self.remap.remap_rgba(plan, rgba.as_raw())?;
+            let buf = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(ow, oh, data)
+                .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
+            DynamicImage::ImageRgba16(buf)
+        } else {
+            let rgba = image.to_rgba8();
+            let data = self.remap.remap_rgba(plan, rgba.as_raw())?;
+            let buf = image::ImageBuffer::<image::Rgba<u8>, _>::from_raw(ow, oh, data)
+                .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
+            DynamicImage::ImageRgba8(buf)
+        };
+        Ok(match image {
+            DynamicImage::ImageLuma8(_) => DynamicImage::ImageLuma8(out.to_luma8()),
+            DynamicImage::ImageLumaA8(_) => DynamicImage::ImageLumaA8(out.to_luma_alpha8()),
+            DynamicImage::ImageRgb8(_) => DynamicImage::ImageRgb8(out.to_rgb8()),
+            DynamicImage::ImageLuma16(_) => DynamicImage::ImageLuma16(out.to_luma16()),
+            DynamicImage::ImageLumaA16(_) => DynamicImage::ImageLumaA16(out.to_luma_alpha16()),
+            DynamicImage::ImageRgb16(_) => DynamicImage::ImageRgb16(out.to_rgb16()),
+            DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb32F(out.to_rgb32f()),
+            DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba32F(out.to_rgba32f()),
+            _ => out,
+        })
+    }
+}
+
+/// Stages 2 and 3 from cleaned edges: the first Hough call over every slice, then Alg. 5.
+pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn HoughVoter, mut timings: Timings) -> Result<Estimate> {
+    let (width, height) = (edges.width, edges.height);
+    let kind = params.model;
+    let (cx, cy) = image_centre(width, height);
+    let mut report = EstimateReport { canny_points: edges.canny_count, edge_points: edges.points.len(), ..Default::default() };
+    if edges.points.is_empty() {
+        return Err(Error::failed("no edges found"));
+    }
+
+    // Stage 2: the improved Hough transform over every distortion slice.
+    let t = Instant::now();
+    let identity = DistortionModel::identity(kind, cx, cy);
+    let first = hough::hough(&edges.points, &identity, kind, &params.hough.slices(), &params.hough, width, height, voter)?;
+    timings.first_hough = t.elapsed();
+    report.first_p = first.best_p;
+    report.slice_scores = first.scores.clone();
+    report.first_lines = first.lines.len();
+    report.first_points = first.point_count();
+    if first.lines.is_empty() {
+        return Err(Error::failed("no lines found"));
+    }
+
+    // Stage 3: Alg. 5.
+    let t = Instant::now();
+    let (model, lines, rounds, final_error) = iterative_optimisation(edges, first, params, voter, &mut report, &mut timings)?;
+    timings.optimisation = t.elapsed();
+    report.rounds = rounds;
+    let points = solver::count_points(&lines);
+    if points == 0 {
+        return Err(Error::failed("too few points to estimate"));
+    }
+    // Alg. 5: the energy reached by the minimisation that gave the best model, over the number
+    // of points of its lines.
+    let error = final_error / points as f64;
+    report.timings = timings;
+    Ok(Estimate { model, width, height, lines, edges: edges.points.clone(), error, report })
+}
+
+/// Alg. 5: alternate the minimisation of E (Alg. 7) and a one-slice Hough call with the new
+/// model while the point count grows by more than TOL, allowing `max_fails` rounds without
+/// growth; keep the model and lines of the round with the most points.
+fn iterative_optimisation(
+    edges: &Edges,
+    first: HoughResult,
+    params: &EstimateParams,
+    voter: &dyn HoughVoter,
+    report: &mut EstimateReport,
+    timings: &mut Timings,
+) -> Result<(DistortionModel, Vec<LinePoints>, u32, f64)> {
+    let (width, height) = (edges.width, edges.height);
+    let s = &params.solver;
+    // The one-parameter model of the best slice, k2 = 0, centre at the image centre.
+    let mut previous_model = first.slice_model;
+    let mut best_model = previous_model;
+    let mut lines = first.lines;
+    let mut best_lines = lines.clone();
+    let mut final_error = solver::energy(&lines, &previous_model);
+    let mut num_points = solver::count_points(&lines);
+    let mut best_points = num_points;
+    let mut next_points = num_points;
+    let mut fails = 0;
+    let mut rounds = 0;
+    while (next_points as f64 > num_points as f64 * (1.0 + s.growth_tolerance) || fails < s.max_fails) && rounds < s.max_rounds {
+        rounds += 1;
+        let m: Minimisation = solver::minimise(&previous_model, &lines, width, height, s);
+        report.newton_iterations += m.iterations;
+        previous_model = m.model;
+        let t = Instant::now();
+        let res = hough::hough(&edges.points, &previous_model, params.model, &[0.0], &params.hough, width, height, voter)?;
+        timings.refinement_hough += t.elapsed();
+        let local = res.point_count();
+        report.round_points.push(local);
+        if local > next_points {
+            if local > best_points {
+                best_lines = res.lines.clone();
+                best_points = local;
+                best_model = previous_model;
+                final_error = m.energy;
+            }
+        } else {
+            fails += 1;
+        }
+        num_points = next_points;
+        next_points = local;
+        lines = res.lines;
+    }
+    Ok((best_model, best_lines, rounds, final_error))
+}

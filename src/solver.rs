@@ -1,0 +1,215 @@
+//! Stage 3, the iterative optimisation (§2.3): the energy E of eq. (5), its minimisation over
+//! (p1, p2, xc, yc) by a damped Newton method with finite differences (Alg. 7, 20, 21), and the
+//! loop of Alg. 5 that alternates minimisation and a one-slice Hough transform until the number
+//! of line points stops growing.
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::lines::{LineEquation, LinePoints};
+use crate::model::{DistortionModel, ModelKind};
+use crate::params::SolverParams;
+
+/// Eq. (5): the sum over lines of the squared distances from the corrected points to the
+/// total-least-squares line through them.
+pub fn energy(lines: &[LinePoints], model: &DistortionModel) -> f64 {
+    lines
+        .iter()
+        .map(|l| {
+            let pts = l.original.iter().map(|p| {
+                let (x, y) = model.undistort(p.x, p.y);
+                DVec2::new(x, y)
+            });
+            LineEquation::fit(pts).map_or(0.0, |(_, ss)| ss)
+        })
+        .sum()
+}
+
+/// Number of points on `lines`.
+pub fn count_points(lines: &[LinePoints]) -> usize {
+    lines.iter().map(|l| l.len()).sum()
+}
+
+/// Why a minimisation stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The Newton step became smaller than TOL·(|d_i| + 1) in every component.
+    Converged,
+    /// The iteration limit was reached.
+    MaxIterations,
+    /// Nothing to minimise (no lines).
+    NoLines,
+}
+
+/// The result of one minimisation (Alg. 7).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Minimisation {
+    /// The optimised model (never worse than the input: a step is kept only if E decreases).
+    pub model: DistortionModel,
+    /// E at the optimised model.
+    pub energy: f64,
+    /// Newton iterations done.
+    pub iterations: u32,
+    /// Steps accepted.
+    pub accepted: u32,
+    /// Why it stopped.
+    pub stop: StopReason,
+}
+
+/// The optimisation variables d = (p1, p2, xc, yc).
+fn to_vars(model: &DistortionModel, w: u32, h: u32) -> [f64; 4] {
+    let (p1, p2) = model.normalized(w, h);
+    [p1, p2, model.cx, model.cy]
+}
+
+fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32) -> Option<DistortionModel> {
+    if kind == ModelKind::Division && (d[0] <= -1.0 || d[1] <= -1.0) {
+        return None;
+    }
+    let m = DistortionModel::from_normalized(kind, d[0], d[1], d[2], d[3], w, h);
+    (m.k1.is_finite() && m.k2.is_finite()).then_some(m)
+}
+
+/// Solve `a x = b` by Gaussian elimination with partial pivoting; `None` if singular.
+pub fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
+    for col in 0..N {
+        let pivot = (col..N).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if !(a[pivot][col].abs() > 1e-300) {
+            return None;
+        }
+        a.swap(col, pivot);
+        b.swap(col, pivot);
+        for row in col + 1..N {
+            let f = a[row][col] / a[col][col];
+            for k in col..N {
+                a[row][k] -= f * a[col][k];
+            }
+            b[row] -= f * b[col];
+        }
+    }
+    let mut x = [0.0; N];
+    for row in (0..N).rev() {
+        let mut s = b[row];
+        for k in row + 1..N {
+            s -= a[row][k] * x[k];
+        }
+        x[row] = s / a[row][row];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Alg. 7: minimise E over (p1, p2) and, with `optimize_center`, the centre (xc, yc), by the
+/// damped Newton iteration of eq. (11), d ← d + (∇²E + γI)⁻¹(−∇E), with the gradient by forward
+/// differences (Alg. 20) and the Hessian by second differences (Alg. 21). A step is accepted only
+/// if it lowers E and the model stays one-to-one over the image (Alg. 6); γ is then divided by
+/// 10, otherwise multiplied by 10. Stops when every component of the step is below
+/// TOL·(|d_i| + 1), or after `max_iterations`.
+pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, height: u32, params: &SolverParams) -> Minimisation {
+    let kind = model.kind;
+    let mut d = to_vars(model, width, height);
+    let mut current = *model;
+    let mut e0 = energy(lines, &current);
+    if lines.is_empty() {
+        return Minimisation { model: current, energy: e0, iterations: 0, accepted: 0, stop: StopReason::NoLines };
+    }
+    let active: Vec<usize> = if params.optimize_center { vec![0, 1, 2, 3] } else { vec![0, 1] };
+    let step = [params.h_p, params.h_p, params.h_center, params.h_center];
+    let tol = params.tolerance;
+    let mut gamma = params.gamma;
+    let mut last_step = [0.0f64; 4];
+    for i in 0..4 {
+        last_step[i] = tol * (d[i].abs() + 2.0);
+    }
+    let eval = |v: &[f64; 4]| -> f64 { from_vars(kind, v, width, height).map_or(f64::INFINITY, |m| energy(lines, &m)) };
+    let mut iterations = 0;
+    let mut accepted = 0;
+    let converged = |s: &[f64; 4], d: &[f64; 4]| active.iter().all(|&i| s[i].abs() <= tol * (d[i].abs() + 1.0));
+    while !converged(&last_step, &d) && iterations <= params.max_iterations {
+        iterations += 1;
+        // Alg. 20 and 21.
+        let shifted = |i: usize, s: f64| {
+            let mut v = d;
+            v[i] += s * step[i];
+            v
+        };
+        let mut e_plus = [0.0; 4];
+        let mut e_minus = [0.0; 4];
+        for &i in &active {
+            e_plus[i] = eval(&shifted(i, 1.0));
+            e_minus[i] = eval(&shifted(i, -1.0));
+        }
+        let n = active.len();
+        let mut hess = [[0.0f64; 4]; 4];
+        let mut rhs = [0.0f64; 4];
+        for (a, &i) in active.iter().enumerate() {
+            rhs[a] = -(e_plus[i] - e0) / step[i];
+            hess[a][a] = (e_plus[i] + e_minus[i] - 2.0 * e0) / (step[i] * step[i]) + gamma;
+            for (b, &j) in active.iter().enumerate().skip(a + 1) {
+                let mut v = d;
+                v[i] += step[i];
+                v[j] += step[j];
+                let e_ij = eval(&v);
+                let h = ((e_ij - e_plus[i]) / step[j] - (e_plus[j] - e0) / step[j]) / step[i];
+                hess[a][b] = h;
+                hess[b][a] = h;
+            }
+        }
+        for a in n..4 {
+            hess[a][a] = 1.0;
+        }
+        let z = solve(hess, rhs).filter(|z| z.iter().all(|v| v.is_finite()));
+        let Some(z) = z else {
+            gamma *= 10.0;
+            continue;
+        };
+        let mut full = [0.0f64; 4];
+        for (a, &i) in active.iter().enumerate() {
+            full[i] = z[a];
+        }
+        last_step = full;
+        let mut next = d;
+        for i in 0..4 {
+            next[i] += full[i];
+        }
+        let candidate = from_vars(kind, &next, width, height);
+        let e1 = candidate.map_or(f64::INFINITY, |m| energy(lines, &m));
+        match candidate {
+            Some(m) if e1 < e0 && m.is_invertible(width, height) => {
+                d = next;
+                current = m;
+                e0 = e1;
+                gamma /= 10.0;
+                accepted += 1;
+            }
+            _ => gamma *= 10.0,
+        }
+        if !gamma.is_finite() {
+            break;
+        }
+    }
+    let stop = if converged(&last_step, &d) { StopReason::Converged } else { StopReason::MaxIterations };
+    Minimisation { model: current, energy: e0, iterations, accepted, stop }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_solves_a_4x4_system() {
+        let a = [[4.0, 1.0, 0.5, 0.0], [1.0, 3.0, 0.0, 0.2], [0.5, 0.0, 2.0, 0.1], [0.0, 0.2, 0.1, 1.0]];
+        let x = [1.0, -2.0, 0.5, 3.0];
+        let mut b = [0.0; 4];
+        for i in 0..4 {
+            for j in 0..4 {
+                b[i] += a[i][j] * x[j];
+            }
+        }
+        let y = solve(a, b).unwrap();
+        for i in 0..4 {
+            assert!((x[i] - y[i]).abs() < 1e-12);
+        }
+        assert!(solve([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]).is_none());
+    }
+}

@@ -1,0 +1,170 @@
+//! The JSON form of an estimate (one object per image), and reading a model back from it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::model::{DistortionModel, ModelKind};
+use crate::pipeline::Estimate;
+
+/// A model with its normalised parameters (eq. 12–15) for the image it belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    /// `"division"` or `"polynomial"`.
+    #[serde(rename = "type")]
+    pub kind: ModelKind,
+    /// Coefficient of r² (pixels⁻²).
+    pub k1: f64,
+    /// Coefficient of r⁴ (pixels⁻⁴).
+    pub k2: f64,
+    /// Distortion centre x.
+    pub cx: f64,
+    /// Distortion centre y.
+    pub cy: f64,
+    /// Normalised parameter at the furthest corner.
+    pub p1: f64,
+    /// Normalised parameter at half that distance.
+    pub p2: f64,
+}
+
+impl ModelSummary {
+    /// Summarise `model` for a `width`×`height` image.
+    pub fn new(model: &DistortionModel, width: u32, height: u32) -> Self {
+        let (p1, p2) = model.normalized(width, height);
+        ModelSummary { kind: model.kind, k1: model.k1, k2: model.k2, cx: model.cx, cy: model.cy, p1, p2 }
+    }
+
+    /// The model itself.
+    pub fn model(&self) -> DistortionModel {
+        DistortionModel { kind: self.kind, k1: self.k1, k2: self.k2, cx: self.cx, cy: self.cy }
+    }
+}
+
+/// One image's estimate, as `straighten estimate --json` prints it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EstimateSummary {
+    /// The input file.
+    pub input: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// The model.
+    pub model: ModelSummary,
+    /// Number of lines.
+    pub lines: usize,
+    /// Number of points on the lines.
+    pub points: usize,
+    /// Mean squared distance from the corrected points to their lines (Alg. 5).
+    pub error: f64,
+    /// Normalised distortion parameter of the best slice of the first Hough call.
+    pub hough_p: f64,
+    /// Rounds of the iterative optimisation.
+    pub rounds: u32,
+    /// Files written for this image, if any.
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub outputs: Vec<String>,
+}
+
+impl EstimateSummary {
+    /// Summarise an estimate of `input`.
+    pub fn new(input: &str, e: &Estimate) -> Self {
+        EstimateSummary {
+            input: input.to_string(),
+            width: e.width,
+            height: e.height,
+            model: ModelSummary::new(&e.model, e.width, e.height),
+            lines: e.lines.len(),
+            points: e.point_count(),
+            error: e.error,
+            hough_p: e.report.first_p,
+            rounds: e.report.rounds,
+            outputs: Vec::new(),
+        }
+    }
+}
+
+/// The JSON line of an image that failed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FailureSummary {
+    /// The input file.
+    pub input: String,
+    /// Always true.
+    pub failed: bool,
+    /// Why, in one line.
+    pub reason: String,
+}
+
+/// A model read from a file: the model and, when the file says so, the image size it is for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelFile {
+    /// The model.
+    pub model: DistortionModel,
+    /// `(width, height)` of the image it was estimated on, if recorded.
+    pub size: Option<(u32, u32)>,
+}
+
+#[derive(Deserialize)]
+struct ModelOnly {
+    #[serde(rename = "type")]
+    kind: ModelKind,
+    k1: f64,
+    k2: f64,
+    cx: f64,
+    cy: f64,
+}
+
+/// Parse a model file: either the JSON of an estimate (with a `"model"` object, and `"width"`
+/// and `"height"`) or a bare model object `{"type", "k1", "k2", "cx", "cy"}`. p1 and p2, if
+/// present, are ignored (k1 and k2 define the model).
+pub fn parse_model(text: &str) -> Result<ModelFile> {
+    let bad = |reason: String| Error::InvalidModel { reason };
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(format!("not JSON ({e})")))?;
+    let obj = value.as_object().ok_or_else(|| bad("expected a JSON object".into()))?;
+    if obj.get("failed").and_then(|v| v.as_bool()) == Some(true) {
+        return Err(bad("the file records a failed estimate".into()));
+    }
+    let (model_value, size) = match obj.get("model") {
+        Some(m) => {
+            let w = obj.get("width").and_then(|v| v.as_u64()).and_then(|v| u32::try_from(v).ok());
+            let h = obj.get("height").and_then(|v| v.as_u64()).and_then(|v| u32::try_from(v).ok());
+            (m.clone(), w.zip(h))
+        }
+        None => (value.clone(), None),
+    };
+    let m: ModelOnly = serde_json::from_value(model_value).map_err(|e| bad(e.to_string()))?;
+    for (name, v) in [("k1", m.k1), ("k2", m.k2), ("cx", m.cx), ("cy", m.cy)] {
+        if !v.is_finite() {
+            return Err(bad(format!("{name} is not a finite number")));
+        }
+    }
+    Ok(ModelFile { model: DistortionModel { kind: m.kind, k1: m.k1, k2: m.k2, cx: m.cx, cy: m.cy }, size })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn model_files_parse_both_shapes_and_reject_bad_ones() {
+        let bare = r#"{"type": "division", "k1": -1e-6, "k2": 0.0, "cx": 10, "cy": 20}"#;
+        let m = parse_model(bare).unwrap();
+        assert_eq!(m.model.kind, ModelKind::Division);
+        assert_eq!(m.size, None);
+        let full = r#"{"input": "a.png", "width": 100, "height": 50, "model": {"type": "polynomial", "k1": 1e-7, "k2": 1e-12, "cx": 50, "cy": 25, "p1": 0.1, "p2": 0.01}, "lines": 3, "points": 100, "error": 0.5}"#;
+        let m = parse_model(full).unwrap();
+        assert_eq!(m.model.kind, ModelKind::Polynomial);
+        assert_eq!(m.size, Some((100, 50)));
+        for bad in [
+            "",
+            "[]",
+            "{",
+            r#"{"type": "fisheye", "k1": 0, "k2": 0, "cx": 0, "cy": 0}"#,
+            r#"{"type": "division", "k1": "x", "k2": 0, "cx": 0, "cy": 0}"#,
+            r#"{"type": "division", "k2": 0, "cx": 0, "cy": 0}"#,
+            r#"{"input": "a.png", "failed": true, "reason": "no lines found"}"#,
+            r#"{"type": "division", "k1": 1e999, "k2": 0, "cx": 0, "cy": 0}"#,
+        ] {
+            assert!(matches!(parse_model(bad), Err(Error::InvalidModel { .. })), "{bad}");
+        }
+    }
+}
