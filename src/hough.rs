@@ -181,35 +181,57 @@ pub fn split_slice(grid: &HoughGrid, max_cells: u64) -> Vec<(u32, u32)> {
 }
 
 /// CPU twin of `shaders/hough_vote.wgsl` for one chunk: `acc` holds `chunk.columns` columns of
-/// `distance_cells` cells.
+/// `distance_cells` cells. The arithmetic of every vote is the kernel's (one fused multiply-add,
+/// rounding half to even, the same weight table), so the sums are equal to the GPU's. It is also
+/// the voter on CPU adapters, so the loop is arranged for speed: angles and columns advance
+/// incrementally and the five distance cells of a vote are added at once when in range.
 pub fn vote_chunk(grid: &HoughGrid, points: &[VotePoint], chunk: &ChunkInfo, acc: &mut [u32]) {
     let a_cells = grid.angle_cells;
     let d_cells = grid.distance_cells as i32;
+    let stride = grid.distance_cells as usize;
+    let centre = grid.centre_cell as i32;
     let inv = 1.0 / grid.resolution as f32;
+    let window = grid.window;
+    let columns = chunk.columns;
     let first_column_angle = (chunk.first_angle + a_cells - 1) % a_cells;
+    let row = grid.weight_row as usize;
+    let wmax = DISTANCE_WINDOW as usize;
+    debug_assert_eq!(row, wmax + 1);
     for p in points {
-        for k in 0..=2 * grid.window {
-            let la = (p.angle + a_cells - grid.window + k) % a_cells;
-            let column = (la + a_cells - first_column_angle) % a_cells;
-            if column >= chunk.columns {
-                continue;
-            }
-            let [c, s] = grid.trig[la as usize];
-            let rho = p.x.mul_add(c, p.y * s) * inv;
-            let rb = rho.round_ties_even();
-            for nd in -DISTANCE_WINDOW..=DISTANCE_WINDOW {
-                let cell = rb + nd as f32;
-                let d = cell as i32 + grid.centre_cell as i32;
-                if d < 0 || d >= d_cells {
-                    continue;
-                }
-                let off = k.abs_diff(grid.window);
-                let w = grid.weights[(off * grid.weight_row + nd.unsigned_abs()) as usize];
+        let mut la = (p.angle + a_cells - window) % a_cells;
+        let mut column = (la + a_cells - first_column_angle) % a_cells;
+        for k in 0..=2 * window {
+            if column < columns {
+                let [c, s] = grid.trig[la as usize];
+                let rho = p.x.mul_add(c, p.y * s) * inv;
+                let rb = rho.round_ties_even() as i32 + centre;
+                let w = &grid.weights[k.abs_diff(window) as usize * row..][..row];
                 let mut col = column;
-                while col < chunk.columns {
-                    acc[(col * grid.distance_cells) as usize + d as usize] += w;
+                while col < columns {
+                    let base = col as usize * stride;
+                    if rb - DISTANCE_WINDOW >= 0 && rb + DISTANCE_WINDOW < d_cells {
+                        let cells = &mut acc[base + (rb - DISTANCE_WINDOW) as usize..][..2 * wmax + 1];
+                        for (j, cell) in cells.iter_mut().enumerate() {
+                            *cell += w[j.abs_diff(wmax)];
+                        }
+                    } else {
+                        for nd in -DISTANCE_WINDOW..=DISTANCE_WINDOW {
+                            let d = rb + nd;
+                            if d >= 0 && d < d_cells {
+                                acc[base + d as usize] += w[nd.unsigned_abs() as usize];
+                            }
+                        }
+                    }
                     col += a_cells;
                 }
+            }
+            la += 1;
+            if la == a_cells {
+                la = 0;
+            }
+            column += 1;
+            if column == a_cells {
+                column = 0;
             }
         }
     }
@@ -264,6 +286,156 @@ pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &
     out
 }
 
+/// The native CPU voter (used on CPU adapters, where it beats emulated atomics): a column
+/// gather. Each angle column is summed on its own from the points whose vote window covers it
+/// (the points are sorted by angle, so they form at most two runs), in a buffer that stays in the
+/// L1 cache, and the candidates of a column are found as soon as its two neighbours are done.
+/// No accumulator larger than three columns is ever held. The sums are the same integers as
+/// [`vote_chunk`]'s, so the candidates equal [`peaks_chunk`]'s.
+///
+/// `points` must be sorted by angle; `first_angle`/`angles` is the range of interior columns.
+pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
+    let a_cells = grid.angle_cells;
+    let d = grid.distance_cells as usize;
+    let window = grid.window as i64;
+    // start[a]..start[a+1]: the points of angle a.
+    let mut start = vec![0usize; a_cells as usize + 1];
+    for p in points {
+        start[p.angle as usize + 1] += 1;
+    }
+    for a in 0..a_cells as usize {
+        start[a + 1] += start[a];
+    }
+    let fill = |la: u32, buf: &mut [u32]| {
+        buf.fill(0);
+        let lo = i64::from(la) - window;
+        let hi = i64::from(la) + window;
+        // The window [lo, hi] of point angles, split at the seam.
+        let mut runs: [(i64, i64); 2] = [(lo, hi), (1, 0)];
+        if lo < 0 {
+            runs = [(0, hi), (lo + i64::from(a_cells), i64::from(a_cells) - 1)];
+        } else if hi >= i64::from(a_cells) {
+            runs = [(lo, i64::from(a_cells) - 1), (0, hi - i64::from(a_cells))];
+        }
+        for (r0, r1) in runs {
+            if r0 <= r1 {
+                let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+                fill_column(grid, run, la, buf);
+            }
+        }
+    };
+    let angle_of = |j: u32| (first_angle + a_cells - 1 + j) % a_cells;
+    let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d]];
+    fill(angle_of(0), &mut cols[0]);
+    fill(angle_of(1), &mut cols[1]);
+    let mut out = Vec::new();
+    for j in 1..=angles {
+        fill(angle_of(j + 1), &mut cols[((j + 1) % 3) as usize]);
+        let (prev, cur, next) = (&cols[((j - 1) % 3) as usize], &cols[(j % 3) as usize], &cols[((j + 1) % 3) as usize]);
+        let la = angle_of(j);
+        for (di, &v) in cur.iter().enumerate() {
+            if v <= min_score {
+                continue;
+            }
+            if is_local_max(grid, la, di as u32, v, prev, cur, next) {
+                out.push(Candidate { chunk: slice, angle: la, distance: di as u32, score: v });
+            }
+        }
+    }
+    out
+}
+
+/// Add the votes of `run` (points whose window covers angle `la`) to column `buf`. Dispatches
+/// to a version compiled with FMA and SSE4.1 when the CPU has them: `mul_add` and
+/// `round_ties_even` are then single instructions instead of library calls (same results).
+fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") {
+            // SAFETY: the CPU supports the features the function is compiled with.
+            unsafe { fill_column_fma(grid, run, la, buf) };
+            return;
+        }
+    }
+    fill_column_generic(grid, run, la, buf);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,sse4.1")]
+unsafe fn fill_column_fma(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
+    fill_column_generic(grid, run, la, buf);
+}
+
+#[inline(always)]
+fn fill_column_generic(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
+    let a_cells = grid.angle_cells as i32;
+    let half = a_cells / 2;
+    let d = buf.len();
+    let centre = grid.centre_cell as i32;
+    let inv = 1.0 / grid.resolution as f32;
+    let row = grid.weight_row as usize;
+    let wmax = DISTANCE_WINDOW as usize;
+    let [c, s] = grid.trig[la as usize];
+    for p in run {
+        let mut diff = p.angle as i32 - la as i32;
+        if diff > half {
+            diff -= a_cells;
+        } else if diff < -half {
+            diff += a_cells;
+        }
+        let w = &grid.weights[diff.unsigned_abs() as usize * row..][..row];
+        let rho = p.x.mul_add(c, p.y * s) * inv;
+        let rb = rho.round_ties_even() as i32 + centre;
+        if rb - DISTANCE_WINDOW >= 0 && ((rb + DISTANCE_WINDOW) as usize) < d {
+            let cells = &mut buf[(rb - DISTANCE_WINDOW) as usize..][..2 * wmax + 1];
+            for (j, cell) in cells.iter_mut().enumerate() {
+                *cell += w[j.abs_diff(wmax)];
+            }
+        } else {
+            for nd in -DISTANCE_WINDOW..=DISTANCE_WINDOW {
+                let q = rb + nd;
+                if q >= 0 && (q as usize) < d {
+                    buf[q as usize] += w[nd.unsigned_abs() as usize];
+                }
+            }
+        }
+    }
+}
+
+/// The tie rule and seam mirroring of `hough_peaks.wgsl`, on three columns.
+fn is_local_max(grid: &HoughGrid, la: u32, d: u32, v: u32, prev: &[u32], cur: &[u32], next: &[u32]) -> bool {
+    let a_cells = grid.angle_cells;
+    let d_cells = grid.distance_cells as i32;
+    for dc in -1i32..=1 {
+        let col = match dc {
+            -1 => prev,
+            0 => cur,
+            _ => next,
+        };
+        for dd in -1i32..=1 {
+            if dc == 0 && dd == 0 {
+                continue;
+            }
+            let wrapped = (dc == -1 && la == 0) || (dc == 1 && la == a_cells - 1);
+            let mut d2 = d as i32 + dd;
+            if wrapped {
+                d2 = 2 * grid.centre_cell as i32 - d2;
+            }
+            let n = if d2 >= 0 && d2 < d_cells { col[d2 as usize] } else { 0 };
+            let la2 = match dc {
+                -1 => (la + a_cells - 1) % a_cells,
+                1 => (la + 1) % a_cells,
+                _ => la,
+            };
+            let earlier = la2 < la || (la2 == la && (d2 as u32) < d);
+            if !(if earlier { v > n } else { v >= n }) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 /// Something that votes distortion slices and returns their candidate cells: the GPU
 /// ([`crate::gpu::hough::GpuHough`]) or the CPU twin ([`CpuVoter`]).
 pub trait HoughVoter {
@@ -272,7 +444,8 @@ pub trait HoughVoter {
     fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>>;
 }
 
-/// The CPU twin of the GPU voter: the same chunks, the same integer sums.
+/// The native CPU voter ([`gather_chunk`] over slices and angle ranges on the rayon pool): the
+/// same integer sums and candidates as the GPU voter.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CpuVoter {
     /// Largest chunk in cells; 0 means one chunk per slice.
@@ -281,24 +454,29 @@ pub struct CpuVoter {
 
 impl HoughVoter for CpuVoter {
     fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>> {
-        let max_cells = if self.max_chunk_cells == 0 { u64::MAX } else { self.max_chunk_cells };
-        let parts = split_slice(grid, max_cells);
         use rayon::prelude::*;
-        Ok(slices
+        // Enough chunks to keep every thread busy even for a one-slice call.
+        let threads = rayon::current_num_threads().max(1);
+        let per_slice = (2 * threads).div_ceil(slices.len().max(1)).max(1) as u64;
+        let by_threads = grid.chunk_cells(grid.angle_cells.div_ceil(per_slice as u32));
+        let max_cells = if self.max_chunk_cells == 0 { by_threads } else { self.max_chunk_cells.min(by_threads) };
+        let parts = split_slice(grid, max_cells);
+        let tasks: Vec<(usize, u32, u32)> =
+            (0..slices.len()).flat_map(|s| parts.iter().map(move |&(f, n)| (s, f, n))).collect();
+        let found: Vec<(usize, Vec<Candidate>)> = tasks
             .par_iter()
-            .enumerate()
-            .map(|(s, pts)| {
-                let mut all = Vec::new();
-                for &(first, angles) in &parts {
-                    let chunk = ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, _pad: [0; 3] };
-                    let mut acc = vec![0u32; grid.chunk_cells(angles) as usize];
-                    vote_chunk(grid, pts, &chunk, &mut acc);
-                    all.extend(peaks_chunk(grid, &chunk, s as u32, &acc, min_score));
-                }
-                all.sort_by_key(|c| (c.angle, c.distance));
-                all
+            .map(|&(s, first, angles)| {
+                (s, gather_chunk(grid, &slices[s], first, angles, s as u32, min_score))
             })
-            .collect())
+            .collect();
+        let mut out = vec![Vec::new(); slices.len()];
+        for (s, c) in found {
+            out[s].extend(c);
+        }
+        for r in &mut out {
+            r.sort_by_key(|c| (c.angle, c.distance));
+        }
+        Ok(out)
     }
 }
 
@@ -545,7 +723,16 @@ pub fn hough(
             .collect()
     };
     use rayon::prelude::*;
-    let all_points: Vec<Vec<VotePoint>> = slice_models.par_iter().map(slice_points).collect();
+    // Sorted by angle: neighbouring points vote into neighbouring columns (cache locality on
+    // CPUs, fewer conflicting atomics on GPUs). The integer sums do not depend on the order.
+    let all_points: Vec<Vec<VotePoint>> = slice_models
+        .par_iter()
+        .map(|m| {
+            let mut v = slice_points(m);
+            v.sort_by_key(|p| p.angle);
+            v
+        })
+        .collect();
 
     let min_score = (params.min_peak_score * f64::from(VOTE_SCALE)).floor().max(0.0) as u32;
     let candidates = if prepared.is_empty() { vec![Vec::new(); slices.len()] } else { voter.vote(&grid, &all_points, min_score)? };

@@ -39,6 +39,17 @@ struct Cli {
     /// Print the wall time of each stage of each image on stderr.
     #[arg(long, global = true)]
     timings: bool,
+    /// Where the Hough transform votes: auto (GPU kernels on a GPU, the native CPU voter on a
+    /// CPU adapter such as lavapipe), gpu or cpu. All give the same result.
+    #[arg(long, value_enum, default_value_t = Voter::Auto, global = true)]
+    voter: Voter,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Voter {
+    Auto,
+    Gpu,
+    Cpu,
 }
 
 #[derive(Subcommand, Debug)]
@@ -269,13 +280,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let log = cli::report::Log::new(cli.verbose, cli.quiet, cli.timings);
     let choice = backend(cli.backend);
+    let voter = match cli.voter {
+        Voter::Auto => straighten::VoterChoice::Auto,
+        Voter::Gpu => straighten::VoterChoice::Gpu,
+        Voter::Cpu => straighten::VoterChoice::Cpu,
+    };
     let run = match cli.command {
         Command::Correct(a) => cli::batch::Job::correct(a.input, a.estimation.params(), a.output, a.diagnostics, a.json),
         Command::Estimate(a) => cli::batch::Job::estimate(a.input, a.estimation.params(), a.json),
         Command::Apply(a) => cli::batch::Job::apply(a.input, a.model, a.output, a.json),
     };
     match run {
-        Ok(job) => job.run(choice, &log),
+        Ok(job) => job.run(choice, voter, &log),
         Err(usage) => {
             log.error(&usage);
             ExitCode::from(2)

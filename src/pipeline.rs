@@ -19,6 +19,8 @@ use crate::model::{image_centre, DistortionModel};
 use crate::params::{CorrectParams, EstimateParams};
 use crate::solver::{self, Minimisation};
 
+static CPU_VOTER: hough::CpuVoter = hough::CpuVoter { max_chunk_cells: 0 };
+
 /// Smallest image side the method accepts (the cleaning and the gradient need a few pixels).
 pub const MIN_SIDE: u32 = 8;
 
@@ -158,6 +160,22 @@ pub struct Corrector {
     edges: EdgeKernels,
     hough: GpuHough,
     remap: RemapKernels,
+    voter: VoterChoice,
+}
+
+/// Where the Hough transform votes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VoterChoice {
+    /// The GPU kernels on a GPU; the native CPU voter on a CPU adapter (lavapipe, llvmpipe,
+    /// WARP), where emulated atomics are several times slower than plain CPU code (see the
+    /// bench report). Both give the same integer sums.
+    #[default]
+    Auto,
+    /// Always the GPU kernels (`hough_vote.wgsl`, `hough_peaks.wgsl`).
+    Gpu,
+    /// Always the native CPU voter ([`hough::gather_chunk`]).
+    Cpu,
 }
 
 impl Corrector {
@@ -182,8 +200,25 @@ impl Corrector {
             edges: EdgeKernels::new(&ctx)?,
             hough: GpuHough::new(&ctx, 0)?,
             remap: RemapKernels::new(&ctx)?,
+            voter: VoterChoice::Auto,
             ctx,
         })
+    }
+
+    /// Choose where the Hough transform votes (default [`VoterChoice::Auto`]).
+    pub fn with_voter(mut self, voter: VoterChoice) -> Self {
+        self.voter = voter;
+        self
+    }
+
+    /// The voter that [`estimate`](Self::estimate) uses.
+    pub fn voter(&self) -> &dyn HoughVoter {
+        match self.voter {
+            VoterChoice::Gpu => &self.hough,
+            VoterChoice::Cpu => &CPU_VOTER,
+            VoterChoice::Auto if self.ctx.is_cpu() => &CPU_VOTER,
+            VoterChoice::Auto => &self.hough,
+        }
     }
 
     /// The device context.
@@ -239,7 +274,7 @@ impl Corrector {
         params.validate()?;
         let mut timings = Timings::default();
         let edges = self.detect_edges(grey, params, &mut timings)?;
-        estimate_from_edges(&edges, params, &self.hough, timings)
+        estimate_from_edges(&edges, params, self.voter(), timings)
     }
 
     /// Correct an image with a model (stage 4), keeping its colour type and bit depth.

@@ -15,7 +15,7 @@ use image::{DynamicImage, ImageReader};
 
 use straighten::diagnostics;
 use straighten::summary::{parse_model, EstimateSummary, FailureSummary, ModelFile};
-use straighten::{BackendChoice, CorrectParams, Corrector, Error, Estimate, EstimateParams, GreyImage, RemapPlan};
+use straighten::{BackendChoice, CorrectParams, Corrector, Error, Estimate, EstimateParams, GreyImage, RemapPlan, VoterChoice};
 
 use super::inputs::{expand, Input};
 use super::output::{commit, encode, plan, stage, Planned};
@@ -80,7 +80,7 @@ impl Job {
     }
 
     /// Run every input and return the exit status.
-    pub fn run(mut self, backend: BackendChoice, log: &Log) -> ExitCode {
+    pub fn run(mut self, backend: BackendChoice, voter: VoterChoice, log: &Log) -> ExitCode {
         self.timings = log.timings;
         let total = self.planned.len();
         let mut collector = Collector::new(log, self.json, total + self.list_errors.len());
@@ -97,7 +97,7 @@ impl Job {
         let mut corrector = None;
         if !todo.is_empty() {
             let t = Instant::now();
-            match Corrector::with_backend(backend) {
+            match Corrector::with_backend(backend).map(|c| c.with_voter(voter)) {
                 Ok(c) => {
                     log.verbose(&format!("adapter: {} (ready in {} ms)", c.context().describe(), t.elapsed().as_millis()));
                     corrector = Some(c);
@@ -109,7 +109,7 @@ impl Job {
             }
         }
         if let Some(c) = corrector {
-            collector = self.pipeline(c, backend, &todo, collector, log);
+            collector = self.pipeline(c, backend, voter, &todo, collector, log);
         }
         for (k, e) in self.list_errors.iter().enumerate() {
             let name = e.split(": ").next().unwrap_or("").to_string();
@@ -124,7 +124,7 @@ impl Job {
         }
     }
 
-    fn pipeline(&self, corrector: Corrector, backend: BackendChoice, todo: &[usize], mut collector: Collector, log: &Log) -> Collector {
+    fn pipeline(&self, corrector: Corrector, backend: BackendChoice, voter: VoterChoice, todo: &[usize], mut collector: Collector, log: &Log) -> Collector {
         let decoders = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
         let writers = 2;
         let planned = &self.planned;
@@ -194,7 +194,7 @@ impl Job {
                             // One attempt at a new device; if it fails, the rest are reported as
                             // not processed instead of hanging.
                             plans.clear();
-                            corrector = Corrector::with_backend(backend).ok();
+                            corrector = Corrector::with_backend(backend).ok().map(|c| c.with_voter(voter));
                             match &corrector {
                                 Some(_) => log.info("the GPU device was lost; continuing on a new device"),
                                 None => log.error("the GPU device was lost and no new one could be created; stopping"),
