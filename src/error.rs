@@ -14,9 +14,9 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 pub enum Error {
     /// No wgpu adapter could be found for the requested backends.
     #[error(
-        "no usable GPU adapter ({backends}): install a GPU driver, or Mesa's software Vulkan \
-         (`apt-get install mesa-vulkan-drivers`), or try the GL backend (`--backend gl` / \
-         `WGPU_BACKEND=gl`)"
+        "no GPU adapter found (tried {backends}): install the GPU's driver, or Mesa's software \
+         drivers, which run on the CPU: `apt-get install mesa-vulkan-drivers` (Vulkan) or \
+         `apt-get install libegl1 libgl1-mesa-dri` (OpenGL, `--backend gl`)"
     )]
     NoAdapter {
         /// The backends that were searched, as text.

@@ -33,9 +33,10 @@ struct Cli {
     /// Print nothing but errors and the JSON asked for.
     #[arg(short, long, global = true)]
     quiet: bool,
-    /// Which wgpu backend to use (auto tries Vulkan/Metal/DX12, then GL).
-    #[arg(long, value_enum, default_value_t = Backend::Auto, global = true)]
-    backend: Backend,
+    /// Which wgpu backend to use (auto tries Vulkan/Metal/DX12, then GL). Default: auto, or
+    /// WGPU_BACKEND (vulkan, gl, metal, dx12) when set.
+    #[arg(long, value_enum, global = true)]
+    backend: Option<Backend>,
     /// Print the wall time of each stage of each image on stderr.
     #[arg(long, global = true)]
     timings: bool,
@@ -279,7 +280,8 @@ fn main() -> ExitCode {
     let _runtime_dir = quiet_mesa_runtime_dir();
     let cli = Cli::parse();
     let log = cli::report::Log::new(cli.verbose, cli.quiet, cli.timings);
-    let choice = backend(cli.backend);
+    let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
+    let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));
     let voter = match cli.voter {
         Voter::Auto => straighten::VoterChoice::Auto,
         Voter::Gpu => straighten::VoterChoice::Gpu,

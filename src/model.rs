@@ -282,7 +282,7 @@ impl DistortionModel {
     }
 
     /// The inverse radial table of §2.4 (Alg. 8, 22–23): entry m holds r/m where r̂(r) = m, for
-    /// m = 0, 1, …, ⌊r̂(r₁)⌋ (entry 0 holds the limit 1/L(0) = 1). The source point of an
+    /// m = 0, 1, …, ⌈r̂(r₁)⌉ + 1 (entry 0 holds the limit 1/L(0) = 1). The source point of an
     /// undistorted point u is `c + (u − c)·ratio(|u − c|)`, with the ratio linearly interpolated.
     ///
     /// Fails when the model is not invertible over the image.
@@ -299,14 +299,27 @@ impl DistortionModel {
                 height,
             });
         }
-        let n = r_hat_max.floor() as usize;
+        // Up to the first integer at or past r̂(r₁), plus one, so that interpolation covers every
+        // pixel up to the furthest corner; entries past r₁ exist only while r̂ still increases.
+        let n = r_hat_max.ceil() as usize + 1;
         let mut ratio = Vec::with_capacity(n + 1);
         ratio.push(1.0f64);
         let mut prev = 0.0;
+        let hi = 2.0 * r1;
         for m in 1..=n {
             let target = m as f64;
             let guess = if prev > 0.0 { prev * target / (target - 1.0) } else { target };
-            let r = self.inverse_radial(target, guess, prev, r1).unwrap_or(r1);
+            let limit = if target <= r_hat_max { r1 } else { hi };
+            let root = self.inverse_radial(target, guess, prev, limit).filter(|&r| target <= r_hat_max || self.radial_derivative(r) > 0.0);
+            let Some(r) = root else {
+                // r̂ stops increasing just past r₁: extend the last interval linearly so that the
+                // corner's last fraction of a pixel is still covered.
+                if ratio.len() >= 2 && (ratio.len() as f64) < r_hat_max + 2.0 {
+                    let k = ratio.len();
+                    ratio.push(2.0 * ratio[k - 1] - ratio[k - 2]);
+                }
+                break;
+            };
             ratio.push(r / target);
             prev = r;
         }

@@ -78,7 +78,14 @@ impl GpuContext {
             let Ok(adapter) = instance.request_adapter(&options).await else { continue };
             return Self::from_adapter(&adapter).await;
         }
-        let names: Vec<String> = tried.iter().map(|b| format!("{b:?}")).collect();
+        let name = |b: &wgpu::Backends| match *b {
+            wgpu::Backends::VULKAN => "Vulkan",
+            wgpu::Backends::GL => "OpenGL",
+            wgpu::Backends::METAL => "Metal",
+            wgpu::Backends::DX12 => "DirectX 12",
+            _ => "Vulkan/Metal/DirectX 12",
+        };
+        let names: Vec<&str> = tried.iter().map(name).collect();
         Err(Error::NoAdapter { backends: names.join(", then ") })
     }
 

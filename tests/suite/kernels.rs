@@ -1,0 +1,163 @@
+//! Every GPU kernel against its CPU twin on seeded random inputs, with odd sizes so that partial
+//! workgroups are exercised. Integer outputs (votes, candidates) must be exactly equal.
+
+use crate::common::{gpu, Rng};
+use straighten::correct::{remap_cpu, RemapPlan};
+use straighten::edges::{gradient, RecursiveGaussian};
+use straighten::hough::{self, ChunkInfo, CpuVoter, HoughGrid, HoughVoter, VotePoint};
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::params::{CorrectParams, Framing, HoughParams};
+
+fn random_image(w: usize, h: usize, seed: u64) -> Vec<f32> {
+    let mut rng = Rng::new(seed);
+    // Smooth-ish content plus noise, on the 0..255 scale.
+    (0..w * h)
+        .map(|k| {
+            let (x, y) = ((k % w) as f64, (k / w) as f64);
+            (128.0 + 60.0 * (x * 0.21).sin() * (y * 0.13).cos() + rng.range(-40.0, 40.0)) as f32
+        })
+        .collect()
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+#[test]
+fn gaussian_matches_cpu_twin() {
+    let Some(c) = gpu() else { return };
+    for (w, h, sigma) in [(65usize, 33usize, 2.0), (130, 71, 1.0), (7, 300, 3.5)] {
+        let img = random_image(w, h, 11 + w as u64);
+        let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
+        let gpu_out = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, true).unwrap().gx;
+        let mut cpu = img.clone();
+        filter.apply(&mut cpu, w, h);
+        let d = max_diff(&gpu_out, &cpu);
+        assert!(d < 2e-3, "{w}x{h} sigma {sigma}: max diff {d}");
+    }
+}
+
+#[test]
+fn gradient_matches_cpu_twin() {
+    let Some(c) = gpu() else { return };
+    for (w, h) in [(65usize, 33usize), (17, 129)] {
+        let img = random_image(w, h, 5 + h as u64);
+        let filter = RecursiveGaussian::new(2.0, 4);
+        let g = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let mut smooth = img.clone();
+        filter.apply(&mut smooth, w, h);
+        let (gx, gy) = gradient(&smooth, w, h);
+        assert!(max_diff(&g.gx, &gx) < 2e-3, "gx");
+        assert!(max_diff(&g.gy, &gy) < 2e-3, "gy");
+    }
+}
+
+fn random_points(n: usize, seed: u64, grid: &HoughGrid, spread: f32) -> Vec<VotePoint> {
+    let mut rng = Rng::new(seed);
+    let mut v: Vec<VotePoint> = Vec::with_capacity(n);
+    for i in 0..n {
+        if i % 3 == 0 {
+            // Points on a few lines, so that there are real peaks.
+            let line = (i / 3) % 7;
+            let theta = line as f64 * 0.41 + 0.2;
+            let (s, c) = theta.sin_cos();
+            let t = rng.range(-1.0, 1.0) * f64::from(spread);
+            let rho = line as f64 * 23.0 - 60.0;
+            let angle = ((theta / grid.angle_step).round() as u32) % grid.angle_cells;
+            v.push(VotePoint { x: (c * rho - s * t) as f32, y: (s * rho + c * t) as f32, angle, _pad: 0 });
+        } else {
+            v.push(VotePoint {
+                x: rng.range(-1.0, 1.0) as f32 * spread,
+                y: rng.range(-1.0, 1.0) as f32 * spread,
+                angle: (rng.next_u64() % u64::from(grid.angle_cells)) as u32,
+                _pad: 0,
+            });
+        }
+    }
+    v.sort_by_key(|p| p.angle);
+    v
+}
+
+#[test]
+fn gpu_votes_equal_cpu_votes_exactly() {
+    let Some(c) = gpu() else { return };
+    let grid = HoughGrid::new(&HoughParams::default(), 300.0);
+    let pts = random_points(2001, 7, &grid, 300.0);
+    // One chunk with every angle (its halo columns duplicate the seam), and small chunks.
+    for max_cells in [grid.chunk_cells(grid.angle_cells), grid.chunk_cells(257)] {
+        let gpu_chunks = c.hough_voter().accumulators(&grid, &pts, max_cells).unwrap();
+        for (chunk, acc) in gpu_chunks {
+            let mut cpu = vec![0u32; grid.chunk_cells(chunk.angles) as usize];
+            hough::vote_chunk(&grid, &pts, &chunk, &mut cpu);
+            assert_eq!(acc.len(), cpu.len());
+            if let Some(i) = (0..cpu.len()).find(|&i| acc[i] != cpu[i]) {
+                panic!("chunk {chunk:?}: cell {i} (column {}, distance {}): gpu {} cpu {}", i / grid.distance_cells as usize, i % grid.distance_cells as usize, acc[i], cpu[i]);
+            }
+            assert!(cpu.iter().any(|&v| v > 0));
+        }
+    }
+}
+
+#[test]
+fn candidates_agree_between_gpu_twin_and_gather() {
+    let Some(c) = gpu() else { return };
+    let grid = HoughGrid::new(&HoughParams::default(), 250.0);
+    let slices: Vec<Vec<VotePoint>> = (0..3).map(|s| random_points(1500, 100 + s, &grid, 250.0)).collect();
+    let min = 3 * hough::VOTE_SCALE;
+    let from_gpu = c.hough_voter().vote(&grid, &slices, min).unwrap();
+    let from_gather = CpuVoter::default().vote(&grid, &slices, min).unwrap();
+    assert_eq!(from_gpu, from_gather);
+    // The literal twins: whole-slice vote, then the peak search.
+    for (s, pts) in slices.iter().enumerate() {
+        let chunk = ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, _pad: [0; 3] };
+        let mut acc = vec![0u32; grid.chunk_cells(grid.angle_cells) as usize];
+        hough::vote_chunk(&grid, pts, &chunk, &mut acc);
+        let twin = hough::peaks_chunk(&grid, &chunk, s as u32, &acc, min);
+        assert_eq!(twin, from_gather[s], "slice {s}");
+        assert!(!twin.is_empty());
+    }
+    // Chunked gathering gives the same candidates.
+    let chunked = CpuVoter { max_chunk_cells: grid.chunk_cells(100) }.vote(&grid, &slices, min).unwrap();
+    assert_eq!(chunked, from_gather);
+}
+
+#[test]
+fn gpu_remap_matches_cpu_twin() {
+    let Some(c) = gpu() else { return };
+    let mut rng = Rng::new(9);
+    let (w, h) = (97u32, 61u32);
+    let rgba: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
+    for (kind, p1, p2, framing) in [
+        (ModelKind::Division, 0.8, 0.1, Framing::Authors),
+        (ModelKind::Polynomial, 0.3, 0.05, Framing::Fit),
+        (ModelKind::Division, -0.2, -0.04, Framing::Same),
+        (ModelKind::Polynomial, 1.5, 0.2, Framing::Fill),
+    ] {
+        let m = DistortionModel::from_normalized(kind, p1, p2, 50.3, 28.7, w, h);
+        let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, ..Default::default() }).unwrap();
+        let gpu_out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+        let src: Vec<f32> = rgba.iter().map(|&v| f32::from(v) / 255.0).collect();
+        let cpu = remap_cpu(&plan, &src, 4);
+        let mut off = 0;
+        for (g, c) in gpu_out.iter().zip(&cpu) {
+            let c = (c.clamp(0.0, 1.0) * 255.0).round() as i32;
+            let d = (i32::from(*g) - c).abs();
+            assert!(d <= 1, "{kind:?}: gpu {g} cpu {c}");
+            off += usize::from(d > 0);
+        }
+        assert!(off * 200 < cpu.len(), "{kind:?}: {off} channel values differ by 1");
+    }
+}
+
+#[test]
+fn sixteen_bit_remap_keeps_every_bit() {
+    let Some(c) = gpu() else { return };
+    let mut rng = Rng::new(10);
+    let (w, h) = (41u32, 23u32);
+    let rgba: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
+    let m = DistortionModel::identity(ModelKind::Division, 20.0, 11.0);
+    let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    let out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+    assert_eq!(out, rgba);
+}

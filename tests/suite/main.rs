@@ -1,0 +1,11 @@
+//! The integration tests, in one binary (one build of wgpu). GPU tests run on whatever adapter
+//! wgpu finds (lavapipe in CI); without one they are skipped, unless `STRAIGHTEN_REQUIRE_GPU=1`
+//! (set by `.ci/run`), in which case a missing adapter fails them.
+
+mod common;
+
+mod kernels;
+mod maths;
+mod pipeline;
+mod reference;
+mod shaders;

@@ -1,0 +1,182 @@
+//! Model maths against closed forms and brute force: normalisation (eq. 12–15), invertibility
+//! (Alg. 6), the inverse table (§2.4), the solver (Alg. 7).
+
+use crate::common::Rng;
+use glam::DVec2;
+use straighten::lines::LinePoints;
+use straighten::model::{max_corner_distance, DistortionModel, ModelKind};
+use straighten::params::SolverParams;
+use straighten::solver;
+
+const KINDS: [ModelKind; 2] = [ModelKind::Division, ModelKind::Polynomial];
+
+#[test]
+fn normalised_parameters_round_trip() {
+    let mut rng = Rng::new(1);
+    for _ in 0..2000 {
+        let kind = KINDS[(rng.next_u64() % 2) as usize];
+        let (w, h) = (rng.range(16.0, 6000.0) as u32, rng.range(16.0, 4000.0) as u32);
+        let cx = rng.range(-0.2, 1.2) * f64::from(w);
+        let cy = rng.range(-0.2, 1.2) * f64::from(h);
+        let p1 = rng.range(-0.6, 4.0);
+        let p2 = rng.range(-0.3, 1.0);
+        let m = DistortionModel::from_normalized(kind, p1, p2, cx, cy, w, h);
+        let (q1, q2) = m.normalized(w, h);
+        assert!((q1 - p1).abs() < 1e-9 * (1.0 + p1.abs()), "{kind:?} p1 {p1} -> {q1}");
+        assert!((q2 - p2).abs() < 1e-9 * (1.0 + p2.abs()), "{kind:?} p2 {p2} -> {q2}");
+    }
+}
+
+#[test]
+fn normalisation_matches_its_definition() {
+    // p1 is the relative correction at the furthest corner, p2 at half that distance (eq. 12, 14).
+    let (w, h) = (1072, 712);
+    let m = DistortionModel { kind: ModelKind::Division, k1: -1.5e-6, k2: -1.2e-12, cx: 523.3, cy: 349.2 };
+    let r1 = max_corner_distance(m.cx, m.cy, w, h);
+    assert!((r1 - (1071.0f64 - 523.3).hypot(711.0 - 349.2)).abs() < 1e-9);
+    let (p1, p2) = m.normalized(w, h);
+    assert!((p1 - (m.radial(r1) / r1 - 1.0)).abs() < 1e-12);
+    assert!((p2 - (m.radial(r1 / 2.0) / (r1 / 2.0) - 1.0)).abs() < 1e-12);
+    let poly = DistortionModel { kind: ModelKind::Polynomial, k1: 8e-7, k2: 8.8e-12, cx: 527.7, cy: 347.8 };
+    let (p1, p2) = poly.normalized(w, h);
+    let r1 = poly.r_max(w, h);
+    assert!((p1 - (poly.radial(r1) / r1 - 1.0)).abs() < 1e-12);
+    assert!((p2 - (poly.radial(r1 / 2.0) / (r1 / 2.0) - 1.0)).abs() < 1e-12);
+    // The one-parameter models of the Hough slices have p1 = p.
+    for kind in KINDS {
+        for p in [0.0, 0.1, 1.0, 2.7] {
+            let m = DistortionModel::one_parameter(kind, p, 500.0, 300.0, max_corner_distance(500.0, 300.0, w, h));
+            assert!((m.normalized(w, h).0 - p).abs() < 1e-12, "{kind:?} {p}");
+        }
+    }
+}
+
+/// r̂ increasing on [0, r1] (and, for division, the denominator positive), by dense sampling.
+fn brute_force_invertible(m: &DistortionModel, r1: f64) -> Option<bool> {
+    let n = 200_000;
+    let mut prev = 0.0;
+    let mut margin = f64::INFINITY;
+    for i in 1..=n {
+        let r = r1 * i as f64 / n as f64;
+        let u = r * r;
+        if m.kind == ModelKind::Division {
+            let d = m.poly(u);
+            margin = margin.min(d.abs());
+            if d <= 0.0 {
+                return Some(false);
+            }
+        }
+        let v = m.radial(r);
+        let dv = m.radial_derivative(r);
+        margin = margin.min(dv.abs());
+        if v <= prev || dv <= 0.0 {
+            return if margin < 1e-6 { None } else { Some(false) };
+        }
+        prev = v;
+    }
+    if margin < 1e-6 { None } else { Some(true) }
+}
+
+#[test]
+fn invertibility_agrees_with_brute_force() {
+    let mut rng = Rng::new(2);
+    let (w, h) = (800, 600);
+    let mut seen = [0usize; 2];
+    for _ in 0..3000 {
+        let kind = KINDS[(rng.next_u64() % 2) as usize];
+        let cx = rng.range(0.0, 800.0);
+        let cy = rng.range(0.0, 600.0);
+        let r1 = max_corner_distance(cx, cy, w, h);
+        let k1 = rng.range(-3.0, 3.0) / (r1 * r1);
+        let k2 = rng.range(-3.0, 3.0) / (r1 * r1 * r1 * r1);
+        let m = DistortionModel { kind, k1, k2, cx, cy };
+        let Some(truth) = brute_force_invertible(&m, r1) else { continue };
+        assert_eq!(m.is_invertible(w, h), truth, "{m:?}");
+        seen[truth as usize] += 1;
+    }
+    assert!(seen[0] > 300 && seen[1] > 300, "both outcomes exercised: {seen:?}");
+}
+
+#[test]
+fn inverse_table_matches_direct_newton() {
+    let mut rng = Rng::new(3);
+    let (w, h) = (1072, 712);
+    let mut tested = 0;
+    while tested < 40 {
+        let kind = KINDS[(rng.next_u64() % 2) as usize];
+        let p1 = rng.range(-0.4, 6.0);
+        let p2 = rng.range(-0.2, 0.4);
+        let m = DistortionModel::from_normalized(kind, p1, p2, rng.range(450.0, 620.0), rng.range(300.0, 420.0), w, h);
+        let Ok(lut) = m.inverse_lut(w, h) else { continue };
+        tested += 1;
+        let r1 = m.r_max(w, h);
+        // Exact at the samples.
+        let rh_max = m.radial(r1);
+        let inverse = |t: f64| if t <= rh_max { m.inverse_radial(t, t, 0.0, r1) } else { m.inverse_radial(t, r1, r1, 2.0 * r1) };
+        assert!(lut.ratio.len() >= rh_max.floor() as usize + 2, "the table covers the furthest corner");
+        for (i, &ratio) in lut.ratio.iter().enumerate().skip(1) {
+            let Some(r) = inverse(i as f64) else {
+                assert_eq!(i, lut.ratio.len() - 1, "only the last entry may be extrapolated");
+                continue;
+            };
+            assert!((ratio - r / i as f64).abs() < 1e-9, "{m:?} at {i}");
+            assert!((m.radial(ratio * i as f64) - i as f64).abs() < 1e-6);
+        }
+        // Interpolated in between (linearly, as Alg. 8): the source radius is within 0.05 px.
+        for _ in 0..200 {
+            let rh = rng.range(0.5, (lut.ratio.len() - 2) as f64);
+            let via_lut = lut.ratio_at(rh).unwrap() * rh;
+            let direct = inverse(rh).unwrap();
+            assert!((via_lut - direct).abs() < 0.05, "{m:?}: r̂ {rh}: {via_lut} vs {direct}");
+        }
+    }
+}
+
+/// Points on straight lines seen through `truth`, as a Hough call would deliver them.
+fn distorted_lines(truth: &DistortionModel, w: u32, h: u32) -> Vec<LinePoints> {
+    let r1 = truth.r_max(w, h);
+    let mut lines = Vec::new();
+    for k in 0..12 {
+        let horizontal = k % 2 == 0;
+        let offset = 60.0 + (k / 2) as f64 * 90.0;
+        let mut lp = LinePoints::default();
+        for i in 0..200 {
+            let t = -200.0 + i as f64 * 6.0;
+            let (ux, uy) = if horizontal { (t, offset) } else { (offset + 40.0, t) };
+            let (dx, dy) = (ux - truth.cx, uy - truth.cy);
+            let rh = dx.hypot(dy);
+            let Some(r) = truth.inverse_radial(rh, rh, 0.0, r1) else { continue };
+            let p = DVec2::new(truth.cx + dx * r / rh, truth.cy + dy * r / rh);
+            if p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) && p.y < f64::from(h) {
+                lp.original.push(p);
+                lp.corrected.push(p);
+            }
+        }
+        if lp.len() > 10 {
+            lines.push(lp);
+        }
+    }
+    lines
+}
+
+#[test]
+fn newton_recovers_a_model_from_exact_lines() {
+    let (w, h) = (640, 480);
+    for kind in KINDS {
+        let truth = DistortionModel::from_normalized(kind, 0.6, 0.1, 335.0, 228.0, w, h);
+        let lines = distorted_lines(&truth, w, h);
+        let start = DistortionModel::one_parameter(kind, 0.5, 319.5, 239.5, max_corner_distance(319.5, 239.5, w, h));
+        let e0 = solver::energy(&lines, &start);
+        let m = solver::minimise(&start, &lines, w, h, &SolverParams::default());
+        assert!(m.energy <= e0, "never worse than the start");
+        assert!(m.energy < 1e-4 * e0, "{kind:?}: E {} from {e0}", m.energy);
+        assert!((m.model.cx - truth.cx).hypot(m.model.cy - truth.cy) < 2.0, "{kind:?}: centre {:?}", m.model);
+        let (p1, p2) = m.model.normalized(w, h);
+        assert!((p1 - 0.6).abs() < 0.02 && (p2 - 0.1).abs() < 0.01, "{kind:?}: p {p1} {p2}");
+        // With the centre fixed, only p1, p2 move.
+        let fixed = SolverParams { optimize_center: false, ..Default::default() };
+        let m = solver::minimise(&start, &lines, w, h, &fixed);
+        assert_eq!((m.model.cx, m.model.cy), (start.cx, start.cy));
+        assert!(m.energy < e0);
+    }
+}

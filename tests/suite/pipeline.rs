@@ -1,0 +1,79 @@
+//! The whole pipeline on synthetic scenes whose lines are exactly straight, rendered through known
+//! division and polynomial models, mild and strong, with the centre off the middle.
+
+use crate::common::{gpu, render, straightness, Checkerboard, Facade, Scene};
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::{CorrectParams, EstimateParams};
+
+const W: u32 = 640;
+const H: u32 = 480;
+
+fn check(scene: &dyn Scene, kind: ModelKind, p1: f64, p2: f64, grid: bool, seed: u64) {
+    let Some(c) = gpu() else { return };
+    let truth = DistortionModel::from_normalized(kind, p1, p2, 0.53 * f64::from(W), 0.46 * f64::from(H), W, H);
+    let img = render(scene, &truth, W, H, seed);
+    let params = EstimateParams { model: kind, ..Default::default() };
+    let e = c.estimate(&img, &params).unwrap_or_else(|err| panic!("{kind:?} p1 {p1}: {err}"));
+    let (rms, lines) = straightness(scene, &truth, &e.model, W, H);
+    let (rms_before, _) = straightness(scene, &truth, &DistortionModel::identity(kind, truth.cx, truth.cy), W, H);
+    let dc = (e.model.cx - truth.cx).hypot(e.model.cy - truth.cy);
+    let diag = f64::from(W).hypot(f64::from(H));
+    eprintln!(
+        "{kind:?} p1 {p1} p2 {p2}: {} lines found, rms {rms:.3} px over {lines} true lines (uncorrected {rms_before:.2}), centre off by {dc:.1} px, p {:?}",
+        e.lines.len(),
+        e.normalized()
+    );
+    assert!(lines >= 10, "the scene has lines in view");
+    assert!(rms <= 0.5, "{kind:?} p1 {p1}: residual {rms} px");
+    assert!(rms < rms_before / 4.0, "the correction straightens: {rms} vs {rms_before}");
+    if grid {
+        assert!(dc <= 0.02 * diag, "{kind:?} p1 {p1}: centre off by {dc} px");
+    }
+    // The corrected image has the input's size and colour type.
+    let out = c.correct(&img, &e.model, &CorrectParams::default()).unwrap();
+    assert_eq!((out.width(), out.height(), out.color()), (W, H, img.color()));
+}
+
+fn board() -> Checkerboard {
+    Checkerboard { cell: 40.0, origin: [7.0, 3.0], extent: 3000.0 }
+}
+
+#[test]
+fn checkerboard_division_mild() {
+    check(&board(), ModelKind::Division, 0.3, 0.05, true, 1);
+}
+
+#[test]
+fn checkerboard_division_strong() {
+    check(&board(), ModelKind::Division, 2.0, 0.2, true, 2);
+}
+
+#[test]
+fn checkerboard_polynomial_mild() {
+    check(&board(), ModelKind::Polynomial, 0.25, 0.05, true, 3);
+}
+
+#[test]
+fn checkerboard_polynomial_strong() {
+    check(&board(), ModelKind::Polynomial, 1.0, 0.2, true, 4);
+}
+
+#[test]
+fn facade_division_mild() {
+    check(&Facade::new(f64::from(W), f64::from(H), 5), ModelKind::Division, 0.3, 0.05, false, 5);
+}
+
+#[test]
+fn facade_division_strong() {
+    check(&Facade::new(f64::from(W), f64::from(H), 6), ModelKind::Division, 2.0, 0.2, false, 6);
+}
+
+#[test]
+fn facade_polynomial_mild() {
+    check(&Facade::new(f64::from(W), f64::from(H), 7), ModelKind::Polynomial, 0.25, 0.05, false, 7);
+}
+
+#[test]
+fn facade_polynomial_strong() {
+    check(&Facade::new(f64::from(W), f64::from(H), 8), ModelKind::Polynomial, 1.0, 0.2, false, 8);
+}
