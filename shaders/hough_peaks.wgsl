@@ -11,7 +11,7 @@ struct ChunkInfo {
     columns: u32,
     acc_offset: u32,
     point_offset: u32,
-    _pad0: u32,
+    point_count: u32,
     _pad1: u32,
     _pad2: u32,
 }

@@ -23,7 +23,7 @@ struct ChunkInfo {
     columns: u32,
     acc_offset: u32,
     point_offset: u32,
-    _pad0: u32,
+    point_count: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -51,10 +51,10 @@ override DISTANCE_WINDOW: i32;
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.x >= params.points {
+    let chunk = chunks[id.y];
+    if id.x >= chunk.point_count {
         return;
     }
-    let chunk = chunks[id.y];
     let p = points[chunk.point_offset + id.x];
     let a_cells = params.angle_cells;
     let d_cells = i32(params.distance_cells);

@@ -57,8 +57,10 @@ pub struct ChunkInfo {
     pub acc_offset: u32,
     /// Offset of the slice's first point in the point buffer.
     pub point_offset: u32,
+    /// Number of points of the slice.
+    pub point_count: u32,
     /// Padding.
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 2],
 }
 const _: () = assert!(std::mem::size_of::<ChunkInfo>() == 32);
 
@@ -293,9 +295,19 @@ pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &
 /// No accumulator larger than three columns is ever held. The sums are the same integers as
 /// [`vote_chunk`]'s, so the candidates equal [`peaks_chunk`]'s.
 ///
-/// `points` must be sorted by angle; `first_angle`/`angles` is the range of interior columns.
+/// `first_angle`/`angles` is the range of interior columns. Points are best passed sorted by
+/// angle (as [`hough`] does); others are sorted here, and points with an angle outside the grid
+/// are ignored.
 pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
     let a_cells = grid.angle_cells;
+    let sorted: std::borrow::Cow<'_, [VotePoint]> = if points.windows(2).all(|w| w[0].angle <= w[1].angle) && points.last().is_none_or(|p| p.angle < a_cells) {
+        std::borrow::Cow::Borrowed(points)
+    } else {
+        let mut v: Vec<VotePoint> = points.iter().filter(|p| p.angle < a_cells).copied().collect();
+        v.sort_by_key(|p| p.angle);
+        std::borrow::Cow::Owned(v)
+    };
+    let points: &[VotePoint] = &sorted;
     let d = grid.distance_cells as usize;
     let window = grid.window as i64;
     // start[a]..start[a+1]: the points of angle a.
@@ -703,8 +715,19 @@ pub fn hough(
         .filter(|p| p.corrected.is_finite() && p.corrected_tangent.is_finite())
         .collect();
 
+    // Slices whose model folds the image (not one-to-one, Alg. 6) are not candidates: their
+    // corrected points are meaningless. They keep v_i = 0.
     let slice_models: Vec<DistortionModel> =
         slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
+    let usable: Vec<bool> = slice_models.iter().map(|m| m.is_invertible(width, height)).collect();
+    if !usable.iter().any(|&u| u) {
+        return Err(crate::error::Error::failed(format!(
+            "no distortion slice in p = [{}, {}] gives a one-to-one {} model for this image",
+            slices.first().copied().unwrap_or(0.0),
+            slices.last().copied().unwrap_or(0.0),
+            kind
+        )));
+    }
 
     // Alg. 11: each slice's points, corrected by the slice's model.
     let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
@@ -727,7 +750,11 @@ pub fn hough(
     // CPUs, fewer conflicting atomics on GPUs). The integer sums do not depend on the order.
     let all_points: Vec<Vec<VotePoint>> = slice_models
         .par_iter()
-        .map(|m| {
+        .zip(usable.par_iter())
+        .map(|(m, &ok)| {
+            if !ok {
+                return Vec::new();
+            }
             let mut v = slice_points(m);
             v.sort_by_key(|p| p.angle);
             v

@@ -270,21 +270,20 @@ mod tests {
 
     #[test]
     fn tls_fit_recovers_a_line_and_its_residual() {
-        // Points on 3x - 4y + 10 = 0 (normal (0.6, -0.8), c = 2), with +-0.5 offsets along the
-        // normal: the sum of squared distances is n * 0.25.
+        // Points on 0.6x - 0.8y + 2 = 0, two at each position, 0.5 px on either side: the fit is
+        // the line itself and the sum of squared distances is n * 0.25.
         let n = DVec2::new(0.6, -0.8);
-        let pts: Vec<DVec2> = (0..40)
-            .map(|i| {
-                let t = i as f64 * 3.0 - 50.0;
-                let on = DVec2::new(0.8, 0.6) * t - n * 2.0;
-                on + n * if i % 2 == 0 { 0.5 } else { -0.5 }
-            })
-            .collect();
+        let mut pts = Vec::new();
+        for i in 0..40 {
+            let on = DVec2::new(0.8, 0.6) * (i as f64 * 3.0 - 50.0) - n * 2.0;
+            pts.push(on + n * 0.5);
+            pts.push(on - n * 0.5);
+        }
         let (l, ss) = LineEquation::fit(pts.iter().copied()).unwrap();
-        let s = l.a.signum() * 1.0;
+        let s = l.a.signum();
         assert!((l.a * s - 0.6).abs() < 1e-9 && (l.b * s + 0.8).abs() < 1e-9, "{l:?}");
         assert!((l.c * s - 2.0).abs() < 1e-9, "{l:?}");
-        assert!((ss - 40.0 * 0.25).abs() < 1e-6, "{ss}");
+        assert!((ss - 80.0 * 0.25).abs() < 1e-6, "{ss}");
     }
 
     #[test]

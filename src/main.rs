@@ -89,8 +89,11 @@ pub struct EstimationArgs {
     #[arg(long = "model", value_enum, default_value_t = ModelArg::Division)]
     pub model: ModelArg,
     /// High Canny threshold, a percentile of the gradient norm in (0, 1).
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = 0.8, allow_negative_numbers = true)]
     pub canny_high: f64,
+    /// Low Canny threshold, a percentile of the gradient norm in (0, canny-high].
+    #[arg(long, default_value_t = 0.7, allow_negative_numbers = true)]
+    pub canny_low: f64,
     /// Smallest normalised distortion parameter of the Hough transform.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub p_min: f64,
@@ -221,6 +224,7 @@ impl EstimationArgs {
             ModelArg::Polynomial => ModelKind::Polynomial,
         };
         p.edges.canny_high = self.canny_high;
+        p.edges.canny_low = self.canny_low;
         p.hough.p_min = self.p_min;
         p.hough.p_max = self.p_max;
         p.hough.max_distance_in_pixels = self.max_distance;

@@ -253,7 +253,7 @@ impl EstimateParams {
             }
         }
         if e.canny_low > e.canny_high {
-            return Err(Error::param("canny-low", e.canny_low, "must not exceed canny-high"));
+            return Err(Error::param("canny-high", e.canny_high, "must be at least canny-low (0.7 unless set)"));
         }
         check_finite("min-low-threshold", e.min_low_threshold)?;
         check_finite("min-high-threshold", e.min_high_threshold)?;

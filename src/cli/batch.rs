@@ -84,6 +84,7 @@ impl Job {
         self.timings = log.timings;
         let total = self.planned.len();
         let mut collector = Collector::new(log, self.json, total + self.list_errors.len());
+        collector.results_on_stdout = matches!(self.mode, Mode::Estimate { .. });
         // Inputs that need no GPU work: unreadable directories, existing outputs.
         let mut todo: Vec<usize> = Vec::new();
         let skip = self.output.as_ref().is_some_and(|o| o.skip_existing);
@@ -129,7 +130,7 @@ impl Job {
         let writers = 2;
         let planned = &self.planned;
         std::thread::scope(|s| {
-            let (dec_tx, dec_rx) = sync_channel::<(usize, Result<(DynamicImage, Duration), String>)>(decoders);
+            let (dec_tx, dec_rx) = sync_channel::<(usize, Result<(Decoded, Duration), String>)>(decoders);
             let next = Arc::new(AtomicUsize::new(0));
             for _ in 0..decoders {
                 let tx = dec_tx.clone();
@@ -165,11 +166,13 @@ impl Job {
             });
 
             let mut corrector = Some(corrector);
+            let lose_device_after: Option<usize> = std::env::var("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER").ok().and_then(|v| v.parse().ok());
+            let mut processed = 0usize;
             let mut plans: HashMap<(u32, u32), Result<RemapPlan, String>> = HashMap::new();
             for (i, decoded) in dec_rx {
                 let p = &planned[i];
                 let name = display(&p.input);
-                let (img, decode_time) = match decoded {
+                let (Decoded { image: img, metadata }, decode_time) = match decoded {
                     Ok(x) => x,
                     Err(reason) => {
                         let _ = out_tx.send((i, name.clone(), failed(&name, reason)));
@@ -180,7 +183,18 @@ impl Job {
                     let _ = out_tx.send((i, name.clone(), failed(&name, "not processed: the GPU device was lost".into())));
                     continue;
                 };
-                match self.process(c, i, &name, img, decode_time, &mut plans) {
+                if lose_device_after == Some(processed) {
+                    // Test hook (STRAIGHTEN_TEST_LOSE_DEVICE_AFTER): lose the device for real.
+                    c.context().device.destroy();
+                }
+                processed += 1;
+                // A panic is a bug, but a batch server must not lose the other images to it.
+                let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(c, i, &name, img, metadata.clone(), decode_time, &mut plans)))
+                    .unwrap_or_else(|p| {
+                        let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+                        Err(Error::Gpu { stage: "internal error (please report)", reason: what })
+                    });
+                match step {
                     Ok(Step::Write(job)) => {
                         let _ = wr_tx.send(job);
                     }
@@ -215,6 +229,7 @@ impl Job {
         index: usize,
         name: &str,
         img: DynamicImage,
+        metadata: Metadata,
         decode_time: Duration,
         plans: &mut HashMap<(u32, u32), Result<RemapPlan, String>>,
     ) -> Result<Step, Error> {
@@ -250,6 +265,7 @@ impl Job {
                     name: name.to_string(),
                     planned: p.clone(),
                     image: corrected,
+                    metadata,
                     json_file: Some(serde_json::to_string_pretty(&s).unwrap_or_default() + "\n"),
                     json_line: serde_json::to_string(&s).unwrap_or_default(),
                     extra,
@@ -285,6 +301,7 @@ impl Job {
                     name: name.to_string(),
                     planned: p.clone(),
                     image: corrected,
+                    metadata,
                     json_file: None,
                     json_line: line.to_string(),
                     extra: Vec::new(),
@@ -332,6 +349,7 @@ struct WriteJob {
     name: String,
     planned: Planned,
     image: DynamicImage,
+    metadata: Metadata,
     json_file: Option<String>,
     json_line: String,
     extra: Vec<(PathBuf, DynamicImage)>,
@@ -368,14 +386,14 @@ fn write_job(job: &WriteJob, force: bool, quality: u8) -> Result<(), String> {
     let p = &job.planned;
     let target = p.corrected();
     refuse_overwriting_input(&target, &p.input)?;
-    let mut staged = vec![stage(&target, &encode(&job.image, p.format, quality)?)?];
+    let mut staged = vec![stage(&target, &encode(&job.image, p.format, quality, &job.metadata)?)?];
     if let Some(j) = &job.json_file {
         refuse_overwriting_input(&p.json(), &p.input)?;
         staged.push(stage(&p.json(), j.as_bytes())?);
     }
     for (path, img) in &job.extra {
         refuse_overwriting_input(path, &p.input)?;
-        staged.push(stage(path, &encode(img, image::ImageFormat::Png, quality)?)?);
+        staged.push(stage(path, &encode(img, image::ImageFormat::Png, quality, &Metadata::default())?)?);
     }
     commit(staged, force).map(|_| ())
 }
@@ -417,7 +435,7 @@ fn describe(e: &Estimate) -> String {
 }
 
 /// Read and decode an image file, applying its EXIF orientation; errors name the cause in words.
-pub fn decode(path: &Path) -> Result<DynamicImage, String> {
+pub fn decode(path: &Path) -> Result<Decoded, String> {
     let meta = std::fs::metadata(path).map_err(|e| io_reason(&e))?;
     if meta.is_dir() {
         return Err("is a directory".into());
@@ -426,16 +444,67 @@ pub fn decode(path: &Path) -> Result<DynamicImage, String> {
     if bytes.is_empty() {
         return Err("empty file (0 bytes)".into());
     }
-    let reader = ImageReader::new(std::io::Cursor::new(&bytes)).with_guessed_format().map_err(|e| io_reason(&e))?;
+    let mut reader = ImageReader::new(std::io::Cursor::new(&bytes)).with_guessed_format().map_err(|e| io_reason(&e))?;
+    if reader.format().is_none() {
+        // Formats without a signature (TGA, some PNM) are known by their extension only.
+        if let Some(f) = path.extension().and_then(|e| e.to_str()).and_then(image::ImageFormat::from_extension) {
+            if matches!(f, image::ImageFormat::Tga) {
+                reader.set_format(f);
+            } else {
+                let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_uppercase();
+                return Err(format!("not a {ext} file (its content is not an image this program can read)"));
+            }
+        }
+    }
     let Some(format) = reader.format() else {
         return Err("not an image this program can read (unrecognised format)".into());
     };
     let fmt = format!("{format:?}").to_uppercase();
+    if format == image::ImageFormat::Jpeg && !jpeg_is_complete(&bytes) {
+        return Err("truncated JPEG (no end-of-image marker after the last scan)".into());
+    }
     let mut decoder = reader.into_decoder().map_err(|e| image_reason(&fmt, &e))?;
-    let orientation = image::ImageDecoder::orientation(&mut decoder).unwrap_or(image::metadata::Orientation::NoTransforms);
+    let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
+    let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
+    // The EXIF orientation is applied to the pixels before estimating, so the model refers to
+    // the upright image; the tag is then reset to "no transform" for the outputs.
+    let orientation = exif
+        .as_mut()
+        .and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e))
+        .unwrap_or(image::metadata::Orientation::NoTransforms);
     let mut img = DynamicImage::from_decoder(decoder).map_err(|e| image_reason(&fmt, &e))?;
     img.apply_orientation(orientation);
-    Ok(img)
+    Ok(Decoded { image: img, metadata: Metadata { icc, exif } })
+}
+
+/// What an image carries besides its pixels, copied to the corrected image where the output
+/// format can hold it.
+#[derive(Clone, Debug, Default)]
+pub struct Metadata {
+    /// ICC colour profile.
+    pub icc: Option<Vec<u8>>,
+    /// EXIF block (orientation reset).
+    pub exif: Option<Vec<u8>>,
+}
+
+/// A decoded input.
+pub struct Decoded {
+    /// Pixels, upright.
+    pub image: DynamicImage,
+    /// ICC and EXIF.
+    pub metadata: Metadata,
+}
+
+/// A JPEG ends its last scan (SOS, FF DA) with an end-of-image marker (FF D9); a file cut short
+/// does not, although decoders fill the missing part with grey without complaint. (Entropy-coded
+/// data never holds FF D9; an embedded thumbnail's markers come before the main scan.)
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let find_last = |m: [u8; 2]| bytes.windows(2).rposition(|w| w == m);
+    match (find_last([0xFF, 0xDA]), find_last([0xFF, 0xD9])) {
+        (Some(sos), Some(eoi)) => eoi > sos,
+        (None, _) => true, // no scan at all: let the decoder say what is wrong
+        (Some(_), None) => false,
+    }
 }
 
 fn io_reason(e: &std::io::Error) -> String {
@@ -460,7 +529,7 @@ fn image_reason(format: &str, e: &image::ImageError) -> String {
         _ if truncated => format!("truncated {format} (unexpected end of file)"),
         E::Unsupported(u) => format!("unsupported {format} ({u})"),
         E::Limits(l) => format!("image too large to decode ({l})"),
-        E::Decoding(d) => format!("corrupt {format} ({d})"),
+        E::Decoding(d) => format!("corrupt {format} ({})", d.to_string().trim_start_matches("Format error decoding ").trim_start_matches(&format!("{format}: ")).trim_start_matches(&format!("{}: ", format.to_lowercase()))),
         _ => format!("cannot decode {format} ({text})"),
     }
 }

@@ -115,7 +115,12 @@ pub fn expand(args: &InputArgs) -> Result<(Vec<Input>, Vec<String>), String> {
     let mut errors = Vec::new();
     for p in listed {
         if p.is_dir() {
+            let before = out.len();
             walk(&p, Path::new(""), args.recursive, &mut out, &mut errors);
+            if out.len() == before {
+                let hint = if args.recursive { "" } else { " (use --recursive for subdirectories)" };
+                errors.push(format!("{}: no images found in this directory{hint}", p.display()));
+            }
         } else {
             out.push(Input { path: p, relative_dir: PathBuf::new() });
         }

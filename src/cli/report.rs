@@ -57,6 +57,8 @@ pub enum Outcome {
 pub struct Collector {
     log: Log,
     json: bool,
+    /// Print the per-image line on stdout (the result of `estimate`) rather than stderr.
+    pub results_on_stdout: bool,
     next: usize,
     pending: BTreeMap<usize, (String, Outcome)>,
     /// Images done.
@@ -79,7 +81,7 @@ impl Collector {
             );
             b
         });
-        Collector { log: log.clone(), json, next: 0, pending: BTreeMap::new(), done: 0, skipped: 0, failed: 0, bar }
+        Collector { log: log.clone(), json, results_on_stdout: false, next: 0, pending: BTreeMap::new(), done: 0, skipped: 0, failed: 0, bar }
     }
 
     /// Record the outcome of input `index` (named `name`).
@@ -102,7 +104,9 @@ impl Collector {
                 if let Some(t) = timings {
                     self.print(&format!("{name}: {t}"));
                 }
-                if self.bar.is_none() && !self.log.quiet {
+                if self.results_on_stdout && !self.json {
+                    let _ = writeln!(out, "{name}: {message}");
+                } else if self.bar.is_none() && !self.log.quiet {
                     self.print(&format!("{name}: {message}"));
                 }
             }

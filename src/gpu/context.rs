@@ -193,6 +193,8 @@ impl GpuContext {
             pollster::block_on(internal.pop()),
         ];
         if let Some(e) = errors.into_iter().flatten().next() {
+            // A lost device shows up as validation errors first; let its callback run.
+            let _ = self.device.poll(wgpu::PollType::Poll);
             self.check_lost()?;
             return Err(Error::Gpu { stage, reason: e.to_string() });
         }

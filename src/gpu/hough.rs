@@ -54,6 +54,8 @@ struct Batch {
     /// The slices whose points are uploaded, in upload order.
     uploaded: Vec<usize>,
     cells: u64,
+    /// Points uploaded.
+    points: u64,
 }
 
 impl GpuHough {
@@ -70,32 +72,39 @@ impl GpuHough {
         })
     }
 
-    fn batches(&self, grid: &HoughGrid, slices: usize, points: usize) -> Vec<Batch> {
+    /// Group the chunks of every non-empty slice into batches that fit the accumulator budget
+    /// and the point buffer's binding limit.
+    fn batches(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>]) -> Vec<Batch> {
         let max_cells = self.accumulator_budget / 4;
+        let max_point_bytes = self.ctx.max_binding();
         let parts = split_slice(grid, max_cells);
-        let point_bytes = (points as u64 * 16).max(16);
-        let max_slices_per_batch = (self.ctx.max_binding() / point_bytes).max(1) as usize;
         let mut out: Vec<Batch> = Vec::new();
-        let mut cur = Batch { chunks: Vec::new(), slices: Vec::new(), uploaded: Vec::new(), cells: 0 };
-        for s in 0..slices {
+        let empty = || Batch { chunks: Vec::new(), slices: Vec::new(), uploaded: Vec::new(), cells: 0, points: 0 };
+        let mut cur = empty();
+        for (s, pts) in slices.iter().enumerate() {
+            if pts.is_empty() {
+                continue;
+            }
+            let n = pts.len() as u64;
             for &(first, angles) in &parts {
                 let cells = grid.chunk_cells(angles);
                 let new_slice = cur.uploaded.last() != Some(&s);
-                if !cur.chunks.is_empty()
-                    && (cur.cells + cells > max_cells || (new_slice && cur.uploaded.len() >= max_slices_per_batch))
-                {
-                    out.push(std::mem::replace(&mut cur, Batch { chunks: Vec::new(), slices: Vec::new(), uploaded: Vec::new(), cells: 0 }));
+                let extra_points = if new_slice { n } else { 0 };
+                if !cur.chunks.is_empty() && (cur.cells + cells > max_cells || (cur.points + extra_points) * 16 > max_point_bytes) {
+                    out.push(std::mem::replace(&mut cur, empty()));
                 }
                 if cur.uploaded.last() != Some(&s) {
                     cur.uploaded.push(s);
+                    cur.points += n;
                 }
                 cur.chunks.push(ChunkInfo {
                     first_angle: first,
                     angles,
                     columns: angles + 2,
                     acc_offset: cur.cells as u32,
-                    point_offset: ((cur.uploaded.len() - 1) * points) as u32,
-                    _pad: [0; 3],
+                    point_offset: (cur.points - n) as u32,
+                    point_count: n as u32,
+                    _pad: [0; 2],
                 });
                 cur.slices.push(s);
                 cur.cells += cells;
@@ -118,11 +127,11 @@ impl GpuHough {
         want_accumulator: bool,
     ) -> Result<(Vec<Candidate>, u32, Option<Vec<u32>>)> {
         let ctx = &self.ctx;
-        let n_points = slices.first().map_or(0, |s| s.len()) as u32;
+        let n_points = batch.chunks.iter().map(|c| c.point_count).max().unwrap_or(0);
         let acc_bytes = batch.cells * 4;
         let cand_bytes = u64::from(capacity) * 16;
         let (rb_count, rb_cand, rb_acc) = ctx.scoped("hough", || {
-            let mut pts: Vec<VotePoint> = Vec::with_capacity(batch.uploaded.len() * n_points as usize);
+            let mut pts: Vec<VotePoint> = Vec::with_capacity(batch.points as usize);
             for &s in &batch.uploaded {
                 pts.extend_from_slice(&slices[s]);
             }
@@ -224,8 +233,8 @@ impl GpuHough {
     pub fn accumulators(&self, grid: &HoughGrid, points: &[VotePoint], max_chunk_cells: u64) -> Result<Vec<(ChunkInfo, Vec<u32>)>> {
         let mut out = Vec::new();
         for (first, angles) in split_slice(grid, max_chunk_cells) {
-            let chunk = ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, _pad: [0; 3] };
-            let batch = Batch { chunks: vec![chunk], slices: vec![0], uploaded: vec![0], cells: grid.chunk_cells(angles) };
+            let chunk = ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, point_count: points.len() as u32, _pad: [0; 2] };
+            let batch = Batch { chunks: vec![chunk], slices: vec![0], uploaded: vec![0], cells: grid.chunk_cells(angles), points: points.len() as u64 };
             let (_, _, acc) = self.run_batch(grid, &[points.to_vec()], &batch, u32::MAX, 1, true)?;
             out.push((chunk, acc.unwrap_or_default()));
         }
@@ -235,13 +244,9 @@ impl GpuHough {
 
 impl HoughVoter for GpuHough {
     fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>> {
-        let n_points = slices.first().map_or(0, |s| s.len());
         let mut result: Vec<Vec<Candidate>> = vec![Vec::new(); slices.len()];
-        if n_points == 0 {
-            return Ok(result);
-        }
         let mut capacity: u32 = 1 << 16;
-        for batch in self.batches(grid, slices.len(), n_points) {
+        for batch in self.batches(grid, slices) {
             let (mut cands, mut found, _) = self.run_batch(grid, slices, &batch, min_score, capacity, false)?;
             if found > capacity {
                 // More candidates than room: run this batch again with enough room.

@@ -10,7 +10,19 @@ use straighten::{Corrector, DistortionModel};
 /// adapter and `STRAIGHTEN_REQUIRE_GPU` is not set.
 pub fn gpu() -> Option<&'static Corrector> {
     static GPU: OnceLock<Result<Corrector, String>> = OnceLock::new();
-    let c = GPU.get_or_init(|| Corrector::new().map_err(|e| e.to_string()));
+    let c = GPU.get_or_init(|| {
+        // Mesa's software drivers complain on stderr without a runtime directory.
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+            let dir = std::env::temp_dir().join(format!("straighten-tests-{}", std::process::id()));
+            if std::fs::create_dir_all(&dir).is_ok() {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+                // SAFETY: set once, before any thread of this test reads the environment.
+                unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+            }
+        }
+        Corrector::new().map_err(|e| e.to_string())
+    });
     match c {
         Ok(c) => Some(c),
         Err(e) => {

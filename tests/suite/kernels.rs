@@ -110,7 +110,7 @@ fn candidates_agree_between_gpu_twin_and_gather() {
     assert_eq!(from_gpu, from_gather);
     // The literal twins: whole-slice vote, then the peak search.
     for (s, pts) in slices.iter().enumerate() {
-        let chunk = ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, _pad: [0; 3] };
+        let chunk = ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
         let mut acc = vec![0u32; grid.chunk_cells(grid.angle_cells) as usize];
         hough::vote_chunk(&grid, pts, &chunk, &mut acc);
         let twin = hough::peaks_chunk(&grid, &chunk, s as u32, &acc, min);

@@ -4,6 +4,7 @@
 
 mod common;
 
+mod cli;
 mod kernels;
 mod maths;
 mod pipeline;
