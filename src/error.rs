@@ -107,6 +107,12 @@ pub enum Error {
         /// What is wrong with it.
         reason: String,
     },
+    /// The image could not be decoded; the reason says why in words.
+    #[error("{reason}")]
+    Decode {
+        /// For example "truncated PNG (unexpected end of file)".
+        reason: String,
+    },
     /// The image could not be decoded or encoded.
     #[error("{0}")]
     Image(#[from] image::ImageError),

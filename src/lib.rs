@@ -38,6 +38,7 @@ pub mod edges;
 pub mod error;
 pub mod gpu;
 pub mod hough;
+pub mod io;
 pub mod lines;
 pub mod model;
 pub mod params;

@@ -11,9 +11,10 @@ use std::sync::mpsc::{channel, sync_channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use image::{DynamicImage, ImageReader};
+use image::DynamicImage;
 
 use straighten::diagnostics;
+use straighten::io::{decode_file, Decoded, Metadata};
 use straighten::summary::{parse_model, EstimateSummary, FailureSummary, ModelFile};
 use straighten::{BackendChoice, CorrectParams, Corrector, Error, Estimate, EstimateParams, GreyImage, RemapPlan, VoterChoice};
 
@@ -139,7 +140,7 @@ impl Job {
                     let k = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&i) = todo.get(k) else { break };
                     let t = Instant::now();
-                    let r = decode(&planned[i].input).map(|img| (img, t.elapsed()));
+                    let r = decode_file(&planned[i].input).map(|img| (img, t.elapsed())).map_err(|e| e.to_string());
                     if tx.send((i, r)).is_err() {
                         break;
                     }
@@ -434,102 +435,3 @@ fn describe(e: &Estimate) -> String {
     )
 }
 
-/// Read and decode an image file, applying its EXIF orientation; errors name the cause in words.
-pub fn decode(path: &Path) -> Result<Decoded, String> {
-    let meta = std::fs::metadata(path).map_err(|e| io_reason(&e))?;
-    if meta.is_dir() {
-        return Err("is a directory".into());
-    }
-    let bytes = std::fs::read(path).map_err(|e| io_reason(&e))?;
-    if bytes.is_empty() {
-        return Err("empty file (0 bytes)".into());
-    }
-    let mut reader = ImageReader::new(std::io::Cursor::new(&bytes)).with_guessed_format().map_err(|e| io_reason(&e))?;
-    if reader.format().is_none() {
-        // Formats without a signature (TGA, some PNM) are known by their extension only.
-        if let Some(f) = path.extension().and_then(|e| e.to_str()).and_then(image::ImageFormat::from_extension) {
-            if matches!(f, image::ImageFormat::Tga) {
-                reader.set_format(f);
-            } else {
-                let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_uppercase();
-                return Err(format!("not a {ext} file (its content is not an image this program can read)"));
-            }
-        }
-    }
-    let Some(format) = reader.format() else {
-        return Err("not an image this program can read (unrecognised format)".into());
-    };
-    let fmt = format!("{format:?}").to_uppercase();
-    if format == image::ImageFormat::Jpeg && !jpeg_is_complete(&bytes) {
-        return Err("truncated JPEG (no end-of-image marker after the last scan)".into());
-    }
-    let mut decoder = reader.into_decoder().map_err(|e| image_reason(&fmt, &e))?;
-    let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
-    let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
-    // The EXIF orientation is applied to the pixels before estimating, so the model refers to
-    // the upright image; the tag is then reset to "no transform" for the outputs.
-    let orientation = exif
-        .as_mut()
-        .and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e))
-        .unwrap_or(image::metadata::Orientation::NoTransforms);
-    let mut img = DynamicImage::from_decoder(decoder).map_err(|e| image_reason(&fmt, &e))?;
-    img.apply_orientation(orientation);
-    Ok(Decoded { image: img, metadata: Metadata { icc, exif } })
-}
-
-/// What an image carries besides its pixels, copied to the corrected image where the output
-/// format can hold it.
-#[derive(Clone, Debug, Default)]
-pub struct Metadata {
-    /// ICC colour profile.
-    pub icc: Option<Vec<u8>>,
-    /// EXIF block (orientation reset).
-    pub exif: Option<Vec<u8>>,
-}
-
-/// A decoded input.
-pub struct Decoded {
-    /// Pixels, upright.
-    pub image: DynamicImage,
-    /// ICC and EXIF.
-    pub metadata: Metadata,
-}
-
-/// A JPEG ends its last scan (SOS, FF DA) with an end-of-image marker (FF D9); a file cut short
-/// does not, although decoders fill the missing part with grey without complaint. (Entropy-coded
-/// data never holds FF D9; an embedded thumbnail's markers come before the main scan.)
-fn jpeg_is_complete(bytes: &[u8]) -> bool {
-    let find_last = |m: [u8; 2]| bytes.windows(2).rposition(|w| w == m);
-    match (find_last([0xFF, 0xDA]), find_last([0xFF, 0xD9])) {
-        (Some(sos), Some(eoi)) => eoi > sos,
-        (None, _) => true, // no scan at all: let the decoder say what is wrong
-        (Some(_), None) => false,
-    }
-}
-
-fn io_reason(e: &std::io::Error) -> String {
-    match e.kind() {
-        std::io::ErrorKind::NotFound => "no such file".into(),
-        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
-        std::io::ErrorKind::IsADirectory => "is a directory".into(),
-        _ => e.to_string(),
-    }
-}
-
-fn image_reason(format: &str, e: &image::ImageError) -> String {
-    use image::ImageError as E;
-    let text = e.to_string();
-    let truncated = matches!(e, E::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof)
-        || text.contains("end of file")
-        || text.contains("EOF")
-        || text.contains("unexpected end")
-        || text.contains("No more data")
-        || text.contains("fill whole buffer");
-    match e {
-        _ if truncated => format!("truncated {format} (unexpected end of file)"),
-        E::Unsupported(u) => format!("unsupported {format} ({u})"),
-        E::Limits(l) => format!("image too large to decode ({l})"),
-        E::Decoding(d) => format!("corrupt {format} ({})", d.to_string().trim_start_matches("Format error decoding ").trim_start_matches(&format!("{format}: ")).trim_start_matches(&format!("{}: ", format.to_lowercase()))),
-        _ => format!("cannot decode {format} ({text})"),
-    }
-}

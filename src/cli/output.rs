@@ -103,7 +103,7 @@ fn storable(img: &DynamicImage, format: ImageFormat) -> DynamicImage {
 
 /// Encode an image in `format` (JPEG at `quality`), with the ICC profile and EXIF block where
 /// the format holds them (PNG, JPEG, WebP: both; TIFF: the profile).
-pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &super::batch::Metadata) -> Result<Vec<u8>, String> {
+pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &straighten::io::Metadata) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
     let img = storable(img, format);
     let mut bytes = Vec::new();

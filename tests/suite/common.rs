@@ -177,9 +177,16 @@ pub fn distort(model: &DistortionModel, ux: f64, uy: f64, r_max: f64) -> Option<
 /// Render `scene` as seen through `model` (the distorted image, which `model` corrects), with
 /// 4×4 supersampling and a little seeded noise.
 pub fn render(scene: &dyn Scene, model: &DistortionModel, width: u32, height: u32, seed: u64) -> DynamicImage {
+    render_with(scene, model, width, height, seed, 4)
+}
+
+/// [`render`] with `S`×`S` supersampling.
+pub fn render_with(scene: &dyn Scene, model: &DistortionModel, width: u32, height: u32, seed: u64, supersample: usize) -> DynamicImage {
     let mut rng = Rng::new(seed);
     let mut img = GrayImage::new(width, height);
-    const S: usize = 4;
+    let s_ = supersample.max(1);
+    #[allow(non_snake_case)]
+    let S = s_;
     for y in 0..height {
         for x in 0..width {
             let mut acc = 0.0;

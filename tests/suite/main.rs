@@ -5,7 +5,9 @@
 mod common;
 
 mod cli;
+mod fuzz;
 mod kernels;
+mod limits;
 mod maths;
 mod pipeline;
 mod reference;

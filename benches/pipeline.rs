@@ -1,0 +1,130 @@
+//! Criterion benches of every stage on `examples/building.png`, the whole estimate and
+//! correction, and a scaling bench on one synthetic scene at 0.25–24 megapixels.
+//!
+//! `cargo bench --bench pipeline` (all), `cargo bench --bench pipeline -- stages` (one group).
+//! On lavapipe the GPU numbers are CPU-emulated; see `benches/README.md`.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use image::{DynamicImage, GrayImage, Luma};
+
+use straighten::edges::{self, RecursiveGaussian};
+use straighten::hough::{self, CpuVoter, HoughVoter};
+use straighten::model::{image_centre, DistortionModel, ModelKind};
+use straighten::pipeline::estimate_from_edges;
+use straighten::{CorrectParams, Corrector, EstimateParams, GreyImage, RemapPlan, Timings, VoterChoice};
+
+fn building() -> DynamicImage {
+    image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).expect("examples/building.png")
+}
+
+/// A distorted checkerboard with a few rectangles: the scaling scene.
+fn scene(width: u32, height: u32) -> DynamicImage {
+    let m = DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 0.52 * f64::from(width), 0.47 * f64::from(height), width, height);
+    let cell = f64::from(width.max(height)) / 24.0;
+    DynamicImage::ImageLuma8(GrayImage::from_fn(width, height, |x, y| {
+        let (u, v) = m.undistort(f64::from(x), f64::from(y));
+        let (i, j) = ((u / cell).floor() as i64, (v / cell).floor() as i64);
+        Luma([if (i + j).rem_euclid(2) == 0 { 50 } else { 205 }])
+    }))
+}
+
+fn stages(c: &mut Criterion) {
+    let corrector = Corrector::new().expect("an adapter");
+    let img = building();
+    let grey = GreyImage::from_image(&img);
+    let p = EstimateParams::default();
+    let (w, h) = (grey.width, grey.height);
+    let filter = RecursiveGaussian::new(p.edges.gaussian_sigma, p.edges.gaussian_iterations());
+    let mut g = c.benchmark_group("stages");
+    g.sample_size(20);
+    g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
+    let grad = corrector.edge_kernels().run(corrector.context(), &grey.data, w, h, &filter, false).unwrap();
+    g.bench_function("canny", |b| b.iter(|| edges::canny(black_box(&grad.gx), &grad.gy, w as usize, h as usize, &p.edges)));
+    let raw = edges::canny(&grad.gx, &grad.gy, w as usize, h as usize, &p.edges);
+    g.bench_function("cleaning", |b| {
+        b.iter(|| {
+            let mut e = raw.clone();
+            edges::clean(&mut e, &p.clean);
+            e
+        })
+    });
+    let mut cleaned = raw.clone();
+    edges::clean(&mut cleaned, &p.clean);
+    let (cx, cy) = image_centre(w, h);
+    let id = DistortionModel::identity(ModelKind::Division, cx, cy);
+    let slices = p.hough.slices();
+    let cpu = CpuVoter::default();
+    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
+        g.bench_function(BenchmarkId::new("hough_first_31_slices", name), |b| {
+            b.iter(|| hough::hough(&cleaned.points, &id, ModelKind::Division, &slices, &p.hough, w, h, voter).unwrap())
+        });
+    }
+    let first = hough::hough(&cleaned.points, &id, ModelKind::Division, &slices, &p.hough, w, h, &cpu).unwrap();
+    let model = first.slice_model;
+    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
+        g.bench_function(BenchmarkId::new("hough_one_slice", name), |b| {
+            b.iter(|| hough::hough(&cleaned.points, &model, ModelKind::Division, &[0.0], &p.hough, w, h, voter).unwrap())
+        });
+    }
+    g.bench_function("newton_one_minimisation", |b| b.iter(|| straighten::solver::minimise(&model, &first.lines, w, h, &p.solver)));
+    g.bench_function("optimisation_loop_and_first_hough", |b| b.iter(|| estimate_from_edges(&cleaned, &p, &cpu, Timings::default()).unwrap()));
+    let est = corrector.estimate(&img, &p).unwrap();
+    g.bench_function("lut", |b| b.iter(|| est.model.inverse_lut(w, h).unwrap()));
+    let plan = RemapPlan::new(&est.model, w, h, &CorrectParams::default()).unwrap();
+    g.bench_function("remap_gpu", |b| b.iter(|| corrector.correct_with_plan(&img, &plan).unwrap()));
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
+    g.bench_function("decode_png", |b| b.iter(|| straighten::io::decode_bytes(black_box(&bytes), Some("png")).unwrap()));
+    g.bench_function("encode_png", |b| {
+        b.iter(|| {
+            let mut v = Vec::new();
+            img.write_to(&mut std::io::Cursor::new(&mut v), image::ImageFormat::Png).unwrap();
+            v
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("whole");
+    g.sample_size(10);
+    g.bench_function("startup_device_and_pipelines", |b| {
+        b.iter_custom(|n| {
+            let t = Instant::now();
+            for _ in 0..n {
+                black_box(Corrector::new().unwrap());
+            }
+            t.elapsed()
+        })
+    });
+    for voter in [VoterChoice::Auto, VoterChoice::Gpu] {
+        let c2 = Corrector::new().unwrap().with_voter(voter);
+        g.bench_function(BenchmarkId::new("estimate", format!("{voter:?}").to_lowercase()), |b| b.iter(|| c2.estimate(&img, &p).unwrap()));
+    }
+    g.bench_function("correct", |b| b.iter(|| corrector.correct(&img, &est.model, &CorrectParams::default()).unwrap()));
+    g.finish();
+}
+
+fn scaling(c: &mut Criterion) {
+    let corrector = Corrector::new().expect("an adapter");
+    let p = EstimateParams::default();
+    let mut g = c.benchmark_group("scaling");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(20));
+    for mp in [0.25f64, 1.0, 4.0, 12.0, 24.0] {
+        let w = (mp * 1e6 * 1.5).sqrt().round() as u32;
+        let h = (f64::from(w) / 1.5).round() as u32;
+        let img = scene(w, h);
+        g.throughput(Throughput::Elements(u64::from(w) * u64::from(h)));
+        g.bench_with_input(BenchmarkId::new("estimate_and_correct", format!("{mp}MP")), &img, |b, img| {
+            b.iter(|| {
+                let e = corrector.estimate(img, &p).unwrap();
+                corrector.correct(img, &e.model, &CorrectParams::default()).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, stages, scaling);
+criterion_main!(benches);

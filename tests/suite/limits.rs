@@ -1,0 +1,37 @@
+//! Large images: 24 megapixels run within the adapter's limits; an image beyond them is refused
+//! with a message that names the limit and the size.
+
+use crate::common::{gpu, render_with, straightness, Checkerboard};
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::params::Framing;
+use straighten::{CorrectParams, Error, EstimateParams};
+
+#[test]
+fn a_24_megapixel_image_is_estimated_and_corrected() {
+    let Some(c) = gpu() else { return };
+    let (w, h) = (6000u32, 4000u32);
+    let truth = DistortionModel::from_normalized(ModelKind::Division, 0.4, 0.06, 3120.0, 1930.0, w, h);
+    let board = Checkerboard { cell: 230.0, origin: [11.0, 5.0], extent: 20_000.0 };
+    let img = render_with(&board, &truth, w, h, 24, 1);
+    let e = c.estimate(&img, &EstimateParams::default()).unwrap();
+    let (rms, lines) = straightness(&board, &truth, &e.model, w, h);
+    let dc = (e.model.cx - truth.cx).hypot(e.model.cy - truth.cy);
+    eprintln!("24 MP: {} lines, rms {rms:.3} px over {lines} lines, centre off by {dc:.1} px, p {:?}", e.lines.len(), e.normalized());
+    assert!(rms <= 0.5, "rms {rms}");
+    assert!(dc <= 0.02 * f64::from(w).hypot(f64::from(h)), "centre off by {dc}");
+    let out = c.correct(&img, &e.model, &CorrectParams::default()).unwrap();
+    assert_eq!((out.width(), out.height()), (w, h));
+}
+
+#[test]
+fn an_image_beyond_the_texture_limit_is_refused_naming_the_limit() {
+    let Some(c) = gpu() else { return };
+    let limit = c.context().limits.max_texture_dimension_2d;
+    let (w, h) = (limit + 1, 16);
+    let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
+    let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 8.0);
+    let err = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap_err();
+    assert!(matches!(err, Error::TooLarge { limit_name: "max_texture_dimension_2d", .. }), "{err:?}");
+    let msg = err.to_string();
+    assert!(msg.contains(&format!("{w}x{h}")) && msg.contains(&limit.to_string()), "{msg}");
+}
