@@ -44,6 +44,10 @@ struct Cli {
     /// CPU adapter such as lavapipe), gpu or cpu. All give the same result.
     #[arg(long, value_enum, default_value_t = Voter::Auto, global = true)]
     voter: Voter,
+    /// Images processed at the same time (default 3; large images wait for room: at most about
+    /// 26 megapixels are in flight).
+    #[arg(short, long, global = true, value_parser = clap::value_parser!(u16).range(1..=64))]
+    jobs: Option<u16>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -297,7 +301,10 @@ fn main() -> ExitCode {
         Command::Apply(a) => cli::batch::Job::apply(a.input, a.model, a.output, a.json),
     };
     match run {
-        Ok(job) => job.run(choice, voter, &log),
+        Ok(job) => {
+            let jobs = cli.jobs.map_or(3, usize::from);
+            job.run(choice, voter, jobs, &log)
+        }
         Err(usage) => {
             log.error(&usage);
             ExitCode::from(2)

@@ -37,6 +37,7 @@ pub struct Job {
     planned: Vec<Planned>,
     list_errors: Vec<String>,
     timings: bool,
+    jobs: usize,
 }
 
 fn prepare(input: &InputArgs, output: Option<&OutputArgs>) -> Result<(Vec<Planned>, Vec<String>), String> {
@@ -51,14 +52,14 @@ impl Job {
         params.validate().map_err(|e| e.to_string())?;
         let correct = output.correct_params();
         let (planned, list_errors) = prepare(&input, Some(&output))?;
-        Ok(Job { mode: Mode::Correct { params, correct, diagnostics }, json, output: Some(output), planned, list_errors, timings: false })
+        Ok(Job { mode: Mode::Correct { params, correct, diagnostics }, json, output: Some(output), planned, list_errors, timings: false, jobs: 1 })
     }
 
     /// `straighten estimate`.
     pub fn estimate(input: InputArgs, params: EstimateParams, json: bool) -> Result<Job, String> {
         params.validate().map_err(|e| e.to_string())?;
         let (planned, list_errors) = prepare(&input, None)?;
-        Ok(Job { mode: Mode::Estimate { params }, json, output: None, planned, list_errors, timings: false })
+        Ok(Job { mode: Mode::Estimate { params }, json, output: None, planned, list_errors, timings: false, jobs: 1 })
     }
 
     /// `straighten apply`.
@@ -70,7 +71,7 @@ impl Job {
         }
         let correct = output.correct_params();
         let (planned, list_errors) = prepare(&input, Some(&output))?;
-        Ok(Job { mode: Mode::Apply { model, model_path, correct }, json, output: Some(output), planned, list_errors, timings: false })
+        Ok(Job { mode: Mode::Apply { model, model_path, correct }, json, output: Some(output), planned, list_errors, timings: false, jobs: 1 })
     }
 
     fn verb(&self) -> &'static str {
@@ -81,8 +82,9 @@ impl Job {
     }
 
     /// Run every input and return the exit status.
-    pub fn run(mut self, backend: BackendChoice, voter: VoterChoice, log: &Log) -> ExitCode {
+    pub fn run(mut self, backend: BackendChoice, voter: VoterChoice, jobs: usize, log: &Log) -> ExitCode {
         self.timings = log.timings;
+        self.jobs = jobs;
         let total = self.planned.len();
         let mut collector = Collector::new(log, self.json, total + self.list_errors.len());
         collector.results_on_stdout = matches!(self.mode, Mode::Estimate { .. });
@@ -166,58 +168,85 @@ impl Job {
                 collector
             });
 
-            let mut corrector = Some(corrector);
+            // Several images in flight on the GPU stage: the serial parts of one (Canny, the
+            // Newton solver, line capture) overlap the parallel parts of another.
+            let slot = Mutex::new((Some(Arc::new(corrector)), 0u64));
             let lose_device_after: Option<usize> = std::env::var("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER").ok().and_then(|v| v.parse().ok());
-            let mut processed = 0usize;
-            let mut plans: HashMap<(u32, u32), Result<RemapPlan, String>> = HashMap::new();
-            for (i, decoded) in dec_rx {
-                let p = &planned[i];
-                let name = display(&p.input);
-                let (Decoded { image: img, metadata }, decode_time) = match decoded {
-                    Ok(x) => x,
-                    Err(reason) => {
-                        let _ = out_tx.send((i, name.clone(), failed(&name, reason)));
-                        continue;
-                    }
-                };
-                let Some(c) = corrector.as_ref() else {
-                    let _ = out_tx.send((i, name.clone(), failed(&name, "not processed: the GPU device was lost".into())));
-                    continue;
-                };
-                if lose_device_after == Some(processed) {
-                    // Test hook (STRAIGHTEN_TEST_LOSE_DEVICE_AFTER): lose the device for real.
-                    c.context().device.destroy();
-                }
-                processed += 1;
-                // A panic is a bug, but a batch server must not lose the other images to it.
-                let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(c, i, &name, img, metadata.clone(), decode_time, &mut plans)))
-                    .unwrap_or_else(|p| {
-                        let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
-                        Err(Error::Gpu { stage: "internal error (please report)", reason: what })
-                    });
-                match step {
-                    Ok(Step::Write(job)) => {
-                        let _ = wr_tx.send(job);
-                    }
-                    Ok(Step::Done(o)) => {
-                        let _ = out_tx.send((i, name, o));
-                    }
-                    Err(e) => {
-                        let lost = matches!(e, Error::DeviceLost { .. });
-                        let _ = out_tx.send((i, name.clone(), failed(&name, e.to_string())));
-                        if lost {
-                            // One attempt at a new device; if it fails, the rest are reported as
-                            // not processed instead of hanging.
-                            plans.clear();
-                            corrector = Corrector::with_backend(backend).ok().map(|c| c.with_voter(voter));
-                            match &corrector {
-                                Some(_) => log.info("the GPU device was lost; continuing on a new device"),
-                                None => log.error("the GPU device was lost and no new one could be created; stopping"),
+            let processed = AtomicUsize::new(0);
+            let plans: Mutex<HashMap<(u32, u32), Result<RemapPlan, String>>> = Mutex::new(HashMap::new());
+            let dec_rx = Mutex::new(dec_rx);
+            let workers = self.jobs.max(1);
+            let budget = &PixelBudget::new(PIXELS_IN_FLIGHT);
+            std::thread::scope(|gs| {
+                for _ in 0..workers {
+                    let (wr_tx, out_tx) = (wr_tx.clone(), out_tx.clone());
+                    let (slot, processed, plans, dec_rx) = (&slot, &processed, &plans, &dec_rx);
+                    gs.spawn(move || loop {
+                        let next = dec_rx.lock().ok().and_then(|rx| rx.recv().ok());
+                        let Some((i, decoded)) = next else { break };
+                        let p = &planned[i];
+                        let name = display(&p.input);
+                        let (Decoded { image: img, metadata }, decode_time) = match decoded {
+                            Ok(x) => x,
+                            Err(reason) => {
+                                let _ = out_tx.send((i, name.clone(), failed(&name, reason)));
+                                continue;
+                            }
+                        };
+                        // Bound the memory in flight: a large image waits until it has the
+                        // pixel budget to itself, small ones share it.
+                        let _permit = budget.acquire(u64::from(img.width()) * u64::from(img.height()));
+                        let (current, generation) = match slot.lock() {
+                            Ok(g) => (g.0.clone(), g.1),
+                            Err(_) => (None, 0),
+                        };
+                        let Some(c) = current else {
+                            let _ = out_tx.send((i, name.clone(), failed(&name, "not processed: the GPU device was lost".into())));
+                            continue;
+                        };
+                        if lose_device_after.is_some() && lose_device_after == Some(processed.fetch_add(1, Ordering::SeqCst)) {
+                            // Test hook (STRAIGHTEN_TEST_LOSE_DEVICE_AFTER): lose the device for real.
+                            c.context().device.destroy();
+                        }
+                        // A panic is a bug, but a batch server must not lose the other images to it.
+                        let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(&c, i, &name, img, metadata, decode_time, plans)))
+                            .unwrap_or_else(|p| {
+                                let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+                                Err(Error::Gpu { stage: "internal error (please report)", reason: what })
+                            });
+                        match step {
+                            Ok(Step::Write(job)) => {
+                                let _ = wr_tx.send(job);
+                            }
+                            Ok(Step::Done(o)) => {
+                                let _ = out_tx.send((i, name, o));
+                            }
+                            Err(e) => {
+                                let lost = matches!(e, Error::DeviceLost { .. });
+                                let _ = out_tx.send((i, name.clone(), failed(&name, e.to_string())));
+                                if lost {
+                                    // One new device per loss (the first worker to see it makes
+                                    // it); if that fails, the rest are reported as not processed
+                                    // instead of hanging.
+                                    if let Ok(mut g) = slot.lock() {
+                                        if g.1 == generation {
+                                            if let Ok(mut pl) = plans.lock() {
+                                                pl.clear();
+                                            }
+                                            g.0 = Corrector::with_backend(backend).ok().map(|c| Arc::new(c.with_voter(voter)));
+                                            g.1 += 1;
+                                            match &g.0 {
+                                                Some(_) => log.info("the GPU device was lost; continuing on a new device"),
+                                                None => log.error("the GPU device was lost and no new one could be created; stopping"),
+                                            }
+                                        }
+                                    }
+                                }
                             }
                         }
-                    }
+                    });
                 }
-            }
+            });
             drop(wr_tx);
             drop(out_tx);
             collect.join().unwrap_or_else(|_| Collector::new(log, false, 0))
@@ -232,7 +261,7 @@ impl Job {
         img: DynamicImage,
         metadata: Metadata,
         decode_time: Duration,
-        plans: &mut HashMap<(u32, u32), Result<RemapPlan, String>>,
+        plans: &Mutex<HashMap<(u32, u32), Result<RemapPlan, String>>>,
     ) -> Result<Step, Error> {
         let p = &self.planned[index];
         let (w, h) = (img.width(), img.height());
@@ -282,11 +311,12 @@ impl Job {
                         });
                     }
                 }
-                let plan = plans
-                    .entry((w, h))
-                    .or_insert_with(|| RemapPlan::new(&model.model, w, h, correct).map_err(|e| e.to_string()))
-                    .clone()
-                    .map_err(|reason| Error::InvalidModel { reason })?;
+                // The inverse table and framing are made once per image size, for every frame.
+                let plan = {
+                    let mut cache = plans.lock().map_err(|_| Error::Gpu { stage: "apply", reason: "plan cache poisoned".into() })?;
+                    cache.entry((w, h)).or_insert_with(|| RemapPlan::new(&model.model, w, h, correct).map_err(|e| e.to_string())).clone()
+                }
+                .map_err(|reason| Error::InvalidModel { reason })?;
                 let t = Instant::now();
                 let corrected = c.correct_with_plan(&img, &plan)?;
                 let correct_time = t.elapsed();
@@ -337,6 +367,50 @@ impl Job {
             s += &format!(", correct (GPU) {} ms", ms(c));
         }
         Some(s)
+    }
+}
+
+/// Pixels the GPU stage may hold at once across its workers (about 1 GB of working memory):
+/// three 8-megapixel images, or one 24-megapixel image on its own.
+const PIXELS_IN_FLIGHT: u64 = 26_000_000;
+
+/// A counting semaphore over pixels. An image larger than the whole budget runs alone.
+struct PixelBudget {
+    used: Mutex<u64>,
+    freed: std::sync::Condvar,
+    total: u64,
+}
+
+struct Permit<'a> {
+    budget: &'a PixelBudget,
+    amount: u64,
+}
+
+impl PixelBudget {
+    fn new(total: u64) -> Self {
+        PixelBudget { used: Mutex::new(0), freed: std::sync::Condvar::new(), total }
+    }
+
+    fn acquire(&self, pixels: u64) -> Permit<'_> {
+        let amount = pixels.min(self.total);
+        let Ok(mut used) = self.used.lock() else { return Permit { budget: self, amount: 0 } };
+        while *used > 0 && *used + amount > self.total {
+            used = match self.freed.wait(used) {
+                Ok(u) => u,
+                Err(_) => return Permit { budget: self, amount: 0 },
+            };
+        }
+        *used += amount;
+        Permit { budget: self, amount }
+    }
+}
+
+impl Drop for Permit<'_> {
+    fn drop(&mut self) {
+        if let Ok(mut used) = self.budget.used.lock() {
+            *used -= self.amount;
+        }
+        self.budget.freed.notify_all();
     }
 }
 
