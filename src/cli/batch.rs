@@ -196,24 +196,49 @@ impl Job {
                         // Bound the memory in flight: a large image waits until it has the
                         // pixel budget to itself, small ones share it.
                         let _permit = budget.acquire(u64::from(img.width()) * u64::from(img.height()));
-                        let (current, generation) = match slot.lock() {
-                            Ok(g) => (g.0.clone(), g.1),
-                            Err(_) => (None, 0),
+                        // A lost device fails the images in flight; each is tried once more
+                        // on the new device, which the first worker to see the loss creates.
+                        let mut attempts = 0;
+                        let step = loop {
+                            attempts += 1;
+                            let (current, generation) = match slot.lock() {
+                                Ok(g) => (g.0.clone(), g.1),
+                                Err(_) => (None, 0),
+                            };
+                            let Some(c) = current else {
+                                break Err(Error::DeviceLost { reason: "no new device could be created".into() });
+                            };
+                            if lose_device_after.is_some() && lose_device_after == Some(processed.fetch_add(1, Ordering::SeqCst)) {
+                                // Test hook (STRAIGHTEN_TEST_LOSE_DEVICE_AFTER): lose the device for real.
+                                c.context().device.destroy();
+                            }
+                            // A panic is a bug, but a batch server must not lose the other images to it.
+                            let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(&c, i, &name, &img, &metadata, decode_time, plans)))
+                                .unwrap_or_else(|p| {
+                                    let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+                                    Err(Error::Gpu { stage: "internal error (please report)", reason: what })
+                                });
+                            let lost = matches!(step, Err(Error::DeviceLost { .. }));
+                            if !lost {
+                                break step;
+                            }
+                            if let Ok(mut g) = slot.lock() {
+                                if g.1 == generation {
+                                    if let Ok(mut pl) = plans.lock() {
+                                        pl.clear();
+                                    }
+                                    g.0 = Corrector::with_backend(backend).ok().map(|c| Arc::new(c.with_voter(voter)));
+                                    g.1 += 1;
+                                    match &g.0 {
+                                        Some(_) => log.info("the GPU device was lost; continuing on a new device"),
+                                        None => log.error("the GPU device was lost and no new one could be created; the remaining images are not processed"),
+                                    }
+                                }
+                            }
+                            if attempts >= 2 {
+                                break step;
+                            }
                         };
-                        let Some(c) = current else {
-                            let _ = out_tx.send((i, name.clone(), failed(&name, "not processed: the GPU device was lost".into())));
-                            continue;
-                        };
-                        if lose_device_after.is_some() && lose_device_after == Some(processed.fetch_add(1, Ordering::SeqCst)) {
-                            // Test hook (STRAIGHTEN_TEST_LOSE_DEVICE_AFTER): lose the device for real.
-                            c.context().device.destroy();
-                        }
-                        // A panic is a bug, but a batch server must not lose the other images to it.
-                        let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(&c, i, &name, img, metadata, decode_time, plans)))
-                            .unwrap_or_else(|p| {
-                                let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
-                                Err(Error::Gpu { stage: "internal error (please report)", reason: what })
-                            });
                         match step {
                             Ok(Step::Write(job)) => {
                                 let _ = wr_tx.send(job);
@@ -222,26 +247,7 @@ impl Job {
                                 let _ = out_tx.send((i, name, o));
                             }
                             Err(e) => {
-                                let lost = matches!(e, Error::DeviceLost { .. });
                                 let _ = out_tx.send((i, name.clone(), failed(&name, e.to_string())));
-                                if lost {
-                                    // One new device per loss (the first worker to see it makes
-                                    // it); if that fails, the rest are reported as not processed
-                                    // instead of hanging.
-                                    if let Ok(mut g) = slot.lock() {
-                                        if g.1 == generation {
-                                            if let Ok(mut pl) = plans.lock() {
-                                                pl.clear();
-                                            }
-                                            g.0 = Corrector::with_backend(backend).ok().map(|c| Arc::new(c.with_voter(voter)));
-                                            g.1 += 1;
-                                            match &g.0 {
-                                                Some(_) => log.info("the GPU device was lost; continuing on a new device"),
-                                                None => log.error("the GPU device was lost and no new one could be created; stopping"),
-                                            }
-                                        }
-                                    }
-                                }
                             }
                         }
                     });
@@ -258,8 +264,8 @@ impl Job {
         c: &Corrector,
         index: usize,
         name: &str,
-        img: DynamicImage,
-        metadata: Metadata,
+        img: &DynamicImage,
+        metadata: &Metadata,
         decode_time: Duration,
         plans: &Mutex<HashMap<(u32, u32), Result<RemapPlan, String>>>,
     ) -> Result<Step, Error> {
@@ -267,7 +273,7 @@ impl Job {
         let (w, h) = (img.width(), img.height());
         match &self.mode {
             Mode::Estimate { params } => {
-                let e = c.estimate(&img, params)?;
+                let e = c.estimate(img, params)?;
                 let s = EstimateSummary::new(name, &e);
                 Ok(Step::Done(Outcome::Done {
                     message: describe(&e),
@@ -276,15 +282,15 @@ impl Job {
                 }))
             }
             Mode::Correct { params, correct, diagnostics } => {
-                let e = c.estimate(&img, params)?;
+                let e = c.estimate(img, params)?;
                 let t = Instant::now();
-                let corrected = c.correct(&img, &e.model, correct)?;
+                let corrected = c.correct(img, &e.model, correct)?;
                 let correct_time = t.elapsed();
                 let mut s = EstimateSummary::new(name, &e);
                 let mut files = vec![p.corrected(), p.json()];
                 let mut extra = Vec::new();
                 if *diagnostics {
-                    let grey = GreyImage::from_image(&img);
+                    let grey = GreyImage::from_image(img);
                     extra.push((p.edges(), DynamicImage::ImageRgb8(diagnostics::edges_image(w, h, &e.edges))));
                     extra.push((p.lines(), DynamicImage::ImageRgb8(diagnostics::lines_image(&grey, &e.lines))));
                     files.extend(extra.iter().map(|(f, _)| f.clone()));
@@ -295,7 +301,7 @@ impl Job {
                     name: name.to_string(),
                     planned: p.clone(),
                     image: corrected,
-                    metadata,
+                    metadata: metadata.clone(),
                     json_file: Some(serde_json::to_string_pretty(&s).unwrap_or_default() + "\n"),
                     json_line: serde_json::to_string(&s).unwrap_or_default(),
                     extra,
@@ -318,7 +324,7 @@ impl Job {
                 }
                 .map_err(|reason| Error::InvalidModel { reason })?;
                 let t = Instant::now();
-                let corrected = c.correct_with_plan(&img, &plan)?;
+                let corrected = c.correct_with_plan(img, &plan)?;
                 let correct_time = t.elapsed();
                 let line = serde_json::json!({
                     "input": name,
@@ -332,7 +338,7 @@ impl Job {
                     name: name.to_string(),
                     planned: p.clone(),
                     image: corrected,
-                    metadata,
+                    metadata: metadata.clone(),
                     json_file: None,
                     json_line: line.to_string(),
                     extra: Vec::new(),

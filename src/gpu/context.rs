@@ -193,13 +193,42 @@ impl GpuContext {
             pollster::block_on(internal.pop()),
         ];
         if let Some(e) = errors.into_iter().flatten().next() {
-            // A lost device shows up as validation errors first; let its callback run.
-            let _ = self.device.poll(wgpu::PollType::Poll);
-            self.check_lost()?;
-            return Err(Error::Gpu { stage, reason: e.to_string() });
+            return Err(self.classify(stage, &e.to_string()));
         }
         self.check_lost()?;
         out
+    }
+
+    /// Turn a wgpu error into ours. A destroyed or lost device shows up first as validation
+    /// errors on its resources; its lost callback runs only once its queue has drained, so give it
+    /// a moment before deciding.
+    pub(crate) fn classify(&self, stage: &'static str, text: &str) -> Error {
+        let _ = self.device.poll(wgpu::PollType::Poll);
+        if let Err(e) = self.check_lost() {
+            return e;
+        }
+        if !self.alive() {
+            return Error::DeviceLost { reason: format!("the device stopped working during {stage}") };
+        }
+        Error::Gpu { stage, reason: one_line(text) }
+    }
+
+    /// Can the device still create a resource? (A destroyed or lost device cannot, whether or
+    /// not its lost callback has run yet.)
+    pub fn alive(&self) -> bool {
+        let internal = self.device.push_error_scope(wgpu::ErrorFilter::Internal);
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let probe = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("straighten.alive"),
+            size: 4,
+            usage: wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue.write_buffer(&probe, 0, &[0; 4]);
+        let errors = [pollster::block_on(validation.pop()), pollster::block_on(oom.pop()), pollster::block_on(internal.pop())];
+        drop(probe);
+        errors.iter().all(Option::is_none)
     }
 
     /// Wait for all submitted work.
@@ -207,7 +236,7 @@ impl GpuContext {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
-            .map_err(|e| Error::Gpu { stage, reason: e.to_string() })
+            .map_err(|e| self.classify(stage, &e.to_string()))
     }
 
     /// A storage buffer holding `data`.
@@ -272,11 +301,11 @@ impl GpuContext {
         self.wait(stage)?;
         match rx.recv() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(Error::Gpu { stage, reason: e.to_string() }),
-            Err(_) => return Err(Error::Gpu { stage, reason: "buffer mapping was cancelled".into() }),
+            Ok(Err(e)) => return Err(self.classify(stage, &e.to_string())),
+            Err(_) => return Err(self.classify(stage, "buffer mapping was cancelled")),
         }
         let out = {
-            let view = slice.get_mapped_range().map_err(|e| Error::Gpu { stage, reason: e.to_string() })?;
+            let view = slice.get_mapped_range().map_err(|e| self.classify(stage, &e.to_string()))?;
             view[..len as usize].to_vec()
         };
         buffer.unmap();
@@ -321,6 +350,11 @@ impl GpuContext {
             entries: &entries,
         })
     }
+}
+
+/// wgpu's messages span several lines ("Caused by: ..."); ours are one line.
+pub(crate) fn one_line(text: &str) -> String {
+    text.lines().map(str::trim).filter(|l| !l.is_empty() && *l != "Caused by:").collect::<Vec<_>>().join(": ")
 }
 
 /// Split `groups` workgroups into a 2-D dispatch that respects the 65 535 per-dimension limit.

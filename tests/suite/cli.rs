@@ -394,7 +394,7 @@ fn no_adapter_says_how_to_get_one() {
 }
 
 #[test]
-fn a_lost_device_fails_one_image_and_the_batch_goes_on() {
+fn a_lost_device_is_replaced_and_the_batch_goes_on() {
     if gpu().is_none() {
         return;
     }
@@ -406,14 +406,20 @@ fn a_lost_device_fails_one_image_and_the_batch_goes_on() {
     let start = std::time::Instant::now();
     let r = run_in(p, &["correct", "f0.png", "f1.png", "f2.png"], &[("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER", "1")]);
     assert!(start.elapsed().as_secs() < 120, "never hangs");
-    assert_eq!(r.code, 1, "{}", r.stderr);
-    // The image that met the lost device fails with a message that says so; the others are done
-    // on a new device.
-    let failed: Vec<&str> = r.stderr.lines().filter(|l| l.to_lowercase().contains("lost")).collect();
-    assert!(!failed.is_empty(), "{}", r.stderr);
-    assert!(r.stderr.contains("2 corrected, 1 failed"), "{}", r.stderr);
-    let written = (0..3).filter(|i| p.join(format!("f{i}_corrected.png")).exists()).count();
-    assert_eq!(written, 2);
+    // The loss is reported, the images in flight are done again on a new device, and every image
+    // is corrected.
+    assert!(r.stderr.contains("the GPU device was lost; continuing on a new device"), "{}", r.stderr);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(r.stderr.contains("3 corrected, 0 failed"), "{}", r.stderr);
+    assert!((0..3).all(|i| p.join(format!("f{i}_corrected.png")).exists()));
+    // With one image at a time, too.
+    for i in 0..3 {
+        std::fs::remove_file(p.join(format!("f{i}_corrected.png"))).unwrap();
+        std::fs::remove_file(p.join(format!("f{i}.json"))).unwrap();
+    }
+    let r = run_in(p, &["correct", "-j", "1", "f0.png", "f1.png", "f2.png"], &[("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER", "1")]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(r.stderr.contains("continuing on a new device") && r.stderr.contains("3 corrected, 0 failed"), "{}", r.stderr);
 }
 
 #[test]
