@@ -75,6 +75,8 @@ impl GreyImage {
 pub struct Timings {
     /// Gaussian and gradient on the GPU, with upload and readback.
     pub gradient: Duration,
+    /// Of which GPU time of the kernels (timestamp queries, where the device has them).
+    pub gradient_gpu: Option<Duration>,
     /// Thresholds, non-maximum suppression and hysteresis.
     pub canny: Duration,
     /// Edge cleaning (Alg. 3).
@@ -194,21 +196,45 @@ impl Corrector {
         Self::from_context(GpuContext::from_device(device, queue))
     }
 
-    /// Build the pipelines on an existing context.
+    /// Build the pipelines on an existing context, and run each once on a tiny input so that
+    /// drivers which compile at the first dispatch (llvmpipe) do it now rather than on the first
+    /// image.
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
-        Ok(Corrector {
+        let c = Corrector {
             edges: EdgeKernels::new(&ctx)?,
             hough: GpuHough::new(&ctx, 0)?,
             remap: RemapKernels::new(&ctx)?,
             voter: VoterChoice::Auto,
             ctx,
-        })
+        };
+        c.warm_up(false)?;
+        Ok(c)
     }
 
     /// Choose where the Hough transform votes (default [`VoterChoice::Auto`]).
     pub fn with_voter(mut self, voter: VoterChoice) -> Self {
         self.voter = voter;
+        if voter == VoterChoice::Gpu {
+            let _ = self.warm_up(true);
+        }
         self
+    }
+
+    /// Dispatch every kernel once on a tiny input (the Hough kernels only when they will be
+    /// used, or with `hough`).
+    pub fn warm_up(&self, hough: bool) -> Result<()> {
+        let (w, h) = (16u32, 16u32);
+        let filter = RecursiveGaussian::new(2.0, 4);
+        self.edges.run(&self.ctx, &vec![0.0; (w * h) as usize], w, h, &filter, false)?;
+        let plan = RemapPlan::new(&DistortionModel::identity(crate::ModelKind::Division, 7.5, 7.5), w, h, &CorrectParams::default())?;
+        self.remap.remap_rgba(&plan, &vec![0u8; (w * h * 4) as usize])?;
+        self.remap.remap_rgba(&plan, &vec![0u16; (w * h * 4) as usize])?;
+        if hough || (self.voter == VoterChoice::Auto && !self.ctx.is_cpu()) || self.voter == VoterChoice::Gpu {
+            let grid = hough::HoughGrid::new(&crate::HoughParams::default(), 20.0);
+            let p = hough::VotePoint { x: 1.0, y: 2.0, angle: 3, _pad: 0 };
+            self.hough.vote(&grid, &[vec![p; 4]], 0)?;
+        }
+        Ok(())
     }
 
     /// The voter that [`estimate`](Self::estimate) uses.
@@ -255,6 +281,7 @@ impl Corrector {
         let filter = RecursiveGaussian::new(params.edges.gaussian_sigma, params.edges.gaussian_iterations());
         let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
         timings.gradient = t.elapsed();
+        timings.gradient_gpu = g.gpu_time;
         let t = Instant::now();
         let mut e = edges::canny(&g.gx, &g.gy, grey.width as usize, grey.height as usize, &params.edges);
         timings.canny = t.elapsed();
@@ -286,6 +313,12 @@ impl Corrector {
 
     /// Correct an image with a plan made beforehand (to reuse it for many frames).
     pub fn correct_with_plan(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<DynamicImage> {
+        self.correct_with_plan_timed(image, plan).map(|r| r.0)
+    }
+
+    /// [`correct_with_plan`](Self::correct_with_plan), with the remap kernel's GPU time where the
+    /// device has timestamp queries.
+    pub fn correct_with_plan_timed(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<(DynamicImage, Option<Duration>)> {
         if (image.width(), image.height()) != plan.in_size {
             return Err(Error::param(
                 "image size",
@@ -303,20 +336,20 @@ impl Corrector {
                 | DynamicImage::ImageRgb32F(_)
                 | DynamicImage::ImageRgba32F(_)
         );
-        let out = if sixteen {
+        let (out, gpu) = if sixteen {
             let rgba = image.to_rgba16();
-            let data = self.remap.remap_rgba(plan, rgba.as_raw())?;
+            let (data, t) = self.remap.remap_rgba_timed(plan, rgba.as_raw())?;
             let buf = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(ow, oh, data)
                 .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
-            DynamicImage::ImageRgba16(buf)
+            (DynamicImage::ImageRgba16(buf), t)
         } else {
             let rgba = image.to_rgba8();
-            let data = self.remap.remap_rgba(plan, rgba.as_raw())?;
+            let (data, t) = self.remap.remap_rgba_timed(plan, rgba.as_raw())?;
             let buf = image::ImageBuffer::<image::Rgba<u8>, _>::from_raw(ow, oh, data)
                 .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
-            DynamicImage::ImageRgba8(buf)
+            (DynamicImage::ImageRgba8(buf), t)
         };
-        Ok(match image {
+        Ok((match image {
             DynamicImage::ImageLuma8(_) => DynamicImage::ImageLuma8(out.to_luma8()),
             DynamicImage::ImageLumaA8(_) => DynamicImage::ImageLumaA8(out.to_luma_alpha8()),
             DynamicImage::ImageRgb8(_) => DynamicImage::ImageRgb8(out.to_rgb8()),
@@ -326,7 +359,7 @@ impl Corrector {
             DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb32F(out.to_rgb32f()),
             DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba32F(out.to_rgba32f()),
             _ => out,
-        })
+        }, gpu))
     }
 }
 

@@ -101,7 +101,7 @@ impl Job {
         let mut corrector = None;
         if !todo.is_empty() {
             let t = Instant::now();
-            match Corrector::with_backend(backend).map(|c| c.with_voter(voter)) {
+            match make_corrector(backend, voter) {
                 Ok(c) => {
                     log.verbose(&format!("adapter: {} (ready in {} ms)", c.context().describe(), t.elapsed().as_millis()));
                     corrector = Some(c);
@@ -227,7 +227,7 @@ impl Job {
                                     if let Ok(mut pl) = plans.lock() {
                                         pl.clear();
                                     }
-                                    g.0 = Corrector::with_backend(backend).ok().map(|c| Arc::new(c.with_voter(voter)));
+                                    g.0 = make_corrector(backend, voter).ok().map(Arc::new);
                                     g.1 += 1;
                                     match &g.0 {
                                         Some(_) => log.info("the GPU device was lost; continuing on a new device"),
@@ -284,8 +284,9 @@ impl Job {
             Mode::Correct { params, correct, diagnostics } => {
                 let e = c.estimate(img, params)?;
                 let t = Instant::now();
-                let corrected = c.correct(img, &e.model, correct)?;
-                let correct_time = t.elapsed();
+                let plan = RemapPlan::new(&e.model, w, h, correct)?;
+                let (corrected, remap_gpu) = c.correct_with_plan_timed(img, &plan)?;
+                let correct_time = (t.elapsed(), remap_gpu);
                 let mut s = EstimateSummary::new(name, &e);
                 let mut files = vec![p.corrected(), p.json()];
                 let mut extra = Vec::new();
@@ -324,7 +325,7 @@ impl Job {
                 }
                 .map_err(|reason| Error::InvalidModel { reason })?;
                 let t = Instant::now();
-                let corrected = c.correct_with_plan(img, &plan)?;
+                let (corrected, remap_gpu) = c.correct_with_plan_timed(img, &plan)?;
                 let correct_time = t.elapsed();
                 let line = serde_json::json!({
                     "input": name,
@@ -343,7 +344,10 @@ impl Job {
                     json_line: line.to_string(),
                     extra: Vec::new(),
                     message: format!("-> {}", p.corrected().display()),
-                    timings: self.log_timings().then(|| format!("decode {} ms, correct {} ms", decode_time.as_millis(), correct_time.as_millis())),
+                    timings: self.log_timings().then(|| {
+                        let gpu = remap_gpu.map_or(String::new(), |g| format!(" (kernel {:.1} ms)", g.as_secs_f64() * 1e3));
+                        format!("decode {:.1} ms, correct {:.1} ms{gpu}", decode_time.as_secs_f64() * 1e3, correct_time.as_secs_f64() * 1e3)
+                    }),
                 }))
             }
         }
@@ -353,24 +357,26 @@ impl Job {
         self.timings
     }
 
-    fn timings_line(&self, e: &Estimate, decode: Duration, correct: Option<Duration>) -> Option<String> {
+    fn timings_line(&self, e: &Estimate, decode: Duration, correct: Option<(Duration, Option<Duration>)>) -> Option<String> {
         if !self.log_timings() {
             return None;
         }
         let t = &e.report.timings;
         let ms = |d: Duration| format!("{:.1}", d.as_secs_f64() * 1e3);
+        let kernel = |g: Option<Duration>| g.map_or(String::new(), |g| format!(" (kernels {} ms)", ms(g)));
         let mut s = format!(
-            "decode {} ms, gradient (GPU) {} ms, canny {} ms, cleaning {} ms, first hough {} ms, optimisation {} ms (of which hough {} ms)",
+            "decode {} ms, gradient {} ms{}, canny {} ms, cleaning {} ms, first hough {} ms, optimisation {} ms (of which hough {} ms)",
             ms(decode),
             ms(t.gradient),
+            kernel(t.gradient_gpu),
             ms(t.canny),
             ms(t.cleaning),
             ms(t.first_hough),
             ms(t.optimisation),
             ms(t.refinement_hough)
         );
-        if let Some(c) = correct {
-            s += &format!(", correct (GPU) {} ms", ms(c));
+        if let Some((c, g)) = correct {
+            s += &format!(", correct {} ms{}", ms(c), kernel(g));
         }
         Some(s)
     }
@@ -489,6 +495,35 @@ fn refuse_overwriting_input(output: &Path, input: &Path) -> Result<(), String> {
     } else {
         Ok(())
     }
+}
+
+/// Where compiled pipelines are kept between runs: `$XDG_CACHE_HOME/straighten` or
+/// `~/.cache/straighten`.
+fn cache_file(ctx: &straighten::GpuContext) -> Option<PathBuf> {
+    let key = ctx.pipeline_cache_key()?;
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("straighten").join(format!("{key}.bin")))
+}
+
+/// A corrector on `backend`, its pipelines built through the cache of earlier runs.
+pub fn make_corrector(backend: BackendChoice, voter: VoterChoice) -> Result<Corrector, Error> {
+    let mut ctx = straighten::GpuContext::new(backend)?;
+    let file = cache_file(&ctx);
+    let data = file.as_ref().and_then(|f| std::fs::read(f).ok());
+    ctx.use_pipeline_cache(data.as_deref());
+    let c = Corrector::from_context(ctx)?.with_voter(voter);
+    // Save what the cache holds now (the pipelines are built); a failure only costs time later.
+    if let (Some(f), Some(now)) = (file, c.context().pipeline_cache_data()) {
+        if data.as_deref() != Some(now.as_slice()) {
+            if let Ok(st) = super::output::stage(&f, &now) {
+                let _ = super::output::commit(vec![st], true);
+            }
+        }
+    }
+    Ok(c)
 }
 
 fn failed(name: &str, reason: String) -> Outcome {

@@ -50,6 +50,7 @@ pub struct GpuContext {
     /// The device's limits.
     pub limits: wgpu::Limits,
     lost: Arc<std::sync::Mutex<Option<String>>>,
+    pipeline_cache: Option<wgpu::PipelineCache>,
 }
 
 impl GpuContext {
@@ -92,9 +93,11 @@ impl GpuContext {
     async fn from_adapter(adapter: &wgpu::Adapter) -> Result<Self> {
         let info = adapter.get_info();
         let limits = adapter.limits();
+        // Compiled pipelines can be kept between runs where the backend allows it (Vulkan).
+        let features = adapter.features() & (wgpu::Features::PIPELINE_CACHE | wgpu::Features::TIMESTAMP_QUERY);
         let desc = wgpu::DeviceDescriptor {
             label: Some("straighten"),
-            required_features: wgpu::Features::empty(),
+            required_features: features,
             required_limits: limits.clone(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
@@ -122,7 +125,34 @@ impl GpuContext {
             }
         }));
         let limits = device.limits();
-        Ok(GpuContext { device, queue, adapter_info: Some(info), limits, lost })
+        Ok(GpuContext { device, queue, adapter_info: Some(info), limits, lost, pipeline_cache: None })
+    }
+
+    /// Use a pipeline cache, seeded with `data` saved by an earlier run
+    /// ([`pipeline_cache_data`](Self::pipeline_cache_data)), for the pipelines built from now
+    /// on. Does nothing where the device lacks `Features::PIPELINE_CACHE`. Data from another
+    /// adapter or driver version is detected and ignored by wgpu and the driver.
+    pub fn use_pipeline_cache(&mut self, data: Option<&[u8]>) {
+        if !self.device.features().contains(wgpu::Features::PIPELINE_CACHE) {
+            return;
+        }
+        // SAFETY: wgpu checks the header of `data` (adapter and driver) and falls back to an
+        // empty cache when it does not match (`fallback: true`); the data itself is only ever
+        // what `get_data` of a cache on this kind of adapter returned.
+        let cache = unsafe {
+            self.device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor { label: Some("straighten.pipelines"), data, fallback: true })
+        };
+        self.pipeline_cache = Some(cache);
+    }
+
+    /// The pipeline cache's contents, to save for the next run.
+    pub fn pipeline_cache_data(&self) -> Option<Vec<u8>> {
+        self.pipeline_cache.as_ref().and_then(|c| c.get_data())
+    }
+
+    /// A file name for this adapter's pipeline cache (`None` where caching is not supported).
+    pub fn pipeline_cache_key(&self) -> Option<String> {
+        self.adapter_info.as_ref().and_then(wgpu::util::pipeline_cache_key)
     }
 
     /// Use a device and queue that the host application created. Its uncaptured-error handler
@@ -130,7 +160,7 @@ impl GpuContext {
     /// crate runs inside its own error scopes.
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Self {
         let limits = device.limits();
-        GpuContext { device, queue, adapter_info: None, limits, lost: Arc::new(std::sync::Mutex::new(None)) }
+        GpuContext { device, queue, adapter_info: None, limits, lost: Arc::new(std::sync::Mutex::new(None)), pipeline_cache: None }
     }
 
     /// Like [`from_device`](Self::from_device), also recording the adapter's description.
@@ -332,7 +362,7 @@ impl GpuContext {
                 module: &module,
                 entry_point: Some(entry),
                 compilation_options: wgpu::PipelineCompilationOptions { constants, ..Default::default() },
-                cache: None,
+                cache: self.pipeline_cache.as_ref(),
             }))
         })
     }
@@ -349,6 +379,51 @@ impl GpuContext {
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         })
+    }
+}
+
+/// GPU time of one compute pass, from timestamp queries, where the device has them.
+pub(crate) struct PassTimer {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    period_ns: f32,
+}
+
+impl PassTimer {
+    /// A timer, if the device has `TIMESTAMP_QUERY`.
+    pub(crate) fn new(ctx: &GpuContext) -> Option<Self> {
+        if !ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return None;
+        }
+        let set = ctx.device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("straighten.timestamps"), ty: wgpu::QueryType::Timestamp, count: 2 });
+        let resolve = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("straighten.timestamps.resolve"),
+            size: 16,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let readback = ctx.readback("straighten.timestamps.readback", 16);
+        Some(PassTimer { set, resolve, readback, period_ns: ctx.queue.get_timestamp_period() })
+    }
+
+    /// The writes to give the pass.
+    pub(crate) fn writes(&self) -> wgpu::ComputePassTimestampWrites<'_> {
+        wgpu::ComputePassTimestampWrites { query_set: &self.set, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) }
+    }
+
+    /// Record the copy of the results, after the pass.
+    pub(crate) fn resolve(&self, enc: &mut wgpu::CommandEncoder) {
+        enc.resolve_query_set(&self.set, 0..2, &self.resolve, 0);
+        enc.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, 16);
+    }
+
+    /// The pass's GPU time, once the submission is done.
+    pub(crate) fn read(&self, ctx: &GpuContext) -> Option<std::time::Duration> {
+        let bytes = ctx.read("timestamps", &self.readback, 16).ok()?;
+        let t: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
+        let ticks = t.get(1)?.checked_sub(*t.first()?)?;
+        Some(std::time::Duration::from_nanos((ticks as f64 * f64::from(self.period_ns)) as u64))
     }
 }
 

@@ -46,6 +46,8 @@ pub struct Gradient {
     pub gx: Vec<f32>,
     /// ∂I/∂y per pixel.
     pub gy: Vec<f32>,
+    /// GPU time of the kernels, where the device has timestamp queries.
+    pub gpu_time: Option<std::time::Duration>,
 }
 
 impl EdgeKernels {
@@ -85,6 +87,7 @@ impl EdgeKernels {
         Self::check_size(ctx, width, height)?;
         let n = u64::from(width) * u64::from(height);
         let bytes = n * 4;
+        let timer = super::context::PassTimer::new(ctx);
         let (img, gx, gy, rb_x, rb_y) = ctx.scoped("edges", || {
             let img = ctx.storage_with("edges.grey", grey, wgpu::BufferUsages::COPY_SRC);
             let gauss = ctx.uniform(
@@ -115,7 +118,7 @@ impl EdgeKernels {
             let max = ctx.limits.max_compute_workgroups_per_dimension;
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edges") });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edges"), timestamp_writes: None });
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edges"), timestamp_writes: timer.as_ref().map(|t| t.writes()) });
                 pass.set_pipeline(&self.rows);
                 pass.set_bind_group(0, &bg_rows, &[]);
                 pass.dispatch_workgroups(height.div_ceil(64).min(max), 1, 1);
@@ -130,6 +133,9 @@ impl EdgeKernels {
                     pass.dispatch_workgroups(x, y, 1);
                 }
             }
+            if let Some(t) = &timer {
+                t.resolve(&mut enc);
+            }
             if smooth_only {
                 enc.copy_buffer_to_buffer(&img, 0, &rb_x, 0, bytes);
             } else {
@@ -142,6 +148,7 @@ impl EdgeKernels {
         let gxv: Vec<f32> = bytemuck::pod_collect_to_vec(&ctx.read("edges readback", &rb_x, bytes)?);
         let gyv: Vec<f32> = if smooth_only { Vec::new() } else { bytemuck::pod_collect_to_vec(&ctx.read("edges readback", &rb_y, bytes)?) };
         drop((img, gx, gy));
-        Ok(Gradient { gx: gxv, gy: gyv })
+        let gpu_time = timer.as_ref().and_then(|t| t.read(ctx));
+        Ok(Gradient { gx: gxv, gy: gyv, gpu_time })
     }
 }

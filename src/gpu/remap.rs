@@ -142,6 +142,20 @@ impl RemapKernels {
         dst: &wgpu::TextureView,
         dst_format: wgpu::TextureFormat,
     ) -> Result<()> {
+        self.encode_timed(encoder, plan, src, src_format, dst, dst_format, None)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn encode_timed(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &RemapPlan,
+        src: &wgpu::TextureView,
+        src_format: wgpu::TextureFormat,
+        dst: &wgpu::TextureView,
+        dst_format: wgpu::TextureFormat,
+        timer: Option<&super::context::PassTimer>,
+    ) -> Result<()> {
         let pipeline = self.pipeline(src_format, dst_format)?;
         let ctx = &self.ctx;
         ctx.scoped("remap", || {
@@ -152,7 +166,7 @@ impl RemapKernels {
                 &pipeline,
                 &[params.as_entire_binding(), wgpu::BindingResource::TextureView(src), lut.as_entire_binding(), wgpu::BindingResource::TextureView(dst)],
             );
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: None });
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: timer.map(|t| t.writes()) });
             pass.set_pipeline(&pipeline);
             pass.set_bind_group(0, &bg, &[]);
             pass.dispatch_workgroups(plan.out_size.0.div_ceil(16), plan.out_size.1.div_ceil(16), 1);
@@ -163,6 +177,12 @@ impl RemapKernels {
     /// Remap an interleaved RGBA image with 1 (`u8`) or 2 (`u16`) bytes per channel and read the
     /// result back.
     pub fn remap_rgba<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T]) -> Result<Vec<T>> {
+        self.remap_rgba_timed(plan, data).map(|r| r.0)
+    }
+
+    /// [`remap_rgba`](Self::remap_rgba), with the kernel's GPU time where the device has
+    /// timestamp queries.
+    pub fn remap_rgba_timed<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T]) -> Result<(Vec<T>, Option<std::time::Duration>)> {
         let bpc = std::mem::size_of::<T>() as u32;
         let format = match bpc {
             1 => wgpu::TextureFormat::Rgba8Uint,
@@ -214,7 +234,11 @@ impl RemapKernels {
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("remap") });
         let sv = src.create_view(&wgpu::TextureViewDescriptor::default());
         let dv = dst.create_view(&wgpu::TextureViewDescriptor::default());
-        self.encode(&mut enc, plan, &sv, format, &dv, format)?;
+        let timer = super::context::PassTimer::new(ctx);
+        self.encode_timed(&mut enc, plan, &sv, format, &dv, format, timer.as_ref())?;
+        if let Some(t) = &timer {
+            t.resolve(&mut enc);
+        }
         ctx.scoped("remap", || {
             enc.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo { texture: &dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
@@ -234,6 +258,7 @@ impl RemapKernels {
             let s = y * padded as usize;
             out_bytes[y * row as usize..(y + 1) * row as usize].copy_from_slice(&bytes[s..s + row as usize]);
         }
-        Ok(out)
+        let gpu = timer.as_ref().and_then(|t| t.read(ctx));
+        Ok((out, gpu))
     }
 }
