@@ -36,6 +36,7 @@ pub mod correct;
 pub mod diagnostics;
 pub mod edges;
 pub mod error;
+pub mod export;
 pub mod gpu;
 pub mod hough;
 pub mod io;

@@ -68,6 +68,74 @@ enum Command {
     Estimate(EstimateArgs),
     /// Correct images with a model saved by `correct` or `estimate --json`.
     Apply(ApplyArgs),
+    /// Convert a model file for another tool (STMap, COLMAP, OpenCV, Lensfun, Hugin).
+    ///
+    /// Writes <stem>_<format>.<ext> next to the model file (or in --output-dir) and prints how
+    /// well the exported model reproduces ours.
+    Export(ExportArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ExportOpts {
+    /// Also export the model for these tools (repeatable).
+    #[arg(long = "export", value_enum, value_name = "FORMAT")]
+    pub export: Vec<ExportFormatArg>,
+    /// Focal length in pixels for the pinhole exports (default: 1.2 x the larger side).
+    #[arg(long, value_name = "PX")]
+    pub focal: Option<f64>,
+    /// Focal length of the lens in millimetres, for the Lensfun entry.
+    #[arg(long, value_name = "MM")]
+    pub focal_mm: Option<f64>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExportFormatArg {
+    Stmap,
+    Colmap,
+    Opencv,
+    OpencvFisheye,
+    Lensfun,
+    Hugin,
+}
+
+impl ExportFormatArg {
+    pub fn format(self) -> straighten::export::ExportFormat {
+        use straighten::export::ExportFormat as F;
+        match self {
+            ExportFormatArg::Stmap => F::Stmap,
+            ExportFormatArg::Colmap => F::Colmap,
+            ExportFormatArg::Opencv => F::Opencv,
+            ExportFormatArg::OpencvFisheye => F::OpencvFisheye,
+            ExportFormatArg::Lensfun => F::Lensfun,
+            ExportFormatArg::Hugin => F::Hugin,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+struct ExportArgs {
+    /// The model: a JSON file written by `correct` or printed by `estimate --json` (it must
+    /// record the image size).
+    #[arg(value_name = "MODEL.json")]
+    model: PathBuf,
+    /// Target format (repeatable).
+    #[arg(long = "to", value_enum, required = true, value_name = "FORMAT")]
+    to: Vec<ExportFormatArg>,
+    /// Write the files in this directory instead of next to the model file.
+    #[arg(short = 'o', long, value_name = "DIR")]
+    output_dir: Option<PathBuf>,
+    /// Overwrite existing files.
+    #[arg(long)]
+    force: bool,
+    /// Focal length in pixels for the pinhole exports (default: 1.2 x the larger side).
+    #[arg(long, value_name = "PX")]
+    focal: Option<f64>,
+    /// Focal length of the lens in millimetres, for the Lensfun entry.
+    #[arg(long, value_name = "MM")]
+    focal_mm: Option<f64>,
+    /// Framing of the corrected image the STMaps refer to.
+    #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
+    framing: FramingArg,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -157,6 +225,8 @@ struct CorrectArgs {
     /// Print one JSON object per image on stdout.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    exports: ExportOpts,
 }
 
 #[derive(Args, Debug)]
@@ -168,6 +238,14 @@ struct EstimateArgs {
     /// Print one JSON object per image on stdout (one per line).
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    exports: ExportOpts,
+    /// Where --export writes (default: next to each input).
+    #[arg(short = 'o', long, value_name = "DIR")]
+    output_dir: Option<PathBuf>,
+    /// Overwrite existing exported files.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -296,9 +374,23 @@ fn main() -> ExitCode {
         Voter::Cpu => straighten::VoterChoice::Cpu,
     };
     let run = match cli.command {
-        Command::Correct(a) => cli::batch::Job::correct(a.input, a.estimation.params(), a.output, a.diagnostics, a.json),
-        Command::Estimate(a) => cli::batch::Job::estimate(a.input, a.estimation.params(), a.json),
+        Command::Correct(a) => cli::batch::Job::correct(a.input, a.estimation.params(), a.output, a.diagnostics, a.json, a.exports),
+        Command::Estimate(a) => cli::batch::Job::estimate(a.input, a.estimation.params(), a.json, a.exports, a.output_dir, a.force),
         Command::Apply(a) => cli::batch::Job::apply(a.input, a.model, a.output, a.json),
+        Command::Export(a) => {
+            let framing = OutputArgs {
+                output_dir: None,
+                force: false,
+                skip_existing: false,
+                framing: a.framing,
+                interpolation: InterpolationArg::Bilinear,
+                output_size: None,
+                quality: 95,
+            }
+            .correct_params();
+            let formats: Vec<_> = a.to.iter().map(|f| f.format()).collect();
+            return cli::batch::export_command(&a.model, &formats, a.output_dir.as_deref(), a.force, a.focal, a.focal_mm, framing, &log);
+        }
     };
     match run {
         Ok(job) => {

@@ -21,11 +21,99 @@ use straighten::{BackendChoice, CorrectParams, Corrector, Error, Estimate, Estim
 use super::inputs::{expand, Input};
 use super::output::{commit, encode, plan, stage, Planned};
 use super::report::{Collector, Log, Outcome};
-use crate::{InputArgs, OutputArgs};
+use crate::{ExportOpts, InputArgs, OutputArgs};
+
+/// The exports asked for with `--export`.
+pub struct Exports {
+    formats: Vec<straighten::export::ExportFormat>,
+    options: straighten::export::ExportOptions,
+}
+
+impl Exports {
+    fn new(o: &ExportOpts, correct: CorrectParams) -> Result<Self, String> {
+        for (name, v) in [("focal", o.focal), ("focal-mm", o.focal_mm)] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!("invalid parameter {name} = {v}: must be a positive number"));
+                }
+            }
+        }
+        Ok(Exports {
+            formats: o.export.iter().map(|f| f.format()).collect(),
+            options: straighten::export::ExportOptions { focal_px: o.focal, focal_mm: o.focal_mm, correct },
+        })
+    }
+
+    /// Export the model in every format; the files are staged next to the image's outputs.
+    fn stage(&self, model: &straighten::DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<super::output::Staged>, Vec<String>, Vec<String>), String> {
+        let mut staged = Vec::new();
+        let mut names = Vec::new();
+        let mut notes = Vec::new();
+        for &f in &self.formats {
+            let e = straighten::export::export(model, w, h, f, &self.options).map_err(|e| e.to_string())?;
+            for file in &e.files {
+                let path = p.dir.join(format!("{}{}", p.stem, file.suffix));
+                refuse_overwriting_input(&path, &p.input)?;
+                staged.push(stage(&path, &file.bytes)?);
+                names.push(path.display().to_string());
+            }
+            notes.push(e.summary);
+        }
+        Ok((staged, names, notes))
+    }
+}
+
+/// `straighten export`.
+#[allow(clippy::too_many_arguments)]
+pub fn export_command(
+    model_path: &Path,
+    formats: &[straighten::export::ExportFormat],
+    output_dir: Option<&Path>,
+    force: bool,
+    focal: Option<f64>,
+    focal_mm: Option<f64>,
+    correct: CorrectParams,
+    log: &Log,
+) -> ExitCode {
+    let fail = |msg: String, code: u8| {
+        log.error(&msg);
+        ExitCode::from(code)
+    };
+    let text = match std::fs::read_to_string(model_path) {
+        Ok(t) => t,
+        Err(e) => return fail(format!("{}: {}", model_path.display(), straighten::io::io_reason(&e)), 2),
+    };
+    let m = match parse_model(&text) {
+        Ok(m) => m,
+        Err(e) => return fail(format!("{}: {e}", model_path.display()), 2),
+    };
+    let Some((w, h)) = m.size else {
+        return fail(format!("{}: the model file does not record the image size (width, height)", model_path.display()), 2);
+    };
+    let exports = match Exports::new(&ExportOpts { export: Vec::new(), focal, focal_mm }, correct) {
+        Ok(mut e) => {
+            e.formats = formats.to_vec();
+            e
+        }
+        Err(msg) => return fail(msg, 2),
+    };
+    let dir = output_dir.map(Path::to_path_buf).unwrap_or_else(|| model_path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
+    let stem = model_path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
+    let p = Planned { input: model_path.to_path_buf(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
+    match exports.stage(&m.model, w, h, &p).and_then(|(staged, names, notes)| commit(staged, force).map(|_| (names, notes))) {
+        Ok((names, notes)) => {
+            for (n, note) in names.iter().zip(notes.iter().chain(std::iter::repeat(&String::new()))) {
+                println!("{n}: {note}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(msg) => fail(format!("{}: {msg}", model_path.display()), 1),
+    }
+}
 
 enum Mode {
-    Correct { params: EstimateParams, correct: CorrectParams, diagnostics: bool },
-    Estimate { params: EstimateParams },
+    Correct { params: EstimateParams, correct: CorrectParams, diagnostics: bool, exports: Exports },
+    Estimate { params: EstimateParams, exports: Exports, force: bool },
     Apply { model: ModelFile, model_path: PathBuf, correct: CorrectParams },
 }
 
@@ -48,18 +136,21 @@ fn prepare(input: &InputArgs, output: Option<&OutputArgs>) -> Result<(Vec<Planne
 
 impl Job {
     /// `straighten correct`.
-    pub fn correct(input: InputArgs, params: EstimateParams, output: OutputArgs, diagnostics: bool, json: bool) -> Result<Job, String> {
+    pub fn correct(input: InputArgs, params: EstimateParams, output: OutputArgs, diagnostics: bool, json: bool, exports: ExportOpts) -> Result<Job, String> {
         params.validate().map_err(|e| e.to_string())?;
         let correct = output.correct_params();
+        let exports = Exports::new(&exports, correct)?;
         let (planned, list_errors) = prepare(&input, Some(&output))?;
-        Ok(Job { mode: Mode::Correct { params, correct, diagnostics }, json, output: Some(output), planned, list_errors, timings: false, jobs: 1 })
+        Ok(Job { mode: Mode::Correct { params, correct, diagnostics, exports }, json, output: Some(output), planned, list_errors, timings: false, jobs: 1 })
     }
 
     /// `straighten estimate`.
-    pub fn estimate(input: InputArgs, params: EstimateParams, json: bool) -> Result<Job, String> {
+    pub fn estimate(input: InputArgs, params: EstimateParams, json: bool, exports: ExportOpts, output_dir: Option<PathBuf>, force: bool) -> Result<Job, String> {
         params.validate().map_err(|e| e.to_string())?;
-        let (planned, list_errors) = prepare(&input, None)?;
-        Ok(Job { mode: Mode::Estimate { params }, json, output: None, planned, list_errors, timings: false, jobs: 1 })
+        let exports = Exports::new(&exports, CorrectParams::default())?;
+        let (inputs, list_errors) = expand(&input)?;
+        let planned = plan(&inputs, output_dir.as_deref());
+        Ok(Job { mode: Mode::Estimate { params, exports, force }, json, output: None, planned, list_errors, timings: false, jobs: 1 })
     }
 
     /// `straighten apply`.
@@ -272,16 +363,23 @@ impl Job {
         let p = &self.planned[index];
         let (w, h) = (img.width(), img.height());
         match &self.mode {
-            Mode::Estimate { params } => {
+            Mode::Estimate { params, exports, force } => {
                 let e = c.estimate(img, params)?;
-                let s = EstimateSummary::new(name, &e);
+                let mut s = EstimateSummary::new(name, &e);
+                let mut message = describe(&e);
+                if !exports.formats.is_empty() {
+                    let (staged, names, notes) = exports.stage(&e.model, w, h, p).map_err(|reason| Error::InvalidModel { reason })?;
+                    commit(staged, *force).map_err(|reason| Error::InvalidModel { reason })?;
+                    s.outputs = names;
+                    message = format!("{message}; {}", notes.join("; "));
+                }
                 Ok(Step::Done(Outcome::Done {
-                    message: describe(&e),
+                    message,
                     json: serde_json::to_string(&s).unwrap_or_default(),
                     timings: self.timings_line(&e, decode_time, None),
                 }))
             }
-            Mode::Correct { params, correct, diagnostics } => {
+            Mode::Correct { params, correct, diagnostics, exports } => {
                 let e = c.estimate(img, params)?;
                 let t = Instant::now();
                 let plan = RemapPlan::new(&e.model, w, h, correct)?;
@@ -296,8 +394,17 @@ impl Job {
                     extra.push((p.lines(), DynamicImage::ImageRgb8(diagnostics::lines_image(&grey, &e.lines))));
                     files.extend(extra.iter().map(|(f, _)| f.clone()));
                 }
+                let mut message = format!("{} -> {}", describe(&e), p.corrected().display());
+                let mut staged_exports = Vec::new();
+                if !exports.formats.is_empty() {
+                    let (staged, names, notes) = exports.stage(&e.model, w, h, p).map_err(|reason| Error::InvalidModel { reason })?;
+                    staged_exports = staged;
+                    files.extend(names.iter().map(PathBuf::from));
+                    message = format!("{message}; {}", notes.join("; "));
+                }
                 s.outputs = files.iter().map(|f| f.display().to_string()).collect();
                 Ok(Step::Write(WriteJob {
+                    staged: staged_exports,
                     index,
                     name: name.to_string(),
                     planned: p.clone(),
@@ -306,7 +413,7 @@ impl Job {
                     json_file: Some(serde_json::to_string_pretty(&s).unwrap_or_default() + "\n"),
                     json_line: serde_json::to_string(&s).unwrap_or_default(),
                     extra,
-                    message: format!("{} -> {}", describe(&e), p.corrected().display()),
+                    message,
                     timings: self.timings_line(&e, decode_time, Some(correct_time)),
                 }))
             }
@@ -335,6 +442,7 @@ impl Job {
                     "outputs": [p.corrected().display().to_string()],
                 });
                 Ok(Step::Write(WriteJob {
+                    staged: Vec::new(),
                     index,
                     name: name.to_string(),
                     planned: p.clone(),
@@ -432,6 +540,8 @@ enum Step {
 }
 
 struct WriteJob {
+    /// Files already staged (exports).
+    staged: Vec<super::output::Staged>,
     index: usize,
     name: String,
     planned: Planned,
@@ -454,7 +564,8 @@ fn writer(rx: Arc<Mutex<Receiver<WriteJob>>>, tx: Sender<(usize, String, Outcome
             }
         };
         let t = Instant::now();
-        let r = write_job(&job, force, quality);
+        let mut job = job;
+        let r = write_job(&mut job, force, quality);
         let outcome = match r {
             Ok(()) => Outcome::Done {
                 message: job.message.clone(),
@@ -469,7 +580,7 @@ fn writer(rx: Arc<Mutex<Receiver<WriteJob>>>, tx: Sender<(usize, String, Outcome
     }
 }
 
-fn write_job(job: &WriteJob, force: bool, quality: u8) -> Result<(), String> {
+fn write_job(job: &mut WriteJob, force: bool, quality: u8) -> Result<(), String> {
     let p = &job.planned;
     let target = p.corrected();
     refuse_overwriting_input(&target, &p.input)?;
@@ -482,6 +593,7 @@ fn write_job(job: &WriteJob, force: bool, quality: u8) -> Result<(), String> {
         refuse_overwriting_input(path, &p.input)?;
         staged.push(stage(path, &encode(img, image::ImageFormat::Png, quality, &Metadata::default())?)?);
     }
+    staged.append(&mut job.staged);
     commit(staged, force).map(|_| ())
 }
 

@@ -5,6 +5,7 @@
 mod common;
 
 mod cli;
+mod export;
 mod fuzz;
 mod kernels;
 mod limits;

@@ -1,0 +1,170 @@
+//! Model exchange: every export is checked by mapping points both ways with the target tool's
+//! own formula (re-implemented here from its documentation) and comparing the residual with the
+//! one the export reports.
+
+use glam::DVec2;
+use straighten::export::{export, ExportFormat, ExportOptions};
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::{CorrectParams, RemapPlan};
+
+const W: u32 = 640;
+const H: u32 = 480;
+
+fn text(e: &straighten::export::Exported) -> String {
+    String::from_utf8(e.files[0].bytes.clone()).unwrap()
+}
+
+/// The numbers after `key` in `s` (e.g. `a=`), or of the data line.
+fn numbers(line: &str) -> Vec<f64> {
+    line.split(|c: char| c == ',' || c == '[' || c == ']' || c.is_whitespace() || c == '"' || c == '=')
+        .filter_map(|t| t.parse::<f64>().ok())
+        .collect()
+}
+
+/// Undistort with our model, distort with `back` (a radial map about `centre`), over a grid.
+fn measured(model: &DistortionModel, centre: DVec2, back: impl Fn(f64) -> f64) -> f64 {
+    let mut max = 0.0f64;
+    for j in 0..=40 {
+        for i in 0..=60 {
+            let pd = DVec2::new(f64::from(W - 1) * f64::from(i) / 60.0, f64::from(H - 1) * f64::from(j) / 40.0);
+            let (x, y) = model.undistort(pd.x, pd.y);
+            let v = DVec2::new(x, y) - centre;
+            let r = v.length();
+            let p = if r == 0.0 { centre } else { centre + v * (back(r) / r) };
+            max = max.max((p - pd).length());
+        }
+    }
+    max
+}
+
+fn models() -> Vec<DistortionModel> {
+    vec![
+        DistortionModel::from_normalized(ModelKind::Division, 0.3, 0.05, 331.0, 232.0, W, H),
+        DistortionModel::from_normalized(ModelKind::Polynomial, 0.25, 0.05, 310.0, 245.0, W, H),
+    ]
+}
+
+#[test]
+fn colmap_is_exact_for_one_parameter_division_models() {
+    let m = DistortionModel { kind: ModelKind::Division, k1: -6e-7, k2: 0.0, cx: 327.25, cy: 236.5 };
+    let e = export(&m, W, H, ExportFormat::Colmap, &ExportOptions { focal_px: Some(700.0), ..Default::default() }).unwrap();
+    let t = text(&e);
+    let line = t.lines().find(|l| l.starts_with("1 SIMPLE_DIVISION")).expect("a SIMPLE_DIVISION line");
+    let v = numbers(line);
+    let (f, px, py, k) = (v[3], v[4], v[5], v[6]);
+    assert_eq!((v[1], v[2]), (f64::from(W), f64::from(H)));
+    // COLMAP: top-left pixel centre at (0.5, 0.5); undistortion x_u = x_d / (1 + k r_d²) in
+    // normalised coordinates. Check it against ours at random pixels, both ways.
+    let mut rng = crate::common::Rng::new(3);
+    for _ in 0..200 {
+        let pd = DVec2::new(rng.range(0.0, 639.0), rng.range(0.0, 479.0));
+        let xn = (pd + 0.5 - DVec2::new(px, py)) / f;
+        let xu = xn / (1.0 + k * xn.length_squared());
+        let colmap = xu * f + DVec2::new(px, py) - 0.5;
+        let (ux, uy) = m.undistort(pd.x, pd.y);
+        assert!((colmap - DVec2::new(ux, uy)).length() < 1e-6, "{pd}");
+    }
+    assert!(e.residual.exact && e.residual.max_px < 1e-6, "{:?}", e.residual);
+}
+
+#[test]
+fn pinhole_fits_report_their_true_residual() {
+    for m in models() {
+        let c = DVec2::new(m.cx, m.cy);
+        // COLMAP RADIAL: r_d = r_u (1 + k1 ρ² + k2 ρ⁴), ρ = r_u / f.
+        let e = export(&m, W, H, ExportFormat::Colmap, &ExportOptions::default()).unwrap();
+        let line = text(&e).lines().find(|l| l.starts_with("1 RADIAL")).unwrap().to_string();
+        let v = numbers(&line);
+        let (f, k1, k2) = (v[3], v[6], v[7]);
+        assert!((v[4] - 0.5 - m.cx).abs() < 1e-6 && (v[5] - 0.5 - m.cy).abs() < 1e-6);
+        let got = measured(&m, c, |r| {
+            let p = (r / f).powi(2);
+            r * (1.0 + k1 * p + k2 * p * p)
+        });
+        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{m:?}: {got} vs {:?}", e.residual);
+        assert!(got < 1.0, "RADIAL fits a mild model: {got}");
+
+        // OpenCV rational: data = k1 k2 p1 p2 k3 k4 k5 k6.
+        let e = export(&m, W, H, ExportFormat::Opencv, &ExportOptions::default()).unwrap();
+        let t = text(&e);
+        let cam = numbers(t.lines().filter(|l| l.trim_start().starts_with("data:")).next().unwrap());
+        let d = numbers(t.lines().filter(|l| l.trim_start().starts_with("data:")).nth(1).unwrap());
+        let (fx, cx, cy) = (cam[0], cam[2], cam[5]);
+        assert_eq!(d.len(), 8);
+        assert_eq!((d[2], d[3]), (0.0, 0.0));
+        let got = measured(&m, DVec2::new(cx, cy), |r| {
+            let p = (r / fx).powi(2);
+            r * (1.0 + d[0] * p + d[1] * p * p + d[4] * p * p * p) / (1.0 + d[5] * p + d[6] * p * p + d[7] * p * p * p)
+        });
+        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
+        assert!(got < 0.05, "the rational model fits closely: {got}");
+
+        // OpenCV fisheye for f = 500 px: θ_d = θ (1 + k1 θ² + … + k4 θ⁸), θ = atan(r_u / f).
+        let e = export(&m, W, H, ExportFormat::OpencvFisheye, &ExportOptions { focal_px: Some(500.0), ..Default::default() }).unwrap();
+        let t = text(&e);
+        let d = numbers(t.lines().filter(|l| l.trim_start().starts_with("data:")).nth(1).unwrap());
+        let got = measured(&m, c, |r| {
+            let th = (r / 500.0).atan();
+            let t2 = th * th;
+            500.0 * th * (1.0 + d[0] * t2 + d[1] * t2 * t2 + d[2] * t2.powi(3) + d[3] * t2.powi(4))
+        });
+        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
+    }
+}
+
+#[test]
+fn panotools_fits_report_their_true_residual() {
+    let n = f64::from(W.min(H)) / 2.0;
+    let ic = DVec2::new(f64::from(W - 1) / 2.0, f64::from(H - 1) / 2.0);
+    for m in models() {
+        // PanoTools keeps the radius n fixed: its corrected frame is ours scaled by n / r̂(n).
+        let s = n / m.radial(n);
+        let pt = |a: f64, b: f64, c: f64| move |r: f64| {
+            let r = s * r;
+            let p = r / n;
+            r * (a * p.powi(3) + b * p * p + c * p + 1.0 - a - b - c)
+        };
+        // Hugin: a, b, c about the centre shifted by (d, e).
+        let e = export(&m, W, H, ExportFormat::Hugin, &ExportOptions::default()).unwrap();
+        let t = text(&e);
+        let v = numbers(t.lines().last().unwrap());
+        let (a, b, c, d, ee) = (v[0], v[1], v[2], v[3], v[4]);
+        let got = measured(&m, ic + DVec2::new(d, ee), pt(a, b, c));
+        assert!((got - e.residual.max_px).abs() < 1e-2 * (1.0 + got), "{got} vs {:?}", e.residual);
+        assert!(got < 1.0, "{got}");
+        // Lensfun ptlens: the same polynomial about the image centre.
+        let e = export(&m, W, H, ExportFormat::Lensfun, &ExportOptions { focal_mm: Some(8.0), ..Default::default() }).unwrap();
+        let t = text(&e);
+        assert!(t.contains("<lensdatabase") && t.contains("focal=\"8\"") && t.contains("<aspect-ratio>4:3</aspect-ratio>"), "{t}");
+        let line = t.lines().find(|l| l.contains("model=\"ptlens\"")).unwrap();
+        let v = numbers(line);
+        let (a, b, c) = (v[1], v[2], v[3]);
+        let got = measured(&m, ic, pt(a, b, c));
+        assert!((got - e.residual.max_px).abs() < 1e-2 * (1.0 + got), "{got} vs {:?}", e.residual);
+    }
+}
+
+#[test]
+fn stmaps_hold_the_exact_source_coordinates() {
+    let m = models()[0];
+    let params = CorrectParams::default();
+    let e = export(&m, W, H, ExportFormat::Stmap, &ExportOptions { correct: params, ..Default::default() }).unwrap();
+    assert_eq!(e.files.len(), 2);
+    let und = image::load_from_memory(&e.files[0].bytes).unwrap().to_rgb32f();
+    let red = image::load_from_memory(&e.files[1].bytes).unwrap().to_rgb32f();
+    let plan = RemapPlan::new(&m, W, H, &params).unwrap();
+    let to_px = |st: &image::Rgb<f32>| DVec2::new(f64::from(st[0]) * f64::from(W) - 0.5, (1.0 - f64::from(st[1])) * f64::from(H) - 0.5);
+    let mut rng = crate::common::Rng::new(5);
+    for _ in 0..300 {
+        let (x, y) = ((rng.next_u64() % u64::from(W)) as u32, (rng.next_u64() % u64::from(H)) as u32);
+        // Undistort map: the source pixel of output (x, y).
+        if let Some(src) = plan.source(DVec2::new(f64::from(x), f64::from(y))) {
+            assert!((to_px(und.get_pixel(x, y)) - src).length() < 2e-3, "({x}, {y})");
+        }
+        // Redistort then undistort comes back (within a pixel's interpolation).
+        let q = to_px(red.get_pixel(x, y));
+        if let Some(back) = plan.source(q) {
+            assert!((back - DVec2::new(f64::from(x), f64::from(y))).length() < 0.05, "({x}, {y}) -> {q} -> {back}");
+        }
+    }
+}
