@@ -127,7 +127,8 @@ impl RemapPlan {
                 hi = mid;
             }
         }
-        lo
+        // A hair inside, so that the kernel's single-precision sources stay in the image.
+        lo * (1.0 - 1e-4)
     }
 }
 

@@ -676,9 +676,80 @@ impl HoughResult {
     }
 }
 
+/// The voting half of a Hough call (Alg. 4 up to the choice of the slice): the points, the
+/// slices' models and the lines selected in every slice with their reliability v_i.
+pub struct HoughVotes {
+    prepared: Vec<PreparedPoint>,
+    grid: HoughGrid,
+    centre: DVec2,
+    slices: Vec<f64>,
+    slice_models: Vec<DistortionModel>,
+    selections: Vec<(Vec<SelectedLine>, f64)>,
+    kind: ModelKind,
+}
+
+impl HoughVotes {
+    /// v_i (eq. 4) of every slice.
+    pub fn scores(&self) -> Vec<f64> {
+        self.selections.iter().map(|s| s.1).collect()
+    }
+
+    /// The slice with the largest v_i (the first on ties).
+    pub fn best(&self) -> usize {
+        best_of(&self.scores())
+    }
+
+    /// Alg. 4 after the choice of the slice: capture the points of slice `best`'s lines with its
+    /// model (Alg. 13, 15), refit (Alg. 19), remove and join (Alg. 17–18).
+    pub fn lines(&self, best: usize, params: &HoughParams) -> HoughResult {
+        let centre = self.centre;
+        let model = self.slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(self.kind, centre.x, centre.y));
+        let equations: Vec<LineEquation> =
+            self.selections.get(best).map(|s| s.0.iter().map(|l| l.equation(&self.grid, centre)).collect()).unwrap_or_default();
+        let capture_points: Vec<CapturePoint> = self
+            .prepared
+            .iter()
+            .map(|pp| {
+                let (corrected, corrected_tangent) = if model.is_identity() {
+                    (pp.corrected, pp.corrected_tangent)
+                } else {
+                    let (x, y) = model.undistort(pp.corrected.x, pp.corrected.y);
+                    (DVec2::new(x, y), orientation_update(&model, pp.corrected, pp.corrected_tangent))
+                };
+                CapturePoint { original: pp.original, tangent: pp.tangent, corrected, corrected_tangent }
+            })
+            .collect();
+        let mut found = lines::capture(&equations, &capture_points, params.max_distance_in_pixels, params.max_angle_in_degrees);
+        // Alg. 19, then Alg. 17–18 (which refits again).
+        for l in &mut found {
+            l.refit();
+        }
+        lines::remove_and_join(&mut found, params.max_distance_in_pixels, params.max_angle_in_degrees);
+        HoughResult {
+            lines: found,
+            best_p: self.slices.get(best).copied().unwrap_or(0.0),
+            slice_model: model,
+            scores: self.scores(),
+            points: self.prepared.len(),
+        }
+    }
+}
+
+/// The index of the largest score, the first on ties.
+pub fn best_of(scores: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, s) in scores.iter().enumerate() {
+        if *s > scores[best] {
+            best = i;
+        }
+    }
+    best
+}
+
 /// Alg. 4: one call of the improved Hough transform. The edge points are first corrected by
 /// `initial` (Alg. 10); then each distortion slice `p` of `slices` corrects them again with the
-/// one-parameter model of `kind` for `p`, centred at the initial model's centre, and votes.
+/// one-parameter model of `kind` for `p`, centred at the initial model's centre, and votes; the
+/// slice with the largest v_i gives the lines.
 #[allow(clippy::too_many_arguments)]
 pub fn hough(
     edges: &[EdgePoint],
@@ -690,6 +761,22 @@ pub fn hough(
     height: u32,
     voter: &dyn HoughVoter,
 ) -> Result<HoughResult> {
+    let votes = hough_votes(edges, initial, kind, slices, params, width, height, voter)?;
+    Ok(votes.lines(votes.best(), params))
+}
+
+/// The voting half of [`hough`].
+#[allow(clippy::too_many_arguments)]
+pub fn hough_votes(
+    edges: &[EdgePoint],
+    initial: &DistortionModel,
+    kind: ModelKind,
+    slices: &[f64],
+    params: &HoughParams,
+    width: u32,
+    height: u32,
+    voter: &dyn HoughVoter,
+) -> Result<HoughVotes> {
     let centre = DVec2::new(initial.cx, initial.cy);
     let r1 = max_corner_distance(initial.cx, initial.cy, width, height);
     let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
@@ -768,46 +855,7 @@ pub fn hough(
         .zip(all_points.par_iter())
         .map(|(c, pts)| select_lines(&grid, pts, c, params))
         .collect();
-    let scores: Vec<f64> = selections.iter().map(|s| s.1).collect();
-    let mut best = 0;
-    for (i, s) in scores.iter().enumerate() {
-        if *s > scores[best] {
-            best = i;
-        }
-    }
-    let model = slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(kind, centre.x, centre.y));
-    let equations: Vec<LineEquation> = selections
-        .get(best)
-        .map(|s| s.0.iter().map(|l| l.equation(&grid, centre)).collect())
-        .unwrap_or_default();
-
-    // Alg. 13: capture with the best slice's model; Alg. 15 inside.
-    let capture_points: Vec<CapturePoint> = prepared
-        .iter()
-        .map(|pp| {
-            let (corrected, corrected_tangent) = if model.is_identity() {
-                (pp.corrected, pp.corrected_tangent)
-            } else {
-                let (x, y) = model.undistort(pp.corrected.x, pp.corrected.y);
-                (DVec2::new(x, y), orientation_update(&model, pp.corrected, pp.corrected_tangent))
-            };
-            CapturePoint { original: pp.original, tangent: pp.tangent, corrected, corrected_tangent }
-        })
-        .collect();
-    let mut found = lines::capture(&equations, &capture_points, params.max_distance_in_pixels, params.max_angle_in_degrees);
-    // Alg. 19, then Alg. 17–18 (which refits again).
-    for l in &mut found {
-        l.refit();
-    }
-    lines::remove_and_join(&mut found, params.max_distance_in_pixels, params.max_angle_in_degrees);
-
-    Ok(HoughResult {
-        lines: found,
-        best_p: slices.get(best).copied().unwrap_or(0.0),
-        slice_model: model,
-        scores,
-        points: prepared.len(),
-    })
+    Ok(HoughVotes { prepared, grid, centre, slices: slices.to_vec(), slice_models, selections, kind })
 }
 
 #[cfg(test)]

@@ -52,4 +52,4 @@ pub use error::{Error, Result};
 pub use gpu::{BackendChoice, GpuContext};
 pub use model::{DistortionModel, ModelKind};
 pub use params::{CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
-pub use pipeline::{Corrector, Estimate, EstimateReport, GreyImage, Timings, VoterChoice};
+pub use pipeline::{Corrector, Estimate, EstimateReport, GreyImage, JointEstimate, Timings, VoterChoice};

@@ -243,6 +243,10 @@ struct EstimateArgs {
     /// Where --export writes (default: next to each input).
     #[arg(short = 'o', long, value_name = "DIR")]
     output_dir: Option<PathBuf>,
+    /// Fit one model to the lines of all the images (the same lens and settings, the same
+    /// size), for lenses where no single image has enough lines.
+    #[arg(long)]
+    joint: bool,
     /// Overwrite existing exported files.
     #[arg(long)]
     force: bool,
@@ -375,6 +379,9 @@ fn main() -> ExitCode {
     };
     let run = match cli.command {
         Command::Correct(a) => cli::batch::Job::correct(a.input, a.estimation.params(), a.output, a.diagnostics, a.json, a.exports),
+        Command::Estimate(a) if a.joint => {
+            return cli::batch::joint_command(&a.input, a.estimation.params(), a.json, &a.exports, a.output_dir.as_deref(), a.force, choice, voter, &log);
+        }
         Command::Estimate(a) => cli::batch::Job::estimate(a.input, a.estimation.params(), a.json, a.exports, a.output_dir, a.force),
         Command::Apply(a) => cli::batch::Job::apply(a.input, a.model, a.output, a.json),
         Command::Export(a) => {

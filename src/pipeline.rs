@@ -296,6 +296,20 @@ impl Corrector {
         self.estimate_grey(&GreyImage::from_image(image), params)
     }
 
+    /// One model for several images taken with the same lens and settings (each image's lines
+    /// kept apart), for lenses where no single image has enough lines. The images must have the
+    /// same size.
+    pub fn estimate_joint(&self, images: &[&DynamicImage], params: &EstimateParams) -> Result<JointEstimate> {
+        params.validate()?;
+        let mut timings = Timings::default();
+        let edges: Vec<Edges> = images
+            .iter()
+            .map(|img| self.detect_edges(&GreyImage::from_image(img), params, &mut timings))
+            .collect::<Result<_>>()?;
+        let refs: Vec<&Edges> = edges.iter().collect();
+        estimate_joint_from_edges(&refs, params, self.voter(), timings)
+    }
+
     /// Estimate from a grey image.
     pub fn estimate_grey(&self, grey: &GreyImage, params: &EstimateParams) -> Result<Estimate> {
         params.validate()?;
@@ -364,34 +378,93 @@ impl Corrector {
 }
 
 /// Stages 2 and 3 from cleaned edges: the first Hough call over every slice, then Alg. 5.
-pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn HoughVoter, mut timings: Timings) -> Result<Estimate> {
-    let (width, height) = (edges.width, edges.height);
+pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn HoughVoter, timings: Timings) -> Result<Estimate> {
+    let mut j = estimate_joint_from_edges(&[edges], params, voter, timings)?;
+    Ok(Estimate {
+        model: j.model,
+        width: j.width,
+        height: j.height,
+        lines: j.lines.pop().unwrap_or_default(),
+        edges: edges.points.clone(),
+        error: j.error,
+        report: j.report,
+    })
+}
+
+/// One model estimated from the lines of several images taken with the same lens and settings.
+#[derive(Clone, Debug)]
+pub struct JointEstimate {
+    /// The shared model.
+    pub model: DistortionModel,
+    /// Width of every image.
+    pub width: u32,
+    /// Height of every image.
+    pub height: u32,
+    /// The lines of each image, kept apart.
+    pub lines: Vec<Vec<LinePoints>>,
+    /// Mean squared distance from the corrected points to their lines (Alg. 5), over all images.
+    pub error: f64,
+    /// How it went (counts summed over the images).
+    pub report: EstimateReport,
+}
+
+/// Stages 2 and 3 for several images of one lens: in the first Hough call the reliability v_i of
+/// a slice is summed over the images and the best slice is common; every image keeps its own
+/// lines, and Alg. 5 minimises the sum of their energies with one model, running the one-slice
+/// Hough call on every image each round.
+pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter: &dyn HoughVoter, mut timings: Timings) -> Result<JointEstimate> {
+    let Some(first_set) = sets.first() else { return Err(Error::failed("no images")) };
+    let (width, height) = (first_set.width, first_set.height);
+    if let Some(other) = sets.iter().find(|e| (e.width, e.height) != (width, height)) {
+        return Err(Error::param(
+            "joint",
+            format!("{}x{} and {}x{}", width, height, other.width, other.height),
+            "the images of a joint estimate must have the same size",
+        ));
+    }
     let kind = params.model;
     let (cx, cy) = image_centre(width, height);
-    let mut report = EstimateReport { canny_points: edges.canny_count, edge_points: edges.points.len(), ..Default::default() };
-    if edges.points.is_empty() {
+    let mut report = EstimateReport {
+        canny_points: sets.iter().map(|e| e.canny_count).sum(),
+        edge_points: sets.iter().map(|e| e.points.len()).sum(),
+        ..Default::default()
+    };
+    if report.edge_points == 0 {
         return Err(Error::failed("no edges found"));
     }
 
     // Stage 2: the improved Hough transform over every distortion slice.
     let t = Instant::now();
     let identity = DistortionModel::identity(kind, cx, cy);
-    let first = hough::hough(&edges.points, &identity, kind, &params.hough.slices(), &params.hough, width, height, voter)?;
+    let slices = params.hough.slices();
+    let votes: Vec<hough::HoughVotes> = sets
+        .iter()
+        .map(|e| hough::hough_votes(&e.points, &identity, kind, &slices, &params.hough, width, height, voter))
+        .collect::<Result<_>>()?;
+    let mut total = vec![0.0; slices.len()];
+    for v in &votes {
+        for (t, s) in total.iter_mut().zip(v.scores()) {
+            *t += s;
+        }
+    }
+    let best = hough::best_of(&total);
+    let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
+    drop(votes);
     timings.first_hough = t.elapsed();
-    report.first_p = first.best_p;
-    report.slice_scores = first.scores.clone();
-    report.first_lines = first.lines.len();
-    report.first_points = first.point_count();
-    if first.lines.is_empty() {
+    report.first_p = slices.get(best).copied().unwrap_or(0.0);
+    report.slice_scores = total;
+    report.first_lines = firsts.iter().map(|f| f.lines.len()).sum();
+    report.first_points = firsts.iter().map(|f| f.point_count()).sum();
+    if report.first_lines == 0 {
         return Err(Error::failed("no lines found"));
     }
 
     // Stage 3: Alg. 5.
     let t = Instant::now();
-    let (model, lines, rounds, final_error) = iterative_optimisation(edges, first, params, voter, &mut report, &mut timings)?;
+    let (model, lines, rounds, final_error) = iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
     timings.optimisation = t.elapsed();
     report.rounds = rounds;
-    let points = solver::count_points(&lines);
+    let points: usize = lines.iter().map(|l| solver::count_points(l)).sum();
     if points == 0 {
         return Err(Error::failed("too few points to estimate"));
     }
@@ -399,46 +472,52 @@ pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn H
     // of points of its lines.
     let error = final_error / points as f64;
     report.timings = timings;
-    Ok(Estimate { model, width, height, lines, edges: edges.points.clone(), error, report })
+    Ok(JointEstimate { model, width, height, lines, error, report })
 }
 
 /// Alg. 5: alternate the minimisation of E (Alg. 7) and a one-slice Hough call with the new
 /// model while the point count grows by more than TOL, allowing `max_fails` rounds without
-/// growth; keep the model and lines of the round with the most points.
+/// growth; keep the model and lines of the round with the most points. With several images, E
+/// and the point count are sums over them.
 fn iterative_optimisation(
-    edges: &Edges,
-    first: HoughResult,
+    sets: &[&Edges],
+    first: Vec<HoughResult>,
     params: &EstimateParams,
     voter: &dyn HoughVoter,
     report: &mut EstimateReport,
     timings: &mut Timings,
-) -> Result<(DistortionModel, Vec<LinePoints>, u32, f64)> {
-    let (width, height) = (edges.width, edges.height);
+) -> Result<(DistortionModel, Vec<Vec<LinePoints>>, u32, f64)> {
+    let (width, height) = (sets[0].width, sets[0].height);
     let s = &params.solver;
     // The one-parameter model of the best slice, k2 = 0, centre at the image centre.
-    let mut previous_model = first.slice_model;
+    let mut previous_model = first[0].slice_model;
     let mut best_model = previous_model;
-    let mut lines = first.lines;
+    let mut lines: Vec<Vec<LinePoints>> = first.into_iter().map(|f| f.lines).collect();
+    let count = |l: &[Vec<LinePoints>]| l.iter().map(|x| solver::count_points(x)).sum::<usize>();
+    let flat = |l: &[Vec<LinePoints>]| l.iter().flatten().cloned().collect::<Vec<LinePoints>>();
     let mut best_lines = lines.clone();
-    let mut final_error = solver::energy(&lines, &previous_model);
-    let mut num_points = solver::count_points(&lines);
+    let mut final_error = solver::energy(&flat(&lines), &previous_model);
+    let mut num_points = count(&lines);
     let mut best_points = num_points;
     let mut next_points = num_points;
     let mut fails = 0;
     let mut rounds = 0;
     while (next_points as f64 > num_points as f64 * (1.0 + s.growth_tolerance) || fails < s.max_fails) && rounds < s.max_rounds {
         rounds += 1;
-        let m: Minimisation = solver::minimise(&previous_model, &lines, width, height, s);
+        let m: Minimisation = solver::minimise(&previous_model, &flat(&lines), width, height, s);
         report.newton_iterations += m.iterations;
         previous_model = m.model;
         let t = Instant::now();
-        let res = hough::hough(&edges.points, &previous_model, params.model, &[0.0], &params.hough, width, height, voter)?;
+        let found: Vec<Vec<LinePoints>> = sets
+            .iter()
+            .map(|e| hough::hough(&e.points, &previous_model, params.model, &[0.0], &params.hough, width, height, voter).map(|r| r.lines))
+            .collect::<Result<_>>()?;
         timings.refinement_hough += t.elapsed();
-        let local = res.point_count();
+        let local = count(&found);
         report.round_points.push(local);
         if local > next_points {
             if local > best_points {
-                best_lines = res.lines.clone();
+                best_lines = found.clone();
                 best_points = local;
                 best_model = previous_model;
                 final_error = m.energy;
@@ -448,7 +527,7 @@ fn iterative_optimisation(
         }
         num_points = next_points;
         next_points = local;
-        lines = res.lines;
+        lines = found;
     }
     Ok((best_model, best_lines, rounds, final_error))
 }

@@ -63,6 +63,127 @@ impl Exports {
     }
 }
 
+/// `straighten estimate --joint`: decode every image, find each one's edges, fit one model.
+#[allow(clippy::too_many_arguments)]
+pub fn joint_command(
+    input: &InputArgs,
+    params: EstimateParams,
+    json: bool,
+    exports: &ExportOpts,
+    output_dir: Option<&Path>,
+    force: bool,
+    backend: BackendChoice,
+    voter: VoterChoice,
+    log: &Log,
+) -> ExitCode {
+    if let Err(e) = params.validate() {
+        log.error(&e.to_string());
+        return ExitCode::from(2);
+    }
+    let exports = match Exports::new(exports, CorrectParams::default()) {
+        Ok(e) => e,
+        Err(msg) => {
+            log.error(&msg);
+            return ExitCode::from(2);
+        }
+    };
+    let (inputs, list_errors) = match expand(input) {
+        Ok(x) => x,
+        Err(msg) => {
+            log.error(&msg);
+            return ExitCode::from(2);
+        }
+    };
+    for e in &list_errors {
+        log.error(e);
+    }
+    let mut images = Vec::new();
+    for i in &inputs {
+        match decode_file(&i.path) {
+            Ok(d) => images.push(d.image),
+            Err(e) => {
+                log.error(&format!("{}: {e}", i.path.display()));
+                return ExitCode::from(1);
+            }
+        }
+    }
+    let c = match make_corrector(backend, voter) {
+        Ok(c) => c,
+        Err(e) => {
+            log.error(&e.to_string());
+            return ExitCode::from(1);
+        }
+    };
+    log.verbose(&format!("adapter: {}", c.context().describe()));
+    let refs: Vec<&DynamicImage> = images.iter().collect();
+    let names: Vec<String> = inputs.iter().map(|i| display(&i.path)).collect();
+    let e = match c.estimate_joint(&refs, &params) {
+        Ok(e) => e,
+        Err(err) => {
+            log.error(&format!("{}: {err}", names.join(", ")));
+            if json {
+                println!("{}", serde_json::json!({"inputs": names, "failed": true, "reason": err.to_string()}));
+            }
+            return ExitCode::from(1);
+        }
+    };
+    let mut outputs = Vec::new();
+    let mut notes = Vec::new();
+    if !exports.formats.is_empty() {
+        let first = &inputs[0];
+        let dir = output_dir.map(Path::to_path_buf).unwrap_or_else(|| first.path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
+        let stem = first.path.file_stem().map_or_else(|| "joint".to_string(), |s| format!("{}_joint", s.to_string_lossy()));
+        let p = Planned { input: first.path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
+        match exports.stage(&e.model, e.width, e.height, &p).and_then(|(st, n, no)| commit(st, force).map(|_| (n, no))) {
+            Ok((n, no)) => {
+                outputs = n;
+                notes = no;
+            }
+            Err(msg) => {
+                log.error(&msg);
+                return ExitCode::from(1);
+            }
+        }
+    }
+    let per_image: Vec<serde_json::Value> = names
+        .iter()
+        .zip(&e.lines)
+        .map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)}))
+        .collect();
+    let lines: usize = e.lines.iter().map(Vec::len).sum();
+    let points: usize = e.lines.iter().map(|l| straighten::solver::count_points(l)).sum();
+    let mut obj = serde_json::json!({
+        "inputs": names,
+        "width": e.width,
+        "height": e.height,
+        "model": straighten::summary::ModelSummary::new(&e.model, e.width, e.height),
+        "lines": lines,
+        "points": points,
+        "error": e.error,
+        "hough_p": e.report.first_p,
+        "rounds": e.report.rounds,
+        "images": per_image,
+    });
+    if !outputs.is_empty() {
+        obj["outputs"] = serde_json::json!(outputs);
+    }
+    let (p1, p2) = e.model.normalized(e.width, e.height);
+    if json {
+        println!("{obj}");
+    } else {
+        println!(
+            "{} images: {lines} lines, {points} points, {} p1 = {p1:.4} p2 = {p2:.4}, centre ({:.1}, {:.1}), error {:.3}{}",
+            names.len(),
+            e.model.kind,
+            e.model.cx,
+            e.model.cy,
+            e.error,
+            if notes.is_empty() { String::new() } else { format!("; {}", notes.join("; ")) }
+        );
+    }
+    ExitCode::SUCCESS
+}
+
 /// `straighten export`.
 #[allow(clippy::too_many_arguments)]
 pub fn export_command(

@@ -1,0 +1,249 @@
+//! What users of lens tools expect from a batch tool: folders, lists, shards, resuming, one model
+//! for many frames, joint estimates, framing, filters, metadata, exports.
+
+use std::path::Path;
+use std::process::Command;
+
+use image::DynamicImage;
+
+use crate::common::{gpu, render, straightness, Facade};
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::params::{Framing, Interpolation};
+use straighten::{CorrectParams, EstimateParams, RemapPlan};
+
+const BIN: &str = env!("CARGO_BIN_EXE_straighten");
+
+fn run(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    let o = Command::new(BIN).current_dir(dir).args(args).output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
+    assert!(!err.contains("panicked"), "{err}");
+    (o.status.code().unwrap_or(-1), out, err)
+}
+
+fn truth() -> DistortionModel {
+    DistortionModel::from_normalized(ModelKind::Division, 0.6, 0.08, 165.0, 118.0, 320, 240)
+}
+
+fn photo(seed: u64) -> DynamicImage {
+    render(&Facade::new(320.0, 240.0, seed), &truth(), 320, 240, seed)
+}
+
+fn tree(dir: &Path) -> Vec<String> {
+    let mut v = Vec::new();
+    fn walk(base: &Path, d: &Path, v: &mut Vec<String>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, v);
+            } else {
+                v.push(p.strip_prefix(base).unwrap().display().to_string());
+            }
+        }
+    }
+    walk(dir, dir, &mut v);
+    v.sort();
+    v
+}
+
+#[test]
+fn folders_lists_shards_and_resuming() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    std::fs::create_dir_all(p.join("in/day1")).unwrap();
+    std::fs::create_dir_all(p.join("in/day2")).unwrap();
+    photo(1).save(p.join("in/day1/a.png")).unwrap();
+    photo(2).save(p.join("in/day1/b.png")).unwrap();
+    photo(3).save(p.join("in/day2/a.png")).unwrap();
+    std::fs::write(p.join("in/notes.txt"), "not an image").unwrap();
+    // Recursive into -o: the folders are mirrored, so the two a.png do not collide.
+    let (code, _, err) = run(p, &["correct", "-r", "in", "-o", "out"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(tree(&p.join("out")), ["day1/a.json", "day1/a_corrected.png", "day1/b.json", "day1/b_corrected.png", "day2/a.json", "day2/a_corrected.png"]);
+    // Without -r, a folder of folders has no images.
+    let (code, _, err) = run(p, &["correct", "in"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no images found in this directory (use --recursive"), "{err}");
+    // Two files with the same name into one folder: the second gets a suffix.
+    let (code, _, err) = run(p, &["correct", "in/day1/a.png", "in/day2/a.png", "-o", "flat"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(tree(&p.join("flat")), ["a-2.json", "a-2_corrected.png", "a.json", "a_corrected.png"]);
+    // --skip-existing resumes: only what is missing is done.
+    std::fs::remove_file(p.join("out/day1/b_corrected.png")).unwrap();
+    std::fs::remove_file(p.join("out/day1/b.json")).unwrap();
+    let (code, _, err) = run(p, &["correct", "-r", "in", "-o", "out", "--skip-existing"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("1 corrected, 2 skipped, 0 failed"), "{err}");
+    // --files-from, from a file and from standard input.
+    std::fs::write(p.join("list.txt"), "in/day1/a.png\n\nin/day2/a.png\n").unwrap();
+    let (code, out, _) = run(p, &["estimate", "--json", "--files-from", "list.txt"]);
+    assert_eq!(code, 0);
+    assert_eq!(out.lines().count(), 2);
+    let o = Command::new(BIN)
+        .current_dir(p)
+        .args(["estimate", "--json", "--files-from", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .and_then(|mut c| {
+            use std::io::Write;
+            c.stdin.take().unwrap().write_all(b"in/day1/b.png\n")?;
+            c.wait_with_output()
+        })
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 1);
+    // --shard K/N: the shards are disjoint and together hold every input, in order.
+    let mut seen = Vec::new();
+    for k in 1..=2 {
+        let (code, out, _) = run(p, &["estimate", "--json", "-r", "in", "--shard", &format!("{k}/2")]);
+        assert_eq!(code, 0);
+        for l in out.lines() {
+            seen.push(serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap().to_string());
+        }
+    }
+    seen.sort();
+    assert_eq!(seen, ["in/day1/a.png", "in/day1/b.png", "in/day2/a.png"]);
+    assert_eq!(run(p, &["estimate", "in", "--shard", "3/2"]).0, 2);
+}
+
+#[test]
+fn one_model_applied_to_a_sequence() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    std::fs::create_dir(p.join("frames")).unwrap();
+    for i in 0..5 {
+        photo(10 + i).save(p.join(format!("frames/f{i:03}.png"))).unwrap();
+    }
+    let (code, out, err) = run(p, &["estimate", "--json", "frames/f000.png"]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::write(p.join("model.json"), out.trim()).unwrap();
+    let (code, out, err) = run(p, &["apply", "--model", "model.json", "frames", "-o", "fixed", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("5 corrected, 0 failed"), "{err}");
+    assert_eq!(out.lines().count(), 5);
+    assert_eq!(tree(&p.join("fixed")).len(), 5);
+    // The same model on every frame: the frames rendered through it come out straight.
+    let m = straighten::summary::parse_model(&std::fs::read_to_string(p.join("model.json")).unwrap()).unwrap();
+    let (rms, _) = straightness(&Facade::new(320.0, 240.0, 10), &truth(), &m.model, 320, 240);
+    assert!(rms < 0.5, "{rms}");
+    // A frame of another size is refused with the reason.
+    image::DynamicImage::ImageLuma8(image::GrayImage::new(100, 80)).save(p.join("frames/small.png")).unwrap();
+    let (code, _, err) = run(p, &["apply", "--model", "model.json", "frames/small.png", "-o", "fixed"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("was estimated on a 320x240 image, this one is 100x80"), "{err}");
+}
+
+#[test]
+fn a_joint_estimate_shares_one_model_between_images() {
+    let Some(c) = gpu() else { return };
+    // Three sparse views of the same lens: a few windows each.
+    let t = truth();
+    let scenes: Vec<Facade> = (0..3)
+        .map(|s| {
+            let mut f = Facade::new(320.0, 240.0, 40 + s);
+            f.windows = f.windows.into_iter().skip(s as usize * 7).step_by(4).take(8).collect();
+            f
+        })
+        .collect();
+    let imgs: Vec<DynamicImage> = scenes.iter().enumerate().map(|(i, s)| render(s, &t, 320, 240, 50 + i as u64)).collect();
+    let refs: Vec<&DynamicImage> = imgs.iter().collect();
+    let j = c.estimate_joint(&refs, &EstimateParams::default()).unwrap();
+    assert_eq!(j.lines.len(), 3, "lines kept per image");
+    assert!(j.lines.iter().all(|l| !l.is_empty()));
+    for s in &scenes {
+        let (rms, _) = straightness(s, &t, &j.model, 320, 240);
+        assert!(rms < 0.5, "joint model straightens every view: {rms}");
+    }
+    // A joint estimate of one image is the plain estimate.
+    let single = c.estimate(&imgs[0], &EstimateParams::default()).unwrap();
+    let alone = c.estimate_joint(&refs[..1], &EstimateParams::default()).unwrap();
+    assert_eq!(single.model, alone.model);
+    // Different sizes are refused.
+    let small = DynamicImage::ImageLuma8(image::GrayImage::new(100, 80));
+    assert!(c.estimate_joint(&[&imgs[0], &small], &EstimateParams::default()).is_err());
+    // From the command line.
+    let d = tempfile::tempdir().unwrap();
+    for (i, img) in imgs.iter().enumerate() {
+        img.save(d.path().join(format!("v{i}.png"))).unwrap();
+    }
+    let (code, out, err) = run(d.path(), &["estimate", "--joint", "--json", "v0.png", "v1.png", "v2.png", "--export", "colmap"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["images"].as_array().unwrap().len(), 3);
+    assert_eq!(v["model"]["k1"].as_f64().unwrap(), j.model.k1);
+    assert!(d.path().join("v0_joint_cameras.txt").exists());
+}
+
+#[test]
+fn framing_size_and_filters() {
+    let Some(c) = gpu() else { return };
+    let img = DynamicImage::ImageRgba8(photo(60).to_rgba8());
+    let m = truth();
+    let (w, h) = (320, 240);
+    let opaque = |o: &DynamicImage| o.to_rgba8().pixels().filter(|p| p[3] == 0).count();
+    // fill: no empty pixel.
+    let fill = c.correct(&img, &m, &CorrectParams { framing: Framing::Fill, ..Default::default() }).unwrap();
+    assert_eq!(opaque(&fill), 0, "fill leaves no empty pixel");
+    // fit: every input pixel visible: the input's border lands inside the frame.
+    let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Fit, ..Default::default() }).unwrap();
+    for (x, y) in [(0.0, 0.0), (319.0, 0.0), (0.0, 239.0), (319.0, 239.0), (160.0, 0.0), (0.0, 120.0)] {
+        let (ux, uy) = m.undistort(x, y);
+        let o = plan.out_centre + (glam::DVec2::new(ux, uy) - plan.centre) / plan.scale;
+        assert!(o.x >= -0.5 && o.y >= -0.5 && o.x <= 319.5 && o.y <= 239.5, "({x}, {y}) -> {o}");
+    }
+    let fit = c.correct(&img, &m, &CorrectParams { framing: Framing::Fit, ..Default::default() }).unwrap();
+    assert!(opaque(&fit) > 0, "fit has empty corners");
+    // same: scale 1 at the centre.
+    let same = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    assert_eq!(same.scale, 1.0);
+    // --output-size.
+    let big = c.correct(&img, &m, &CorrectParams { output_size: Some((640, 480)), ..Default::default() }).unwrap();
+    assert_eq!((big.width(), big.height()), (640, 480));
+    // Filters: close to bilinear, not identical.
+    let bil = c.correct(&img, &m, &CorrectParams::default()).unwrap().to_rgba8();
+    for f in [Interpolation::Bicubic, Interpolation::Lanczos3] {
+        let o = c.correct(&img, &m, &CorrectParams { interpolation: f, ..Default::default() }).unwrap().to_rgba8();
+        let diff: f64 = o.as_raw().iter().zip(bil.as_raw()).map(|(a, b)| f64::from((*a as i32 - *b as i32).unsigned_abs())).sum::<f64>() / bil.as_raw().len() as f64;
+        assert!(diff > 0.01 && diff < 6.0, "{f:?}: mean difference {diff}");
+    }
+}
+
+#[test]
+fn colour_profiles_are_carried_over_and_models_exported() {
+    if gpu().is_none() {
+        return;
+    }
+    use image::ImageEncoder;
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    let icc: Vec<u8> = (0..600u32).map(|i| (i * 7 % 251) as u8).collect();
+    {
+        let f = std::fs::File::create(p.join("a.png")).unwrap();
+        let mut enc = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(f));
+        enc.set_icc_profile(icc.clone()).unwrap();
+        let g = photo(70).to_rgb8();
+        enc.write_image(g.as_raw(), 320, 240, image::ExtendedColorType::Rgb8).unwrap();
+    }
+    let (code, _, err) = run(p, &["correct", "a.png", "--export", "opencv", "--export", "stmap"]);
+    assert_eq!(code, 0, "{err}");
+    let mut dec = image::ImageReader::open(p.join("a_corrected.png")).unwrap().into_decoder().unwrap();
+    assert_eq!(image::ImageDecoder::icc_profile(&mut dec).unwrap(), Some(icc), "ICC profile kept");
+    for f in ["a_opencv.yaml", "a_stmap_undistort.exr", "a_stmap_redistort.exr"] {
+        assert!(p.join(f).exists(), "{f}");
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p.join("a.json")).unwrap()).unwrap();
+    assert_eq!(json["outputs"].as_array().unwrap().len(), 5);
+    // The export command on the saved model.
+    let (code, out, err) = run(p, &["export", "a.json", "--to", "colmap", "--to", "hugin", "-o", "x"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("a_cameras.txt: COLMAP") && out.contains("a_hugin.txt: Hugin"), "{out}");
+    assert!(p.join("x/a_cameras.txt").exists());
+    assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).0, 1, "no clobbering");
+}
