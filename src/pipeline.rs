@@ -325,6 +325,69 @@ impl Corrector {
         self.correct_with_plan(image, &plan)
     }
 
+    /// Correct a texture of the host application into another, on the device, without a trip
+    /// through the CPU: the remap is recorded into `encoder`, which the host submits. `src` is
+    /// a view of a 2-D texture with `TEXTURE_BINDING` usage in one of `Rgba8Unorm`,
+    /// `Rgba8UnormSrgb`, `Bgra8Unorm(Srgb)`, `Rgba16Float`, `Rgba32Float`, `Rgba8Uint`,
+    /// `Rgba16Uint`; `dst` a view of a texture of `plan.out_size` with `STORAGE_BINDING` usage in
+    /// `Rgba8Unorm`, `Rgba16Float`, `Rgba32Float`, `Rgba8Uint` or `Rgba16Uint`. (An sRGB source is
+    /// read as linear values, which a unorm destination stores as they are; use `Rgba16Float` to
+    /// keep them.) The plan can be made once per video and reused for every frame.
+    ///
+    /// ```
+    /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+    /// use straighten::{Corrector, CorrectParams, DistortionModel, ModelKind, RemapPlan};
+    /// // The application's own device (here: any adapter; the example does nothing without one).
+    /// let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
+    /// let Ok(adapter) = pollster::block_on(instance.request_adapter(&Default::default())) else { return Ok(()) };
+    /// let (device, queue) = pollster::block_on(adapter.request_device(&Default::default()))?;
+    /// let corrector = Corrector::from_device(device.clone(), queue.clone())?;
+    ///
+    /// let (w, h) = (64, 48);
+    /// let texture = |usage| device.create_texture(&wgpu::TextureDescriptor {
+    ///     label: None,
+    ///     size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+    ///     mip_level_count: 1,
+    ///     sample_count: 1,
+    ///     dimension: wgpu::TextureDimension::D2,
+    ///     format: wgpu::TextureFormat::Rgba8Unorm,
+    ///     usage,
+    ///     view_formats: &[],
+    /// });
+    /// let frame = texture(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
+    /// let fixed = texture(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC);
+    ///
+    /// let model = DistortionModel { kind: ModelKind::Division, k1: -2e-4, k2: 0.0, cx: 31.5, cy: 23.5 };
+    /// let plan = RemapPlan::new(&model, w, h, &CorrectParams::default())?;
+    /// let mut encoder = device.create_command_encoder(&Default::default());
+    /// corrector.correct_texture(
+    ///     &mut encoder,
+    ///     &plan,
+    ///     &frame.create_view(&Default::default()),
+    ///     wgpu::TextureFormat::Rgba8Unorm,
+    ///     &fixed.create_view(&Default::default()),
+    ///     wgpu::TextureFormat::Rgba8Unorm,
+    /// )?;
+    /// queue.submit([encoder.finish()]);
+    /// # Ok(()) }
+    /// ```
+    pub fn correct_texture(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &RemapPlan,
+        src: &wgpu::TextureView,
+        src_format: wgpu::TextureFormat,
+        dst: &wgpu::TextureView,
+        dst_format: wgpu::TextureFormat,
+    ) -> Result<()> {
+        let limit = self.ctx.limits.max_texture_dimension_2d;
+        let (w, h) = plan.out_size;
+        if w > limit || h > limit {
+            return Err(Error::TooLarge { width: w, height: h, limit_name: "max_texture_dimension_2d", limit: u64::from(limit), needed: u64::from(w.max(h)) });
+        }
+        self.remap.encode(encoder, plan, src, src_format, dst, dst_format)
+    }
+
     /// Correct an image with a plan made beforehand (to reuse it for many frames).
     pub fn correct_with_plan(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<DynamicImage> {
         self.correct_with_plan_timed(image, plan).map(|r| r.0)

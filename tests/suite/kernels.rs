@@ -161,3 +161,58 @@ fn sixteen_bit_remap_keeps_every_bit() {
     let out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
     assert_eq!(out, rgba);
 }
+
+#[test]
+fn texture_to_texture_matches_the_readback_path() {
+    let Some(c) = gpu() else { return };
+    let dev = &c.context().device;
+    let queue = &c.context().queue;
+    let mut rng = Rng::new(12);
+    let (w, h) = (83u32, 57u32);
+    let rgba: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
+    let m = DistortionModel::from_normalized(ModelKind::Division, 0.7, 0.1, 40.0, 30.0, w, h);
+    let plan = RemapPlan::new(&m, w, h, &CorrectParams::default()).unwrap();
+    let via_cpu = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+    let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
+    let tex = |usage| {
+        dev.create_texture(&wgpu::TextureDescriptor {
+            label: None,
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage,
+            view_formats: &[],
+        })
+    };
+    let src = tex(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
+    let dst = tex(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC);
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo { texture: &src, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        &rgba,
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
+        size,
+    );
+    let row = (4 * w).next_multiple_of(256);
+    let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: u64::from(row * h), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let mut enc = dev.create_command_encoder(&Default::default());
+    c.correct_texture(&mut enc, &plan, &src.create_view(&Default::default()), wgpu::TextureFormat::Rgba8Unorm, &dst.create_view(&Default::default()), wgpu::TextureFormat::Rgba8Unorm).unwrap();
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo { texture: &dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },
+        size,
+    );
+    queue.submit([enc.finish()]);
+    let slice = rb.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |_| {});
+    dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let data = slice.get_mapped_range().unwrap();
+    for y in 0..h as usize {
+        for x in 0..(4 * w) as usize {
+            let a = i32::from(data[y * row as usize + x]);
+            let b = i32::from(via_cpu[y * (4 * w) as usize + x]);
+            assert!((a - b).abs() <= 1, "({x}, {y}): {a} vs {b}");
+        }
+    }
+}
