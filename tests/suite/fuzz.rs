@@ -71,6 +71,43 @@ proptest! {
     }
 
     #[test]
+    fn random_scenes_estimate_without_panicking(
+        w in 8u32..160, h in 8u32..120,
+        shapes in prop::collection::vec((0u8..4, any::<u16>(), any::<u16>(), any::<u16>(), any::<u16>(), any::<u8>()), 0..12),
+        noise in 0u8..60, seed in any::<u64>(), p1 in -0.3f64..2.0,
+    ) {
+        let Some(c) = gpu() else { return Ok(()) };
+        let mut rng = crate::common::Rng::new(seed);
+        let mut img = image::GrayImage::from_fn(w, h, |_, _| image::Luma([128u8.saturating_add((rng.next_u64() % (u64::from(noise) + 1)) as u8)]));
+        for &(kind, a, b, cc, d, v) in &shapes {
+            let (x0, y0) = (u32::from(a) % w, u32::from(b) % h);
+            let (x1, y1) = ((x0 + u32::from(cc) % w).min(w), (y0 + u32::from(d) % h).min(h));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let inside = match kind {
+                        0 => true,                                  // rectangle
+                        1 => (x + y) % 7 < 2,                        // stripes
+                        2 => (x as i64 - x0 as i64).abs() < 2,       // a vertical bar
+                        _ => (y as i64 - y0 as i64).abs() < 2,       // a horizontal bar
+                    };
+                    if inside {
+                        img.put_pixel(x, y, image::Luma([v]));
+                    }
+                }
+            }
+        }
+        let img = image::DynamicImage::ImageLuma8(img);
+        let mut params = EstimateParams::default();
+        params.hough.p_min = p1.min(0.0);
+        params.hough.p_max = p1.max(0.0);
+        if let Ok(e) = c.estimate(&img, &params) {
+            prop_assert!(e.model.is_invertible(w, h), "{:?}", e.model);
+            prop_assert!(e.error.is_finite() && e.error >= 0.0);
+            prop_assert!(c.correct(&img, &e.model, &CorrectParams::default()).is_ok());
+        }
+    }
+
+    #[test]
     fn arbitrary_text_never_panics_the_model_parser(text in ".{0,200}") {
         let _ = parse_model(&text);
     }
