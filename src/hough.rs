@@ -251,35 +251,8 @@ pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &
             if v <= min_score {
                 continue;
             }
-            let mut is_max = true;
-            'n: for dc in -1i32..=1 {
-                for dd in -1i32..=1 {
-                    if dc == 0 && dd == 0 {
-                        continue;
-                    }
-                    let wrapped = (dc == -1 && la == 0) || (dc == 1 && la == a_cells - 1);
-                    let mut d2 = d as i32 + dd;
-                    if wrapped {
-                        d2 = 2 * grid.centre_cell as i32 - d2;
-                    }
-                    let n = if d2 >= 0 && d2 < d_cells as i32 {
-                        acc[((column as i32 + dc) as u32 * d_cells + d2 as u32) as usize]
-                    } else {
-                        0
-                    };
-                    let la2 = match dc {
-                        -1 => (la + a_cells - 1) % a_cells,
-                        1 => (la + 1) % a_cells,
-                        _ => la,
-                    };
-                    let earlier = la2 < la || (la2 == la && (d2 as u32) < d);
-                    let ok = if earlier { v > n } else { v >= n };
-                    if !ok {
-                        is_max = false;
-                        break 'n;
-                    }
-                }
-            }
+            let col = |c: u32| &acc[(c * d_cells) as usize..((c + 1) * d_cells) as usize];
+            let is_max = is_local_max(grid, la, d, v, col(column - 1), col(column), col(column + 1));
             if is_max {
                 out.push(Candidate { chunk: chunk_index, angle: la, distance: d, score: v });
             }

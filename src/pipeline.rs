@@ -380,11 +380,7 @@ impl Corrector {
         dst: &wgpu::TextureView,
         dst_format: wgpu::TextureFormat,
     ) -> Result<()> {
-        let limit = self.ctx.limits.max_texture_dimension_2d;
-        let (w, h) = plan.out_size;
-        if w > limit || h > limit {
-            return Err(Error::TooLarge { width: w, height: h, limit_name: "max_texture_dimension_2d", limit: u64::from(limit), needed: u64::from(w.max(h)) });
-        }
+        self.remap.check_size(plan.out_size.0, plan.out_size.1)?;
         self.remap.encode(encoder, plan, src, src_format, dst, dst_format)
     }
 

@@ -72,26 +72,36 @@ fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32) -> Option<Distortion
 }
 
 /// Solve `a x = b` by Gaussian elimination with partial pivoting; `None` if singular.
-pub fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
-    for col in 0..N {
-        let pivot = (col..N).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+pub fn solve<const N: usize>(a: [[f64; N]; N], b: [f64; N]) -> Option<[f64; N]> {
+    let mut rows: Vec<Vec<f64>> = a.iter().map(|r| r.to_vec()).collect();
+    let x = solve_rows(&mut rows, b.to_vec())?;
+    let mut out = [0.0; N];
+    out.copy_from_slice(&x);
+    Some(out)
+}
+
+/// [`solve`] for a system of any size (`a` is overwritten); `None` if singular.
+pub fn solve_rows(a: &mut [Vec<f64>], mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
         if !(a[pivot][col].abs() > 1e-300) {
             return None;
         }
         a.swap(col, pivot);
         b.swap(col, pivot);
-        for row in col + 1..N {
+        for row in col + 1..n {
             let f = a[row][col] / a[col][col];
-            for k in col..N {
+            for k in col..n {
                 a[row][k] -= f * a[col][k];
             }
             b[row] -= f * b[col];
         }
     }
-    let mut x = [0.0; N];
-    for row in (0..N).rev() {
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
         let mut s = b[row];
-        for k in row + 1..N {
+        for k in row + 1..n {
             s -= a[row][k] * x[k];
         }
         x[row] = s / a[row][row];

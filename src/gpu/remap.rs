@@ -46,6 +46,19 @@ fn format_info(format: wgpu::TextureFormat) -> Option<(&'static str, &'static st
     })
 }
 
+fn texture(ctx: &GpuContext, label: &'static str, width: u32, height: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages) -> wgpu::Texture {
+    ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
 /// The remap pipelines, one per (input sample type, output format), built on first use.
 #[derive(Debug)]
 pub struct RemapKernels {
@@ -117,7 +130,8 @@ impl RemapKernels {
         }
     }
 
-    fn check_size(&self, w: u32, h: u32) -> Result<()> {
+    /// Refuse a texture side beyond the device's `max_texture_dimension_2d`.
+    pub(crate) fn check_size(&self, w: u32, h: u32) -> Result<()> {
         let limit = self.ctx.limits.max_texture_dimension_2d;
         if w > limit || h > limit {
             return Err(Error::TooLarge {
@@ -202,32 +216,14 @@ impl RemapKernels {
             return Err(Error::TooLarge { width: ow, height: oh, limit_name: "max_buffer_size", limit: ctx.limits.max_buffer_size, needed: rb_bytes });
         }
         let (src, dst, rb) = ctx.scoped("remap", || {
-            let src = ctx.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("remap.src"),
-                size: wgpu::Extent3d { width: iw, height: ih, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            });
+            let src = texture(ctx, "remap.src", iw, ih, format, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
             ctx.queue.write_texture(
                 wgpu::TexelCopyTextureInfo { texture: &src, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
                 bytemuck::cast_slice(data),
                 wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(iw * texel), rows_per_image: Some(ih) },
                 wgpu::Extent3d { width: iw, height: ih, depth_or_array_layers: 1 },
             );
-            let dst = ctx.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("remap.dst"),
-                size: wgpu::Extent3d { width: ow, height: oh, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
-                view_formats: &[],
-            });
+            let dst = texture(ctx, "remap.dst", ow, oh, format, wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC);
             let rb = ctx.readback("remap.readback", rb_bytes);
             Ok((src, dst, rb))
         })?;

@@ -65,8 +65,11 @@ proptest! {
         let Some(c) = gpu() else { return Ok(()) };
         if let Ok(e) = c.estimate(&decoded.image, &EstimateParams::default()) {
             prop_assert!(e.model.k1.is_finite() && e.model.k2.is_finite());
-            // A model that was accepted is one-to-one over the image, so it corrects.
-            prop_assert!(c.correct(&decoded.image, &e.model, &CorrectParams::default()).is_ok());
+            // A model that was accepted is one-to-one over the image, so it corrects, unless the
+            // image is beyond the adapter's texture size (a mutated header can claim 26976
+            // pixels), which is refused naming the limit.
+            let r = c.correct(&decoded.image, &e.model, &CorrectParams::default());
+            prop_assert!(r.is_ok() || matches!(r, Err(straighten::Error::TooLarge { .. })), "{:?} for {:?} on {}x{}", r.err(), e.model, decoded.image.width(), decoded.image.height());
         }
     }
 
