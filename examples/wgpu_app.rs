@@ -16,11 +16,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     // The application's device and queue.
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))?;
-    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-        label: Some("app"),
-        required_limits: adapter.limits(),
-        ..Default::default()
-    }))?;
+    let (device, queue) =
+        pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor { label: Some("app"), required_limits: adapter.limits(), ..Default::default() }))?;
     println!("app device: {}", adapter.get_info().name);
 
     // straighten shares them (Device and Queue are cheap handles).

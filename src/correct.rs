@@ -46,15 +46,8 @@ impl RemapPlan {
             f64::from(ow.max(1) - 1) / 2.0 + (centre.x - f64::from(width.max(1) - 1) / 2.0) * zoom,
             f64::from(oh.max(1) - 1) / 2.0 + (centre.y - f64::from(height.max(1) - 1) / 2.0) * zoom,
         );
-        let mut plan = RemapPlan {
-            in_size: (width, height),
-            out_size: (ow, oh),
-            centre,
-            out_centre,
-            scale: 1.0 / zoom,
-            lut,
-            interpolation: params.interpolation,
-        };
+        let mut plan =
+            RemapPlan { in_size: (width, height), out_size: (ow, oh), centre, out_centre, scale: 1.0 / zoom, lut, interpolation: params.interpolation };
         plan.scale = match params.framing {
             Framing::Same => 1.0 / zoom,
             Framing::Authors => authors_scale(model, width, height) / zoom,

@@ -58,12 +58,7 @@ impl RecursiveGaussian {
         let t = sigma * sigma / (2.0 * n);
         let lambda = (1.0 + 2.0 * t - (4.0 * t + 1.0).sqrt()) / (2.0 * t);
         let nu = lambda / t;
-        RecursiveGaussian {
-            lambda: lambda as f32,
-            boundary: (1.0 / (1.0 - lambda)) as f32,
-            gain: nu.powf(n) as f32,
-            iterations: iterations.max(1),
-        }
+        RecursiveGaussian { lambda: lambda as f32, boundary: (1.0 / (1.0 - lambda)) as f32, gain: nu.powf(n) as f32, iterations: iterations.max(1) }
     }
 
     /// Filter one line (a row or a column, reached with `stride`) in place. This is the exact
@@ -215,13 +210,7 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     for (k, &c) in class.iter().enumerate() {
         if c == STRONG {
             let inv = 1.0 / norm[k];
-            edges.points.push(EdgePoint {
-                x: (k % width) as u32,
-                y: (k / width) as u32,
-                tx: -gy[k] * inv,
-                ty: gx[k] * inv,
-                eosm: 0.0,
-            });
+            edges.points.push(EdgePoint { x: (k % width) as u32, y: (k / width) as u32, tx: -gy[k] * inv, ty: gx[k] * inv, eosm: 0.0 });
         }
     }
     edges.canny_count = edges.points.len();
@@ -331,12 +320,7 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         }
     }
 
-    let mut kept: Vec<EdgePoint> = pts
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| alive[*i])
-        .map(|(i, p)| EdgePoint { eosm: eosm[i] as f32, ..*p })
-        .collect();
+    let mut kept: Vec<EdgePoint> = pts.iter().enumerate().filter(|(i, _)| alive[*i]).map(|(i, p)| EdgePoint { eosm: eosm[i] as f32, ..*p }).collect();
     kept.sort_by_key(|p| (p.y, p.x));
     edges.points = kept;
 }

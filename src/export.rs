@@ -91,11 +91,12 @@ type Radial<'a> = dyn Fn(f64) -> f64 + 'a;
 /// Samples (r_u, r_d) of our model over the image: r_d on [0, r₁], r_u = r̂(r_d).
 fn samples(model: &DistortionModel, width: u32, height: u32) -> Vec<(f64, f64)> {
     let r1 = model.r_max(width, height);
-    (1..=400).map(|i| {
-        let rd = r1 * f64::from(i) / 400.0;
-        (model.radial(rd), rd)
-    })
-    .collect()
+    (1..=400)
+        .map(|i| {
+            let rd = r1 * f64::from(i) / 400.0;
+            (model.radial(rd), rd)
+        })
+        .collect()
 }
 
 /// Least squares: find c minimising Σ (Σ_j c_j b_j(x) − y)² over the samples.
@@ -359,7 +360,11 @@ fn lensfun(model: &DistortionModel, width: u32, height: u32, opts: &ExportOption
 }
 
 fn gcd(a: u32, b: u32) -> u32 {
-    if b == 0 { a.max(1) } else { gcd(b, a % b) }
+    if b == 0 {
+        a.max(1)
+    } else {
+        gcd(b, a % b)
+    }
 }
 
 fn hugin(model: &DistortionModel, width: u32, height: u32) -> Result<Exported> {

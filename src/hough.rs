@@ -130,17 +130,7 @@ impl HoughGrid {
                 weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
             }
         }
-        HoughGrid {
-            angle_cells,
-            window,
-            distance_cells: 2 * half + 1,
-            centre_cell: half,
-            resolution: res,
-            angle_step,
-            trig,
-            weights,
-            weight_row,
-        }
+        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row }
     }
 
     /// Cells of one chunk of `angles` interior angle cells (halo included).
@@ -446,14 +436,9 @@ impl HoughVoter for CpuVoter {
         let by_threads = grid.chunk_cells(grid.angle_cells.div_ceil(per_slice as u32));
         let max_cells = if self.max_chunk_cells == 0 { by_threads } else { self.max_chunk_cells.min(by_threads) };
         let parts = split_slice(grid, max_cells);
-        let tasks: Vec<(usize, u32, u32)> =
-            (0..slices.len()).flat_map(|s| parts.iter().map(move |&(f, n)| (s, f, n))).collect();
-        let found: Vec<(usize, Vec<Candidate>)> = tasks
-            .par_iter()
-            .map(|&(s, first, angles)| {
-                (s, gather_chunk(grid, &slices[s], first, angles, s as u32, min_score))
-            })
-            .collect();
+        let tasks: Vec<(usize, u32, u32)> = (0..slices.len()).flat_map(|s| parts.iter().map(move |&(f, n)| (s, f, n))).collect();
+        let found: Vec<(usize, Vec<Candidate>)> =
+            tasks.par_iter().map(|&(s, first, angles)| (s, gather_chunk(grid, &slices[s], first, angles, s as u32, min_score))).collect();
         let mut out = vec![Vec::new(); slices.len()];
         for (s, c) in found {
             out[s].extend(c);
@@ -544,12 +529,7 @@ struct Butterfly {
 /// and distances within `max_distance + 2·Δρ` of the segment's projections — since they are
 /// echoes of that line, not new lines. Returns the lines and v_i (eq. 4): the sum of the scores of
 /// the lines that score at least `min_line_score`.
-pub fn select_lines(
-    grid: &HoughGrid,
-    points: &[VotePoint],
-    candidates: &[Candidate],
-    params: &HoughParams,
-) -> (Vec<SelectedLine>, f64) {
+pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Candidate], params: &HoughParams) -> (Vec<SelectedLine>, f64) {
     let mut order: Vec<&Candidate> = candidates.iter().collect();
     order.sort_by(|a, b| b.score.cmp(&a.score).then(a.angle.cmp(&b.angle)).then(a.distance.cmp(&b.distance)));
     let buckets = AngleBuckets::new(points, grid.angle_cells);
@@ -677,8 +657,7 @@ impl HoughVotes {
     pub fn lines(&self, best: usize, params: &HoughParams) -> HoughResult {
         let centre = self.centre;
         let model = self.slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(self.kind, centre.x, centre.y));
-        let equations: Vec<LineEquation> =
-            self.selections.get(best).map(|s| s.0.iter().map(|l| l.equation(&self.grid, centre)).collect()).unwrap_or_default();
+        let equations: Vec<LineEquation> = self.selections.get(best).map(|s| s.0.iter().map(|l| l.equation(&self.grid, centre)).collect()).unwrap_or_default();
         let capture_points: Vec<CapturePoint> = self
             .prepared
             .iter()
@@ -777,8 +756,7 @@ pub fn hough_votes(
 
     // Slices whose model folds the image (not one-to-one, Alg. 6) are not candidates: their
     // corrected points are meaningless. They keep v_i = 0.
-    let slice_models: Vec<DistortionModel> =
-        slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
+    let slice_models: Vec<DistortionModel> = slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
     let usable: Vec<bool> = slice_models.iter().map(|m| m.is_invertible(width, height)).collect();
     if !usable.iter().any(|&u| u) {
         return Err(crate::error::Error::failed(format!(
@@ -823,11 +801,8 @@ pub fn hough_votes(
 
     let min_score = (params.min_peak_score * f64::from(VOTE_SCALE)).floor().max(0.0) as u32;
     let candidates = if prepared.is_empty() { vec![Vec::new(); slices.len()] } else { voter.vote(&grid, &all_points, min_score)? };
-    let selections: Vec<(Vec<SelectedLine>, f64)> = candidates
-        .par_iter()
-        .zip(all_points.par_iter())
-        .map(|(c, pts)| select_lines(&grid, pts, c, params))
-        .collect();
+    let selections: Vec<(Vec<SelectedLine>, f64)> =
+        candidates.par_iter().zip(all_points.par_iter()).map(|(c, pts)| select_lines(&grid, pts, c, params)).collect();
     Ok(HoughVotes { prepared, grid, centre, slices: slices.to_vec(), slice_models, selections, kind })
 }
 
@@ -892,9 +867,8 @@ mod tests {
             seed ^= seed << 17;
             (seed % 10_000) as f32 / 10_000.0
         };
-        let pts: Vec<VotePoint> = (0..300)
-            .map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 })
-            .collect();
+        let pts: Vec<VotePoint> =
+            (0..300).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
         let whole = CpuVoter::default().vote(&g, &[pts.clone()], 0).unwrap();
         let chunked = CpuVoter { max_chunk_cells: g.chunk_cells(250) }.vote(&g, &[pts], 0).unwrap();
         assert_eq!(whole, chunked);

@@ -53,12 +53,7 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
         if let Some(ext) = extension {
             match image::ImageFormat::from_extension(ext) {
                 Some(f @ image::ImageFormat::Tga) => reader.set_format(f),
-                Some(_) => {
-                    return Err(decode_error(format!(
-                        "not a {} file (its content is not an image this program can read)",
-                        ext.to_uppercase()
-                    )))
-                }
+                Some(_) => return Err(decode_error(format!("not a {} file (its content is not an image this program can read)", ext.to_uppercase()))),
                 None => {}
             }
         }
@@ -73,10 +68,7 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     let mut decoder = reader.into_decoder().map_err(|e| decode_error(image_reason(&name, &e)))?;
     let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
     let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
-    let orientation = exif
-        .as_mut()
-        .and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e))
-        .unwrap_or(image::metadata::Orientation::NoTransforms);
+    let orientation = exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e)).unwrap_or(image::metadata::Orientation::NoTransforms);
     let mut img = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(image_reason(&name, &e)))?;
     img.apply_orientation(orientation);
     Ok(Decoded { image: img, metadata: Metadata { icc, exif } })

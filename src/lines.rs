@@ -59,11 +59,7 @@ impl LineEquation {
         let lambda_min = 0.5 * (sxx + syy) - root;
         // The major direction is the eigenvector of the largest eigenvalue; the normal is
         // perpendicular to it. Pick the better-conditioned formula.
-        let major = if half_diff >= 0.0 {
-            DVec2::new(half_diff + root, sxy)
-        } else {
-            DVec2::new(sxy, -half_diff + root)
-        };
+        let major = if half_diff >= 0.0 { DVec2::new(half_diff + root, sxy) } else { DVec2::new(sxy, -half_diff + root) };
         let major = major.normalize_or_zero();
         let normal = if major == DVec2::ZERO { DVec2::new(1.0, 0.0) } else { DVec2::new(-major.y, major.x) };
         let line = LineEquation { a: normal.x, b: normal.y, c: -normal.dot(mean) };
@@ -123,15 +119,9 @@ pub struct CapturePoint {
 /// Alg. 13: give each point to the first line (in order of score) whose orientation is within
 /// `max_angle` of the point's and which passes within `max_distance` of it, then Alg. 15: in
 /// each line, drop the points whose edge polarity is the minority one.
-pub fn capture(
-    lines: &[LineEquation],
-    points: &[CapturePoint],
-    max_distance: f64,
-    max_angle_in_degrees: f64,
-) -> Vec<LinePoints> {
+pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f64, max_angle_in_degrees: f64) -> Vec<LinePoints> {
     let dot_min = max_angle_in_degrees.to_radians().cos();
-    let mut out: Vec<LinePoints> =
-        lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
+    let mut out: Vec<LinePoints> = lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
     for p in points {
         for (k, l) in lines.iter().enumerate() {
             if l.direction().dot(p.corrected_tangent).abs() < dot_min {
@@ -299,17 +289,8 @@ mod tests {
 
     fn segment(y: f64, x0: f64, x1: f64, polarity: f64) -> LinePoints {
         let t = DVec2::new(polarity, 0.0);
-        let pts: Vec<DVec2> = (0..)
-            .map(|i| x0 + i as f64 * 2.0)
-            .take_while(|&x| x <= x1)
-            .map(|x| DVec2::new(x, y))
-            .collect();
-        let mut lp = LinePoints {
-            equation: Some(LineEquation { a: 0.0, b: 1.0, c: -y }),
-            original: pts.clone(),
-            corrected: pts,
-            tangents: vec![],
-        };
+        let pts: Vec<DVec2> = (0..).map(|i| x0 + i as f64 * 2.0).take_while(|&x| x <= x1).map(|x| DVec2::new(x, y)).collect();
+        let mut lp = LinePoints { equation: Some(LineEquation { a: 0.0, b: 1.0, c: -y }), original: pts.clone(), corrected: pts, tangents: vec![] };
         lp.tangents = vec![t; lp.len()];
         lp.refit();
         lp

@@ -157,15 +157,7 @@ impl DistortionModel {
     /// Build a model from the normalised parameters (p1, p2) of eq. (13) (polynomial) or
     /// eq. (15) (division). r₁ is the distance from the centre to the furthest image corner and
     /// r₂ = r₁/2. For division, p1 and p2 must be greater than −1.
-    pub fn from_normalized(
-        kind: ModelKind,
-        p1: f64,
-        p2: f64,
-        cx: f64,
-        cy: f64,
-        width: u32,
-        height: u32,
-    ) -> Self {
+    pub fn from_normalized(kind: ModelKind, p1: f64, p2: f64, cx: f64, cy: f64, width: u32, height: u32) -> Self {
         let r2 = max_corner_distance(cx, cy, width, height) / 2.0;
         let r2s = r2 * r2;
         let (k1, k2) = match kind {
@@ -218,20 +210,14 @@ impl DistortionModel {
     /// needs its denominator 1 + k1 u + k2 u² > 0 and r̂'(r)·D² = 1 − k1 u − 3k2 u² > 0. Each is a
     /// quadratic in u, checked at the ends of the interval and at its vertex.
     pub fn is_invertible(&self, width: u32, height: u32) -> bool {
-        if !(self.k1.is_finite() && self.k2.is_finite() && self.cx.is_finite() && self.cy.is_finite())
-        {
+        if !(self.k1.is_finite() && self.k2.is_finite() && self.cx.is_finite() && self.cy.is_finite()) {
             return false;
         }
         let r1 = self.r_max(width, height);
         let u_max = r1 * r1;
         match self.kind {
-            ModelKind::Polynomial => {
-                quadratic_positive_on(5.0 * self.k2, 3.0 * self.k1, 1.0, u_max)
-            }
-            ModelKind::Division => {
-                quadratic_positive_on(self.k2, self.k1, 1.0, u_max)
-                    && quadratic_positive_on(-3.0 * self.k2, -self.k1, 1.0, u_max)
-            }
+            ModelKind::Polynomial => quadratic_positive_on(5.0 * self.k2, 3.0 * self.k1, 1.0, u_max),
+            ModelKind::Division => quadratic_positive_on(self.k2, self.k1, 1.0, u_max) && quadratic_positive_on(-3.0 * self.k2, -self.k1, 1.0, u_max),
         }
     }
 
@@ -240,13 +226,7 @@ impl DistortionModel {
         if self.is_invertible(width, height) {
             Ok(())
         } else {
-            Err(Error::NotInvertible {
-                kind: self.kind.name(),
-                k1: self.k1,
-                k2: self.k2,
-                width,
-                height,
-            })
+            Err(Error::NotInvertible { kind: self.kind.name(), k1: self.k1, k2: self.k2, width, height })
         }
     }
 
@@ -291,13 +271,7 @@ impl DistortionModel {
         let r1 = self.r_max(width, height);
         let r_hat_max = self.radial(r1);
         if !(r_hat_max.is_finite() && r_hat_max > 0.0) {
-            return Err(Error::NotInvertible {
-                kind: self.kind.name(),
-                k1: self.k1,
-                k2: self.k2,
-                width,
-                height,
-            });
+            return Err(Error::NotInvertible { kind: self.kind.name(), k1: self.k1, k2: self.k2, width, height });
         }
         // Up to the first integer at or past r̂(r₁), plus one, so that interpolation covers every
         // pixel up to the furthest corner; entries past r₁ exist only while r̂ still increases.

@@ -26,13 +26,7 @@ pub struct EdgeParams {
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        EdgeParams {
-            gaussian_sigma: 2.0,
-            canny_low: 0.7,
-            canny_high: 0.8,
-            min_low_threshold: 2.0,
-            min_high_threshold: 4.0,
-        }
+        EdgeParams { gaussian_sigma: 2.0, canny_low: 0.7, canny_high: 0.8, min_low_threshold: 2.0, min_high_threshold: 4.0 }
     }
 }
 

@@ -45,22 +45,12 @@ impl GreyImage {
             DynamicImage::ImageLumaA8(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
             DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect(),
             DynamicImage::ImageLumaA16(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
-            DynamicImage::ImageRgb8(c) => {
-                c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect()
+            DynamicImage::ImageRgb8(c) => c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
+            DynamicImage::ImageRgba8(c) => c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
+            DynamicImage::ImageRgb16(c) => c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect(),
+            DynamicImage::ImageRgba16(c) => {
+                c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect()
             }
-            DynamicImage::ImageRgba8(c) => {
-                c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect()
-            }
-            DynamicImage::ImageRgb16(c) => c
-                .as_raw()
-                .chunks_exact(3)
-                .map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0)
-                .collect(),
-            DynamicImage::ImageRgba16(c) => c
-                .as_raw()
-                .chunks_exact(4)
-                .map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0)
-                .collect(),
             other => {
                 let c = other.to_rgb32f();
                 c.as_raw().chunks_exact(3).map(|p| edges::grey(p[0], p[1], p[2]) * 255.0).collect()
@@ -200,13 +190,7 @@ impl Corrector {
     /// drivers which compile at the first dispatch (llvmpipe) do it now rather than on the first
     /// image.
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
-        let c = Corrector {
-            edges: EdgeKernels::new(&ctx)?,
-            hough: GpuHough::new(&ctx, 0)?,
-            remap: RemapKernels::new(&ctx)?,
-            voter: VoterChoice::Auto,
-            ctx,
-        };
+        let c = Corrector { edges: EdgeKernels::new(&ctx)?, hough: GpuHough::new(&ctx, 0)?, remap: RemapKernels::new(&ctx)?, voter: VoterChoice::Auto, ctx };
         c.warm_up(false)?;
         Ok(c)
     }
@@ -302,10 +286,7 @@ impl Corrector {
     pub fn estimate_joint(&self, images: &[&DynamicImage], params: &EstimateParams) -> Result<JointEstimate> {
         params.validate()?;
         let mut timings = Timings::default();
-        let edges: Vec<Edges> = images
-            .iter()
-            .map(|img| self.detect_edges(&GreyImage::from_image(img), params, &mut timings))
-            .collect::<Result<_>>()?;
+        let edges: Vec<Edges> = images.iter().map(|img| self.detect_edges(&GreyImage::from_image(img), params, &mut timings)).collect::<Result<_>>()?;
         let refs: Vec<&Edges> = edges.iter().collect();
         estimate_joint_from_edges(&refs, params, self.voter(), timings)
     }
@@ -393,11 +374,7 @@ impl Corrector {
     /// device has timestamp queries.
     pub fn correct_with_plan_timed(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<(DynamicImage, Option<Duration>)> {
         if (image.width(), image.height()) != plan.in_size {
-            return Err(Error::param(
-                "image size",
-                format!("{}x{}", image.width(), image.height()),
-                "differs from the size the correction was planned for",
-            ));
+            return Err(Error::param("image size", format!("{}x{}", image.width(), image.height()), "differs from the size the correction was planned for"));
         }
         let (ow, oh) = plan.out_size;
         let sixteen = matches!(
@@ -422,17 +399,20 @@ impl Corrector {
                 .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
             (DynamicImage::ImageRgba8(buf), t)
         };
-        Ok((match image {
-            DynamicImage::ImageLuma8(_) => DynamicImage::ImageLuma8(out.to_luma8()),
-            DynamicImage::ImageLumaA8(_) => DynamicImage::ImageLumaA8(out.to_luma_alpha8()),
-            DynamicImage::ImageRgb8(_) => DynamicImage::ImageRgb8(out.to_rgb8()),
-            DynamicImage::ImageLuma16(_) => DynamicImage::ImageLuma16(out.to_luma16()),
-            DynamicImage::ImageLumaA16(_) => DynamicImage::ImageLumaA16(out.to_luma_alpha16()),
-            DynamicImage::ImageRgb16(_) => DynamicImage::ImageRgb16(out.to_rgb16()),
-            DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb32F(out.to_rgb32f()),
-            DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba32F(out.to_rgba32f()),
-            _ => out,
-        }, gpu))
+        Ok((
+            match image {
+                DynamicImage::ImageLuma8(_) => DynamicImage::ImageLuma8(out.to_luma8()),
+                DynamicImage::ImageLumaA8(_) => DynamicImage::ImageLumaA8(out.to_luma_alpha8()),
+                DynamicImage::ImageRgb8(_) => DynamicImage::ImageRgb8(out.to_rgb8()),
+                DynamicImage::ImageLuma16(_) => DynamicImage::ImageLuma16(out.to_luma16()),
+                DynamicImage::ImageLumaA16(_) => DynamicImage::ImageLumaA16(out.to_luma_alpha16()),
+                DynamicImage::ImageRgb16(_) => DynamicImage::ImageRgb16(out.to_rgb16()),
+                DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb32F(out.to_rgb32f()),
+                DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba32F(out.to_rgba32f()),
+                _ => out,
+            },
+            gpu,
+        ))
     }
 }
 
@@ -483,11 +463,8 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     }
     let kind = params.model;
     let (cx, cy) = image_centre(width, height);
-    let mut report = EstimateReport {
-        canny_points: sets.iter().map(|e| e.canny_count).sum(),
-        edge_points: sets.iter().map(|e| e.points.len()).sum(),
-        ..Default::default()
-    };
+    let mut report =
+        EstimateReport { canny_points: sets.iter().map(|e| e.canny_count).sum(), edge_points: sets.iter().map(|e| e.points.len()).sum(), ..Default::default() };
     if report.edge_points == 0 {
         return Err(Error::failed("no edges found"));
     }
@@ -496,10 +473,8 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let t = Instant::now();
     let identity = DistortionModel::identity(kind, cx, cy);
     let slices = params.hough.slices();
-    let votes: Vec<hough::HoughVotes> = sets
-        .iter()
-        .map(|e| hough::hough_votes(&e.points, &identity, kind, &slices, &params.hough, width, height, voter))
-        .collect::<Result<_>>()?;
+    let votes: Vec<hough::HoughVotes> =
+        sets.iter().map(|e| hough::hough_votes(&e.points, &identity, kind, &slices, &params.hough, width, height, voter)).collect::<Result<_>>()?;
     let mut total = vec![0.0; slices.len()];
     for v in &votes {
         for (t, s) in total.iter_mut().zip(v.scores()) {

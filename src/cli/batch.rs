@@ -45,7 +45,13 @@ impl Exports {
     }
 
     /// Export the model in every format; the files are staged next to the image's outputs.
-    fn stage(&self, model: &straighten::DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<super::output::Staged>, Vec<String>, Vec<String>), String> {
+    fn stage(
+        &self,
+        model: &straighten::DistortionModel,
+        w: u32,
+        h: u32,
+        p: &Planned,
+    ) -> Result<(Vec<super::output::Staged>, Vec<String>, Vec<String>), String> {
         let mut staged = Vec::new();
         let mut names = Vec::new();
         let mut notes = Vec::new();
@@ -131,7 +137,9 @@ pub fn joint_command(
     let mut notes = Vec::new();
     if !exports.formats.is_empty() {
         let first = &inputs[0];
-        let dir = output_dir.map(Path::to_path_buf).unwrap_or_else(|| first.path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
+        let dir = output_dir
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| first.path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
         let stem = first.path.file_stem().map_or_else(|| "joint".to_string(), |s| format!("{}_joint", s.to_string_lossy()));
         let p = Planned { input: first.path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
         match exports.stage(&e.model, e.width, e.height, &p).and_then(|(st, n, no)| commit(st, force).map(|_| (n, no))) {
@@ -145,11 +153,8 @@ pub fn joint_command(
             }
         }
     }
-    let per_image: Vec<serde_json::Value> = names
-        .iter()
-        .zip(&e.lines)
-        .map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)}))
-        .collect();
+    let per_image: Vec<serde_json::Value> =
+        names.iter().zip(&e.lines).map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)})).collect();
     let lines: usize = e.lines.iter().map(Vec::len).sum();
     let points: usize = e.lines.iter().map(|l| straighten::solver::count_points(l)).sum();
     let mut obj = serde_json::json!({
@@ -218,7 +223,9 @@ pub fn export_command(
         }
         Err(msg) => return fail(msg, 2),
     };
-    let dir = output_dir.map(Path::to_path_buf).unwrap_or_else(|| model_path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
+    let dir = output_dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| model_path.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf));
     let stem = model_path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
     let p = Planned { input: model_path.to_path_buf(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
     match exports.stage(&m.model, w, h, &p).and_then(|(staged, names, notes)| commit(staged, force).map(|_| (names, notes))) {
@@ -266,7 +273,14 @@ impl Job {
     }
 
     /// `straighten estimate`.
-    pub fn estimate(input: InputArgs, params: EstimateParams, json: bool, exports: ExportOpts, output_dir: Option<PathBuf>, force: bool) -> Result<Job, String> {
+    pub fn estimate(
+        input: InputArgs,
+        params: EstimateParams,
+        json: bool,
+        exports: ExportOpts,
+        output_dir: Option<PathBuf>,
+        force: bool,
+    ) -> Result<Job, String> {
         params.validate().map_err(|e| e.to_string())?;
         let exports = Exports::new(&exports, CorrectParams::default())?;
         let (inputs, list_errors) = expand(&input)?;
@@ -425,11 +439,13 @@ impl Job {
                                 c.context().device.destroy();
                             }
                             // A panic is a bug, but a batch server must not lose the other images to it.
-                            let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(&c, i, &name, &img, &metadata, decode_time, plans)))
-                                .unwrap_or_else(|p| {
-                                    let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
-                                    Err(Error::Gpu { stage: "internal error (please report)", reason: what })
-                                });
+                            let step =
+                                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.process(&c, i, &name, &img, &metadata, decode_time, plans)))
+                                    .unwrap_or_else(|p| {
+                                        let what =
+                                            p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+                                        Err(Error::Gpu { stage: "internal error (please report)", reason: what })
+                                    });
                             let lost = matches!(step, Err(Error::DeviceLost { .. }));
                             if !lost {
                                 break step;
@@ -782,4 +798,3 @@ fn describe(e: &Estimate) -> String {
         e.error
     )
 }
-

@@ -51,7 +51,8 @@ impl FromStr for Size {
 }
 
 /// File extensions taken from directories.
-pub const IMAGE_EXTENSIONS: &[&str] = &["png", "jpg", "jpeg", "tif", "tiff", "webp", "bmp", "gif", "tga", "pnm", "pbm", "pgm", "ppm", "qoi", "exr", "hdr", "ico", "dds", "ff", "avif"];
+pub const IMAGE_EXTENSIONS: &[&str] =
+    &["png", "jpg", "jpeg", "tif", "tiff", "webp", "bmp", "gif", "tga", "pnm", "pbm", "pgm", "ppm", "qoi", "exr", "hdr", "ico", "dds", "ff", "avif"];
 
 fn is_image(p: &Path) -> bool {
     p.extension().and_then(|e| e.to_str()).is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))

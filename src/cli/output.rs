@@ -154,9 +154,7 @@ pub fn stage(target: &Path, bytes: &[u8]) -> Result<Staged, String> {
         use std::os::unix::fs::PermissionsExt;
         builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
-    let mut temp = builder
-        .tempfile_in(dir)
-        .map_err(|e| format!("cannot write in {}: {e}", dir.display()))?;
+    let mut temp = builder.tempfile_in(dir).map_err(|e| format!("cannot write in {}: {e}", dir.display()))?;
     temp.write_all(bytes).and_then(|_| temp.as_file().sync_all()).map_err(|e| format!("cannot write {}: {e}", target.display()))?;
     Ok(Staged { temp, target: target.to_path_buf() })
 }

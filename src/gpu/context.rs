@@ -103,10 +103,7 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         };
-        let (device, queue) = adapter.request_device(&desc).await.map_err(|e| Error::DeviceCreation {
-            adapter: info.name.clone(),
-            reason: e.to_string(),
-        })?;
+        let (device, queue) = adapter.request_device(&desc).await.map_err(|e| Error::DeviceCreation { adapter: info.name.clone(), reason: e.to_string() })?;
         let lost = Arc::new(std::sync::Mutex::new(None));
         let slot = lost.clone();
         device.set_device_lost_callback(move |reason, message| {
@@ -139,9 +136,7 @@ impl GpuContext {
         // SAFETY: wgpu checks the header of `data` (adapter and driver) and falls back to an
         // empty cache when it does not match (`fallback: true`); the data itself is only ever
         // what `get_data` of a cache on this kind of adapter returned.
-        let cache = unsafe {
-            self.device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor { label: Some("straighten.pipelines"), data, fallback: true })
-        };
+        let cache = unsafe { self.device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor { label: Some("straighten.pipelines"), data, fallback: true }) };
         self.pipeline_cache = Some(cache);
     }
 
@@ -174,12 +169,7 @@ impl GpuContext {
     pub fn describe(&self) -> String {
         match &self.adapter_info {
             Some(i) => {
-                let driver = [i.driver.as_str(), i.driver_info.as_str()]
-                    .iter()
-                    .filter(|s| !s.is_empty())
-                    .copied()
-                    .collect::<Vec<_>>()
-                    .join(" ");
+                let driver = [i.driver.as_str(), i.driver_info.as_str()].iter().filter(|s| !s.is_empty()).copied().collect::<Vec<_>>().join(" ");
                 if driver.is_empty() {
                     format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
                 } else {
@@ -217,11 +207,7 @@ impl GpuContext {
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let out = f();
-        let errors = [
-            pollster::block_on(validation.pop()),
-            pollster::block_on(oom.pop()),
-            pollster::block_on(internal.pop()),
-        ];
+        let errors = [pollster::block_on(validation.pop()), pollster::block_on(oom.pop()), pollster::block_on(internal.pop())];
         if let Some(e) = errors.into_iter().flatten().next() {
             return Err(self.classify(stage, &e.to_string()));
         }
@@ -263,10 +249,7 @@ impl GpuContext {
 
     /// Wait for all submitted work.
     pub(crate) fn wait(&self, stage: &'static str) -> Result<()> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map(|_| ())
-            .map_err(|e| self.classify(stage, &e.to_string()))
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| self.classify(stage, &e.to_string()))
     }
 
     /// A storage buffer holding `data`.
@@ -344,18 +327,9 @@ impl GpuContext {
     }
 
     /// Build a compute pipeline from WGSL source with an automatic layout.
-    pub(crate) fn compute_pipeline(
-        &self,
-        label: &'static str,
-        source: &str,
-        entry: &'static str,
-        constants: &[(&str, f64)],
-    ) -> Result<wgpu::ComputePipeline> {
+    pub(crate) fn compute_pipeline(&self, label: &'static str, source: &str, entry: &'static str, constants: &[(&str, f64)]) -> Result<wgpu::ComputePipeline> {
         self.scoped("pipeline creation", || {
-            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(label),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            });
+            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) });
             Ok(self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
                 layout: None,
@@ -369,16 +343,9 @@ impl GpuContext {
 
     /// A bind group for group 0 of `pipeline` with the given resources at bindings 0, 1, 2, …
     pub(crate) fn bind(&self, label: &'static str, pipeline: &wgpu::ComputePipeline, resources: &[wgpu::BindingResource<'_>]) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry<'_>> = resources
-            .iter()
-            .enumerate()
-            .map(|(i, r)| wgpu::BindGroupEntry { binding: i as u32, resource: r.clone() })
-            .collect();
-        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(label),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &entries,
-        })
+        let entries: Vec<wgpu::BindGroupEntry<'_>> =
+            resources.iter().enumerate().map(|(i, r)| wgpu::BindGroupEntry { binding: i as u32, resource: r.clone() }).collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &pipeline.get_bind_group_layout(0), entries: &entries })
     }
 }
 

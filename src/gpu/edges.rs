@@ -70,13 +70,7 @@ impl EdgeKernels {
         let bytes = u64::from(width) * u64::from(height) * 4;
         let limit = ctx.max_binding();
         if bytes > limit {
-            return Err(Error::TooLarge {
-                width,
-                height,
-                limit_name: "max_storage_buffer_binding_size",
-                limit,
-                needed: bytes,
-            });
+            return Err(Error::TooLarge { width, height, limit_name: "max_storage_buffer_binding_size", limit, needed: bytes });
         }
         Ok(())
     }
@@ -110,15 +104,13 @@ impl EdgeKernels {
             let rb_y = ctx.readback("edges.readback.y", if smooth_only { 16 } else { bytes });
             let bg_rows = ctx.bind("gauss.rows", &self.rows, &[gauss.as_entire_binding(), img.as_entire_binding()]);
             let bg_cols = ctx.bind("gauss.cols", &self.cols, &[gauss.as_entire_binding(), img.as_entire_binding()]);
-            let bg_grad = ctx.bind(
-                "gradient",
-                &self.gradient,
-                &[grad.as_entire_binding(), img.as_entire_binding(), gx.as_entire_binding(), gy.as_entire_binding()],
-            );
+            let bg_grad =
+                ctx.bind("gradient", &self.gradient, &[grad.as_entire_binding(), img.as_entire_binding(), gx.as_entire_binding(), gy.as_entire_binding()]);
             let max = ctx.limits.max_compute_workgroups_per_dimension;
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edges") });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edges"), timestamp_writes: timer.as_ref().map(|t| t.writes()) });
+                let mut pass =
+                    enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edges"), timestamp_writes: timer.as_ref().map(|t| t.writes()) });
                 pass.set_pipeline(&self.rows);
                 pass.set_bind_group(0, &bg_rows, &[]);
                 pass.dispatch_workgroups(height.div_ceil(64).min(max), 1, 1);

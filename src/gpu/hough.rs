@@ -157,12 +157,7 @@ impl GpuHough {
             );
             let peak_params = ctx.uniform(
                 "hough.peaks.params",
-                &PeakParams {
-                    angle_cells: grid.angle_cells,
-                    distance_cells: grid.distance_cells,
-                    centre_cell: grid.centre_cell,
-                    min_score,
-                },
+                &PeakParams { angle_cells: grid.angle_cells, distance_cells: grid.distance_cells, centre_cell: grid.centre_cell, min_score },
             );
             let bg_vote = ctx.bind(
                 "hough.vote",
@@ -233,7 +228,8 @@ impl GpuHough {
     pub fn accumulators(&self, grid: &HoughGrid, points: &[VotePoint], max_chunk_cells: u64) -> Result<Vec<(ChunkInfo, Vec<u32>)>> {
         let mut out = Vec::new();
         for (first, angles) in split_slice(grid, max_chunk_cells) {
-            let chunk = ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, point_count: points.len() as u32, _pad: [0; 2] };
+            let chunk =
+                ChunkInfo { first_angle: first, angles, columns: angles + 2, acc_offset: 0, point_offset: 0, point_count: points.len() as u32, _pad: [0; 2] };
             let batch = Batch { chunks: vec![chunk], slices: vec![0], uploaded: vec![0], cells: grid.chunk_cells(angles), points: points.len() as u64 };
             let (_, _, acc) = self.run_batch(grid, &[points.to_vec()], &batch, u32::MAX, 1, true)?;
             out.push((chunk, acc.unwrap_or_default()));

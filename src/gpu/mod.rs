@@ -28,8 +28,7 @@ pub mod shaders {
 
     /// Every shader by file name, the remap template instantiated for 8-bit images.
     pub fn all() -> Vec<(&'static str, String)> {
-        let remap = super::remap::RemapKernels::source(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint)
-            .unwrap_or_else(|_| REMAP.to_string());
+        let remap = super::remap::RemapKernels::source(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint).unwrap_or_else(|_| REMAP.to_string());
         vec![
             ("gauss.wgsl", GAUSS.to_string()),
             ("gradient.wgsl", GRADIENT.to_string()),

@@ -87,10 +87,7 @@ impl RemapKernels {
         if out_name.is_empty() {
             return Err(unsupported(dst));
         }
-        Ok(shaders::REMAP
-            .replace("IN_SAMPLE", in_sample)
-            .replace("OUT_SAMPLE", out_sample)
-            .replace("OUT_FORMAT", out_name))
+        Ok(shaders::REMAP.replace("IN_SAMPLE", in_sample).replace("OUT_SAMPLE", out_sample).replace("OUT_FORMAT", out_name))
     }
 
     fn pipeline(&self, src: wgpu::TextureFormat, dst: wgpu::TextureFormat) -> Result<wgpu::ComputePipeline> {
@@ -134,13 +131,7 @@ impl RemapKernels {
     pub(crate) fn check_size(&self, w: u32, h: u32) -> Result<()> {
         let limit = self.ctx.limits.max_texture_dimension_2d;
         if w > limit || h > limit {
-            return Err(Error::TooLarge {
-                width: w,
-                height: h,
-                limit_name: "max_texture_dimension_2d",
-                limit: u64::from(limit),
-                needed: u64::from(w.max(h)),
-            });
+            return Err(Error::TooLarge { width: w, height: h, limit_name: "max_texture_dimension_2d", limit: u64::from(limit), needed: u64::from(w.max(h)) });
         }
         Ok(())
     }

@@ -210,7 +210,8 @@ fn framing_size_and_filters() {
     let bil = c.correct(&img, &m, &CorrectParams::default()).unwrap().to_rgba8();
     for f in [Interpolation::Bicubic, Interpolation::Lanczos3] {
         let o = c.correct(&img, &m, &CorrectParams { interpolation: f, ..Default::default() }).unwrap().to_rgba8();
-        let diff: f64 = o.as_raw().iter().zip(bil.as_raw()).map(|(a, b)| f64::from((*a as i32 - *b as i32).unsigned_abs())).sum::<f64>() / bil.as_raw().len() as f64;
+        let diff: f64 =
+            o.as_raw().iter().zip(bil.as_raw()).map(|(a, b)| f64::from((*a as i32 - *b as i32).unsigned_abs())).sum::<f64>() / bil.as_raw().len() as f64;
         assert!(diff > 0.01 && diff < 6.0, "{f:?}: mean difference {diff}");
     }
 }

@@ -386,7 +386,12 @@ fn a_batch_goes_on_after_failures_and_reports_in_order() {
 fn no_adapter_says_how_to_get_one() {
     let d = tempdir();
     save(&photo(11), &d.path().join("a.png"));
-    let hide = [("VK_ICD_FILENAMES", "/nonexistent.json"), ("VK_DRIVER_FILES", "/nonexistent.json"), ("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent.json"), ("WGPU_BACKEND", "")];
+    let hide = [
+        ("VK_ICD_FILENAMES", "/nonexistent.json"),
+        ("VK_DRIVER_FILES", "/nonexistent.json"),
+        ("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent.json"),
+        ("WGPU_BACKEND", ""),
+    ];
     let r = run_in(d.path(), &["correct", "a.png"], &hide);
     assert_eq!(r.code, 1, "{}", r.stderr);
     assert!(r.stderr.contains("no GPU adapter found") && r.stderr.contains("mesa-vulkan-drivers"), "{}", r.stderr);

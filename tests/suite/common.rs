@@ -78,7 +78,11 @@ impl Scene for Checkerboard {
     fn value(&self, x: f64, y: f64) -> f64 {
         let i = ((x - self.origin[0]) / self.cell).floor() as i64;
         let j = ((y - self.origin[1]) / self.cell).floor() as i64;
-        if (i + j).rem_euclid(2) == 0 { 40.0 } else { 210.0 }
+        if (i + j).rem_euclid(2) == 0 {
+            40.0
+        } else {
+            210.0
+        }
     }
     fn lines(&self) -> Vec<([f64; 2], [f64; 2])> {
         let mut v = Vec::new();
@@ -117,10 +121,12 @@ impl Facade {
                 windows.push([x0, y0, x0 + 0.55 * sx, y0 + 0.5 * sy]);
             }
         }
-        let cornices = (0..n + 1).map(|j| {
-            let y = margin_y + j as f64 * sy + 0.05 * sy;
-            [-width, y, 2.0 * width, y + 0.06 * sy]
-        }).collect();
+        let cornices = (0..n + 1)
+            .map(|j| {
+                let y = margin_y + j as f64 * sy + 0.05 * sy;
+                [-width, y, 2.0 * width, y + 0.06 * sy]
+            })
+            .collect();
         let discs = (0..25).map(|_| [rng.range(0.0, width), rng.range(0.0, height), rng.range(4.0, 18.0)]).collect();
         Facade { windows, cornices, discs }
     }

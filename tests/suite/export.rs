@@ -16,9 +16,7 @@ fn text(e: &straighten::export::Exported) -> String {
 
 /// The numbers after `key` in `s` (e.g. `a=`), or of the data line.
 fn numbers(line: &str) -> Vec<f64> {
-    line.split(|c: char| c == ',' || c == '[' || c == ']' || c.is_whitespace() || c == '"' || c == '=')
-        .filter_map(|t| t.parse::<f64>().ok())
-        .collect()
+    line.split(|c: char| c == ',' || c == '[' || c == ']' || c.is_whitespace() || c == '"' || c == '=').filter_map(|t| t.parse::<f64>().ok()).collect()
 }
 
 /// Undistort with our model, distort with `back` (a radial map about `centre`), over a grid.
@@ -119,10 +117,12 @@ fn panotools_fits_report_their_true_residual() {
     for m in models() {
         // PanoTools keeps the radius n fixed: its corrected frame is ours scaled by n / r̂(n).
         let s = n / m.radial(n);
-        let pt = |a: f64, b: f64, c: f64| move |r: f64| {
-            let r = s * r;
-            let p = r / n;
-            r * (a * p.powi(3) + b * p * p + c * p + 1.0 - a - b - c)
+        let pt = |a: f64, b: f64, c: f64| {
+            move |r: f64| {
+                let r = s * r;
+                let p = r / n;
+                r * (a * p.powi(3) + b * p * p + c * p + 1.0 - a - b - c)
+            }
         };
         // Hugin: a, b, c about the centre shifted by (d, e).
         let e = export(&m, W, H, ExportFormat::Hugin, &ExportOptions::default()).unwrap();

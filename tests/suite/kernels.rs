@@ -92,7 +92,13 @@ fn gpu_votes_equal_cpu_votes_exactly() {
             hough::vote_chunk(&grid, &pts, &chunk, &mut cpu);
             assert_eq!(acc.len(), cpu.len());
             if let Some(i) = (0..cpu.len()).find(|&i| acc[i] != cpu[i]) {
-                panic!("chunk {chunk:?}: cell {i} (column {}, distance {}): gpu {} cpu {}", i / grid.distance_cells as usize, i % grid.distance_cells as usize, acc[i], cpu[i]);
+                panic!(
+                    "chunk {chunk:?}: cell {i} (column {}, distance {}): gpu {} cpu {}",
+                    i / grid.distance_cells as usize,
+                    i % grid.distance_cells as usize,
+                    acc[i],
+                    cpu[i]
+                );
             }
             assert!(cpu.iter().any(|&v| v > 0));
         }
@@ -110,7 +116,8 @@ fn candidates_agree_between_gpu_twin_and_gather() {
     assert_eq!(from_gpu, from_gather);
     // The literal twins: whole-slice vote, then the peak search.
     for (s, pts) in slices.iter().enumerate() {
-        let chunk = ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
         let mut acc = vec![0u32; grid.chunk_cells(grid.angle_cells) as usize];
         hough::vote_chunk(&grid, pts, &chunk, &mut acc);
         let twin = hough::peaks_chunk(&grid, &chunk, s as u32, &acc, min);
@@ -195,9 +202,22 @@ fn texture_to_texture_matches_the_readback_path() {
         size,
     );
     let row = (4 * w).next_multiple_of(256);
-    let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: u64::from(row * h), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let rb = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: u64::from(row * h),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
     let mut enc = dev.create_command_encoder(&Default::default());
-    c.correct_texture(&mut enc, &plan, &src.create_view(&Default::default()), wgpu::TextureFormat::Rgba8Unorm, &dst.create_view(&Default::default()), wgpu::TextureFormat::Rgba8Unorm).unwrap();
+    c.correct_texture(
+        &mut enc,
+        &plan,
+        &src.create_view(&Default::default()),
+        wgpu::TextureFormat::Rgba8Unorm,
+        &dst.create_view(&Default::default()),
+        wgpu::TextureFormat::Rgba8Unorm,
+    )
+    .unwrap();
     enc.copy_texture_to_buffer(
         wgpu::TexelCopyTextureInfo { texture: &dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
         wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },

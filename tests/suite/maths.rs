@@ -74,7 +74,11 @@ fn brute_force_invertible(m: &DistortionModel, r1: f64) -> Option<bool> {
         }
         prev = v;
     }
-    if margin < 1e-6 { None } else { Some(true) }
+    if margin < 1e-6 {
+        None
+    } else {
+        Some(true)
+    }
 }
 
 #[test]

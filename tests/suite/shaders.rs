@@ -29,11 +29,7 @@ fn every_shader_validates() {
 }
 
 fn struct_size(m: &naga::Module, name: &str) -> u32 {
-    m.types
-        .iter()
-        .find(|(_, t)| t.name.as_deref() == Some(name))
-        .map(|(_, t)| t.inner.size(m.to_ctx()))
-        .unwrap_or_else(|| panic!("no struct {name}"))
+    m.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).map(|(_, t)| t.inner.size(m.to_ctx())).unwrap_or_else(|| panic!("no struct {name}"))
 }
 
 #[test]
