@@ -102,6 +102,9 @@ pub struct HoughGrid {
     pub weights: Vec<u32>,
     /// Entries per angle offset in `weights` (DISTANCE_WINDOW + 1).
     pub weight_row: u32,
+    /// The weights of the five distance cells d−2 … d+2 of a vote, by angle offset (the CPU
+    /// voter's layout of `weights`).
+    pub weights5: Vec<[u32; 5]>,
 }
 
 impl HoughGrid {
@@ -130,7 +133,8 @@ impl HoughGrid {
                 weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
             }
         }
-        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row }
+        let weights5 = weights.chunks_exact(weight_row as usize).map(|w| [w[2], w[1], w[0], w[1], w[2]]).collect();
+        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights5 }
     }
 
     /// Cells of one chunk of `angles` interior angle cells (halo included).
@@ -151,7 +155,7 @@ impl HoughGrid {
 
     /// The distance of `p` (relative to the centre) along angle cell `a`, in cells, exactly as the
     /// vote kernel computes it.
-    #[inline]
+    #[inline(always)]
     pub fn rho_cells(&self, p: &VotePoint, a: u32) -> f32 {
         let [c, s] = self.trig[a as usize];
         p.x.mul_add(c, p.y * s) * (1.0 / self.resolution as f32)
@@ -262,6 +266,20 @@ pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &
 /// angle (as [`hough`] does); others are sorted here, and points with an angle outside the grid
 /// are ignored.
 pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
+    #[cfg(target_arch = "x86_64")]
+    if has_fma() {
+        #[target_feature(enable = "fma,sse4.1")]
+        unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
+            gather_chunk_generic(grid, points, first_angle, angles, slice, min_score)
+        }
+        // SAFETY: the CPU supports the features the function is compiled with.
+        return unsafe { fast(grid, points, first_angle, angles, slice, min_score) };
+    }
+    gather_chunk_generic(grid, points, first_angle, angles, slice, min_score)
+}
+
+#[inline(always)]
+fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
     let a_cells = grid.angle_cells;
     let sorted: std::borrow::Cow<'_, [VotePoint]> = if points.windows(2).all(|w| w[0].angle <= w[1].angle) && points.last().is_none_or(|p| p.angle < a_cells) {
         std::borrow::Cow::Borrowed(points)
@@ -272,7 +290,6 @@ pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, an
     };
     let points: &[VotePoint] = &sorted;
     let d = grid.distance_cells as usize;
-    let window = grid.window as i64;
     // start[a]..start[a+1]: the points of angle a.
     let mut start = vec![0usize; a_cells as usize + 1];
     for p in points {
@@ -281,100 +298,137 @@ pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, an
     for a in 0..a_cells as usize {
         start[a + 1] += start[a];
     }
-    let fill = |la: u32, buf: &mut [u32]| {
-        buf.fill(0);
-        let lo = i64::from(la) - window;
-        let hi = i64::from(la) + window;
-        // The window [lo, hi] of point angles, split at the seam.
-        let mut runs: [(i64, i64); 2] = [(lo, hi), (1, 0)];
-        if lo < 0 {
-            runs = [(0, hi), (lo + i64::from(a_cells), i64::from(a_cells) - 1)];
-        } else if hi >= i64::from(a_cells) {
-            runs = [(lo, i64::from(a_cells) - 1), (0, hi - i64::from(a_cells))];
-        }
-        for (r0, r1) in runs {
-            if r0 <= r1 {
-                let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
-                fill_column(grid, run, la, buf);
-            }
-        }
-    };
     let angle_of = |j: u32| (first_angle + a_cells - 1 + j) % a_cells;
     let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d]];
-    fill(angle_of(0), &mut cols[0]);
-    fill(angle_of(1), &mut cols[1]);
+    let mut spans = [(0usize, 0usize); 3];
+    fill_angle(grid, points, &start, angle_of(0), &mut cols[0], &mut spans[0]);
+    fill_angle(grid, points, &start, angle_of(1), &mut cols[1], &mut spans[1]);
     let mut out = Vec::new();
     for j in 1..=angles {
-        fill(angle_of(j + 1), &mut cols[((j + 1) % 3) as usize]);
+        let k = ((j + 1) % 3) as usize;
+        fill_angle(grid, points, &start, angle_of(j + 1), &mut cols[k], &mut spans[k]);
         let (prev, cur, next) = (&cols[((j - 1) % 3) as usize], &cols[(j % 3) as usize], &cols[((j + 1) % 3) as usize]);
+        let (s0, s1) = spans[(j % 3) as usize];
         let la = angle_of(j);
-        for (di, &v) in cur.iter().enumerate() {
-            if v <= min_score {
-                continue;
+        // Blocks of 16 cells with nothing above the minimum are skipped at once.
+        let mut b = s0;
+        while b < s1 {
+            let e = (b + 16).min(s1);
+            if cur[b..e].iter().copied().max().unwrap_or(0) > min_score {
+                for di in b..e {
+                    let v = cur[di];
+                    if v > min_score && is_local_max(grid, la, di as u32, v, prev, cur, next) {
+                        out.push(Candidate { chunk: slice, angle: la, distance: di as u32, score: v });
+                    }
+                }
             }
-            if is_local_max(grid, la, di as u32, v, prev, cur, next) {
-                out.push(Candidate { chunk: slice, angle: la, distance: di as u32, score: v });
-            }
+            b = e;
         }
     }
     out
 }
 
-/// Add the votes of `run` (points whose window covers angle `la`) to column `buf`. Dispatches
-/// to a version compiled with FMA and SSE4.1 when the CPU has them: `mul_add` and
-/// `round_ties_even` are then single instructions instead of library calls (same results).
-fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
+/// Fill `buf` with the column of angle `la` from the points sorted by angle (`start[a]` is the
+/// first point of angle `a`). The buffer remembers in `span` the cells its last fill touched (all
+/// others are zero), so that refilling clears and scanning reads only that span.
+#[inline(always)]
+fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, buf: &mut [u32], span: &mut (usize, usize)) {
+    let a_cells = grid.angle_cells;
+    let window = i64::from(grid.window);
+    buf[span.0..span.1].fill(0);
+    let mut touched = (usize::MAX, 0usize);
+    let lo = i64::from(la) - window;
+    let hi = i64::from(la) + window;
+    // The window [lo, hi] of point angles, split at the seam; the angles of the second run
+    // are `offset` away from the window's.
+    let a = i64::from(a_cells);
+    let mut runs: [(i64, i64, i32); 2] = [(lo, hi, 0), (1, 0, 0)];
+    if lo < 0 {
+        runs = [(0, hi, 0), (lo + a, a - 1, -(a_cells as i32))];
+    } else if hi >= a {
+        runs = [(lo, a - 1, 0), (0, hi - a, a_cells as i32)];
+    }
+    for (r0, r1, offset) in runs {
+        if r0 <= r1 {
+            let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+            let t = fill_column(grid, run, la, offset, buf);
+            touched = (touched.0.min(t.0), touched.1.max(t.1));
+        }
+    }
+    *span = if touched.0 < touched.1 { touched } else { (0, 0) };
+}
+
+/// Whether the CPU runs the versions of the hot loops compiled with FMA and SSE4.1
+/// ([`gather_chunk`], the butterfly of [`select_lines`]): there `mul_add` and `round_ties_even`
+/// are single instructions instead of library calls, and the column scan uses unsigned vector
+/// maxima. The results are the same either way.
+fn has_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") {
-            // SAFETY: the CPU supports the features the function is compiled with.
-            unsafe { fill_column_fma(grid, run, la, buf) };
-            return;
-        }
+        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1")
     }
-    fill_column_generic(grid, run, la, buf);
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "fma,sse4.1")]
-unsafe fn fill_column_fma(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
-    fill_column_generic(grid, run, la, buf);
-}
-
+/// Add the votes of `run` (points whose window covers angle `la`; their angle plus `offset` is
+/// within the window) to column `buf`. Returns the span of cells touched.
 #[inline(always)]
-fn fill_column_generic(grid: &HoughGrid, run: &[VotePoint], la: u32, buf: &mut [u32]) {
-    let a_cells = grid.angle_cells as i32;
-    let half = a_cells / 2;
+fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) -> (usize, usize) {
     let d = buf.len();
-    let centre = grid.centre_cell as i32;
     let inv = 1.0 / grid.resolution as f32;
-    let row = grid.weight_row as usize;
-    let wmax = DISTANCE_WINDOW as usize;
     let [c, s] = grid.trig[la as usize];
-    for p in run {
-        let mut diff = p.angle as i32 - la as i32;
-        if diff > half {
-            diff -= a_cells;
-        } else if diff < -half {
-            diff += a_cells;
-        }
-        let w = &grid.weights[diff.unsigned_abs() as usize * row..][..row];
-        let rho = p.x.mul_add(c, p.y * s) * inv;
-        let rb = rho.round_ties_even() as i32 + centre;
-        if rb - DISTANCE_WINDOW >= 0 && ((rb + DISTANCE_WINDOW) as usize) < d {
-            let cells = &mut buf[(rb - DISTANCE_WINDOW) as usize..][..2 * wmax + 1];
-            for (j, cell) in cells.iter_mut().enumerate() {
-                *cell += w[j.abs_diff(wmax)];
-            }
-        } else {
-            for nd in -DISTANCE_WINDOW..=DISTANCE_WINDOW {
-                let q = rb + nd;
-                if q >= 0 && (q as usize) < d {
-                    buf[q as usize] += w[nd.unsigned_abs() as usize];
+    // The first of the five cells of a vote, relative to the point's own cell.
+    let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
+    let base_angle = offset - la as i32;
+    let last_start = d.saturating_sub(2 * DISTANCE_WINDOW as usize + 1) as i32;
+    let (mut lo, mut hi) = (i32::MAX, i32::MIN);
+    macro_rules! vote {
+        ($p:expr) => {{
+            let p: &VotePoint = $p;
+            if let Some(w) = grid.weights5.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
+                let rho = p.x.mul_add(c, p.y * s) * inv;
+                let start = rho.round_ties_even() as i32 + first;
+                lo = lo.min(start);
+                hi = hi.max(start);
+                if start >= 0 && start <= last_start {
+                    let cells = &mut buf[start as usize..start as usize + 5];
+                    for j in 0..5 {
+                        cells[j] += w[j];
+                    }
+                } else {
+                    for (j, wj) in w.iter().enumerate() {
+                        let q = start + j as i32;
+                        if q >= 0 && (q as usize) < d {
+                            buf[q as usize] += wj;
+                        }
+                    }
                 }
             }
-        }
+        }};
     }
+    // Four far-apart streams of points in turn: consecutive points of one line hit the same or
+    // neighbouring cells, and a read of cells still being written by the previous vote stalls.
+    let quarter = run.len() / 4;
+    let (a, rest) = run.split_at(quarter);
+    let (b, rest) = rest.split_at(quarter);
+    let (cc, rest) = rest.split_at(quarter);
+    let (dd, tail) = rest.split_at(quarter);
+    for i in 0..quarter {
+        vote!(&a[i]);
+        vote!(&b[i]);
+        vote!(&cc[i]);
+        vote!(&dd[i]);
+    }
+    for p in tail {
+        vote!(p);
+    }
+    if lo > hi {
+        return (0, 0);
+    }
+    (lo.max(0) as usize, ((hi + 2 * DISTANCE_WINDOW + 1).max(0) as usize).min(d))
 }
 
 /// The tie rule and seam mirroring of `hough_peaks.wgsl`, on three columns.
@@ -560,7 +614,9 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Candid
             continue;
         }
         let line = SelectedLine { angle: c.angle, distance: c.distance, score: f64::from(c.score) / f64::from(VOTE_SCALE) };
-        let Some(b) = butterfly(grid, points, &buckets, &line) else { continue };
+        let Some(b) = butterfly(grid, points, &buckets, &line) else {
+            continue;
+        };
         if line.score >= params.min_line_score {
             v += line.score;
         }
@@ -571,6 +627,20 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Candid
 
 /// The end points of the segment formed by the points that voted for `line`'s cell.
 fn butterfly(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
+    #[cfg(target_arch = "x86_64")]
+    if has_fma() {
+        #[target_feature(enable = "fma,sse4.1")]
+        unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
+            butterfly_generic(grid, points, buckets, line)
+        }
+        // SAFETY: as in `fill_column`.
+        return unsafe { fast(grid, points, buckets, line) };
+    }
+    butterfly_generic(grid, points, buckets, line)
+}
+
+#[inline(always)]
+fn butterfly_generic(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
     let a_cells = grid.angle_cells;
     let theta = f64::from(line.angle) * grid.angle_step;
     let n = DVec2::new(theta.cos(), theta.sin());
@@ -872,5 +942,34 @@ mod tests {
         let whole = CpuVoter::default().vote(&g, &[pts.clone()], 0).unwrap();
         let chunked = CpuVoter { max_chunk_cells: g.chunk_cells(250) }.vote(&g, &[pts], 0).unwrap();
         assert_eq!(whole, chunked);
+    }
+
+    #[test]
+    fn plain_and_fma_builds_of_the_gather_agree() {
+        // `gather_chunk` runs the FMA build where the CPU has it; the plain build (called here
+        // directly, so compiled without the features) must give the same candidates, points near
+        // the edges of the distance range included.
+        let g = grid();
+        let mut seed = 99u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 100_000) as f32 / 100_000.0
+        };
+        let reach = g.centre_cell as f32 * g.resolution as f32;
+        let mut pts: Vec<VotePoint> =
+            (0..2000).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
+        pts.extend((0..200).map(|i| VotePoint { x: if i % 2 == 0 { reach - 1.0 } else { 1.0 - reach }, y: 0.0, angle: (i * 9) % 1800, _pad: 0 }));
+        pts.sort_by_key(|p| p.angle);
+        let fast = gather_chunk(&g, &pts, 0, g.angle_cells, 0, 0);
+        let plain = gather_chunk_generic(&g, &pts, 0, g.angle_cells, 0, 0);
+        assert!(!fast.is_empty());
+        assert_eq!(fast, plain);
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &pts, &chunk, &mut acc);
+        assert_eq!(peaks_chunk(&g, &chunk, 0, &acc, 0), fast);
     }
 }

@@ -13,14 +13,17 @@ use crate::params::SolverParams;
 /// Eq. (5): the sum over lines of the squared distances from the corrected points to the
 /// total-least-squares line through them.
 pub fn energy(lines: &[LinePoints], model: &DistortionModel) -> f64 {
+    // Each point is corrected once (the fit reads its points twice).
+    let mut corrected: Vec<DVec2> = Vec::new();
     lines
         .iter()
         .map(|l| {
-            let pts = l.original.iter().map(|p| {
+            corrected.clear();
+            corrected.extend(l.original.iter().map(|p| {
                 let (x, y) = model.undistort(p.x, p.y);
                 DVec2::new(x, y)
-            });
-            LineEquation::fit(pts).map_or(0.0, |(_, ss)| ss)
+            }));
+            LineEquation::fit(corrected.iter().copied()).map_or(0.0, |(_, ss)| ss)
         })
         .sum()
 }

@@ -610,12 +610,14 @@ impl Job {
         let ms = |d: Duration| format!("{:.1}", d.as_secs_f64() * 1e3);
         let kernel = |g: Option<Duration>| g.map_or(String::new(), |g| format!(" (kernels {} ms)", ms(g)));
         let mut s = format!(
-            "decode {} ms, gradient {} ms{}, canny {} ms, cleaning {} ms, first hough {} ms, optimisation {} ms (of which hough {} ms)",
+            "decode {} ms, gradient {} ms{}, canny {} ms ({} edge points), cleaning {} ms ({} left), first hough {} ms, optimisation {} ms (of which hough {} ms)",
             ms(decode),
             ms(t.gradient),
             kernel(t.gradient_gpu),
             ms(t.canny),
+            e.report.canny_points,
             ms(t.cleaning),
+            e.report.edge_points,
             ms(t.first_hough),
             ms(t.optimisation),
             ms(t.refinement_hough)
@@ -650,7 +652,9 @@ impl PixelBudget {
 
     fn acquire(&self, pixels: u64) -> Permit<'_> {
         let amount = pixels.min(self.total);
-        let Ok(mut used) = self.used.lock() else { return Permit { budget: self, amount: 0 } };
+        let Ok(mut used) = self.used.lock() else {
+            return Permit { budget: self, amount: 0 };
+        };
         while *used > 0 && *used + amount > self.total {
             used = match self.freed.wait(used) {
                 Ok(u) => u,
