@@ -13,7 +13,8 @@ pub fn gpu() -> Option<&'static Corrector> {
     let c = GPU.get_or_init(|| {
         // Mesa's software drivers complain on stderr without a runtime directory.
         if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-            let dir = std::env::temp_dir().join(format!("straighten-tests-{}", std::process::id()));
+            // One directory in the build tree, reused by every run (nothing left in /tmp).
+            let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("xdg-runtime");
             if std::fs::create_dir_all(&dir).is_ok() {
                 use std::os::unix::fs::PermissionsExt;
                 let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
