@@ -367,8 +367,9 @@ fn quiet_mesa_runtime_dir() -> Option<tempfile::TempDir> {
 }
 
 fn main() -> ExitCode {
-    let _runtime_dir = quiet_mesa_runtime_dir();
+    // Parsed first: clap exits the process on --help and usage errors, before any drop.
     let cli = Cli::parse();
+    let _runtime_dir = quiet_mesa_runtime_dir();
     let log = cli::report::Log::new(cli.verbose, cli.quiet, cli.timings);
     let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
     let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));

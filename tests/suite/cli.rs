@@ -1,7 +1,7 @@
 //! The command line as a batch server sees it: every kind of bad input gets a one-line error
 //! naming the file and the cause, the right exit status, no panic, and no partial output.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use image::{DynamicImage, ImageBuffer, Luma, Rgb, Rgba};
@@ -433,5 +433,17 @@ fn help_documents_the_exit_status() {
     let r = run_in(d.path(), &["--help"], &[]);
     assert_eq!(r.code, 0);
     assert!(r.stdout.contains("Exit status") && r.stdout.contains("usage error"), "{}", r.stdout);
-    let _ = PathBuf::new();
+}
+
+/// Without XDG_RUNTIME_DIR the CLI gives Mesa a private runtime directory for the run; it must
+/// be gone afterwards however the run ends (help and usage errors exit inside clap).
+#[test]
+fn no_run_leaves_a_runtime_directory_behind() {
+    let d = tempdir();
+    let tmp = tempdir();
+    for (args, code) in [(vec!["--help"], 0), (vec!["correct", "a.png", "--p-min", "2", "--p-max", "1"], 2), (vec!["estimate", "missing.png"], 1)] {
+        let o = Command::new(BIN).current_dir(d.path()).args(&args).env_remove("XDG_RUNTIME_DIR").env("TMPDIR", tmp.path()).output().unwrap();
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(files(tmp.path()), Vec::<String>::new(), "{args:?} left a directory in TMPDIR");
+    }
 }
