@@ -390,7 +390,7 @@ fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &
             let p: &VotePoint = $p;
             if let Some(w) = grid.weights5.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
                 let rho = p.x.mul_add(c, p.y * s) * inv;
-                let start = rho.round_ties_even() as i32 + first;
+                let start = round_to_cell(rho).wrapping_add(first);
                 lo = lo.min(start);
                 hi = hi.max(start);
                 if start >= 0 && start <= last_start {
@@ -400,7 +400,7 @@ fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &
                     }
                 } else {
                     for (j, wj) in w.iter().enumerate() {
-                        let q = start + j as i32;
+                        let q = start.wrapping_add(j as i32);
                         if q >= 0 && (q as usize) < d {
                             buf[q as usize] += wj;
                         }
@@ -428,7 +428,18 @@ fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &
     if lo > hi {
         return (0, 0);
     }
-    (lo.max(0) as usize, ((hi + 2 * DISTANCE_WINDOW + 1).max(0) as usize).min(d))
+    (lo.max(0) as usize, (hi.saturating_add(2 * DISTANCE_WINDOW + 1).max(0) as usize).min(d))
+}
+
+/// `x.round_ties_even() as i32` for |x| < 2^22 (2^22 cells is far beyond every accumulator),
+/// without the saturation checks of `as`: adding 1.5 * 2^23 leaves the rounded integer in the
+/// low mantissa bits. Larger, infinite or NaN inputs give some integer of magnitude at least
+/// 2^22 (possibly wrapped), outside every accumulator, so they never vote; callers use wrapping
+/// or saturating arithmetic on the result.
+#[inline(always)]
+fn round_to_cell(x: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+    ((x + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32)
 }
 
 /// The tie rule and seam mirroring of `hough_peaks.wgsl`, on three columns.
@@ -971,5 +982,20 @@ mod tests {
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
         vote_chunk(&g, &pts, &chunk, &mut acc);
         assert_eq!(peaks_chunk(&g, &chunk, 0, &acc, 0), fast);
+    }
+
+    #[test]
+    fn rounding_to_a_cell_is_round_ties_even_and_garbage_never_lands_inside() {
+        // Exact on ties, halves of every sign and magnitude, and a dense sweep of ordinary values.
+        let mut xs: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.5).collect();
+        xs.extend((0..200_000).map(|i| (i as f32 * 0.618_034).sin() * 40_000.0));
+        xs.extend([0.0, -0.0, 0.499_999_97, -0.499_999_97, 4_194_303.0, -4_194_303.5, 1e-30, -1e-30]);
+        for x in xs {
+            assert_eq!(round_to_cell(x), x.round_ties_even() as i32, "x = {x}");
+        }
+        // Inputs beyond 2^22 in magnitude, infinities and NaN land at least 2^22 cells away.
+        for x in [4.2e6f32, -4.2e6, 1e9, -1e9, -2.5e7, -1.0e38, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+            assert!(round_to_cell(x).unsigned_abs() >= 1 << 22, "x = {x}: {}", round_to_cell(x));
+        }
     }
 }
