@@ -299,14 +299,15 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
         start[a + 1] += start[a];
     }
     let angle_of = |j: u32| (first_angle + a_cells - 1 + j) % a_cells;
+    let reach_span = reach_span(grid, points);
     let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d]];
     let mut spans = [(0usize, 0usize); 3];
-    fill_angle(grid, points, &start, angle_of(0), &mut cols[0], &mut spans[0]);
-    fill_angle(grid, points, &start, angle_of(1), &mut cols[1], &mut spans[1]);
+    fill_angle(grid, points, &start, angle_of(0), reach_span, &mut cols[0], &mut spans[0]);
+    fill_angle(grid, points, &start, angle_of(1), reach_span, &mut cols[1], &mut spans[1]);
     let mut out = Vec::new();
     for j in 1..=angles {
         let k = ((j + 1) % 3) as usize;
-        fill_angle(grid, points, &start, angle_of(j + 1), &mut cols[k], &mut spans[k]);
+        fill_angle(grid, points, &start, angle_of(j + 1), reach_span, &mut cols[k], &mut spans[k]);
         let (prev, cur, next) = (&cols[((j - 1) % 3) as usize], &cols[(j % 3) as usize], &cols[((j + 1) % 3) as usize]);
         let (s0, s1) = spans[(j % 3) as usize];
         let la = angle_of(j);
@@ -314,7 +315,12 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
         let mut b = s0;
         while b < s1 {
             let e = (b + 16).min(s1);
-            if cur[b..e].iter().copied().max().unwrap_or(0) > min_score {
+            let block_max = match cur.get(b..b + 16).and_then(|c| <&[u32; 16]>::try_from(c).ok()) {
+                // A whole block: a fixed-size maximum, which the compiler vectorises.
+                Some(block) if e == b + 16 => block.iter().fold(0, |m, &v| m.max(v)),
+                _ => cur[b..e].iter().copied().max().unwrap_or(0),
+            };
+            if block_max > min_score {
                 for di in b..e {
                     let v = cur[di];
                     if v > min_score && is_local_max(grid, la, di as u32, v, prev, cur, next) {
@@ -328,15 +334,27 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
     out
 }
 
-/// Fill `buf` with the column of angle `la` from the points sorted by angle (`start[a]` is the
-/// first point of angle `a`). The buffer remembers in `span` the cells its last fill touched (all
-/// others are zero), so that refilling clears and scanning reads only that span.
+/// The cells any vote of `points` can touch, at any angle: a point at distance r from the origin
+/// votes within r / resolution cells of the centre cell (|x cos + y sin| <= r), plus the window
+/// and a cell for rounding. Columns are cleared and scanned over this band only.
 #[inline(always)]
-fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, buf: &mut [u32], span: &mut (usize, usize)) {
+fn reach_span(grid: &HoughGrid, points: &[VotePoint]) -> (usize, usize) {
+    let reach = points.iter().fold(0.0f32, |m, p| m.max(p.x.mul_add(p.x, p.y * p.y))).sqrt() * 1.0001 / grid.resolution as f32;
+    let cells = if reach.is_finite() { (reach.ceil() as usize).saturating_add(DISTANCE_WINDOW as usize + 1) } else { usize::MAX };
+    let centre = grid.centre_cell as usize;
+    (centre.saturating_sub(cells), centre.saturating_add(cells).saturating_add(1).min(grid.distance_cells as usize))
+}
+
+/// Fill `buf` with the column of angle `la` from the points sorted by angle (`start[a]` is the
+/// first point of angle `a`). `reach` holds every cell a vote can touch; the buffer remembers in
+/// `span` the cells of its last fill (all others are zero): `reach`, or nothing when no point
+/// voted, so that refilling clears and scanning reads only that span.
+#[inline(always)]
+fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
     let a_cells = grid.angle_cells;
     let window = i64::from(grid.window);
     buf[span.0..span.1].fill(0);
-    let mut touched = (usize::MAX, 0usize);
+    *span = (0, 0);
     let lo = i64::from(la) - window;
     let hi = i64::from(la) + window;
     // The window [lo, hi] of point angles, split at the seam; the angles of the second run
@@ -351,11 +369,12 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
     for (r0, r1, offset) in runs {
         if r0 <= r1 {
             let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
-            let t = fill_column(grid, run, la, offset, buf);
-            touched = (touched.0.min(t.0), touched.1.max(t.1));
+            if !run.is_empty() {
+                fill_column(grid, run, la, offset, buf);
+                *span = reach;
+            }
         }
     }
-    *span = if touched.0 < touched.1 { touched } else { (0, 0) };
 }
 
 /// Whether the CPU runs the versions of the hot loops compiled with FMA and SSE4.1
@@ -374,27 +393,23 @@ fn has_fma() -> bool {
 }
 
 /// Add the votes of `run` (points whose window covers angle `la`; their angle plus `offset` is
-/// within the window) to column `buf`. Returns the span of cells touched.
+/// within the window) to column `buf`.
 #[inline(always)]
-fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) -> (usize, usize) {
+fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
     let d = buf.len();
     let inv = 1.0 / grid.resolution as f32;
     let [c, s] = grid.trig[la as usize];
     // The first of the five cells of a vote, relative to the point's own cell.
     let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
     let base_angle = offset - la as i32;
-    let last_start = d.saturating_sub(2 * DISTANCE_WINDOW as usize + 1) as i32;
-    let (mut lo, mut hi) = (i32::MAX, i32::MIN);
     macro_rules! vote {
         ($p:expr) => {{
             let p: &VotePoint = $p;
             if let Some(w) = grid.weights5.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
                 let rho = p.x.mul_add(c, p.y * s) * inv;
                 let start = round_to_cell(rho).wrapping_add(first);
-                lo = lo.min(start);
-                hi = hi.max(start);
-                if start >= 0 && start <= last_start {
-                    let cells = &mut buf[start as usize..start as usize + 5];
+                // One bounds check: `start as u32` is huge for a negative start.
+                if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(5)) {
                     for j in 0..5 {
                         cells[j] += w[j];
                     }
@@ -425,10 +440,6 @@ fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &
     for p in tail {
         vote!(p);
     }
-    if lo > hi {
-        return (0, 0);
-    }
-    (lo.max(0) as usize, (hi.saturating_add(2 * DISTANCE_WINDOW + 1).max(0) as usize).min(d))
 }
 
 /// `x.round_ties_even() as i32` for |x| < 2^22 (2^22 cells is far beyond every accumulator),
@@ -644,7 +655,7 @@ fn butterfly(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, lin
         unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
             butterfly_generic(grid, points, buckets, line)
         }
-        // SAFETY: as in `fill_column`.
+        // SAFETY: as in `gather_chunk`.
         return unsafe { fast(grid, points, buckets, line) };
     }
     butterfly_generic(grid, points, buckets, line)
@@ -982,6 +993,74 @@ mod tests {
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
         vote_chunk(&g, &pts, &chunk, &mut acc);
         assert_eq!(peaks_chunk(&g, &chunk, 0, &acc, 0), fast);
+
+        // Points on a small circle, each oriented along its radius: their votes reach the very
+        // edge of the band of cells the gather clears and scans (it is bounded by the largest
+        // radius), at every angle, with a half-cell radius so that rounding is tested too.
+        let mut ring: Vec<VotePoint> = (0..1800u32)
+            .map(|a| {
+                let t = f64::from(a) * g.angle_step;
+                let r = 37.5f64;
+                VotePoint { x: (r * t.cos()) as f32, y: (r * t.sin()) as f32, angle: a, _pad: 0 }
+            })
+            .collect();
+        ring.sort_by_key(|p| p.angle);
+        let fast = gather_chunk(&g, &ring, 0, g.angle_cells, 0, 0);
+        assert!(!fast.is_empty());
+        assert_eq!(fast, gather_chunk_generic(&g, &ring, 0, g.angle_cells, 0, 0));
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &ring, &chunk, &mut acc);
+        assert_eq!(peaks_chunk(&g, &chunk, 0, &acc, 0), fast);
+    }
+
+    #[test]
+    fn a_refilled_column_equals_the_twins_column() {
+        // Points in a small disc off the origin, so that the band of cells the gather clears
+        // is much narrower than the column; one buffer refilled for angle after angle must
+        // equal the twin's accumulator column each time (a vote outside the band would
+        // survive the clearing).
+        let g = grid();
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 100_000) as f32 / 100_000.0
+        };
+        // A ring of radius 55.5 whose points are oriented along their radius (their own column
+        // sees them at distance ±55.5, which rounds outwards), and random points inside it.
+        let mut pts: Vec<VotePoint> = (0..3000u32)
+            .map(|i| {
+                if i % 3 == 0 {
+                    let a = (i / 3) % g.angle_cells;
+                    let t = f64::from(a) * g.angle_step + if i % 2 == 0 { 0.0 } else { std::f64::consts::PI };
+                    VotePoint { x: (55.5 * t.cos()) as f32, y: (55.5 * t.sin()) as f32, angle: a, _pad: 0 }
+                } else {
+                    let (t, r) = (rnd() * std::f32::consts::TAU, rnd() * 55.0);
+                    VotePoint { x: r * t.cos(), y: r * t.sin(), angle: (rnd() * 1799.0) as u32, _pad: 0 }
+                }
+            })
+            .collect();
+        pts.sort_by_key(|p| p.angle);
+        let span = reach_span(&g, &pts);
+        assert!(span.1 - span.0 < g.distance_cells as usize / 2, "{span:?}");
+        let mut start = vec![0usize; g.angle_cells as usize + 1];
+        for p in &pts {
+            start[p.angle as usize + 1] += 1;
+        }
+        for a in 0..g.angle_cells as usize {
+            start[a + 1] += start[a];
+        }
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &pts, &chunk, &mut acc);
+        let stride = g.distance_cells as usize;
+        let (mut buf, mut last) = (vec![0u32; stride], (0, 0));
+        for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
+            fill_angle(&g, &pts, &start, la, span, &mut buf, &mut last);
+            assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "angle {la}");
+        }
     }
 
     #[test]
