@@ -4,8 +4,12 @@
 // linearly interpolated), and the input is sampled there, every channel.
 // CPU twin: `correct::remap_cpu`.
 //
-// The texel types and the output format are filled in by `gpu::remap` (IN_SAMPLE: u32 or f32,
-// OUT_SAMPLE likewise, OUT_FORMAT a storage format).
+// This is the body of the kernel. `gpu::remap` puts one of two preludes in front of it, which
+// bind the source (binding 1) and the destination (binding 3) and define
+// `load_texel(x, y) -> vec4<f32>` (the texel's raw channel values, x and y in range) and
+// `store_texel(p, v)`: `remap_textures.wgsl` (textures; IN_SAMPLE u32 or f32, OUT_SAMPLE
+// likewise, OUT_FORMAT a storage format) or `remap_buffers.wgsl` (packed 8- or 16-bit RGBA in
+// storage buffers, faster on CPU adapters).
 
 alias InSample = IN_SAMPLE;
 alias OutSample = OUT_SAMPLE;
@@ -31,14 +35,12 @@ override OUT_SCALE: f32;
 override OUT_INTEGER: bool;
 
 @group(0) @binding(0) var<uniform> params: RemapParams;
-@group(0) @binding(1) var src: texture_2d<InSample>;
 @group(0) @binding(2) var<storage, read> lut: array<f32>;
-@group(0) @binding(3) var dst: texture_storage_2d<OUT_FORMAT, write>;
 
 fn texel(x: i32, y: i32) -> vec4<f32> {
     let xc = clamp(x, 0, i32(params.in_width) - 1);
     let yc = clamp(y, 0, i32(params.in_height) - 1);
-    return vec4<f32>(textureLoad(src, vec2<i32>(xc, yc), 0)) / IN_SCALE;
+    return load_texel(xc, yc) / IN_SCALE;
 }
 
 // Cubic convolution weights (Catmull-Rom, a = -0.5).
@@ -132,5 +134,5 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
             value = sample(s);
         }
     }
-    textureStore(dst, vec2<i32>(id.xy), encode(value));
+    store_texel(id.xy, encode(value));
 }

@@ -23,18 +23,24 @@ pub mod shaders {
     pub const HOUGH_VOTE: &str = shader!("hough_vote.wgsl");
     /// Hough candidate cells.
     pub const HOUGH_PEAKS: &str = shader!("hough_peaks.wgsl");
-    /// Inverse-table remap (a template: see `gpu::remap::RemapKernels::source`).
+    /// Inverse-table remap, the body (a template: see `gpu::remap::RemapKernels::source`).
     pub const REMAP: &str = shader!("remap.wgsl");
+    /// Remap prelude for textures.
+    pub const REMAP_TEXTURES: &str = shader!("remap_textures.wgsl");
+    /// Remap prelude for packed images in storage buffers.
+    pub const REMAP_BUFFERS: &str = shader!("remap_buffers.wgsl");
 
-    /// Every shader by file name, the remap template instantiated for 8-bit images.
+    /// Every shader by file name, the remap body with each prelude (textures instantiated for
+    /// 8-bit images).
     pub fn all() -> Vec<(&'static str, String)> {
-        let remap = super::remap::RemapKernels::source(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint).unwrap_or_else(|_| REMAP.to_string());
+        let textures = super::remap::RemapKernels::source(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint).unwrap_or_else(|_| REMAP.to_string());
         vec![
             ("gauss.wgsl", GAUSS.to_string()),
             ("gradient.wgsl", GRADIENT.to_string()),
             ("hough_vote.wgsl", HOUGH_VOTE.to_string()),
             ("hough_peaks.wgsl", HOUGH_PEAKS.to_string()),
-            ("remap.wgsl", remap),
+            ("remap_textures.wgsl + remap.wgsl", textures),
+            ("remap_buffers.wgsl + remap.wgsl", super::remap::RemapKernels::buffer_source()),
         ]
     }
 }

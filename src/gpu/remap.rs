@@ -1,6 +1,7 @@
-//! Stage 4 on the GPU: the inverse-table remap (`shaders/remap.wgsl`), from a texture to a
-//! storage texture, for 8- and 16-bit images read back to the CPU, or between the host
-//! application's own textures.
+//! Stage 4 on the GPU: the inverse-table remap (`shaders/remap.wgsl`). Images from and back to
+//! the CPU, 8 or 16 bits per channel, go through storage buffers (`remap_buffers.wgsl`), or
+//! through textures where a buffer would exceed the storage-binding limit; the host
+//! application's own textures are remapped texture to texture (`remap_textures.wgsl`).
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -67,11 +68,12 @@ pub struct RemapKernels {
 }
 
 impl RemapKernels {
-    /// Build the pipelines for 8- and 16-bit images.
+    /// Build the pipelines for 8- and 16-bit images in buffers (those for textures are built on
+    /// first use).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let k = RemapKernels { ctx: ctx.clone(), pipelines: Mutex::new(HashMap::new()) };
-        k.pipeline(wgpu::TextureFormat::Rgba8Uint, wgpu::TextureFormat::Rgba8Uint)?;
-        k.pipeline(wgpu::TextureFormat::Rgba16Uint, wgpu::TextureFormat::Rgba16Uint)?;
+        k.buffer_pipeline(1)?;
+        k.buffer_pipeline(2)?;
         Ok(k)
     }
 
@@ -87,7 +89,31 @@ impl RemapKernels {
         if out_name.is_empty() {
             return Err(unsupported(dst));
         }
-        Ok(shaders::REMAP.replace("IN_SAMPLE", in_sample).replace("OUT_SAMPLE", out_sample).replace("OUT_FORMAT", out_name))
+        let source = format!("{}\n{}", shaders::REMAP_TEXTURES, shaders::REMAP);
+        Ok(source.replace("IN_SAMPLE", in_sample).replace("OUT_SAMPLE", out_sample).replace("OUT_FORMAT", out_name))
+    }
+
+    /// The WGSL of the remap kernel for packed RGBA images in storage buffers (the number of
+    /// words per pixel is the override `WORDS`).
+    pub fn buffer_source() -> String {
+        format!("{}\n{}", shaders::REMAP_BUFFERS, shaders::REMAP).replace("IN_SAMPLE", "u32").replace("OUT_SAMPLE", "u32")
+    }
+
+    /// The buffer pipeline for `bpc` bytes per channel (1 or 2).
+    fn buffer_pipeline(&self, bpc: u32) -> Result<wgpu::ComputePipeline> {
+        let (key, scale) = match bpc {
+            1 => (wgpu::TextureFormat::Rgba8Uint, 255.0),
+            2 => (wgpu::TextureFormat::Rgba16Uint, 65535.0),
+            _ => return Err(Error::Gpu { stage: "remap", reason: "only 8- and 16-bit channels".into() }),
+        };
+        let mut cache = self.pipelines.lock().map_err(|_| Error::Gpu { stage: "remap", reason: "pipeline cache poisoned".into() })?;
+        if let Some(p) = cache.get(&("buffer", key)) {
+            return Ok(p.clone());
+        }
+        let constants = [("IN_SCALE", scale), ("OUT_SCALE", scale), ("OUT_INTEGER", 1.0), ("WORDS", f64::from(bpc))];
+        let p = self.ctx.compute_pipeline("remap.buffers", &Self::buffer_source(), "main", &constants)?;
+        cache.insert(("buffer", key), p.clone());
+        Ok(p)
     }
 
     fn pipeline(&self, src: wgpu::TextureFormat, dst: wgpu::TextureFormat) -> Result<wgpu::ComputePipeline> {
@@ -162,17 +188,26 @@ impl RemapKernels {
         timer: Option<&super::context::PassTimer>,
     ) -> Result<()> {
         let pipeline = self.pipeline(src_format, dst_format)?;
+        self.dispatch(encoder, plan, &pipeline, wgpu::BindingResource::TextureView(src), wgpu::BindingResource::TextureView(dst), timer)
+    }
+
+    /// Record one remap pass with `pipeline` from `src` (binding 1) into `dst` (binding 3).
+    fn dispatch(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &RemapPlan,
+        pipeline: &wgpu::ComputePipeline,
+        src: wgpu::BindingResource<'_>,
+        dst: wgpu::BindingResource<'_>,
+        timer: Option<&super::context::PassTimer>,
+    ) -> Result<()> {
         let ctx = &self.ctx;
         ctx.scoped("remap", || {
             let params = ctx.uniform("remap.params", &Self::params(plan));
             let lut = ctx.storage_with("remap.lut", &plan.lut.to_f32(), wgpu::BufferUsages::empty());
-            let bg = ctx.bind(
-                "remap",
-                &pipeline,
-                &[params.as_entire_binding(), wgpu::BindingResource::TextureView(src), lut.as_entire_binding(), wgpu::BindingResource::TextureView(dst)],
-            );
+            let bg = ctx.bind("remap", pipeline, &[params.as_entire_binding(), src, lut.as_entire_binding(), dst]);
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: timer.map(|t| t.writes()) });
-            pass.set_pipeline(&pipeline);
+            pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &bg, &[]);
             pass.dispatch_workgroups(plan.out_size.0.div_ceil(16), plan.out_size.1.div_ceil(16), 1);
             Ok(())
@@ -188,6 +223,66 @@ impl RemapKernels {
     /// [`remap_rgba`](Self::remap_rgba), with the kernel's GPU time where the device has
     /// timestamp queries.
     pub fn remap_rgba_timed<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T]) -> Result<(Vec<T>, Option<std::time::Duration>)> {
+        self.remap_rgba_via(plan, data, RemapIo::Auto)
+    }
+
+    /// [`remap_rgba_timed`](Self::remap_rgba_timed) through the given kind of GPU resource.
+    /// Both give the same output; [`RemapIo::Buffers`] fails with [`Error::TooLarge`] where an
+    /// image exceeds the storage-binding limit.
+    pub fn remap_rgba_via<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T], io: RemapIo) -> Result<(Vec<T>, Option<std::time::Duration>)> {
+        let bpc = std::mem::size_of::<T>() as u32;
+        let (iw, ih) = plan.in_size;
+        let (ow, oh) = plan.out_size;
+        let expected = u64::from(iw) * u64::from(ih) * 4;
+        if data.len() as u64 != expected {
+            return Err(Error::InvalidParameter {
+                name: "image data",
+                value: format!("{} values", data.len()),
+                reason: "must hold 4 channels per pixel of the plan's input size",
+            });
+        }
+        let (in_bytes, out_bytes) = (expected * u64::from(bpc), u64::from(ow) * u64::from(oh) * 4 * u64::from(bpc));
+        let limit = self.ctx.max_binding();
+        let fits = in_bytes.max(out_bytes) <= limit;
+        match io {
+            RemapIo::Textures => self.remap_rgba_textures(plan, data),
+            RemapIo::Auto if !fits => self.remap_rgba_textures(plan, data),
+            RemapIo::Buffers if !fits => {
+                let (w, h) = if in_bytes >= out_bytes { (iw, ih) } else { (ow, oh) };
+                Err(Error::TooLarge { width: w, height: h, limit_name: "max_storage_buffer_binding_size", limit, needed: in_bytes.max(out_bytes) })
+            }
+            RemapIo::Auto | RemapIo::Buffers => self.remap_rgba_buffers(plan, data, out_bytes),
+        }
+    }
+
+    fn remap_rgba_buffers<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T], out_bytes: u64) -> Result<(Vec<T>, Option<std::time::Duration>)> {
+        let bpc = std::mem::size_of::<T>() as u32;
+        let pipeline = self.buffer_pipeline(bpc)?;
+        let ctx = &self.ctx;
+        let (src, dst, rb) = ctx.scoped("remap", || {
+            let src = ctx.storage_with("remap.src", data, wgpu::BufferUsages::empty());
+            let dst = ctx.storage("remap.dst", out_bytes, wgpu::BufferUsages::COPY_SRC);
+            let rb = ctx.readback("remap.readback", out_bytes);
+            Ok((src, dst, rb))
+        })?;
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("remap") });
+        let timer = super::context::PassTimer::new(ctx);
+        self.dispatch(&mut enc, plan, &pipeline, src.as_entire_binding(), dst.as_entire_binding(), timer.as_ref())?;
+        if let Some(t) = &timer {
+            t.resolve(&mut enc);
+        }
+        ctx.scoped("remap", || {
+            enc.copy_buffer_to_buffer(&dst, 0, &rb, 0, out_bytes);
+            ctx.queue.submit([enc.finish()]);
+            Ok(())
+        })?;
+        let out: Vec<T> = bytemuck::pod_collect_to_vec(&ctx.read("remap readback", &rb, out_bytes)?);
+        drop((src, dst));
+        let gpu = timer.as_ref().and_then(|t| t.read(ctx));
+        Ok((out, gpu))
+    }
+
+    fn remap_rgba_textures<T: bytemuck::Pod + Default>(&self, plan: &RemapPlan, data: &[T]) -> Result<(Vec<T>, Option<std::time::Duration>)> {
         let bpc = std::mem::size_of::<T>() as u32;
         let format = match bpc {
             1 => wgpu::TextureFormat::Rgba8Uint,
@@ -248,4 +343,16 @@ impl RemapKernels {
         let gpu = timer.as_ref().and_then(|t| t.read(ctx));
         Ok((out, gpu))
     }
+}
+
+/// Which GPU resources carry an image through [`RemapKernels::remap_rgba_via`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RemapIo {
+    /// Storage buffers where the image fits the storage-binding limit, textures otherwise.
+    #[default]
+    Auto,
+    /// Packed RGBA in storage buffers (`remap_buffers.wgsl`).
+    Buffers,
+    /// A sampled texture in, a storage texture out (`remap_textures.wgsl`).
+    Textures,
 }

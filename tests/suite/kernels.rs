@@ -6,7 +6,7 @@ use straighten::correct::{remap_cpu, RemapPlan};
 use straighten::edges::{gradient, RecursiveGaussian};
 use straighten::hough::{self, ChunkInfo, CpuVoter, HoughGrid, HoughVoter, VotePoint};
 use straighten::model::{DistortionModel, ModelKind};
-use straighten::params::{CorrectParams, Framing, HoughParams};
+use straighten::params::{CorrectParams, Framing, HoughParams, Interpolation};
 
 fn random_image(w: usize, h: usize, seed: u64) -> Vec<f32> {
     let mut rng = Rng::new(seed);
@@ -167,6 +167,35 @@ fn sixteen_bit_remap_keeps_every_bit() {
     let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
     let out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
     assert_eq!(out, rgba);
+}
+
+#[test]
+fn buffer_and_texture_remaps_agree_bit_for_bit() {
+    // Images from the CPU go through storage buffers, or through textures when too large for a
+    // binding: the two preludes must give the same integers, at 8 and 16 bits, with every filter.
+    use straighten::gpu::remap::RemapIo;
+    let Some(c) = gpu() else { return };
+    let mut rng = Rng::new(21);
+    let (w, h) = (73u32, 45u32);
+    let rgba8: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
+    let rgba16: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
+    let m = DistortionModel::from_normalized(ModelKind::Division, 0.9, 0.15, 38.2, 20.6, w, h);
+    for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
+        for framing in [Framing::Authors, Framing::Fit] {
+            let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: Some((61, 52)), ..Default::default() }).unwrap();
+            let k = c.remap_kernels();
+            let b8 = k.remap_rgba_via(&plan, &rgba8, RemapIo::Buffers).unwrap().0;
+            assert_eq!(b8.len(), 61 * 52 * 4);
+            assert!(b8.iter().any(|&v| v != 0));
+            assert_eq!(b8, k.remap_rgba_via(&plan, &rgba8, RemapIo::Textures).unwrap().0, "{interpolation:?} {framing:?} 8-bit");
+            let b16 = k.remap_rgba_via(&plan, &rgba16, RemapIo::Buffers).unwrap().0;
+            assert_eq!(b16, k.remap_rgba_via(&plan, &rgba16, RemapIo::Textures).unwrap().0, "{interpolation:?} {framing:?} 16-bit");
+            assert_eq!(b8, k.remap_rgba(&plan, &rgba8).unwrap());
+        }
+    }
+    // Data of the wrong length is an error, not a panic.
+    let plan = RemapPlan::new(&m, w, h, &CorrectParams::default()).unwrap();
+    assert!(c.remap_kernels().remap_rgba(&plan, &rgba8[..100]).is_err());
 }
 
 #[test]

@@ -24,12 +24,28 @@ fn a_24_megapixel_image_is_estimated_and_corrected() {
 }
 
 #[test]
-fn an_image_beyond_the_texture_limit_is_refused_naming_the_limit() {
+fn an_image_wider_than_the_texture_limit_is_corrected_through_buffers() {
+    // Images from the CPU are remapped in storage buffers, which have no per-side limit.
     let Some(c) = gpu() else { return };
     let limit = c.context().limits.max_texture_dimension_2d;
     let (w, h) = (limit + 1, 16);
-    let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
+    let img = image::DynamicImage::ImageLuma8(image::GrayImage::from_fn(w, h, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8])));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 8.0);
+    let out = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    assert_eq!(out.to_luma8(), img.to_luma8(), "the identity model gives the input back");
+}
+
+#[test]
+fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
+    // Too large for one storage binding (16-bit RGBA: 8 bytes a pixel) and wider than a
+    // texture: no way through, so a clear refusal before any GPU work.
+    let Some(c) = gpu() else { return };
+    let limit = c.context().limits.max_texture_dimension_2d;
+    let binding = c.context().max_binding();
+    let w = limit + 1;
+    let h = u32::try_from(binding / (8 * u64::from(w)) + 1).unwrap();
+    let img = image::DynamicImage::ImageRgba16(image::ImageBuffer::new(w, h));
+    let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, f64::from(h) / 2.0);
     let err = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap_err();
     assert!(matches!(err, Error::TooLarge { limit_name: "max_texture_dimension_2d", .. }), "{err:?}");
     let msg = err.to_string();

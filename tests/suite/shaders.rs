@@ -16,7 +16,7 @@ fn module(name: &str, src: &str) -> naga::Module {
 #[test]
 fn every_shader_validates() {
     let all = shaders::all();
-    assert_eq!(all.len(), 5);
+    assert_eq!(all.len(), 6);
     for (name, src) in &all {
         module(name, src);
     }
@@ -26,6 +26,8 @@ fn every_shader_validates() {
         let src = straighten::gpu::remap::RemapKernels::source(i, o).unwrap();
         module("remap.wgsl", &src);
     }
+    let buffers = module("remap_buffers.wgsl", &straighten::gpu::remap::RemapKernels::buffer_source());
+    assert_eq!(struct_size(&buffers, "RemapParams"), 48);
 }
 
 fn struct_size(m: &naga::Module, name: &str) -> u32 {
