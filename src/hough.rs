@@ -370,7 +370,12 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
         if r0 <= r1 {
             let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
             if !run.is_empty() {
-                fill_column(grid, run, la, offset, buf);
+                // At the default resolution of 1 px the scaling is exact and is skipped.
+                if grid.resolution == 1.0 {
+                    fill_column::<true>(grid, run, la, offset, buf);
+                } else {
+                    fill_column::<false>(grid, run, la, offset, buf);
+                }
                 *span = reach;
             }
         }
@@ -395,7 +400,7 @@ fn has_fma() -> bool {
 /// Add the votes of `run` (points whose window covers angle `la`; their angle plus `offset` is
 /// within the window) to column `buf`.
 #[inline(always)]
-fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
+fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
     let d = buf.len();
     let inv = 1.0 / grid.resolution as f32;
     let [c, s] = grid.trig[la as usize];
@@ -406,7 +411,7 @@ fn fill_column(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &
         ($p:expr) => {{
             let p: &VotePoint = $p;
             if let Some(w) = grid.weights5.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
-                let rho = p.x.mul_add(c, p.y * s) * inv;
+                let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
                 let start = round_to_cell(rho).wrapping_add(first);
                 // One bounds check: `start as u32` is huge for a negative start.
                 if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(5)) {
@@ -1019,7 +1024,13 @@ mod tests {
         // is much narrower than the column; one buffer refilled for angle after angle must
         // equal the twin's accumulator column each time (a vote outside the band would
         // survive the clearing).
-        let g = grid();
+        // At the default resolution (1 px, where the gather skips the scaling) and another.
+        for g in [grid(), HoughGrid::new(&HoughParams { distance_resolution_in_pixels: 0.7, ..HoughParams::default() }, 200.0)] {
+            refilled_columns_equal_the_twin(&g);
+        }
+    }
+
+    fn refilled_columns_equal_the_twin(g: &HoughGrid) {
         let mut seed = 7u64;
         let mut rnd = || {
             seed ^= seed << 13;
@@ -1042,7 +1053,7 @@ mod tests {
             })
             .collect();
         pts.sort_by_key(|p| p.angle);
-        let span = reach_span(&g, &pts);
+        let span = reach_span(g, &pts);
         assert!(span.1 - span.0 < g.distance_cells as usize / 2, "{span:?}");
         let mut start = vec![0usize; g.angle_cells as usize + 1];
         for p in &pts {
@@ -1054,11 +1065,11 @@ mod tests {
         let chunk =
             ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
-        vote_chunk(&g, &pts, &chunk, &mut acc);
+        vote_chunk(g, &pts, &chunk, &mut acc);
         let stride = g.distance_cells as usize;
         let (mut buf, mut last) = (vec![0u32; stride], (0, 0));
         for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
-            fill_angle(&g, &pts, &start, la, span, &mut buf, &mut last);
+            fill_angle(g, &pts, &start, la, span, &mut buf, &mut last);
             assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "angle {la}");
         }
     }

@@ -182,7 +182,7 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
     let m = DistortionModel::from_normalized(ModelKind::Division, 0.9, 0.15, 38.2, 20.6, w, h);
     for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
         for framing in [Framing::Authors, Framing::Fit] {
-            let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: Some((61, 52)), ..Default::default() }).unwrap();
+            let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: Some((61, 52)) }).unwrap();
             let k = c.remap_kernels();
             let b8 = k.remap_rgba_via(&plan, &rgba8, RemapIo::Buffers).unwrap().0;
             assert_eq!(b8.len(), 61 * 52 * 4);
