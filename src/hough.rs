@@ -102,9 +102,9 @@ pub struct HoughGrid {
     pub weights: Vec<u32>,
     /// Entries per angle offset in `weights` (DISTANCE_WINDOW + 1).
     pub weight_row: u32,
-    /// The weights of the five distance cells d−2 … d+2 of a vote, by angle offset (the CPU
-    /// voter's layout of `weights`).
-    pub weights5: Vec<[u32; 5]>,
+    /// The weights of the five distance cells d−2 … d+2 of a vote, by angle offset, padded with
+    /// three zeros (the CPU voter's layout of `weights`: one 8-lane addition a vote).
+    pub weights8: Vec<[u32; 8]>,
 }
 
 impl HoughGrid {
@@ -133,8 +133,8 @@ impl HoughGrid {
                 weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
             }
         }
-        let weights5 = weights.chunks_exact(weight_row as usize).map(|w| [w[2], w[1], w[0], w[1], w[2]]).collect();
-        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights5 }
+        let weights8 = weights.chunks_exact(weight_row as usize).map(|w| [w[2], w[1], w[0], w[1], w[2], 0, 0, 0]).collect();
+        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights8 }
     }
 
     /// Cells of one chunk of `angles` interior angle cells (halo included).
@@ -268,7 +268,7 @@ pub fn peaks_chunk(grid: &HoughGrid, chunk: &ChunkInfo, chunk_index: u32, acc: &
 pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
     #[cfg(target_arch = "x86_64")]
     if has_fma() {
-        #[target_feature(enable = "fma,sse4.1")]
+        #[target_feature(enable = "fma,sse4.1,avx2")]
         unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, slice: u32, min_score: u32) -> Vec<Candidate> {
             gather_chunk_generic(grid, points, first_angle, angles, slice, min_score)
         }
@@ -382,14 +382,14 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
     }
 }
 
-/// Whether the CPU runs the versions of the hot loops compiled with FMA and SSE4.1
+/// Whether the CPU runs the versions of the hot loops compiled with FMA, SSE4.1 and AVX2
 /// ([`gather_chunk`], the butterfly of [`select_lines`]): there `mul_add` and `round_ties_even`
-/// are single instructions instead of library calls, and the column scan uses unsigned vector
-/// maxima. The results are the same either way.
+/// are single instructions instead of library calls, a vote is one 8-lane addition, and the
+/// column scan uses unsigned vector maxima. The results are the same either way.
 fn has_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1")
+        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("avx2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -410,16 +410,17 @@ fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint],
     macro_rules! vote {
         ($p:expr) => {{
             let p: &VotePoint = $p;
-            if let Some(w) = grid.weights5.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
+            if let Some(w) = grid.weights8.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
                 let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
                 let start = round_to_cell(rho).wrapping_add(first);
-                // One bounds check: `start as u32` is huge for a negative start.
-                if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(5)) {
-                    for j in 0..5 {
+                // One bounds check (`start as u32` is huge for a negative start), and the five
+                // weights and three zeros added as one 8-lane vector.
+                if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(8)) {
+                    for j in 0..8 {
                         cells[j] += w[j];
                     }
                 } else {
-                    for (j, wj) in w.iter().enumerate() {
+                    for (j, wj) in w[..5].iter().enumerate() {
                         let q = start.wrapping_add(j as i32);
                         if q >= 0 && (q as usize) < d {
                             buf[q as usize] += wj;
@@ -656,7 +657,7 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Candid
 fn butterfly(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
     #[cfg(target_arch = "x86_64")]
     if has_fma() {
-        #[target_feature(enable = "fma,sse4.1")]
+        #[target_feature(enable = "fma,sse4.1,avx2")]
         unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], buckets: &AngleBuckets, line: &SelectedLine) -> Option<Butterfly> {
             butterfly_generic(grid, points, buckets, line)
         }
