@@ -42,6 +42,10 @@ pub fn decode_file(path: &Path) -> Result<Decoded> {
     decode_bytes(&bytes, ext)
 }
 
+/// The largest decoded image accepted, in bytes: 1 GiB, five times a 24-megapixel 16-bit RGBA
+/// image. A file whose header claims more is refused before anything is allocated.
+pub const MAX_DECODED_BYTES: u64 = 1 << 30;
+
 /// Decode an image from memory. The format is found from the content; `extension` (without the
 /// dot) is used for formats without a signature (TGA) and to say what a file pretended to be.
 pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
@@ -65,7 +69,17 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     if format == image::ImageFormat::Jpeg && !jpeg_is_complete(bytes) {
         return Err(decode_error("truncated JPEG (no end-of-image marker after the last scan)"));
     }
+    // Decoders allocate what the header claims: a corrupt or hostile header must not take the
+    // process down (an allocation failure aborts), so the claim is checked first.
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(MAX_DECODED_BYTES);
+    reader.limits(limits);
     let mut decoder = reader.into_decoder().map_err(|e| decode_error(image_reason(&name, &e)))?;
+    let needed = image::ImageDecoder::total_bytes(&decoder);
+    if needed > MAX_DECODED_BYTES {
+        let (w, h) = image::ImageDecoder::dimensions(&decoder);
+        return Err(decode_error(format!("image too large to decode ({w}x{h} {name} would take {needed} bytes; at most {MAX_DECODED_BYTES})")));
+    }
     let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
     let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
     let orientation = exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e)).unwrap_or(image::metadata::Orientation::NoTransforms);
@@ -115,6 +129,63 @@ fn image_reason(format: &str, e: &image::ImageError) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
+    #[test]
+    fn a_header_claiming_a_gigantic_image_is_refused_before_allocating() {
+        // Fuzzing found a mutated header that made the decoder allocate 98 GB and abort the
+        // process. Small valid files, their size fields patched to 200000 x 150000.
+        let small = DynamicImage::ImageRgb16(image::ImageBuffer::from_pixel(8, 6, image::Rgb([1000u16, 2000, 3000])));
+        let encode = |f: image::ImageFormat| {
+            let mut v = Vec::new();
+            small.write_to(&mut std::io::Cursor::new(&mut v), f).unwrap();
+            v
+        };
+        let (w, h) = (200_000u32, 150_000u32);
+        // PNG: IHDR right after the signature, width and height big-endian, CRC recomputed.
+        let mut png = encode(image::ImageFormat::Png);
+        png[16..20].copy_from_slice(&w.to_be_bytes());
+        png[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&png[12..29]);
+        png[29..33].copy_from_slice(&crc.to_be_bytes());
+        // TIFF: the ImageWidth (256) and ImageLength (257) entries of the first IFD, as LONGs.
+        let mut tif = encode(image::ImageFormat::Tiff);
+        assert_eq!(&tif[0..2], b"II");
+        let ifd = u32::from_le_bytes(tif[4..8].try_into().unwrap()) as usize;
+        let n = u16::from_le_bytes(tif[ifd..ifd + 2].try_into().unwrap()) as usize;
+        let mut patched = 0;
+        for e in 0..n {
+            let at = ifd + 2 + 12 * e;
+            let tag = u16::from_le_bytes(tif[at..at + 2].try_into().unwrap());
+            let value = match tag {
+                256 => w,
+                257 => h,
+                _ => continue,
+            };
+            tif[at + 2..at + 4].copy_from_slice(&4u16.to_le_bytes());
+            tif[at + 4..at + 8].copy_from_slice(&1u32.to_le_bytes());
+            tif[at + 8..at + 12].copy_from_slice(&value.to_le_bytes());
+            patched += 1;
+        }
+        assert_eq!(patched, 2);
+        // The PNG decoder believes the header: our check refuses it. The TIFF decoder notices
+        // that the strips do not add up; either way a clean error, not an abort.
+        match decode_bytes(&png, Some("png")) {
+            Err(Error::Decode { reason }) => assert!(reason.contains("too large") && reason.contains("200000x150000"), "{reason}"),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(decode_bytes(&tif, Some("tif")), Err(Error::Decode { .. })));
+    }
 
     #[test]
     fn jpeg_completeness() {
