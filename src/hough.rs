@@ -908,6 +908,16 @@ pub fn hough_votes(
 mod tests {
     use super::*;
 
+    /// A seeded xorshift stream of values in [0, 1), `steps` apart.
+    fn uniform(mut seed: u64, steps: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % steps) as f32 / steps as f32
+        }
+    }
+
     fn grid() -> HoughGrid {
         HoughGrid::new(&HoughParams::default(), 200.0)
     }
@@ -958,13 +968,7 @@ mod tests {
     #[test]
     fn chunked_voting_equals_whole_slice_voting() {
         let g = grid();
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % 10_000) as f32 / 10_000.0
-        };
+        let mut rnd = uniform(12345u64, 10_000);
         let pts: Vec<VotePoint> =
             (0..300).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
         let whole = CpuVoter::default().vote(&g, &[pts.clone()], 0).unwrap();
@@ -978,13 +982,7 @@ mod tests {
         // directly, so compiled without the features) must give the same candidates, points near
         // the edges of the distance range included.
         let g = grid();
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % 100_000) as f32 / 100_000.0
-        };
+        let mut rnd = uniform(99u64, 100_000);
         let reach = g.centre_cell as f32 * g.resolution as f32;
         let mut pts: Vec<VotePoint> =
             (0..2000).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
@@ -1032,13 +1030,7 @@ mod tests {
     }
 
     fn refilled_columns_equal_the_twin(g: &HoughGrid) {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % 100_000) as f32 / 100_000.0
-        };
+        let mut rnd = uniform(7u64, 100_000);
         // A ring of radius 55.5 whose points are oriented along their radius (their own column
         // sees them at distance ±55.5, which rounds outwards), and random points inside it.
         let mut pts: Vec<VotePoint> = (0..3000u32)

@@ -241,6 +241,12 @@ impl RemapKernels {
                 reason: "must hold 4 channels per pixel of the plan's input size",
             });
         }
+        // One invocation per output pixel, in 16×16 workgroups.
+        let groups = self.ctx.limits.max_compute_workgroups_per_dimension;
+        if ow.div_ceil(16) > groups || oh.div_ceil(16) > groups {
+            let needed = u64::from(ow.div_ceil(16).max(oh.div_ceil(16)));
+            return Err(Error::TooLarge { width: ow, height: oh, limit_name: "max_compute_workgroups_per_dimension", limit: u64::from(groups), needed });
+        }
         let (in_bytes, out_bytes) = (expected * u64::from(bpc), u64::from(ow) * u64::from(oh) * 4 * u64::from(bpc));
         let limit = self.ctx.max_binding();
         let fits = in_bytes.max(out_bytes) <= limit;

@@ -51,3 +51,16 @@ fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
     let msg = err.to_string();
     assert!(msg.contains(&format!("{w}x{h}")) && msg.contains(&limit.to_string()), "{msg}");
 }
+
+#[test]
+fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
+    // One workgroup per 16 output columns: past 65535 workgroups a dispatch cannot cover it.
+    let Some(c) = gpu() else { return };
+    let groups = c.context().limits.max_compute_workgroups_per_dimension;
+    let (w, h) = (16 * groups + 1, 8);
+    let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
+    let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 4.0);
+    let err = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap_err();
+    assert!(matches!(err, Error::TooLarge { limit_name: "max_compute_workgroups_per_dimension", .. }), "{err:?}");
+    assert!(err.to_string().contains(&format!("{w}x{h}")), "{err}");
+}
