@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use image::{DynamicImage, GrayImage, Luma};
 
 use straighten::edges::{self, RecursiveGaussian};
-use straighten::hough::{self, CpuVoter, HoughVoter};
+use straighten::hough::{self, CpuVoter, HoughCall, HoughVoter};
 use straighten::model::{image_centre, DistortionModel, ModelKind};
 use straighten::pipeline::estimate_from_edges;
 use straighten::{CorrectParams, Corrector, EstimateParams, GreyImage, RemapPlan, Timings, VoterChoice};
@@ -37,7 +37,7 @@ fn stages(c: &mut Criterion) {
     let grey = GreyImage::from_image(&img);
     let p = EstimateParams::default();
     let (w, h) = (grey.width, grey.height);
-    let filter = RecursiveGaussian::new(p.edges.gaussian_sigma, p.edges.gaussian_iterations());
+    let filter = RecursiveGaussian::new(p.edges.gaussian_sigma_px, p.edges.gaussian_iterations());
     let mut g = c.benchmark_group("stages");
     g.sample_size(20);
     g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
@@ -56,20 +56,21 @@ fn stages(c: &mut Criterion) {
     let (cx, cy) = image_centre(w, h);
     let id = DistortionModel::identity(ModelKind::Division, cx, cy);
     let slices = p.hough.slices();
+    let first_call = HoughCall { initial: id, kind: ModelKind::Division, slices: &slices, params: &p.hough, width: w, height: h };
     let cpu = CpuVoter::default();
     for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
-        g.bench_function(BenchmarkId::new("hough_first_31_slices", name), |b| {
-            b.iter(|| hough::hough(&cleaned.points, &id, ModelKind::Division, &slices, &p.hough, w, h, voter).unwrap())
-        });
+        g.bench_function(BenchmarkId::new("hough_first_31_slices", name), |b| b.iter(|| hough::hough(&cleaned.points, &first_call, voter).unwrap()));
     }
-    let first = hough::hough(&cleaned.points, &id, ModelKind::Division, &slices, &p.hough, w, h, &cpu).unwrap();
+    let first = hough::hough(&cleaned.points, &first_call, &cpu).unwrap();
     let model = first.slice_model;
     for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
         g.bench_function(BenchmarkId::new("hough_one_slice", name), |b| {
-            b.iter(|| hough::hough(&cleaned.points, &model, ModelKind::Division, &[0.0], &p.hough, w, h, voter).unwrap())
+            b.iter(|| hough::hough(&cleaned.points, &HoughCall { initial: model, slices: &[0.0], ..first_call }, voter).unwrap())
         });
     }
-    g.bench_function("newton_one_minimisation", |b| b.iter(|| straighten::solver::minimise(&model, &first.lines, w, h, &p.solver)));
+    g.bench_function("newton_one_minimisation", |b| {
+        b.iter(|| straighten::solver::minimise(&model, &first.lines, w, h, straighten::solver::Unknowns::DistortionAndCentre, &p.solver))
+    });
     g.bench_function("optimisation_loop_and_first_hough", |b| b.iter(|| estimate_from_edges(&cleaned, &p, &cpu, Timings::default()).unwrap()));
     let est = corrector.estimate(&img, &p).unwrap();
     g.bench_function("lut", |b| b.iter(|| est.model.inverse_lut(w, h).unwrap()));

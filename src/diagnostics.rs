@@ -4,8 +4,8 @@
 use image::{Rgb, RgbImage};
 
 use crate::edges::EdgePoint;
+use crate::edges::GreyImage;
 use crate::lines::LinePoints;
-use crate::pipeline::GreyImage;
 
 /// Black edge points on white.
 pub fn edges_image(width: u32, height: u32, points: &[EdgePoint]) -> RgbImage {

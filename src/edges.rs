@@ -219,7 +219,7 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
 
 /// Alg. 3: remove edge points whose neighbourhood is too small or whose orientation varies too
 /// much (corners), then isolated points, then keep one point, the most stable, per
-/// (2d+1)×(2d+1) window (d = `min_distance_point`), the windows tiling the image from (0, 0).
+/// (2d+1)×(2d+1) window (d = `min_point_distance_px`), the windows tiling the image from (0, 0).
 pub fn clean(edges: &mut Edges, params: &CleanParams) {
     let (w, h) = (edges.width as usize, edges.height as usize);
     if edges.points.is_empty() || w == 0 || h == 0 {
@@ -229,7 +229,7 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     for (i, p) in edges.points.iter().enumerate() {
         index[p.y as usize * w + p.x as usize] = i as u32;
     }
-    let r = params.neighborhood_radius as i64;
+    let r = params.neighbourhood_radius_px as i64;
     let neighbours = |index: &[u32], p: &EdgePoint, f: &mut dyn FnMut(u32)| {
         let (x0, y0) = (p.x as i64, p.y as i64);
         for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
@@ -294,8 +294,8 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     }
 
     // One point per window: the one with the largest EOSM (the first in raster order on ties).
-    if params.min_distance_point > 0 {
-        let win = 2 * params.min_distance_point as usize + 1;
+    if params.min_point_distance_px > 0 {
+        let win = 2 * params.min_point_distance_px as usize + 1;
         for ty in (0..h).step_by(win) {
             for tx in (0..w).step_by(win) {
                 let mut best: Option<usize> = None;
@@ -329,6 +329,42 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
 #[inline]
 pub fn grey(r: f32, g: f32, b: f32) -> f32 {
     0.3 * r + 0.59 * g + 0.11 * b
+}
+
+/// A grey-level image, 0–255 scale, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreyImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width × height` grey levels.
+    pub data: Vec<f32>,
+}
+
+impl GreyImage {
+    /// The grey levels of an image as the authors compute them, 0.3 R + 0.59 G + 0.11 B (alpha
+    /// ignored), on a 0–255 scale whatever the bit depth.
+    pub fn from_image(img: &image::DynamicImage) -> Self {
+        let (width, height) = (img.width(), img.height());
+        let data = match img {
+            image::DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| f32::from(v)).collect(),
+            image::DynamicImage::ImageLumaA8(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
+            image::DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect(),
+            image::DynamicImage::ImageLumaA16(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
+            image::DynamicImage::ImageRgb8(c) => c.as_raw().chunks_exact(3).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
+            image::DynamicImage::ImageRgba8(c) => c.as_raw().chunks_exact(4).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
+            image::DynamicImage::ImageRgb16(c) => c.as_raw().chunks_exact(3).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect(),
+            image::DynamicImage::ImageRgba16(c) => {
+                c.as_raw().chunks_exact(4).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect()
+            }
+            other => {
+                let c = other.to_rgb32f();
+                c.as_raw().chunks_exact(3).map(|p| grey(p[0], p[1], p[2]) * 255.0).collect()
+            }
+        };
+        GreyImage { width, height, data }
+    }
 }
 
 #[cfg(test)]

@@ -12,7 +12,7 @@
 //! 2. **Improved Hough transform** ([`hough`], [`lines`], GPU voting in [`gpu::hough`]): the
 //!    distortion parameter is a third Hough dimension; the best slice gives a one-parameter model
 //!    and a set of lines.
-//! 3. **Iterative optimisation** ([`solver`], [`pipeline`]): a damped Newton method on
+//! 3. **Iterative optimisation** ([`optimise`], [`solver`]): a damped Newton method on
 //!    (p1, p2, xc, yc) alternated with one-slice Hough calls until the lines stop growing.
 //! 4. **Correction** ([`correct`], GPU remap in [`gpu::remap`]): the inverse radial table and
 //!    resampling.
@@ -36,20 +36,24 @@ pub mod correct;
 pub mod diagnostics;
 pub mod edges;
 pub mod error;
+pub mod estimate;
 pub mod export;
 pub mod gpu;
 pub mod hough;
 pub mod io;
 pub mod lines;
 pub mod model;
+pub mod optimise;
 pub mod params;
 pub mod pipeline;
 pub mod solver;
 pub mod summary;
 
 pub use correct::RemapPlan;
+pub use edges::GreyImage;
 pub use error::{Error, Result};
+pub use estimate::{Estimate, EstimateReport, JointEstimate, Timings};
 pub use gpu::{BackendChoice, GpuContext};
 pub use model::{DistortionModel, ModelKind};
-pub use params::{CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
-pub use pipeline::{Corrector, Estimate, EstimateReport, GreyImage, JointEstimate, Timings, VoterChoice};
+pub use params::{CentreStrategy, CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
+pub use pipeline::{Corrector, VoterChoice};

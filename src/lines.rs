@@ -119,8 +119,8 @@ pub struct CapturePoint {
 /// Alg. 13: give each point to the first line (in order of score) whose orientation is within
 /// `max_angle` of the point's and which passes within `max_distance` of it, then Alg. 15: in
 /// each line, drop the points whose edge polarity is the minority one.
-pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f64, max_angle_in_degrees: f64) -> Vec<LinePoints> {
-    let dot_min = max_angle_in_degrees.to_radians().cos();
+pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f64, max_angle_deg: f64) -> Vec<LinePoints> {
+    let dot_min = max_angle_deg.to_radians().cos();
     let mut out: Vec<LinePoints> = lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
     for p in points {
         for (k, l) in lines.iter().enumerate() {
@@ -180,8 +180,8 @@ const MAX_DISTANCE_BETWEEN_LINES: f64 = 10.0;
 /// mean distance under 20) but do not overlap (the mean distance from the projections of one
 /// line's points to the nearest point of the other exceeds 10 px): the two pieces of a line the
 /// transform split.
-pub fn remove_and_join(lines: &mut Vec<LinePoints>, max_distance: f64, max_angle_in_degrees: f64) {
-    let dot_min = (2.0 * max_angle_in_degrees).to_radians().cos().max(0.95);
+pub fn remove_and_join(lines: &mut Vec<LinePoints>, max_distance: f64, max_angle_deg: f64) {
+    let dot_min = (2.0 * max_angle_deg).to_radians().cos().max(0.95);
     let min_points = match lines.first() {
         Some(l) => (0.05 * l.len() as f64).max(MIN_POINTS_IN_LINE),
         None => return,

@@ -179,8 +179,8 @@ pub struct EstimationArgs {
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub max_angle: f64,
     /// Keep the distortion centre at the image centre.
-    #[arg(long)]
-    pub no_center_opt: bool,
+    #[arg(long = "no-center-opt", visible_alias = "no-centre-opt")]
+    pub no_centre_opt: bool,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
     pub vote_weight: VoteWeightArg,
@@ -313,13 +313,15 @@ impl EstimationArgs {
         p.edges.canny_low = self.canny_low;
         p.hough.p_min = self.p_min;
         p.hough.p_max = self.p_max;
-        p.hough.max_distance_in_pixels = self.max_distance;
-        p.hough.max_angle_in_degrees = self.max_angle;
+        p.hough.max_distance_px = self.max_distance;
+        p.hough.max_angle_deg = self.max_angle;
         p.hough.vote_weight = match self.vote_weight {
             VoteWeightArg::DistanceAndAngle => VoteWeight::DistanceAndAngle,
             VoteWeightArg::Distance => VoteWeight::Distance,
         };
-        p.solver.optimize_center = !self.no_center_opt;
+        if self.no_centre_opt {
+            p.solver.centre = straighten::CentreStrategy::Fixed;
+        }
         p
     }
 }

@@ -11,7 +11,7 @@ use crate::model::ModelKind;
 #[serde(default)]
 pub struct EdgeParams {
     /// Standard deviation of the Gaussian, in pixels. Default 2.0 (Table 3).
-    pub gaussian_sigma: f64,
+    pub gaussian_sigma_px: f64,
     /// Low Canny threshold as a percentile of the gradient norm, in (0, 1). Default 0.7 (Table 3).
     pub canny_low: f64,
     /// High Canny threshold as a percentile of the gradient norm, in (0, 1). Default 0.8
@@ -26,7 +26,7 @@ pub struct EdgeParams {
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        EdgeParams { gaussian_sigma: 2.0, canny_low: 0.7, canny_high: 0.8, min_low_threshold: 2.0, min_high_threshold: 4.0 }
+        EdgeParams { gaussian_sigma_px: 2.0, canny_low: 0.7, canny_high: 0.8, min_low_threshold: 2.0, min_high_threshold: 4.0 }
     }
 }
 
@@ -34,7 +34,7 @@ impl EdgeParams {
     /// Number of passes of the recursive Gaussian filter (§2.1 step 1, ref. [6]): the authors use
     /// precision 2, i.e. ⌊2σ⌋ passes (4 for σ = 2), at least one.
     pub fn gaussian_iterations(&self) -> u32 {
-        ((2.0 * self.gaussian_sigma).floor() as u32).max(1)
+        ((2.0 * self.gaussian_sigma_px).floor() as u32).max(1)
     }
 }
 
@@ -43,7 +43,7 @@ impl EdgeParams {
 #[serde(default)]
 pub struct CleanParams {
     /// Radius of the square neighbourhood, in pixels. Default 2 (Table 4).
-    pub neighborhood_radius: u32,
+    pub neighbourhood_radius_px: u32,
     /// Minimum number of edge points in the neighbourhood. Default **4**: the authors' code; the
     /// paper's Table 4 says 2.
     pub min_neighbor_points: u32,
@@ -51,7 +51,7 @@ pub struct CleanParams {
     pub min_orientation_value: f64,
     /// Minimum distance between kept edge points; 0 keeps them all. Default 1 (Table 4): one
     /// point, the most stable, is kept in each 3×3 window.
-    pub min_distance_point: u32,
+    pub min_point_distance_px: u32,
     /// A point with fewer neighbours than this is isolated and removed (the authors' value: 2).
     pub isolated_min_neighbors: u32,
     /// Passes of isolated-point removal (Alg. 3 allows 4).
@@ -61,10 +61,10 @@ pub struct CleanParams {
 impl Default for CleanParams {
     fn default() -> Self {
         CleanParams {
-            neighborhood_radius: 2,
+            neighbourhood_radius_px: 2,
             min_neighbor_points: 4,
             min_orientation_value: 0.95,
-            min_distance_point: 1,
+            min_point_distance_px: 1,
             isolated_min_neighbors: 2,
             isolated_passes: 4,
         }
@@ -97,13 +97,13 @@ pub struct HoughParams {
     /// Step between distortion slices. Default 0.1 (Table 5), so 31 slices.
     pub p_step: f64,
     /// Angle resolution of the Hough space, in degrees. Default 0.1 (Table 5).
-    pub angle_resolution_in_degrees: f64,
+    pub angle_resolution_deg: f64,
     /// Distance resolution of the Hough space, in pixels. Default 1.0 (Table 5).
-    pub distance_resolution_in_pixels: f64,
+    pub distance_resolution_px: f64,
     /// Maximum distance between a point and its line, in pixels. Default 3.0 (Table 5).
-    pub max_distance_in_pixels: f64,
+    pub max_distance_px: f64,
     /// Maximum difference between a point's orientation and its line's, in degrees. Default 10.
-    pub max_angle_in_degrees: f64,
+    pub max_angle_deg: f64,
     /// Maximum number of lines per slice. Default 100 (Table 5).
     pub max_lines: u32,
     /// A Hough cell must score above this to be a line candidate (the authors' value: 10).
@@ -121,10 +121,10 @@ impl Default for HoughParams {
             p_min: 0.0,
             p_max: 3.0,
             p_step: 0.1,
-            angle_resolution_in_degrees: 0.1,
-            distance_resolution_in_pixels: 1.0,
-            max_distance_in_pixels: 3.0,
-            max_angle_in_degrees: 10.0,
+            angle_resolution_deg: 0.1,
+            distance_resolution_px: 1.0,
+            max_distance_px: 3.0,
+            max_angle_deg: 10.0,
             max_lines: 100,
             min_peak_score: 10.0,
             min_line_score: 20.0,
@@ -151,25 +151,37 @@ impl HoughParams {
 
     /// Number of angle cells covering 180°.
     pub fn angle_cells(&self) -> u32 {
-        (180.0 / self.angle_resolution_in_degrees).round() as u32
+        (180.0 / self.angle_resolution_deg).round() as u32
     }
 
     /// How many angle cells a point votes on each side of its own orientation.
     pub fn angle_window(&self) -> u32 {
-        (self.max_angle_in_degrees / self.angle_resolution_in_degrees).round() as u32
+        (self.max_angle_deg / self.angle_resolution_deg).round() as u32
     }
+}
+
+/// What Alg. 5 does with the distortion centre.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CentreStrategy {
+    /// The centre stays at the image centre; only p1 and p2 are optimised (`--no-center-opt`).
+    Fixed,
+    /// The centre is optimised with p1 and p2 in every minimisation (Alg. 7 as the paper writes
+    /// it), unguarded.
+    #[default]
+    Free,
 }
 
 /// Stage 3, the iterative optimisation (§2.3, Alg. 5, 7, 20, 21).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SolverParams {
-    /// Optimise the distortion centre as well as p1, p2. Default on.
-    pub optimize_center: bool,
+    /// Whether and how the distortion centre is optimised with p1, p2.
+    pub centre: CentreStrategy,
     /// Finite-difference step for p1 and p2 (Alg. 7: h1 = 1e-4).
     pub h_p: f64,
     /// Finite-difference step for the centre, in pixels (Alg. 7: h2 = 1e-2).
-    pub h_center: f64,
+    pub h_centre_px: f64,
     /// Initial damping γ (Alg. 7: 10); divided by 10 after an accepted step, multiplied by 10
     /// after a rejected one.
     pub gamma: f64,
@@ -188,9 +200,9 @@ pub struct SolverParams {
 impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
-            optimize_center: true,
+            centre: CentreStrategy::Free,
             h_p: 1e-4,
-            h_center: 1e-2,
+            h_centre_px: 1e-2,
             gamma: 10.0,
             max_iterations: 100,
             tolerance: 1e-4,
@@ -237,9 +249,9 @@ impl EstimateParams {
     /// Check every parameter; the first bad one is reported with the CLI option name.
     pub fn validate(&self) -> Result<()> {
         let e = &self.edges;
-        check_positive("gaussian-sigma", e.gaussian_sigma)?;
-        if e.gaussian_sigma > 100.0 {
-            return Err(Error::param("gaussian-sigma", e.gaussian_sigma, "must be at most 100"));
+        check_positive("gaussian-sigma", e.gaussian_sigma_px)?;
+        if e.gaussian_sigma_px > 100.0 {
+            return Err(Error::param("gaussian-sigma", e.gaussian_sigma_px, "must be at most 100"));
         }
         for (name, v) in [("canny-low", e.canny_low), ("canny-high", e.canny_high)] {
             if !(v > 0.0 && v < 1.0) {
@@ -253,14 +265,14 @@ impl EstimateParams {
         check_finite("min-high-threshold", e.min_high_threshold)?;
 
         let c = &self.clean;
-        if c.neighborhood_radius == 0 || c.neighborhood_radius > 50 {
-            return Err(Error::param("neighborhood-radius", c.neighborhood_radius, "must be in 1..=50"));
+        if c.neighbourhood_radius_px == 0 || c.neighbourhood_radius_px > 50 {
+            return Err(Error::param("neighborhood-radius", c.neighbourhood_radius_px, "must be in 1..=50"));
         }
         if !(c.min_orientation_value.is_finite() && c.min_orientation_value <= 1.0) {
             return Err(Error::param("min-orientation-value", c.min_orientation_value, "must be at most 1"));
         }
-        if c.min_distance_point > 50 {
-            return Err(Error::param("min-distance-point", c.min_distance_point, "must be at most 50"));
+        if c.min_point_distance_px > 50 {
+            return Err(Error::param("min-distance-point", c.min_point_distance_px, "must be at most 50"));
         }
 
         let h = &self.hough;
@@ -281,23 +293,23 @@ impl EstimateParams {
         if h.slice_count() > 10_000 {
             return Err(Error::param("p-step", h.p_step, "gives more than 10000 distortion slices"));
         }
-        check_positive("angle-resolution", h.angle_resolution_in_degrees)?;
-        if h.angle_resolution_in_degrees > 10.0 || h.angle_cells() < 18 {
-            return Err(Error::param("angle-resolution", h.angle_resolution_in_degrees, "must be at most 10 degrees"));
+        check_positive("angle-resolution", h.angle_resolution_deg)?;
+        if h.angle_resolution_deg > 10.0 || h.angle_cells() < 18 {
+            return Err(Error::param("angle-resolution", h.angle_resolution_deg, "must be at most 10 degrees"));
         }
-        if h.angle_resolution_in_degrees < 0.01 {
-            return Err(Error::param("angle-resolution", h.angle_resolution_in_degrees, "must be at least 0.01 degrees"));
+        if h.angle_resolution_deg < 0.01 {
+            return Err(Error::param("angle-resolution", h.angle_resolution_deg, "must be at least 0.01 degrees"));
         }
-        check_positive("distance-resolution", h.distance_resolution_in_pixels)?;
-        if h.distance_resolution_in_pixels < 0.05 {
-            return Err(Error::param("distance-resolution", h.distance_resolution_in_pixels, "must be at least 0.05 pixels"));
+        check_positive("distance-resolution", h.distance_resolution_px)?;
+        if h.distance_resolution_px < 0.05 {
+            return Err(Error::param("distance-resolution", h.distance_resolution_px, "must be at least 0.05 pixels"));
         }
-        check_positive("max-distance", h.max_distance_in_pixels)?;
-        if h.max_distance_in_pixels > 100.0 {
-            return Err(Error::param("max-distance", h.max_distance_in_pixels, "must be at most 100 pixels"));
+        check_positive("max-distance", h.max_distance_px)?;
+        if h.max_distance_px > 100.0 {
+            return Err(Error::param("max-distance", h.max_distance_px, "must be at most 100 pixels"));
         }
-        if !(h.max_angle_in_degrees > 0.0 && h.max_angle_in_degrees <= 90.0) {
-            return Err(Error::param("max-angle", h.max_angle_in_degrees, "must be in (0, 90] degrees"));
+        if !(h.max_angle_deg > 0.0 && h.max_angle_deg <= 90.0) {
+            return Err(Error::param("max-angle", h.max_angle_deg, "must be in (0, 90] degrees"));
         }
         if h.max_lines == 0 || h.max_lines > 10_000 {
             return Err(Error::param("max-lines", h.max_lines, "must be in 1..=10000"));
@@ -307,7 +319,7 @@ impl EstimateParams {
 
         let s = &self.solver;
         check_positive("h-p", s.h_p)?;
-        check_positive("h-center", s.h_center)?;
+        check_positive("h-centre", s.h_centre_px)?;
         check_positive("gamma", s.gamma)?;
         check_positive("tolerance", s.tolerance)?;
         check_positive("growth-tolerance", s.growth_tolerance)?;
@@ -380,10 +392,10 @@ mod tests {
         p.hough.p_max = 1.0;
         assert!(matches!(p.validate(), Err(Error::InvalidParameter { name: "p-min", .. })));
         let mut p = EstimateParams::default();
-        p.hough.max_distance_in_pixels = f64::NAN;
+        p.hough.max_distance_px = f64::NAN;
         assert!(matches!(p.validate(), Err(Error::InvalidParameter { name: "max-distance", .. })));
         let mut p = EstimateParams::default();
-        p.hough.max_angle_in_degrees = 91.0;
+        p.hough.max_angle_deg = 91.0;
         assert!(p.validate().is_err());
         let mut p = EstimateParams::default();
         p.edges.canny_high = 1.0;

@@ -1,5 +1,7 @@
-//! The whole method (Alg. 1): [`Corrector`] holds the device and the pipelines, built once, and
-//! runs estimation and correction for as many images as you like.
+//! The façade of the whole method (Alg. 1): [`Corrector`] owns (or borrows) the device and the
+//! pipelines, built and warmed up once, and runs stage 1 (edges, on the device), stages 2–3
+//! ([`crate::estimate`], on the CPU over a [`HoughVoter`]) and stage 4 (the remap, on the device)
+//! for as many images as you like.
 
 use std::time::{Duration, Instant};
 
@@ -7,134 +9,22 @@ use image::DynamicImage;
 use serde::{Deserialize, Serialize};
 
 use crate::correct::RemapPlan;
-use crate::edges::{self, EdgePoint, Edges, RecursiveGaussian};
+pub use crate::edges::GreyImage;
+use crate::edges::{self, Edges, RecursiveGaussian};
 use crate::error::{Error, Result};
+pub use crate::estimate::{estimate_from_edges, estimate_joint_from_edges, Estimate, EstimateReport, JointEstimate, Timings};
 use crate::gpu::edges::EdgeKernels;
 use crate::gpu::hough::GpuHough;
 use crate::gpu::remap::RemapKernels;
 use crate::gpu::{BackendChoice, GpuContext};
-use crate::hough::{self, HoughResult, HoughVoter};
-use crate::lines::LinePoints;
-use crate::model::{image_centre, DistortionModel};
+use crate::hough::{self, HoughVoter};
+use crate::model::DistortionModel;
 use crate::params::{CorrectParams, EstimateParams};
-use crate::solver::{self, Minimisation};
 
 static CPU_VOTER: hough::CpuVoter = hough::CpuVoter { max_chunk_cells: 0 };
 
 /// Smallest image side the method accepts (the cleaning and the gradient need a few pixels).
 pub const MIN_SIDE: u32 = 8;
-
-/// A grey-level image, 0–255 scale, row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct GreyImage {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// `width × height` grey levels.
-    pub data: Vec<f32>,
-}
-
-impl GreyImage {
-    /// The grey levels of an image as the authors compute them, 0.3 R + 0.59 G + 0.11 B (alpha
-    /// ignored), on a 0–255 scale whatever the bit depth.
-    pub fn from_image(img: &DynamicImage) -> Self {
-        let (width, height) = (img.width(), img.height());
-        let data = match img {
-            DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| f32::from(v)).collect(),
-            DynamicImage::ImageLumaA8(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
-            DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect(),
-            DynamicImage::ImageLumaA16(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
-            DynamicImage::ImageRgb8(c) => c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
-            DynamicImage::ImageRgba8(c) => c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
-            DynamicImage::ImageRgb16(c) => c.as_raw().chunks_exact(3).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect(),
-            DynamicImage::ImageRgba16(c) => {
-                c.as_raw().chunks_exact(4).map(|p| edges::grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect()
-            }
-            other => {
-                let c = other.to_rgb32f();
-                c.as_raw().chunks_exact(3).map(|p| edges::grey(p[0], p[1], p[2]) * 255.0).collect()
-            }
-        };
-        GreyImage { width, height, data }
-    }
-}
-
-/// Wall time of each stage of an estimate.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Timings {
-    /// Gaussian and gradient on the GPU, with upload and readback.
-    pub gradient: Duration,
-    /// Of which GPU time of the kernels (timestamp queries, where the device has them).
-    pub gradient_gpu: Option<Duration>,
-    /// Thresholds, non-maximum suppression and hysteresis.
-    pub canny: Duration,
-    /// Edge cleaning (Alg. 3).
-    pub cleaning: Duration,
-    /// The first Hough call, over every distortion slice.
-    pub first_hough: Duration,
-    /// The iterative optimisation (Alg. 5): minimisations and one-slice Hough calls.
-    pub optimisation: Duration,
-    /// Of which the one-slice Hough calls.
-    pub refinement_hough: Duration,
-}
-
-/// How the estimate went, for diagnostics and reports.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct EstimateReport {
-    /// Edge points found by Canny.
-    pub canny_points: usize,
-    /// Edge points left after cleaning.
-    pub edge_points: usize,
-    /// Normalised parameter of the best slice of the first Hough call.
-    pub first_p: f64,
-    /// v_i (eq. 4) of every slice of the first call.
-    pub slice_scores: Vec<f64>,
-    /// Lines and points after the first Hough call.
-    pub first_lines: usize,
-    /// Points after the first Hough call.
-    pub first_points: usize,
-    /// Rounds of Alg. 5 (minimisation + Hough).
-    pub rounds: u32,
-    /// Point count after each round.
-    pub round_points: Vec<usize>,
-    /// Newton iterations over all minimisations.
-    pub newton_iterations: u32,
-    /// Stage timings.
-    pub timings: Timings,
-}
-
-/// The result of an estimate.
-#[derive(Clone, Debug)]
-pub struct Estimate {
-    /// The distortion model, in pixels of the input image.
-    pub model: DistortionModel,
-    /// Input width.
-    pub width: u32,
-    /// Input height.
-    pub height: u32,
-    /// The detected lines with their points (in the input image and corrected).
-    pub lines: Vec<LinePoints>,
-    /// The cleaned edge points the lines were searched in.
-    pub edges: Vec<EdgePoint>,
-    /// Mean squared distance from the corrected points to their lines (E of eq. 5 over the
-    /// number of points) for the final model.
-    pub error: f64,
-    /// How it went.
-    pub report: EstimateReport,
-}
-
-impl Estimate {
-    /// Number of points on the lines.
-    pub fn point_count(&self) -> usize {
-        solver::count_points(&self.lines)
-    }
-
-    /// The normalised parameters (p1, p2) of the model (eq. 12–15).
-    pub fn normalized(&self) -> (f64, f64) {
-        self.model.normalized(self.width, self.height)
-    }
-}
 
 /// Estimates and corrects lens distortion with one device, created once.
 ///
@@ -262,7 +152,7 @@ impl Corrector {
     pub fn detect_edges(&self, grey: &GreyImage, params: &EstimateParams, timings: &mut Timings) -> Result<Edges> {
         Self::check_image(grey.width, grey.height)?;
         let t = Instant::now();
-        let filter = RecursiveGaussian::new(params.edges.gaussian_sigma, params.edges.gaussian_iterations());
+        let filter = RecursiveGaussian::new(params.edges.gaussian_sigma_px, params.edges.gaussian_iterations());
         let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
         timings.gradient = t.elapsed();
         timings.gradient_gpu = g.gpu_time;
@@ -414,154 +304,4 @@ impl Corrector {
             gpu,
         ))
     }
-}
-
-/// Stages 2 and 3 from cleaned edges: the first Hough call over every slice, then Alg. 5.
-pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn HoughVoter, timings: Timings) -> Result<Estimate> {
-    let mut j = estimate_joint_from_edges(&[edges], params, voter, timings)?;
-    Ok(Estimate {
-        model: j.model,
-        width: j.width,
-        height: j.height,
-        lines: j.lines.pop().unwrap_or_default(),
-        edges: edges.points.clone(),
-        error: j.error,
-        report: j.report,
-    })
-}
-
-/// One model estimated from the lines of several images taken with the same lens and settings.
-#[derive(Clone, Debug)]
-pub struct JointEstimate {
-    /// The shared model.
-    pub model: DistortionModel,
-    /// Width of every image.
-    pub width: u32,
-    /// Height of every image.
-    pub height: u32,
-    /// The lines of each image, kept apart.
-    pub lines: Vec<Vec<LinePoints>>,
-    /// Mean squared distance from the corrected points to their lines (Alg. 5), over all images.
-    pub error: f64,
-    /// How it went (counts summed over the images).
-    pub report: EstimateReport,
-}
-
-/// Stages 2 and 3 for several images of one lens: in the first Hough call the reliability v_i of
-/// a slice is summed over the images and the best slice is common; every image keeps its own
-/// lines, and Alg. 5 minimises the sum of their energies with one model, running the one-slice
-/// Hough call on every image each round.
-pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter: &dyn HoughVoter, mut timings: Timings) -> Result<JointEstimate> {
-    let Some(first_set) = sets.first() else { return Err(Error::failed("no images")) };
-    let (width, height) = (first_set.width, first_set.height);
-    if let Some(other) = sets.iter().find(|e| (e.width, e.height) != (width, height)) {
-        return Err(Error::param(
-            "joint",
-            format!("{}x{} and {}x{}", width, height, other.width, other.height),
-            "the images of a joint estimate must have the same size",
-        ));
-    }
-    let kind = params.model;
-    let (cx, cy) = image_centre(width, height);
-    let mut report =
-        EstimateReport { canny_points: sets.iter().map(|e| e.canny_count).sum(), edge_points: sets.iter().map(|e| e.points.len()).sum(), ..Default::default() };
-    if report.edge_points == 0 {
-        return Err(Error::failed("no edges found"));
-    }
-
-    // Stage 2: the improved Hough transform over every distortion slice.
-    let t = Instant::now();
-    let identity = DistortionModel::identity(kind, cx, cy);
-    let slices = params.hough.slices();
-    let votes: Vec<hough::HoughVotes> =
-        sets.iter().map(|e| hough::hough_votes(&e.points, &identity, kind, &slices, &params.hough, width, height, voter)).collect::<Result<_>>()?;
-    let mut total = vec![0.0; slices.len()];
-    for v in &votes {
-        for (t, s) in total.iter_mut().zip(v.scores()) {
-            *t += s;
-        }
-    }
-    let best = hough::best_of(&total);
-    let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
-    drop(votes);
-    timings.first_hough = t.elapsed();
-    report.first_p = slices.get(best).copied().unwrap_or(0.0);
-    report.slice_scores = total;
-    report.first_lines = firsts.iter().map(|f| f.lines.len()).sum();
-    report.first_points = firsts.iter().map(|f| f.point_count()).sum();
-    if report.first_lines == 0 {
-        return Err(Error::failed("no lines found"));
-    }
-
-    // Stage 3: Alg. 5.
-    let t = Instant::now();
-    let (model, lines, rounds, final_error) = iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
-    timings.optimisation = t.elapsed();
-    report.rounds = rounds;
-    let points: usize = lines.iter().map(|l| solver::count_points(l)).sum();
-    if points == 0 {
-        return Err(Error::failed("too few points to estimate"));
-    }
-    // Alg. 5: the energy reached by the minimisation that gave the best model, over the number
-    // of points of its lines.
-    let error = final_error / points as f64;
-    report.timings = timings;
-    Ok(JointEstimate { model, width, height, lines, error, report })
-}
-
-/// Alg. 5: alternate the minimisation of E (Alg. 7) and a one-slice Hough call with the new
-/// model while the point count grows by more than TOL, allowing `max_fails` rounds without
-/// growth; keep the model and lines of the round with the most points. With several images, E
-/// and the point count are sums over them.
-fn iterative_optimisation(
-    sets: &[&Edges],
-    first: Vec<HoughResult>,
-    params: &EstimateParams,
-    voter: &dyn HoughVoter,
-    report: &mut EstimateReport,
-    timings: &mut Timings,
-) -> Result<(DistortionModel, Vec<Vec<LinePoints>>, u32, f64)> {
-    let (width, height) = (sets[0].width, sets[0].height);
-    let s = &params.solver;
-    // The one-parameter model of the best slice, k2 = 0, centre at the image centre.
-    let mut previous_model = first[0].slice_model;
-    let mut best_model = previous_model;
-    let mut lines: Vec<Vec<LinePoints>> = first.into_iter().map(|f| f.lines).collect();
-    let count = |l: &[Vec<LinePoints>]| l.iter().map(|x| solver::count_points(x)).sum::<usize>();
-    let flat = |l: &[Vec<LinePoints>]| l.iter().flatten().cloned().collect::<Vec<LinePoints>>();
-    let mut best_lines = lines.clone();
-    let mut final_error = solver::energy(&flat(&lines), &previous_model);
-    let mut num_points = count(&lines);
-    let mut best_points = num_points;
-    let mut next_points = num_points;
-    let mut fails = 0;
-    let mut rounds = 0;
-    while (next_points as f64 > num_points as f64 * (1.0 + s.growth_tolerance) || fails < s.max_fails) && rounds < s.max_rounds {
-        rounds += 1;
-        let m: Minimisation = solver::minimise(&previous_model, &flat(&lines), width, height, s);
-        report.newton_iterations += m.iterations;
-        previous_model = m.model;
-        let t = Instant::now();
-        let found: Vec<Vec<LinePoints>> = sets
-            .iter()
-            .map(|e| hough::hough(&e.points, &previous_model, params.model, &[0.0], &params.hough, width, height, voter).map(|r| r.lines))
-            .collect::<Result<_>>()?;
-        timings.refinement_hough += t.elapsed();
-        let local = count(&found);
-        report.round_points.push(local);
-        if local > next_points {
-            if local > best_points {
-                best_lines = found.clone();
-                best_points = local;
-                best_model = previous_model;
-                final_error = m.energy;
-            }
-        } else {
-            fails += 1;
-        }
-        num_points = next_points;
-        next_points = local;
-        lines = found;
-    }
-    Ok((best_model, best_lines, rounds, final_error))
 }

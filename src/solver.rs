@@ -1,7 +1,7 @@
-//! Stage 3, the iterative optimisation (§2.3): the energy E of eq. (5), its minimisation over
-//! (p1, p2, xc, yc) by a damped Newton method with finite differences (Alg. 7, 20, 21), and the
-//! loop of Alg. 5 that alternates minimisation and a one-slice Hough transform until the number
-//! of line points stops growing.
+//! Stage 3's inner step (§2.3): the energy E of eq. (5) and its minimisation over
+//! (p1, p2, xc, yc) by a damped Newton method with finite differences (Alg. 7, 20, 21). The loop
+//! of Alg. 5 that alternates minimisation and a one-slice Hough transform is in
+//! [`crate::optimise`].
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -61,12 +61,12 @@ pub struct Minimisation {
 }
 
 /// The optimisation variables d = (p1, p2, xc, yc).
-fn to_vars(model: &DistortionModel, w: u32, h: u32) -> [f64; 4] {
+pub(crate) fn to_vars(model: &DistortionModel, w: u32, h: u32) -> [f64; 4] {
     let (p1, p2) = model.normalized(w, h);
     [p1, p2, model.cx, model.cy]
 }
 
-fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32) -> Option<DistortionModel> {
+pub(crate) fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32) -> Option<DistortionModel> {
     if kind == ModelKind::Division && (d[0] <= -1.0 || d[1] <= -1.0) {
         return None;
     }
@@ -112,13 +112,22 @@ pub fn solve_rows(a: &mut [Vec<f64>], mut b: Vec<f64>) -> Option<Vec<f64>> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// Alg. 7: minimise E over (p1, p2) and, with `optimize_center`, the centre (xc, yc), by the
+/// The variables a minimisation (Alg. 7) moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unknowns {
+    /// p1 and p2, the centre fixed.
+    Distortion,
+    /// p1, p2 and the centre (xc, yc).
+    DistortionAndCentre,
+}
+
+/// Alg. 7: minimise E over (p1, p2) and, with [`Unknowns::DistortionAndCentre`], the centre (xc, yc), by the
 /// damped Newton iteration of eq. (11), d ← d + (∇²E + γI)⁻¹(−∇E), with the gradient by forward
 /// differences (Alg. 20) and the Hessian by second differences (Alg. 21). A step is accepted only
 /// if it lowers E and the model stays one-to-one over the image (Alg. 6); γ is then divided by
 /// 10, otherwise multiplied by 10. Stops when every component of the step is below
 /// TOL·(|d_i| + 1), or after `max_iterations`.
-pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, height: u32, params: &SolverParams) -> Minimisation {
+pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, height: u32, unknowns: Unknowns, params: &SolverParams) -> Minimisation {
     let kind = model.kind;
     let mut d = to_vars(model, width, height);
     let mut current = *model;
@@ -126,8 +135,11 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
     if lines.is_empty() {
         return Minimisation { model: current, energy: e0, iterations: 0, accepted: 0, stop: StopReason::NoLines };
     }
-    let active: Vec<usize> = if params.optimize_center { vec![0, 1, 2, 3] } else { vec![0, 1] };
-    let step = [params.h_p, params.h_p, params.h_center, params.h_center];
+    let active: Vec<usize> = match unknowns {
+        Unknowns::DistortionAndCentre => vec![0, 1, 2, 3],
+        Unknowns::Distortion => vec![0, 1],
+    };
+    let step = [params.h_p, params.h_p, params.h_centre_px, params.h_centre_px];
     let tol = params.tolerance;
     let mut gamma = params.gamma;
     let mut last_step = [0.0f64; 4];

@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::estimate::Estimate;
 use crate::model::{DistortionModel, ModelKind};
-use crate::pipeline::Estimate;
 
 /// A model with its normalised parameters (eq. 12–15) for the image it belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -8,7 +8,7 @@
 use super::context::{dispatch_2d, GpuContext};
 use super::shaders;
 use crate::error::Result;
-use crate::hough::{split_slice, Candidate, ChunkInfo, HoughGrid, HoughVoter, VotePoint, DISTANCE_WINDOW};
+use crate::hough::{split_slice, Candidate, ChunkInfo, HoughGrid, HoughVoter, Peak, VotePoint, DISTANCE_WINDOW};
 
 /// Uniforms of `hough_vote.wgsl`.
 #[repr(C)]
@@ -239,8 +239,8 @@ impl GpuHough {
 }
 
 impl HoughVoter for GpuHough {
-    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Candidate>>> {
-        let mut result: Vec<Vec<Candidate>> = vec![Vec::new(); slices.len()];
+    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Peak>>> {
+        let mut result: Vec<Vec<Peak>> = vec![Vec::new(); slices.len()];
         let mut capacity: u32 = 1 << 16;
         for batch in self.batches(grid, slices) {
             let (mut cands, mut found, _) = self.run_batch(grid, slices, &batch, min_score, capacity, false)?;
@@ -250,10 +250,8 @@ impl HoughVoter for GpuHough {
                 (cands, found, _) = self.run_batch(grid, slices, &batch, min_score, capacity, false)?;
                 debug_assert!(found <= capacity);
             }
-            for mut c in cands {
-                let s = batch.slices[c.chunk as usize];
-                c.chunk = s as u32;
-                result[s].push(c);
+            for c in cands {
+                result[batch.slices[c.chunk as usize]].push(Peak::from(c));
             }
         }
         for r in &mut result {

@@ -120,7 +120,7 @@ fn candidates_agree_between_gpu_twin_and_gather() {
             ChunkInfo { first_angle: 0, angles: grid.angle_cells, columns: grid.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
         let mut acc = vec![0u32; grid.chunk_cells(grid.angle_cells) as usize];
         hough::vote_chunk(&grid, pts, &chunk, &mut acc);
-        let twin = hough::peaks_chunk(&grid, &chunk, s as u32, &acc, min);
+        let twin: Vec<hough::Peak> = hough::peaks_chunk(&grid, &chunk, s as u32, &acc, min).into_iter().map(hough::Peak::from).collect();
         assert_eq!(twin, from_gather[s], "slice {s}");
         assert!(!twin.is_empty());
     }

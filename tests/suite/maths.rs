@@ -171,15 +171,14 @@ fn newton_recovers_a_model_from_exact_lines() {
         let lines = distorted_lines(&truth, w, h);
         let start = DistortionModel::one_parameter(kind, 0.5, 319.5, 239.5, max_corner_distance(319.5, 239.5, w, h));
         let e0 = solver::energy(&lines, &start);
-        let m = solver::minimise(&start, &lines, w, h, &SolverParams::default());
+        let m = solver::minimise(&start, &lines, w, h, solver::Unknowns::DistortionAndCentre, &SolverParams::default());
         assert!(m.energy <= e0, "never worse than the start");
         assert!(m.energy < 1e-4 * e0, "{kind:?}: E {} from {e0}", m.energy);
         assert!((m.model.cx - truth.cx).hypot(m.model.cy - truth.cy) < 2.0, "{kind:?}: centre {:?}", m.model);
         let (p1, p2) = m.model.normalized(w, h);
         assert!((p1 - 0.6).abs() < 0.02 && (p2 - 0.1).abs() < 0.01, "{kind:?}: p {p1} {p2}");
         // With the centre fixed, only p1, p2 move.
-        let fixed = SolverParams { optimize_center: false, ..Default::default() };
-        let m = solver::minimise(&start, &lines, w, h, &fixed);
+        let m = solver::minimise(&start, &lines, w, h, solver::Unknowns::Distortion, &SolverParams::default());
         assert_eq!((m.model.cx, m.model.cy), (start.cx, start.cy));
         assert!(m.energy < e0);
     }

@@ -44,7 +44,7 @@ fn polynomial_model_matches_the_reference() {
 fn fixed_centre_keeps_the_image_centre() {
     let Some(c) = gpu() else { return };
     let mut params = EstimateParams::default();
-    params.solver.optimize_center = false;
+    params.solver.centre = straighten::CentreStrategy::Fixed;
     let e = c.estimate(&building(), &params).unwrap();
     // The image centre in the pixel-centre convention.
     assert_eq!((e.model.cx, e.model.cy), (535.5, 355.5));

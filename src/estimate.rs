@@ -1,0 +1,186 @@
+//! Stages 2 and 3 of Alg. 1 from cleaned edges, and what an estimate returns: the first Hough
+//! call over every distortion slice (Alg. 4), then the iterative optimisation (Alg. 5, in
+//! [`crate::optimise`]). Pure functions over a [`HoughVoter`]: no device here.
+
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::edges::{EdgePoint, Edges};
+use crate::error::{Error, Result};
+use crate::hough::{self, HoughCall, HoughResult, HoughVoter};
+use crate::lines::LinePoints;
+use crate::model::{image_centre, DistortionModel};
+use crate::optimise;
+use crate::params::EstimateParams;
+use crate::solver;
+
+/// Wall time of each stage of an estimate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timings {
+    /// Gaussian and gradient on the GPU, with upload and readback.
+    pub gradient: Duration,
+    /// Of which GPU time of the kernels (timestamp queries, where the device has them).
+    pub gradient_gpu: Option<Duration>,
+    /// Thresholds, non-maximum suppression and hysteresis.
+    pub canny: Duration,
+    /// Edge cleaning (Alg. 3).
+    pub cleaning: Duration,
+    /// The first Hough call, over every distortion slice.
+    pub first_hough: Duration,
+    /// The iterative optimisation (Alg. 5): minimisations and one-slice Hough calls.
+    pub optimisation: Duration,
+    /// Of which the one-slice Hough calls.
+    pub refinement_hough: Duration,
+}
+
+/// How the estimate went, for diagnostics and reports.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EstimateReport {
+    /// Edge points found by Canny.
+    pub canny_points: usize,
+    /// Edge points left after cleaning.
+    pub edge_points: usize,
+    /// Normalised parameter of the best slice of the first Hough call.
+    pub first_p: f64,
+    /// v_i (eq. 4) of every slice of the first call.
+    pub slice_scores: Vec<f64>,
+    /// Lines and points after the first Hough call.
+    pub first_lines: usize,
+    /// Points after the first Hough call.
+    pub first_points: usize,
+    /// Rounds of Alg. 5 (minimisation + Hough).
+    pub rounds: u32,
+    /// Point count after each round.
+    pub round_points: Vec<usize>,
+    /// Newton iterations over all minimisations.
+    pub newton_iterations: u32,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+/// The result of an estimate.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    /// The distortion model, in pixels of the input image.
+    pub model: DistortionModel,
+    /// Input width.
+    pub width: u32,
+    /// Input height.
+    pub height: u32,
+    /// The detected lines with their points (in the input image and corrected).
+    pub lines: Vec<LinePoints>,
+    /// The cleaned edge points the lines were searched in.
+    pub edges: Vec<EdgePoint>,
+    /// Mean squared distance from the corrected points to their lines (E of eq. 5 over the
+    /// number of points) for the final model.
+    pub error: f64,
+    /// How it went.
+    pub report: EstimateReport,
+}
+
+impl Estimate {
+    /// Number of points on the lines.
+    pub fn point_count(&self) -> usize {
+        solver::count_points(&self.lines)
+    }
+
+    /// The normalised parameters (p1, p2) of the model (eq. 12–15).
+    pub fn normalized(&self) -> (f64, f64) {
+        self.model.normalized(self.width, self.height)
+    }
+}
+
+/// Stages 2 and 3 from cleaned edges: the first Hough call over every slice, then Alg. 5.
+pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn HoughVoter, timings: Timings) -> Result<Estimate> {
+    let mut j = estimate_joint_from_edges(&[edges], params, voter, timings)?;
+    Ok(Estimate {
+        model: j.model,
+        width: j.width,
+        height: j.height,
+        lines: j.lines.pop().unwrap_or_default(),
+        edges: edges.points.clone(),
+        error: j.error,
+        report: j.report,
+    })
+}
+
+/// One model estimated from the lines of several images taken with the same lens and settings.
+#[derive(Clone, Debug)]
+pub struct JointEstimate {
+    /// The shared model.
+    pub model: DistortionModel,
+    /// Width of every image.
+    pub width: u32,
+    /// Height of every image.
+    pub height: u32,
+    /// The lines of each image, kept apart.
+    pub lines: Vec<Vec<LinePoints>>,
+    /// Mean squared distance from the corrected points to their lines (Alg. 5), over all images.
+    pub error: f64,
+    /// How it went (counts summed over the images).
+    pub report: EstimateReport,
+}
+
+/// Stages 2 and 3 for several images of one lens: in the first Hough call the reliability v_i of
+/// a slice is summed over the images and the best slice is common; every image keeps its own
+/// lines, and Alg. 5 minimises the sum of their energies with one model, running the one-slice
+/// Hough call on every image each round.
+pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter: &dyn HoughVoter, mut timings: Timings) -> Result<JointEstimate> {
+    let Some(first_set) = sets.first() else { return Err(Error::failed("no images")) };
+    let (width, height) = (first_set.width, first_set.height);
+    if let Some(other) = sets.iter().find(|e| (e.width, e.height) != (width, height)) {
+        return Err(Error::param(
+            "joint",
+            format!("{}x{} and {}x{}", width, height, other.width, other.height),
+            "the images of a joint estimate must have the same size",
+        ));
+    }
+    let kind = params.model;
+    let (cx, cy) = image_centre(width, height);
+    let mut report =
+        EstimateReport { canny_points: sets.iter().map(|e| e.canny_count).sum(), edge_points: sets.iter().map(|e| e.points.len()).sum(), ..Default::default() };
+    if report.edge_points == 0 {
+        return Err(Error::failed("no edges found"));
+    }
+
+    // Stage 2: the improved Hough transform over every distortion slice.
+    let t = Instant::now();
+    let identity = DistortionModel::identity(kind, cx, cy);
+    let slices = params.hough.slices();
+    let call = HoughCall { initial: identity, kind, slices: &slices, params: &params.hough, width, height };
+    let votes: Vec<hough::HoughVotes> = sets.iter().map(|e| hough::hough_votes(&e.points, &call, voter)).collect::<Result<_>>()?;
+    let mut total = vec![0.0; slices.len()];
+    for v in &votes {
+        for (t, s) in total.iter_mut().zip(v.scores()) {
+            *t += s;
+        }
+    }
+    let best = hough::best_of(&total);
+    let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
+    drop(votes);
+    timings.first_hough = t.elapsed();
+    report.first_p = slices.get(best).copied().unwrap_or(0.0);
+    report.slice_scores = total;
+    report.first_lines = firsts.iter().map(|f| f.lines.len()).sum();
+    report.first_points = firsts.iter().map(|f| f.point_count()).sum();
+    if report.first_lines == 0 {
+        return Err(Error::failed("no lines found"));
+    }
+
+    // Stage 3: Alg. 5.
+    let t = Instant::now();
+    let optimise::Optimised { model, lines, rounds, energy: final_error } =
+        optimise::iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
+    timings.optimisation = t.elapsed();
+    report.rounds = rounds;
+    let points: usize = lines.iter().map(|l| solver::count_points(l)).sum();
+    if points == 0 {
+        return Err(Error::failed("too few points to estimate"));
+    }
+    // Alg. 5: the energy reached by the minimisation that gave the best model, over the number
+    // of points of its lines.
+    let error = final_error / points as f64;
+    report.timings = timings;
+    Ok(JointEstimate { model, width, height, lines, error, report })
+}

@@ -1,0 +1,383 @@
+//! The native CPU voter of Alg. 11–12, chosen on CPU adapters (lavapipe, llvmpipe, WARP) where
+//! it beats the emulated atomics of the GPU kernels: a column gather, hand-arranged for speed
+//! (FMA/AVX2 builds of the hot loops, an 8-lane addition a vote), giving the same integer sums as
+//! the kernels' CPU twin ([`super::twin`]).
+
+use super::grid::{split_slice, HoughGrid, Peak, VotePoint, DISTANCE_WINDOW};
+use super::twin::is_local_max;
+use super::HoughVoter;
+use crate::error::Result;
+
+/// The native CPU voter (used on CPU adapters, where it beats emulated atomics): a column
+/// gather. Each angle column is summed on its own from the points whose vote window covers it
+/// (the points are sorted by angle, so they form at most two runs), in a buffer that stays in the
+/// L1 cache, and the candidates of a column are found as soon as its two neighbours are done.
+/// No accumulator larger than three columns is ever held. The sums are the same integers as
+/// [`super::vote_chunk`]'s, so the peaks equal [`super::peaks_chunk`]'s.
+///
+/// `first_angle`/`angles` is the range of interior columns. Points are best passed sorted by
+/// angle (as [`super::hough`] does); others are sorted here, and points with an angle outside the grid
+/// are ignored.
+pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+    #[cfg(target_arch = "x86_64")]
+    if has_fma() {
+        #[target_feature(enable = "fma,sse4.1,avx2")]
+        unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+            gather_chunk_generic(grid, points, first_angle, angles, min_score)
+        }
+        // SAFETY: the CPU supports the features the function is compiled with.
+        return unsafe { fast(grid, points, first_angle, angles, min_score) };
+    }
+    gather_chunk_generic(grid, points, first_angle, angles, min_score)
+}
+
+#[inline(always)]
+fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+    let a_cells = grid.angle_cells;
+    let sorted: std::borrow::Cow<'_, [VotePoint]> = if points.windows(2).all(|w| w[0].angle <= w[1].angle) && points.last().is_none_or(|p| p.angle < a_cells) {
+        std::borrow::Cow::Borrowed(points)
+    } else {
+        let mut v: Vec<VotePoint> = points.iter().filter(|p| p.angle < a_cells).copied().collect();
+        v.sort_by_key(|p| p.angle);
+        std::borrow::Cow::Owned(v)
+    };
+    let points: &[VotePoint] = &sorted;
+    let d = grid.distance_cells as usize;
+    // start[a]..start[a+1]: the points of angle a.
+    let mut start = vec![0usize; a_cells as usize + 1];
+    for p in points {
+        start[p.angle as usize + 1] += 1;
+    }
+    for a in 0..a_cells as usize {
+        start[a + 1] += start[a];
+    }
+    let angle_of = |j: u32| (first_angle + a_cells - 1 + j) % a_cells;
+    let reach_span = reach_span(grid, points);
+    let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d]];
+    let mut spans = [(0usize, 0usize); 3];
+    fill_angle(grid, points, &start, angle_of(0), reach_span, &mut cols[0], &mut spans[0]);
+    fill_angle(grid, points, &start, angle_of(1), reach_span, &mut cols[1], &mut spans[1]);
+    let mut out = Vec::new();
+    for j in 1..=angles {
+        let k = ((j + 1) % 3) as usize;
+        fill_angle(grid, points, &start, angle_of(j + 1), reach_span, &mut cols[k], &mut spans[k]);
+        let (prev, cur, next) = (&cols[((j - 1) % 3) as usize], &cols[(j % 3) as usize], &cols[((j + 1) % 3) as usize]);
+        let (s0, s1) = spans[(j % 3) as usize];
+        let la = angle_of(j);
+        // Blocks of 16 cells with nothing above the minimum are skipped at once.
+        let mut b = s0;
+        while b < s1 {
+            let e = (b + 16).min(s1);
+            let block_max = match cur.get(b..b + 16).and_then(|c| <&[u32; 16]>::try_from(c).ok()) {
+                // A whole block: a fixed-size maximum, which the compiler vectorises.
+                Some(block) if e == b + 16 => block.iter().fold(0, |m, &v| m.max(v)),
+                _ => cur[b..e].iter().copied().max().unwrap_or(0),
+            };
+            if block_max > min_score {
+                for di in b..e {
+                    let v = cur[di];
+                    if v > min_score && is_local_max(grid, la, di as u32, v, prev, cur, next) {
+                        out.push(Peak { angle: la, distance: di as u32, score: v });
+                    }
+                }
+            }
+            b = e;
+        }
+    }
+    out
+}
+
+/// The cells any vote of `points` can touch, at any angle: a point at distance r from the origin
+/// votes within r / resolution cells of the centre cell (|x cos + y sin| <= r), plus the window
+/// and a cell for rounding. Columns are cleared and scanned over this band only.
+#[inline(always)]
+fn reach_span(grid: &HoughGrid, points: &[VotePoint]) -> (usize, usize) {
+    let reach = points.iter().fold(0.0f32, |m, p| m.max(p.x.mul_add(p.x, p.y * p.y))).sqrt() * 1.0001 / grid.resolution as f32;
+    let cells = if reach.is_finite() { (reach.ceil() as usize).saturating_add(DISTANCE_WINDOW as usize + 1) } else { usize::MAX };
+    let centre = grid.centre_cell as usize;
+    (centre.saturating_sub(cells), centre.saturating_add(cells).saturating_add(1).min(grid.distance_cells as usize))
+}
+
+/// Fill `buf` with the column of angle `la` from the points sorted by angle (`start[a]` is the
+/// first point of angle `a`). `reach` holds every cell a vote can touch; the buffer remembers in
+/// `span` the cells of its last fill (all others are zero): `reach`, or nothing when no point
+/// voted, so that refilling clears and scanning reads only that span.
+#[inline(always)]
+fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
+    let a_cells = grid.angle_cells;
+    let window = i64::from(grid.window);
+    buf[span.0..span.1].fill(0);
+    *span = (0, 0);
+    let lo = i64::from(la) - window;
+    let hi = i64::from(la) + window;
+    // The window [lo, hi] of point angles, split at the seam; the angles of the second run
+    // are `offset` away from the window's.
+    let a = i64::from(a_cells);
+    let mut runs: [(i64, i64, i32); 2] = [(lo, hi, 0), (1, 0, 0)];
+    if lo < 0 {
+        runs = [(0, hi, 0), (lo + a, a - 1, -(a_cells as i32))];
+    } else if hi >= a {
+        runs = [(lo, a - 1, 0), (0, hi - a, a_cells as i32)];
+    }
+    for (r0, r1, offset) in runs {
+        if r0 <= r1 {
+            let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+            if !run.is_empty() {
+                // At the default resolution of 1 px the scaling is exact and is skipped.
+                if grid.resolution == 1.0 {
+                    fill_column::<true>(grid, run, la, offset, buf);
+                } else {
+                    fill_column::<false>(grid, run, la, offset, buf);
+                }
+                *span = reach;
+            }
+        }
+    }
+}
+
+/// Whether the CPU runs the versions of the hot loops compiled with FMA, SSE4.1 and AVX2
+/// ([`gather_chunk`], the butterfly of [`super::select_lines`]): there `mul_add` and `round_ties_even`
+/// are single instructions instead of library calls, a vote is one 8-lane addition, and the
+/// column scan uses unsigned vector maxima. The results are the same either way.
+pub(super) fn has_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Add the votes of `run` (points whose window covers angle `la`; their angle plus `offset` is
+/// within the window) to column `buf`.
+#[inline(always)]
+fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
+    let d = buf.len();
+    let inv = 1.0 / grid.resolution as f32;
+    let [c, s] = grid.trig[la as usize];
+    // The first of the five cells of a vote, relative to the point's own cell.
+    let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
+    let base_angle = offset - la as i32;
+    macro_rules! vote {
+        ($p:expr) => {{
+            let p: &VotePoint = $p;
+            if let Some(w) = grid.weights8.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
+                let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
+                let start = round_to_cell(rho).wrapping_add(first);
+                // One bounds check (`start as u32` is huge for a negative start), and the five
+                // weights and three zeros added as one 8-lane vector.
+                if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(8)) {
+                    for j in 0..8 {
+                        cells[j] += w[j];
+                    }
+                } else {
+                    for (j, wj) in w[..5].iter().enumerate() {
+                        let q = start.wrapping_add(j as i32);
+                        if q >= 0 && (q as usize) < d {
+                            buf[q as usize] += wj;
+                        }
+                    }
+                }
+            }
+        }};
+    }
+    // Four far-apart streams of points in turn: consecutive points of one line hit the same or
+    // neighbouring cells, and a read of cells still being written by the previous vote stalls.
+    let quarter = run.len() / 4;
+    let (a, rest) = run.split_at(quarter);
+    let (b, rest) = rest.split_at(quarter);
+    let (cc, rest) = rest.split_at(quarter);
+    let (dd, tail) = rest.split_at(quarter);
+    for i in 0..quarter {
+        vote!(&a[i]);
+        vote!(&b[i]);
+        vote!(&cc[i]);
+        vote!(&dd[i]);
+    }
+    for p in tail {
+        vote!(p);
+    }
+}
+
+/// `x.round_ties_even() as i32` for |x| < 2^22 (2^22 cells is far beyond every accumulator),
+/// without the saturation checks of `as`: adding 1.5 * 2^23 leaves the rounded integer in the
+/// low mantissa bits. Larger, infinite or NaN inputs give some integer of magnitude at least
+/// 2^22 (possibly wrapped), outside every accumulator, so they never vote; callers use wrapping
+/// or saturating arithmetic on the result.
+#[inline(always)]
+fn round_to_cell(x: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+    ((x + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32)
+}
+
+/// The native CPU voter ([`gather_chunk`] over slices and angle ranges on the rayon pool): the
+/// same integer sums and candidates as the GPU voter.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuVoter {
+    /// Largest chunk in cells; 0 means one chunk per slice.
+    pub max_chunk_cells: u64,
+}
+
+impl HoughVoter for CpuVoter {
+    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Peak>>> {
+        use rayon::prelude::*;
+        // Enough chunks to keep every thread busy even for a one-slice call.
+        let threads = rayon::current_num_threads().max(1);
+        let per_slice = (2 * threads).div_ceil(slices.len().max(1)).max(1) as u64;
+        let by_threads = grid.chunk_cells(grid.angle_cells.div_ceil(per_slice as u32));
+        let max_cells = if self.max_chunk_cells == 0 { by_threads } else { self.max_chunk_cells.min(by_threads) };
+        let parts = split_slice(grid, max_cells);
+        let tasks: Vec<(usize, u32, u32)> = (0..slices.len()).flat_map(|s| parts.iter().map(move |&(f, n)| (s, f, n))).collect();
+        let found: Vec<(usize, Vec<Peak>)> =
+            tasks.par_iter().map(|&(s, first, angles)| (s, gather_chunk(grid, &slices[s], first, angles, min_score))).collect();
+        let mut out = vec![Vec::new(); slices.len()];
+        for (s, c) in found {
+            out[s].extend(c);
+        }
+        for r in &mut out {
+            r.sort_by_key(|c| (c.angle, c.distance));
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hough::grid::grid;
+    use crate::hough::{peaks_chunk, vote_chunk, ChunkInfo};
+    use crate::params::HoughParams;
+
+    fn peaks(c: Vec<crate::hough::Candidate>) -> Vec<Peak> {
+        c.into_iter().map(Peak::from).collect()
+    }
+
+    /// A seeded xorshift stream of values in [0, 1), `steps` apart.
+    fn uniform(mut seed: u64, steps: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % steps) as f32 / steps as f32
+        }
+    }
+
+    #[test]
+    fn chunked_voting_equals_whole_slice_voting() {
+        let g = grid();
+        let mut rnd = uniform(12345u64, 10_000);
+        let pts: Vec<VotePoint> =
+            (0..300).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
+        let whole = CpuVoter::default().vote(&g, &[pts.clone()], 0).unwrap();
+        let chunked = CpuVoter { max_chunk_cells: g.chunk_cells(250) }.vote(&g, &[pts], 0).unwrap();
+        assert_eq!(whole, chunked);
+    }
+
+    #[test]
+    fn plain_and_fma_builds_of_the_gather_agree() {
+        // `gather_chunk` runs the FMA build where the CPU has it; the plain build (called here
+        // directly, so compiled without the features) must give the same candidates, points near
+        // the edges of the distance range included.
+        let g = grid();
+        let mut rnd = uniform(99u64, 100_000);
+        let reach = g.centre_cell as f32 * g.resolution as f32;
+        let mut pts: Vec<VotePoint> =
+            (0..2000).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
+        pts.extend((0..200).map(|i| VotePoint { x: if i % 2 == 0 { reach - 1.0 } else { 1.0 - reach }, y: 0.0, angle: (i * 9) % 1800, _pad: 0 }));
+        pts.sort_by_key(|p| p.angle);
+        let fast = gather_chunk(&g, &pts, 0, g.angle_cells, 0);
+        let plain = gather_chunk_generic(&g, &pts, 0, g.angle_cells, 0);
+        assert!(!fast.is_empty());
+        assert_eq!(fast, plain);
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &pts, &chunk, &mut acc);
+        assert_eq!(peaks(peaks_chunk(&g, &chunk, 0, &acc, 0)), fast);
+
+        // Points on a small circle, each oriented along its radius: their votes reach the very
+        // edge of the band of cells the gather clears and scans (it is bounded by the largest
+        // radius), at every angle, with a half-cell radius so that rounding is tested too.
+        let mut ring: Vec<VotePoint> = (0..1800u32)
+            .map(|a| {
+                let t = f64::from(a) * g.angle_step;
+                let r = 37.5f64;
+                VotePoint { x: (r * t.cos()) as f32, y: (r * t.sin()) as f32, angle: a, _pad: 0 }
+            })
+            .collect();
+        ring.sort_by_key(|p| p.angle);
+        let fast = gather_chunk(&g, &ring, 0, g.angle_cells, 0);
+        assert!(!fast.is_empty());
+        assert_eq!(fast, gather_chunk_generic(&g, &ring, 0, g.angle_cells, 0));
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &ring, &chunk, &mut acc);
+        assert_eq!(peaks(peaks_chunk(&g, &chunk, 0, &acc, 0)), fast);
+    }
+
+    #[test]
+    fn a_refilled_column_equals_the_twins_column() {
+        // Points in a small disc off the origin, so that the band of cells the gather clears
+        // is much narrower than the column; one buffer refilled for angle after angle must
+        // equal the twin's accumulator column each time (a vote outside the band would
+        // survive the clearing).
+        // At the default resolution (1 px, where the gather skips the scaling) and another.
+        for g in [grid(), HoughGrid::new(&HoughParams { distance_resolution_px: 0.7, ..HoughParams::default() }, 200.0)] {
+            refilled_columns_equal_the_twin(&g);
+        }
+    }
+
+    fn refilled_columns_equal_the_twin(g: &HoughGrid) {
+        let mut rnd = uniform(7u64, 100_000);
+        // A ring of radius 55.5 whose points are oriented along their radius (their own column
+        // sees them at distance ±55.5, which rounds outwards), and random points inside it.
+        let mut pts: Vec<VotePoint> = (0..3000u32)
+            .map(|i| {
+                if i % 3 == 0 {
+                    let a = (i / 3) % g.angle_cells;
+                    let t = f64::from(a) * g.angle_step + if i % 2 == 0 { 0.0 } else { std::f64::consts::PI };
+                    VotePoint { x: (55.5 * t.cos()) as f32, y: (55.5 * t.sin()) as f32, angle: a, _pad: 0 }
+                } else {
+                    let (t, r) = (rnd() * std::f32::consts::TAU, rnd() * 55.0);
+                    VotePoint { x: r * t.cos(), y: r * t.sin(), angle: (rnd() * 1799.0) as u32, _pad: 0 }
+                }
+            })
+            .collect();
+        pts.sort_by_key(|p| p.angle);
+        let span = reach_span(g, &pts);
+        assert!(span.1 - span.0 < g.distance_cells as usize / 2, "{span:?}");
+        let mut start = vec![0usize; g.angle_cells as usize + 1];
+        for p in &pts {
+            start[p.angle as usize + 1] += 1;
+        }
+        for a in 0..g.angle_cells as usize {
+            start[a + 1] += start[a];
+        }
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(g, &pts, &chunk, &mut acc);
+        let stride = g.distance_cells as usize;
+        let (mut buf, mut last) = (vec![0u32; stride], (0, 0));
+        for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
+            fill_angle(g, &pts, &start, la, span, &mut buf, &mut last);
+            assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "angle {la}");
+        }
+    }
+
+    #[test]
+    fn rounding_to_a_cell_is_round_ties_even_and_garbage_never_lands_inside() {
+        // Exact on ties, halves of every sign and magnitude, and a dense sweep of ordinary values.
+        let mut xs: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.5).collect();
+        xs.extend((0..200_000).map(|i| (i as f32 * 0.618_034).sin() * 40_000.0));
+        xs.extend([0.0, -0.0, 0.499_999_97, -0.499_999_97, 4_194_303.0, -4_194_303.5, 1e-30, -1e-30]);
+        for x in xs {
+            assert_eq!(round_to_cell(x), x.round_ties_even() as i32, "x = {x}");
+        }
+        // Inputs beyond 2^22 in magnitude, infinities and NaN land at least 2^22 cells away.
+        for x in [4.2e6f32, -4.2e6, 1e9, -1e9, -2.5e7, -1.0e38, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+            assert!(round_to_cell(x).unsigned_abs() >= 1 << 22, "x = {x}: {}", round_to_cell(x));
+        }
+    }
+}

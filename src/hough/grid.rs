@@ -1,0 +1,224 @@
+//! The discretisation of the Hough space shared by the WGSL kernels and their CPU twins
+//! (§2.2, Alg. 11–12): the structs uploaded to the GPU, the angle and distance cells, and the
+//! fixed-point weight table of a vote. Everything here has a twin in `shaders/hough_vote.wgsl`
+//! and `shaders/hough_peaks.wgsl`, so a change here is a change there.
+//!
+//! Cells: angle cell `a` holds the lines whose normal makes the angle a·Δθ with the x axis
+//! (0 ≤ a·Δθ < 180°); distance cell `d` holds ρ = (d − centre_cell)·Δρ, ρ measured from the
+//! slice's distortion centre: the line is `(x − c)·(cos θ, sin θ) = ρ`.
+
+use glam::DVec2;
+
+use crate::params::{HoughParams, VoteWeight};
+
+/// Fixed-point unit: a vote of weight 1 adds this much to a cell.
+pub const VOTE_SCALE: u32 = 1024;
+/// Alg. 11 (`id = 2`): a point votes for the distance cells within 2 of its own.
+pub const DISTANCE_WINDOW: i32 = 2;
+
+/// An edge point as the vote kernel reads it: position relative to the slice's distortion
+/// centre after the slice's correction, and its angle cell. WGSL twin: `VotePoint` in
+/// `shaders/hough_vote.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct VotePoint {
+    /// x − cx, pixels.
+    pub x: f32,
+    /// y − cy, pixels.
+    pub y: f32,
+    /// Angle cell of the point's normal.
+    pub angle: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<VotePoint>() == 16);
+
+/// One accumulator chunk: a slice's cells for `angles` consecutive angle cells starting at
+/// `first_angle`, plus a halo column on each side. WGSL twin: `ChunkInfo`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ChunkInfo {
+    /// First interior angle cell.
+    pub first_angle: u32,
+    /// Number of interior angle cells.
+    pub angles: u32,
+    /// `angles + 2`.
+    pub columns: u32,
+    /// Offset of the chunk's first cell in the accumulator buffer, in cells.
+    pub acc_offset: u32,
+    /// Offset of the slice's first point in the point buffer.
+    pub point_offset: u32,
+    /// Number of points of the slice.
+    pub point_count: u32,
+    /// Padding.
+    pub _pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<ChunkInfo>() == 32);
+
+/// A candidate cell: a local maximum above the minimum score. WGSL twin: `Candidate`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Candidate {
+    /// Index of the chunk in its dispatch batch.
+    pub chunk: u32,
+    /// Angle cell.
+    pub angle: u32,
+    /// Distance cell.
+    pub distance: u32,
+    /// Score in units of 1/[`VOTE_SCALE`].
+    pub score: u32,
+}
+const _: () = assert!(std::mem::size_of::<Candidate>() == 16);
+
+/// A candidate line of one slice as every [`super::HoughVoter`] returns it: a local maximum of
+/// the slice's accumulator above the minimum score.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Peak {
+    /// Angle cell.
+    pub angle: u32,
+    /// Distance cell.
+    pub distance: u32,
+    /// Score in units of 1/[`VOTE_SCALE`].
+    pub score: u32,
+}
+
+impl From<Candidate> for Peak {
+    fn from(c: Candidate) -> Self {
+        Peak { angle: c.angle, distance: c.distance, score: c.score }
+    }
+}
+
+/// The discretisation of one Hough call, shared by the GPU kernels and their CPU twins.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HoughGrid {
+    /// Angle cells over 180°.
+    pub angle_cells: u32,
+    /// Angle cells voted on each side of a point's own.
+    pub window: u32,
+    /// Distance cells.
+    pub distance_cells: u32,
+    /// The cell of ρ = 0.
+    pub centre_cell: u32,
+    /// Distance resolution Δρ in pixels.
+    pub resolution: f64,
+    /// Angle resolution Δθ in radians.
+    pub angle_step: f64,
+    /// (cos, sin) of every angle cell, as uploaded to the GPU.
+    pub trig: Vec<[f32; 2]>,
+    /// Fixed-point weight of a vote, by angle offset o (cells between the line's angle and the
+    /// point's own, 0..=window) and distance offset |nd| (0..=DISTANCE_WINDOW), at
+    /// `o·weight_row + |nd|`. See [`VoteWeight`].
+    pub weights: Vec<u32>,
+    /// Entries per angle offset in `weights` (DISTANCE_WINDOW + 1).
+    pub weight_row: u32,
+    /// The weights of the five distance cells d−2 … d+2 of a vote, by angle offset, padded with
+    /// three zeros (the CPU voter's layout of `weights`: one 8-lane addition a vote).
+    pub weights8: Vec<[u32; 8]>,
+}
+
+impl HoughGrid {
+    /// The grid for an image whose diagonal (between the extreme pixel centres) is `diagonal`:
+    /// distances cover ±1.2 diagonals around the centre, as the authors size their score volume.
+    pub fn new(params: &HoughParams, diagonal: f64) -> Self {
+        let angle_cells = params.angle_cells();
+        let window = params.angle_window().min(angle_cells / 2 - 1);
+        let res = params.distance_resolution_px;
+        let half = (1.2 * (diagonal / res + 1.0)).ceil() as u32;
+        let angle_step = std::f64::consts::PI / f64::from(angle_cells);
+        let trig = (0..angle_cells)
+            .map(|a| {
+                let t = f64::from(a) * angle_step;
+                [t.cos() as f32, t.sin() as f32]
+            })
+            .collect();
+        let weight_row = DISTANCE_WINDOW as u32 + 1;
+        let mut weights = Vec::with_capacity(((window + 1) * weight_row) as usize);
+        for o in 0..=window {
+            for nd in 0..weight_row {
+                let mut d = f64::from(nd) * res;
+                if params.vote_weight == VoteWeight::DistanceAndAngle {
+                    d += f64::from(o) * params.angle_resolution_deg;
+                }
+                weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
+            }
+        }
+        let weights8 = weights.chunks_exact(weight_row as usize).map(|w| [w[2], w[1], w[0], w[1], w[2], 0, 0, 0]).collect();
+        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights8 }
+    }
+
+    /// Cells of one chunk of `angles` interior angle cells (halo included).
+    pub fn chunk_cells(&self, angles: u32) -> u64 {
+        u64::from(angles + 2) * u64::from(self.distance_cells)
+    }
+
+    /// The angle cell of the normal of a line with unit tangent `t`.
+    pub fn angle_of_tangent(&self, t: DVec2) -> u32 {
+        // Normal (t.y, −t.x); its angle modulo π.
+        let mut theta = (-t.x).atan2(t.y);
+        if theta < 0.0 {
+            theta += std::f64::consts::PI;
+        }
+        let a = (theta / self.angle_step).round() as i64;
+        a.rem_euclid(i64::from(self.angle_cells)) as u32
+    }
+
+    /// The distance of `p` (relative to the centre) along angle cell `a`, in cells, exactly as the
+    /// vote kernel computes it.
+    #[inline(always)]
+    pub fn rho_cells(&self, p: &VotePoint, a: u32) -> f32 {
+        let [c, s] = self.trig[a as usize];
+        p.x.mul_add(c, p.y * s) * (1.0 / self.resolution as f32)
+    }
+}
+
+/// Split a slice's accumulator into chunks of at most `max_cells` cells (halo included).
+pub fn split_slice(grid: &HoughGrid, max_cells: u64) -> Vec<(u32, u32)> {
+    let per_col = u64::from(grid.distance_cells);
+    let max_angles = (max_cells / per_col).saturating_sub(2).max(1) as u32;
+    let mut out = Vec::new();
+    let mut first = 0;
+    while first < grid.angle_cells {
+        let n = max_angles.min(grid.angle_cells - first);
+        out.push((first, n));
+        first += n;
+    }
+    out
+}
+
+/// The grid the unit tests of the Hough modules use: default parameters, a 200 px diagonal.
+#[cfg(test)]
+pub(super) fn grid() -> HoughGrid {
+    HoughGrid::new(&HoughParams::default(), 200.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::HoughParams;
+
+    #[test]
+    fn weights_follow_the_chosen_rule() {
+        let g = grid();
+        assert_eq!(g.weight_row, 3);
+        // Authors' rule: 1 / (1 + |nd| + angle offset in degrees).
+        assert_eq!(g.weights[0], VOTE_SCALE);
+        assert_eq!(g.weights[1], VOTE_SCALE / 2);
+        assert_eq!(g.weights[(10 * 3 + 1) as usize], (f64::from(VOTE_SCALE) / 3.0).round() as u32);
+        let paper = HoughGrid::new(&HoughParams { vote_weight: VoteWeight::Distance, ..Default::default() }, 200.0);
+        assert_eq!(paper.weights[(10 * 3 + 1) as usize], VOTE_SCALE / 2);
+        assert_eq!(paper.weights[(100 * 3 + 2) as usize], (f64::from(VOTE_SCALE) / 3.0).round() as u32);
+    }
+
+    #[test]
+    fn angle_of_tangent_is_the_normal_angle() {
+        let g = grid();
+        // Horizontal line: tangent (1, 0), normal along y: 90 degrees.
+        assert_eq!(g.angle_of_tangent(DVec2::new(1.0, 0.0)), 900);
+        assert_eq!(g.angle_of_tangent(DVec2::new(-1.0, 0.0)), 900);
+        // Vertical line: normal along x: 0 degrees.
+        assert_eq!(g.angle_of_tangent(DVec2::new(0.0, 1.0)), 0);
+        assert_eq!(g.angle_of_tangent(DVec2::new(0.0, -1.0)), 0);
+        let d = DVec2::new(1.0, 1.0).normalize();
+        assert_eq!(g.angle_of_tangent(d), 1350);
+    }
+}

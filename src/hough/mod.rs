@@ -1,0 +1,261 @@
+//! Stage 2, the improved Hough transform (§2.2, Alg. 4, 9–19).
+//!
+//! The distortion parameter is the third dimension of the Hough space: for every distortion
+//! slice, each edge point is corrected by that slice's one-parameter model (Alg. 10–11) and votes
+//! for the lines near it whose angle is within `max_angle` of its own orientation (Alg. 12). The
+//! vote of a point for a line is 1/(1 + d), d its distance to the line. Voting and the search for
+//! candidate cells (local maxima) run on the GPU ([`HoughVoter`]); this module prepares the
+//! points, selects the lines of each slice, computes the reliability measure v_i (eq. 4), keeps
+//! the best slice and hands its lines to line capture and joining ([`crate::lines`]).
+//!
+//! Cells: angle cell `a` holds the lines whose normal makes the angle a·Δθ with the x axis
+//! (0 ≤ a·Δθ < 180°); distance cell `d` holds ρ = (d − centre_cell)·Δρ, ρ measured from the
+//! slice's distortion centre: the line is `(x − c)·(cos θ, sin θ) = ρ`.
+//!
+//! One concern a file: [`grid`] (the cells and the structs shared with WGSL), [`twin`] (the CPU
+//! twins of the kernels), [`gather`] (the fast CPU voter), [`select`] (the lines of a slice and
+//! v_i); this file runs a call of Alg. 4 (Alg. 9–11 on the points, the voter, the best slice,
+//! then capture and joining).
+
+mod gather;
+mod grid;
+mod select;
+mod twin;
+
+pub use gather::{gather_chunk, CpuVoter};
+pub use grid::{split_slice, Candidate, ChunkInfo, HoughGrid, Peak, VotePoint, DISTANCE_WINDOW, VOTE_SCALE};
+pub use select::{select_lines, SelectedLine};
+pub use twin::{peaks_chunk, vote_chunk};
+
+use glam::DVec2;
+
+use crate::edges::EdgePoint;
+use crate::error::Result;
+use crate::lines::{self, CapturePoint, LineEquation, LinePoints};
+use crate::model::{max_corner_distance, DistortionModel, ModelKind};
+use crate::params::HoughParams;
+
+/// Something that votes distortion slices and returns their candidate cells: the GPU
+/// ([`crate::gpu::hough::GpuHough`]) or the CPU twin ([`CpuVoter`]).
+pub trait HoughVoter {
+    /// Vote every slice (`slices[i]` holds the points of slice i) and return the peaks of each
+    /// slice (`[i]`) with `score > min_score`, sorted by (angle, distance).
+    fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Peak>>>;
+}
+
+/// Alg. 9: the orientation of a tangent `t` at `p` after correction by `model`.
+pub fn orientation_update(model: &DistortionModel, p: DVec2, t: DVec2) -> DVec2 {
+    let (ax, ay) = model.undistort(p.x, p.y);
+    let (bx, by) = model.undistort(p.x + t.x, p.y + t.y);
+    let d = DVec2::new(bx - ax, by - ay);
+    let n2 = d.length_squared();
+    if n2 > 0.0 && n2.is_finite() {
+        d / n2.sqrt()
+    } else {
+        t
+    }
+}
+
+/// Alg. 9–10 for one point: its position and tangent after correction by `model` (unchanged by
+/// the identity, which every call's slice p = 0 is).
+fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) {
+    if model.is_identity() {
+        (p, t)
+    } else {
+        let (x, y) = model.undistort(p.x, p.y);
+        (DVec2::new(x, y), orientation_update(model, p, t))
+    }
+}
+
+/// The arguments of one call of the improved Hough transform (Alg. 4).
+#[derive(Clone, Copy, Debug)]
+pub struct HoughCall<'a> {
+    /// The model the edge points are first corrected by (Alg. 10); its centre is the centre of
+    /// every slice's model.
+    pub initial: DistortionModel,
+    /// The model family of the slices.
+    pub kind: ModelKind,
+    /// The normalised distortion parameters p of the slices (eq. 12–15).
+    pub slices: &'a [f64],
+    /// The discretisation and thresholds.
+    pub params: &'a HoughParams,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+/// An edge point after the initial model of a Hough call (Alg. 10's `contours_modified`).
+#[derive(Clone, Copy, Debug)]
+struct PreparedPoint {
+    original: DVec2,
+    tangent: DVec2,
+    corrected: DVec2,
+    corrected_tangent: DVec2,
+}
+
+/// What a Hough call returns.
+#[derive(Clone, Debug)]
+pub struct HoughResult {
+    /// The lines of the best slice, after capture, consistency, joining and refitting, with
+    /// their points in the input image and in the corrected space.
+    pub lines: Vec<LinePoints>,
+    /// Normalised parameter of the best slice.
+    pub best_p: f64,
+    /// Model of the best slice, applied after the call's initial model.
+    pub slice_model: DistortionModel,
+    /// v_i of every slice (eq. 4).
+    pub scores: Vec<f64>,
+    /// Number of edge points offered.
+    pub points: usize,
+}
+
+impl HoughResult {
+    /// Total number of points on the lines.
+    pub fn point_count(&self) -> usize {
+        self.lines.iter().map(|l| l.len()).sum()
+    }
+}
+
+/// The voting half of a Hough call (Alg. 4 up to the choice of the slice): the points, the
+/// slices' models and the lines selected in every slice with their reliability v_i.
+pub struct HoughVotes {
+    prepared: Vec<PreparedPoint>,
+    grid: HoughGrid,
+    centre: DVec2,
+    slices: Vec<f64>,
+    slice_models: Vec<DistortionModel>,
+    selections: Vec<(Vec<SelectedLine>, f64)>,
+    kind: ModelKind,
+}
+
+impl HoughVotes {
+    /// v_i (eq. 4) of every slice.
+    pub fn scores(&self) -> Vec<f64> {
+        self.selections.iter().map(|s| s.1).collect()
+    }
+
+    /// The slice with the largest v_i (the first on ties).
+    pub fn best(&self) -> usize {
+        best_of(&self.scores())
+    }
+
+    /// Alg. 4 after the choice of the slice: capture the points of slice `best`'s lines with its
+    /// model (Alg. 13, 15), refit (Alg. 19), remove and join (Alg. 17–18).
+    pub fn lines(&self, best: usize, params: &HoughParams) -> HoughResult {
+        let centre = self.centre;
+        let model = self.slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(self.kind, centre.x, centre.y));
+        let equations: Vec<LineEquation> = self.selections.get(best).map(|s| s.0.iter().map(|l| l.equation(&self.grid, centre)).collect()).unwrap_or_default();
+        let capture_points: Vec<CapturePoint> = self
+            .prepared
+            .iter()
+            .map(|pp| {
+                let (corrected, corrected_tangent) = correct_point(&model, pp.corrected, pp.corrected_tangent);
+                CapturePoint { original: pp.original, tangent: pp.tangent, corrected, corrected_tangent }
+            })
+            .collect();
+        let mut found = lines::capture(&equations, &capture_points, params.max_distance_px, params.max_angle_deg);
+        // Alg. 19, then Alg. 17–18 (which refits again).
+        for l in &mut found {
+            l.refit();
+        }
+        lines::remove_and_join(&mut found, params.max_distance_px, params.max_angle_deg);
+        HoughResult {
+            lines: found,
+            best_p: self.slices.get(best).copied().unwrap_or(0.0),
+            slice_model: model,
+            scores: self.scores(),
+            points: self.prepared.len(),
+        }
+    }
+}
+
+/// The index of the largest score, the first on ties.
+pub fn best_of(scores: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, s) in scores.iter().enumerate() {
+        if *s > scores[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Alg. 4: one call of the improved Hough transform. The edge points are first corrected by
+/// `call.initial` (Alg. 10); then each distortion slice `p` of `call.slices` corrects them again
+/// with the one-parameter model of `call.kind` for `p`, centred at the initial model's centre,
+/// and votes; the slice with the largest v_i gives the lines.
+pub fn hough(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) -> Result<HoughResult> {
+    let votes = hough_votes(edges, call, voter)?;
+    Ok(votes.lines(votes.best(), call.params))
+}
+
+/// The voting half of [`hough`].
+pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) -> Result<HoughVotes> {
+    let HoughCall { initial, kind, slices, params, width, height } = *call;
+    let centre = DVec2::new(initial.cx, initial.cy);
+    let r1 = max_corner_distance(initial.cx, initial.cy, width, height);
+    let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
+    let grid = HoughGrid::new(params, diagonal);
+
+    // Alg. 10: correct positions and orientations with the initial model.
+    let prepared: Vec<PreparedPoint> = edges
+        .iter()
+        .map(|e| {
+            let p = DVec2::new(f64::from(e.x), f64::from(e.y));
+            let t = DVec2::new(f64::from(e.tx), f64::from(e.ty));
+            let (corrected, mut ct) = correct_point(&initial, p, t);
+            if ct.y < 0.0 {
+                ct = -ct;
+            }
+            PreparedPoint { original: p, tangent: t, corrected, corrected_tangent: ct }
+        })
+        .filter(|p| p.corrected.is_finite() && p.corrected_tangent.is_finite())
+        .collect();
+
+    // Slices whose model folds the image (not one-to-one, Alg. 6) are not candidates: their
+    // corrected points are meaningless. They keep v_i = 0.
+    let slice_models: Vec<DistortionModel> = slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
+    let usable: Vec<bool> = slice_models.iter().map(|m| m.is_invertible(width, height)).collect();
+    if !usable.iter().any(|&u| u) {
+        return Err(crate::error::Error::failed(format!(
+            "no distortion slice in p = [{}, {}] gives a one-to-one {} model for this image",
+            slices.first().copied().unwrap_or(0.0),
+            slices.last().copied().unwrap_or(0.0),
+            kind
+        )));
+    }
+
+    // Alg. 11: each slice's points, corrected by the slice's model.
+    let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
+        prepared
+            .iter()
+            .map(|pp| {
+                let (q, t) = correct_point(m, pp.corrected, pp.corrected_tangent);
+                let rel = q - centre;
+                VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+            })
+            .collect()
+    };
+    use rayon::prelude::*;
+    // Sorted by angle: neighbouring points vote into neighbouring columns (cache locality on
+    // CPUs, fewer conflicting atomics on GPUs). The integer sums do not depend on the order.
+    let all_points: Vec<Vec<VotePoint>> = slice_models
+        .par_iter()
+        .zip(usable.par_iter())
+        .map(|(m, &ok)| {
+            if !ok {
+                return Vec::new();
+            }
+            let mut v = slice_points(m);
+            v.sort_by_key(|p| p.angle);
+            v
+        })
+        .collect();
+
+    let min_score = (params.min_peak_score * f64::from(VOTE_SCALE)).floor().max(0.0) as u32;
+    let candidates = if prepared.is_empty() { vec![Vec::new(); slices.len()] } else { voter.vote(&grid, &all_points, min_score)? };
+    let selections: Vec<(Vec<SelectedLine>, f64)> =
+        candidates.par_iter().zip(all_points.par_iter()).map(|(c, pts)| select_lines(&grid, pts, c, params)).collect();
+    Ok(HoughVotes { prepared, grid, centre, slices: slices.to_vec(), slice_models, selections, kind })
+}
