@@ -122,6 +122,7 @@ impl Spec {
             width: self.width,
             height: self.height,
             supersample: 4,
+            adaptive: true,
             blur: rng.range(0.5, 0.8),
             noise: rng.range(1.0, 3.0),
             seed: rng.next_u64(),
@@ -216,7 +217,7 @@ fn checker(l: &Layout, rng: &mut Rng, cells: f64, angle: f64) -> Scene {
     };
     let dark = rng.range(25.0, 60.0);
     let light = rng.range(180.0, 230.0);
-    let mut scene = Scene::new(Background::Checker { cell, origin, angle: angle.to_radians(), dark, light }, l.bounds);
+    let mut scene = Scene::new(Background::checker(cell, origin, angle.to_radians(), dark, light), l.bounds);
     for (s, _) in l.families(origin, cell, angle) {
         scene.add_line(s);
     }
@@ -380,14 +381,14 @@ pub fn all() -> Vec<Spec> {
         spec("checker-poly-strong-640", Checkerboard, S, P, 1.0, -0.2, off(0.01, 0.03), cb(14.0, 0.0)),
         spec("checker-div-rot-1024", Checkerboard, (1024, 768), D, 1.0, 0.1, off(0.04, -0.02), cb(12.0, 8.0)),
         spec("checker-poly-rot-1280", Checkerboard, (1280, 960), P, 0.5, 0.0, off(-0.03, -0.03), cb(14.0, -12.0)),
-        spec("checker-div-fine-1600", Checkerboard, (1600, 1200), D, 1.5, 0.0, off(0.0, 0.0), cb(32.0, 0.0)),
+        spec("checker-div-fine-1600", Checkerboard, (1600, 1200), D, 1.45, 0.05, off(0.005, -0.004), cb(32.0, 0.0)),
         spec("checker-div-strong-2000", Checkerboard, (2000, 1500), D, 2.5, 0.05, off(0.02, 0.01), cb(20.0, 3.0)),
         spec("checker-div-large-4000", Checkerboard, (4000, 3000), D, 1.2, 0.0, off(-0.04, 0.02), cb(24.0, 5.0)),
         spec("grid-div-mild-640", Grid, S, D, 0.4, 0.0, off(0.01, 0.01), gr(10.0, 0.0)),
         spec("grid-poly-mild-640", Grid, S, P, 0.3, -0.1, off(-0.015, 0.02), gr(10.0, 20.0)),
         spec("grid-div-strong-800", Grid, (800, 600), D, 2.2, 0.0, off(0.02, -0.02), gr(9.0, 0.0)),
         spec("grid-poly-strong-1024", Grid, (1024, 768), P, 1.2, -0.15, off(-0.02, 0.0), gr(9.0, 7.0)),
-        spec("grid-div-sparse-1280", Grid, (1280, 720), D, 0.8, 0.0, off(0.03, 0.01), gr(5.0, 0.0)),
+        spec("grid-div-wide-1280", Grid, (1280, 720), D, 0.8, 0.0, off(0.03, 0.01), gr(5.0, 0.0)),
         spec("grid-div-1600", Grid, (1600, 1200), D, 1.0, 0.1, off(0.05, 0.0), gr(12.0, -5.0)),
         spec("grid-poly-2000", Grid, (2000, 1500), P, 0.6, 0.0, off(-0.03, 0.04), gr(12.0, 0.0)),
         spec("facade-div-mild-640", Facade, S, D, 0.3, 0.0, off(0.01, -0.01), fa(false, 4)),
@@ -405,7 +406,7 @@ pub fn all() -> Vec<Spec> {
         spec("sparse-poly-800", Sparse, (800, 600), P, 1.0, -0.1, off(0.02, 0.02), sp(3, 3)),
         spec("sparse-div-1024", Sparse, (1024, 768), D, 2.5, 0.0, off(0.0, -0.02), sp(4, 5)),
         spec("sparse-poly-strong-1280", Sparse, (1280, 960), P, 1.5, -0.2, off(-0.03, 0.0), sp(3, 5)),
-        spec("sparse-div-offc-1600", Sparse, (1600, 1200), D, 1.8, 0.0, off(0.05, -0.01), sp(4, 4)),
+        spec("sparse-div-offc-1600", Sparse, (1600, 1200), D, 1.8, 0.0, off(0.048, -0.01), sp(4, 4)),
         spec("sparse-div-2000", Sparse, (2000, 1500), D, 2.0, 0.05, off(0.02, 0.02), sp(4, 6)),
         fisheye(spec("fisheye-div-720", Fisheye, (720, 688), D, 3.0, 0.0, off(0.01, 0.0), cb(10.0, 0.0)), 0.98),
         fisheye(spec("fisheye-div-strong-1024", Fisheye, (1024, 976), D, 5.0, 0.0, off(-0.01, 0.01), cb(10.0, 2.0)), 0.97),

@@ -139,25 +139,34 @@ pub enum Background {
     Flat(f64),
     /// Smooth shading with no edge: `base + amplitude · sin(x/period) · cos(y/period)`.
     Shaded { base: f64, amplitude: f64, period: f64 },
-    /// A checkerboard over the whole plane, rotated by `angle` (radians) about `origin`.
-    Checker { cell: f64, origin: [f64; 2], angle: f64, dark: f64, light: f64 },
+    /// A checkerboard over the whole plane, its axes along `dir` = (cos, sin) of its angle,
+    /// squares of side `cell` from `origin` (see [`Background::checker`]).
+    Checker { cell: f64, origin: [f64; 2], dir: [f64; 2], dark: f64, light: f64 },
 }
 
+/// Region ids of [`Scene::sample`] that are not a shape's index.
+const ID_PLAIN: u64 = 1 << 62;
+const ID_CELL: u64 = 1 << 63;
+const ID_OUTSIDE: u64 = u64::MAX;
+
 impl Background {
-    fn value(&self, p: [f64; 2]) -> f64 {
+    /// A checkerboard rotated by `angle` radians about `origin`.
+    pub fn checker(cell: f64, origin: [f64; 2], angle: f64, dark: f64, light: f64) -> Background {
+        let (s, c) = angle.sin_cos();
+        Background::Checker { cell, origin, dir: [c, s], dark, light }
+    }
+
+    /// Grey level and region id (a checkerboard's square, or one id for a plain background).
+    fn sample(&self, p: [f64; 2]) -> (f64, u64) {
         match *self {
-            Background::Flat(v) => v,
-            Background::Shaded { base, amplitude, period } => base + amplitude * (p[0] / period).sin() * (p[1] / period).cos(),
-            Background::Checker { cell, origin, angle, dark, light } => {
-                let (s, c) = angle.sin_cos();
+            Background::Flat(v) => (v, ID_PLAIN),
+            Background::Shaded { base, amplitude, period } => (base + amplitude * (p[0] / period).sin() * (p[1] / period).cos(), ID_PLAIN),
+            Background::Checker { cell, origin, dir: [c, s], dark, light } => {
                 let (dx, dy) = (p[0] - origin[0], p[1] - origin[1]);
                 let i = ((c * dx + s * dy) / cell).floor() as i64;
                 let j = ((-s * dx + c * dy) / cell).floor() as i64;
-                if (i + j).rem_euclid(2) == 0 {
-                    dark
-                } else {
-                    light
-                }
+                let id = ID_CELL | ((i as u64 & 0x3FFF_FFFF) << 31) | (j as u64 & 0x7FFF_FFFF);
+                (if (i + j).rem_euclid(2) == 0 { dark } else { light }, id)
             }
         }
     }
@@ -229,6 +238,13 @@ impl Scene {
 
     /// Grey level at an undistorted point (shapes outside `bounds` are not seen).
     pub fn value(&self, p: [f64; 2]) -> f64 {
+        self.sample(p).0
+    }
+
+    /// Grey level and region id at an undistorted point: the index of the topmost shape that
+    /// holds it, or the background's region. Two points with the same id see the same edge-free
+    /// region.
+    pub fn sample(&self, p: [f64; 2]) -> (f64, u64) {
         let [x0, y0, x1, y1] = self.bounds;
         if !self.buckets.is_empty() && p[0] >= x0 && p[0] < x1 && p[1] >= y0 && p[1] < y1 {
             let i = (((p[0] - x0) / (x1 - x0) * BUCKETS as f64) as usize).min(BUCKETS - 1);
@@ -236,11 +252,11 @@ impl Scene {
             for &k in &self.buckets[j * BUCKETS + i] {
                 let s = &self.shapes[k as usize];
                 if s.contains(p) {
-                    return s.value();
+                    return (s.value(), u64::from(k));
                 }
             }
         }
-        self.background.value(p)
+        self.background.sample(p)
     }
 }
 
@@ -272,6 +288,8 @@ pub struct RenderParams {
     pub height: u32,
     /// Samples per pixel along each axis.
     pub supersample: usize,
+    /// Supersample only the pixels that hold an edge (see [`render`]).
+    pub adaptive: bool,
     /// Standard deviation of the Gaussian blur, in pixels (0: none).
     pub blur: f64,
     /// Standard deviation of the additive Gaussian noise, in grey levels.
@@ -280,30 +298,66 @@ pub struct RenderParams {
     pub circle: Option<ImageCircle>,
 }
 
+/// Pixel rows rendered together (they share the rows of the adaptive lattice).
+const BAND: usize = 8;
+
 /// The image `scene` makes through `truth`: each output (distorted) pixel averages
-/// `supersample`² samples of the scene taken at the undistorted points `truth.undistort(x, y)`;
-/// then a Gaussian blur and seeded Gaussian noise; 8-bit grey. Deterministic.
+/// `supersample`² samples of the scene taken at the undistorted points `truth.undistort(x, y)`
+/// (black outside the image circle); then a Gaussian blur and seeded Gaussian noise; 8-bit grey.
+/// Deterministic.
+///
+/// `adaptive`: the scene is first sampled on a lattice of half a pixel; a pixel whose 3×3 lattice
+/// points all see the same region (same shape, same checkerboard square, no circle rim) holds no
+/// edge thicker than half a pixel and takes the lattice's trapezoidal mean; only the others are
+/// supersampled. Edges are as exact as with full supersampling.
 pub fn render(scene: &Scene, truth: &DistortionModel, p: &RenderParams) -> DynamicImage {
     let (w, h) = (p.width as usize, p.height as usize);
     let s = p.supersample.max(1);
+    let sample = |px: f64, py: f64| -> (f64, u64) {
+        if let Some(c) = p.circle {
+            if (px - c.centre[0]).hypot(py - c.centre[1]) >= c.radius {
+                return (0.0, ID_OUTSIDE);
+            }
+        }
+        let (ux, uy) = truth.undistort(px, py);
+        scene.sample([ux, uy])
+    };
+    let full = |x: usize, y: usize| -> f32 {
+        let mut acc = 0.0;
+        for sy in 0..s {
+            for sx in 0..s {
+                acc += sample(x as f64 - 0.5 + (sx as f64 + 0.5) / s as f64, y as f64 - 0.5 + (sy as f64 + 0.5) / s as f64).0;
+            }
+        }
+        (acc / (s * s) as f64) as f32
+    };
     let mut buf = vec![0f32; w * h];
-    buf.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, out) in row.iter_mut().enumerate() {
+    buf.par_chunks_mut(w * BAND).enumerate().for_each(|(band, rows)| {
+        let y0 = band * BAND;
+        let n = rows.len() / w;
+        if !p.adaptive {
+            for (k, out) in rows.iter_mut().enumerate() {
+                *out = full(k % w, y0 + k / w);
+            }
+            return;
+        }
+        // Lattice points (x − ½ + a/2, y0 − ½ + b/2), a in 0..=2w, b in 0..=2n.
+        let lw = 2 * w + 1;
+        let lattice: Vec<(f64, u64)> = (0..(2 * n + 1) * lw).map(|k| sample((k % lw) as f64 / 2.0 - 0.5, y0 as f64 + (k / lw) as f64 / 2.0 - 0.5)).collect();
+        const WEIGHT: [f64; 3] = [0.25, 0.5, 0.25];
+        for (k, out) in rows.iter_mut().enumerate() {
+            let (x, y) = (k % w, k / w);
+            let id = lattice[2 * y * lw + 2 * x].1;
+            let mut uniform = true;
             let mut acc = 0.0;
-            for sy in 0..s {
-                for sx in 0..s {
-                    let px = x as f64 - 0.5 + (sx as f64 + 0.5) / s as f64;
-                    let py = y as f64 - 0.5 + (sy as f64 + 0.5) / s as f64;
-                    if let Some(c) = p.circle {
-                        if (px - c.centre[0]).hypot(py - c.centre[1]) >= c.radius {
-                            continue;
-                        }
-                    }
-                    let (ux, uy) = truth.undistort(px, py);
-                    acc += scene.value([ux, uy]);
+            for (b, wb) in WEIGHT.iter().enumerate() {
+                for (a, wa) in WEIGHT.iter().enumerate() {
+                    let (v, i) = lattice[(2 * y + b) * lw + 2 * x + a];
+                    uniform &= i == id;
+                    acc += wa * wb * v;
                 }
             }
-            *out = (acc / (s * s) as f64) as f32;
+            *out = if uniform { acc as f32 } else { full(x, y0 + y) };
         }
     });
     if p.blur > 0.0 {

@@ -4,6 +4,7 @@
 
 mod common;
 
+mod accuracy;
 mod batch;
 mod cli;
 mod export;
