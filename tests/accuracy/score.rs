@@ -79,6 +79,10 @@ pub struct Score {
     pub corner_error: f64,
     /// |u_est − u_true| there, with no scale or shift.
     pub corner_error_raw: f64,
+    /// The field error at the grid point farthest from the estimated centre, after the best
+    /// s, t: the corner, except for a fisheye, where it is the farthest point inside the image
+    /// circle (its corners lie in the black border).
+    pub edge_error: f64,
 }
 
 impl Score {
@@ -106,6 +110,8 @@ pub fn score(lines: &[Segment], truth: &Truth, estimate: &DistortionModel) -> Sc
         .max_by(|a, b| (a[0] - estimate.cx).hypot(a[1] - estimate.cy).total_cmp(&(b[0] - estimate.cx).hypot(b[1] - estimate.cy)))
         .unwrap_or([w, h]);
     let (ce, cu) = (undistort(estimate, corner), undistort(&truth.model, corner));
+    let far = |p: &[f64; 2]| (p[0] - estimate.cx).hypot(p[1] - estimate.cy);
+    let edge_error = grid.iter().zip(&d).max_by(|a, b| far(a.0).total_cmp(&far(b.0))).map_or(f64::NAN, |(_, e)| *e);
     Score {
         straightness,
         lines_scored,
@@ -117,6 +123,7 @@ pub fn score(lines: &[Segment], truth: &Truth, estimate: &DistortionModel) -> Sc
         corner,
         corner_error: finite_or_inf(err(ce, cu)),
         corner_error_raw: finite_or_inf((ce[0] - cu[0]).hypot(ce[1] - cu[1])),
+        edge_error: finite_or_inf(edge_error),
     }
 }
 

@@ -65,7 +65,7 @@ fn the_true_model_scores_zero() {
         let s = score::score(b.scene.lines(), &truth, &b.truth);
         assert!(s.lines_scored >= 5, "{name}: {} lines in view", s.lines_scored);
         assert!(s.straightness < 1e-4, "{name}: straightness {}", s.straightness);
-        assert!(s.field_rms < 1e-9 && s.field_max < 1e-9 && s.corner_error < 1e-9, "{name}: {s:?}");
+        assert!(s.field_rms < 1e-9 && s.field_max < 1e-9 && s.corner_error < 1e-9 && s.edge_error < 1e-9, "{name}: {s:?}");
         assert!((s.field_scale - 1.0).abs() < 1e-12 && s.centre_error == 0.0);
         assert_eq!(s.field_points, if b.render.circle.is_some() { s.field_points } else { FIELD_NX * FIELD_NY });
         // The uncorrected image is not straight: the score sees the distortion.
@@ -107,6 +107,7 @@ fn a_shifted_centre_scores_the_closed_form() {
         assert!((s.field_rms - predicted).abs() <= 0.02 * predicted, "delta {dx},{dy}: field RMS {} against {predicted}", s.field_rms);
         assert!((s.centre_error - delta.abs()).abs() < 1e-12);
         assert!((s.field_scale - 1.0).abs() < 1e-3, "scale {}", s.field_scale);
+        assert_eq!(s.edge_error, s.corner_error, "the corner is a grid point");
         // At the corner, exactly (no fit): k1 (e|e|² − d|d|²).
         let d = [s.corner[0] - cx, s.corner[1] - cy];
         let e = [d[0] - dx, d[1] - dy];
