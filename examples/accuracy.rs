@@ -125,8 +125,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let seconds = start.elapsed().as_secs_f64();
     let summaries = report::summaries(&records);
     println!("\n{}", report::table(&summaries));
-    let grotesque: Vec<&str> = records.iter().filter(|r| r.grotesque).map(|r| r.name).collect();
-    let refused: Vec<&str> = records.iter().filter(|r| r.refused.is_some()).map(|r| r.name).collect();
+    // With one family per scene the name says it all; otherwise name the family estimated.
+    let label = |r: &accuracy::Record| if args.model == "true" { r.name.to_string() } else { format!("{} ({})", r.name, r.estimated_kind) };
+    let grotesque: Vec<String> = records.iter().filter(|r| r.grotesque).map(label).collect();
+    let refused: Vec<String> = records.iter().filter(|r| r.refused.is_some()).map(label).collect();
     println!("grotesque ({}): {}", grotesque.len(), grotesque.join(", "));
     println!("refused ({}): {}", refused.len(), refused.join(", "));
     let estimate_s: f64 = records.iter().map(|r| r.estimate_s).sum();
