@@ -1,15 +1,27 @@
-//! The `straighten` command line: argument parsing and the per-command drivers. The batch
-//! machinery (decode → GPU → encode pipeline, atomic writes, ordered reporting) is in `cli/`.
+//! The `straighten` command line: argument parsing, and turning the parsed options into the
+//! tasks of `cli/` (the batch machinery: one scheduler, decode → device → write, atomic writes,
+//! ordered reporting), which never sees a clap type.
 
 mod cli;
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Mutex;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use straighten::params::{Framing, Interpolation, VoteWeight};
-use straighten::{BackendChoice, EstimateParams, ModelKind};
+use straighten::summary::parse_model;
+use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind};
+
+use cli::engine::{Devices, Gpu};
+use cli::error::{CliError, Usage};
+use cli::inputs::{expand, InputSpec};
+use cli::names::{plan, Planned};
+use cli::report::Log;
+use cli::tasks::images::{ApplyTask, CorrectTask, EstimateTask};
+use cli::tasks::{export::ExportTask, joint::JointTask, run_batch, Batch, ExportSpec, Exports};
 
 const EXIT_CODES: &str = "\
 Exit status:
@@ -76,20 +88,20 @@ enum Command {
 }
 
 #[derive(Args, Debug, Clone)]
-pub struct ExportOpts {
+struct ExportOpts {
     /// Also export the model for these tools (repeatable).
     #[arg(long = "export", value_enum, value_name = "FORMAT")]
-    pub export: Vec<ExportFormatArg>,
+    export: Vec<ExportFormatArg>,
     /// Focal length in pixels for the pinhole exports (default: 1.2 x the larger side).
     #[arg(long, value_name = "PX")]
-    pub focal: Option<f64>,
+    focal: Option<f64>,
     /// Focal length of the lens in millimetres, for the Lensfun entry.
     #[arg(long, value_name = "MM")]
-    pub focal_mm: Option<f64>,
+    focal_mm: Option<f64>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ExportFormatArg {
+enum ExportFormatArg {
     Stmap,
     Colmap,
     Opencv,
@@ -99,7 +111,7 @@ pub enum ExportFormatArg {
 }
 
 impl ExportFormatArg {
-    pub fn format(self) -> straighten::export::ExportFormat {
+    fn format(self) -> straighten::export::ExportFormat {
         use straighten::export::ExportFormat as F;
         match self {
             ExportFormatArg::Stmap => F::Stmap,
@@ -139,76 +151,76 @@ struct ExportArgs {
 }
 
 #[derive(Args, Debug, Clone)]
-pub struct InputArgs {
+struct InputArgs {
     /// Image files or directories.
     #[arg(value_name = "IMG")]
-    pub inputs: Vec<PathBuf>,
+    inputs: Vec<PathBuf>,
     /// Descend into subdirectories of directory inputs.
     #[arg(short = 'r', long)]
-    pub recursive: bool,
+    recursive: bool,
     /// Read more input paths from this file, one per line ("-" for standard input).
     #[arg(long, value_name = "LIST")]
-    pub files_from: Option<PathBuf>,
+    files_from: Option<PathBuf>,
     /// Process only the K-th of N deterministic slices of the input list (K in 1..=N), to spread a
     /// batch over N machines.
     #[arg(long, value_name = "K/N")]
-    pub shard: Option<cli::inputs::Shard>,
+    shard: Option<cli::inputs::Shard>,
 }
 
 #[derive(Args, Debug, Clone)]
-pub struct EstimationArgs {
+struct EstimationArgs {
     /// Distortion model to estimate.
     #[arg(long = "model", value_enum, default_value_t = ModelArg::Division)]
-    pub model: ModelArg,
+    model: ModelArg,
     /// High Canny threshold, a percentile of the gradient norm in (0, 1).
     #[arg(long, default_value_t = 0.8, allow_negative_numbers = true)]
-    pub canny_high: f64,
+    canny_high: f64,
     /// Low Canny threshold, a percentile of the gradient norm in (0, canny-high].
     #[arg(long, default_value_t = 0.7, allow_negative_numbers = true)]
-    pub canny_low: f64,
+    canny_low: f64,
     /// Smallest normalised distortion parameter of the Hough transform.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub p_min: f64,
+    p_min: f64,
     /// Largest normalised distortion parameter of the Hough transform.
     #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
-    pub p_max: f64,
+    p_max: f64,
     /// Maximum distance between a point and its line, in pixels.
     #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
-    pub max_distance: f64,
+    max_distance: f64,
     /// Maximum difference between a point's orientation and its line's, in degrees, in (0, 90].
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    pub max_angle: f64,
+    max_angle: f64,
     /// Keep the distortion centre at the image centre.
-    #[arg(long)]
-    pub no_center_opt: bool,
+    #[arg(long = "no-centre-opt", visible_alias = "no-center-opt")]
+    no_centre_opt: bool,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
-    pub vote_weight: VoteWeightArg,
+    vote_weight: VoteWeightArg,
 }
 
 #[derive(Args, Debug, Clone)]
-pub struct OutputArgs {
+struct OutputArgs {
     /// Write the outputs in this directory instead of next to each input.
     #[arg(short = 'o', long, value_name = "DIR")]
-    pub output_dir: Option<PathBuf>,
+    output_dir: Option<PathBuf>,
     /// Overwrite existing outputs.
     #[arg(long)]
-    pub force: bool,
+    force: bool,
     /// Skip inputs whose corrected image already exists (to resume an interrupted batch).
     #[arg(long, conflicts_with = "force")]
-    pub skip_existing: bool,
+    skip_existing: bool,
     /// How the corrected image fills the frame.
     #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
-    pub framing: FramingArg,
+    framing: FramingArg,
     /// Resampling filter.
     #[arg(long, value_enum, default_value_t = InterpolationArg::Bilinear)]
-    pub interpolation: InterpolationArg,
+    interpolation: InterpolationArg,
     /// Size of the corrected image, WxH (default: the input's).
     #[arg(long, value_name = "WxH")]
-    pub output_size: Option<cli::inputs::Size>,
+    output_size: Option<cli::inputs::Size>,
     /// JPEG quality of JPEG outputs, 1–100.
     #[arg(long, default_value_t = 95, value_parser = clap::value_parser!(u8).range(1..=100))]
-    pub quality: u8,
+    quality: u8,
 }
 
 #[derive(Args, Debug)]
@@ -276,19 +288,19 @@ enum Backend {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ModelArg {
+enum ModelArg {
     Division,
     Polynomial,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum VoteWeightArg {
+enum VoteWeightArg {
     DistanceAndAngle,
     Distance,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FramingArg {
+enum FramingArg {
     Authors,
     Same,
     Fit,
@@ -296,14 +308,14 @@ pub enum FramingArg {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum InterpolationArg {
+enum InterpolationArg {
     Bilinear,
     Bicubic,
     Lanczos3,
 }
 
 impl EstimationArgs {
-    pub fn params(&self) -> EstimateParams {
+    fn params(&self) -> EstimateParams {
         let mut p = EstimateParams::default();
         p.model = match self.model {
             ModelArg::Division => ModelKind::Division,
@@ -319,20 +331,15 @@ impl EstimationArgs {
             VoteWeightArg::DistanceAndAngle => VoteWeight::DistanceAndAngle,
             VoteWeightArg::Distance => VoteWeight::Distance,
         };
-        p.solver.optimize_center = !self.no_center_opt;
+        p.solver.optimize_center = !self.no_centre_opt;
         p
     }
 }
 
 impl OutputArgs {
-    pub fn correct_params(&self) -> straighten::CorrectParams {
-        straighten::CorrectParams {
-            framing: match self.framing {
-                FramingArg::Authors => Framing::Authors,
-                FramingArg::Same => Framing::Same,
-                FramingArg::Fit => Framing::Fit,
-                FramingArg::Fill => Framing::Fill,
-            },
+    fn correct_params(&self) -> CorrectParams {
+        CorrectParams {
+            framing: framing(self.framing),
             interpolation: match self.interpolation {
                 InterpolationArg::Bilinear => Interpolation::Bilinear,
                 InterpolationArg::Bicubic => Interpolation::Bicubic,
@@ -366,11 +373,108 @@ fn quiet_mesa_runtime_dir() -> Option<tempfile::TempDir> {
     Some(dir)
 }
 
+impl InputArgs {
+    fn spec(&self) -> InputSpec {
+        InputSpec { inputs: self.inputs.clone(), recursive: self.recursive, files_from: self.files_from.clone(), shard: self.shard }
+    }
+}
+
+impl ExportOpts {
+    fn spec(&self) -> ExportSpec {
+        ExportSpec { formats: self.export.iter().map(|f| f.format()).collect(), focal_px: self.focal, focal_mm: self.focal_mm }
+    }
+}
+
+fn framing(f: FramingArg) -> Framing {
+    match f {
+        FramingArg::Authors => Framing::Authors,
+        FramingArg::Same => Framing::Same,
+        FramingArg::Fit => Framing::Fit,
+        FramingArg::Fill => Framing::Fill,
+    }
+}
+
+/// The inputs, listed and their outputs planned.
+fn planned(input: &InputArgs, output_dir: Option<&std::path::Path>) -> Result<(Vec<Planned>, Vec<cli::error::Failure>), Usage> {
+    let (inputs, errors) = expand(&input.spec())?;
+    Ok((plan(&inputs, output_dir), errors))
+}
+
+fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
+    let p = e.params();
+    p.validate().map_err(Usage::Parameter)?;
+    Ok(p)
+}
+
+/// Run one command.
+fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Result<ExitCode, CliError> {
+    let timings = log.timings;
+    Ok(match command {
+        Command::Correct(a) => {
+            let params = validated(&a.estimation)?;
+            let correct = a.output.correct_params();
+            let exports = Exports::new(&a.exports.spec(), correct)?;
+            let (planned, list_errors) = planned(&a.input, a.output.output_dir.as_deref())?;
+            let o = &a.output;
+            let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force: o.force, quality: o.quality, timings };
+            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
+            run_batch(&task, batch, devices, jobs, log)
+        }
+        Command::Estimate(a) if a.joint => {
+            let input = a.input.spec();
+            let exports = a.exports.spec();
+            let task = JointTask {
+                input: &input,
+                params: a.estimation.params(),
+                json: a.json,
+                exports: &exports,
+                output_dir: a.output_dir.as_deref(),
+                force: a.force,
+            };
+            task.run(devices, log)
+        }
+        Command::Estimate(a) => {
+            let params = validated(&a.estimation)?;
+            let exports = Exports::new(&a.exports.spec(), CorrectParams::default())?;
+            let (planned, list_errors) = planned(&a.input, a.output_dir.as_deref())?;
+            let task = EstimateTask { params, exports, force: a.force, timings };
+            let batch = Batch { planned, list_errors, json: a.json, skip_existing: false, results_on_stdout: true, verb: "estimated" };
+            run_batch(&task, batch, devices, jobs, log)
+        }
+        Command::Apply(a) => {
+            let path = a.model.clone();
+            let text = std::fs::read_to_string(&path).map_err(|e| Usage::ModelUnreadable { path: path.clone(), reason: e.to_string() })?;
+            let model = parse_model(&text).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
+            if let Some((w, h)) = model.size {
+                model.model.check_invertible(w, h).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
+            }
+            let o = &a.output;
+            let (planned, list_errors) = planned(&a.input, o.output_dir.as_deref())?;
+            let task = ApplyTask {
+                model,
+                model_path: path,
+                correct: o.correct_params(),
+                force: o.force,
+                quality: o.quality,
+                timings,
+                plans: Mutex::new(HashMap::new()),
+            };
+            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
+            run_batch(&task, batch, devices, jobs, log)
+        }
+        Command::Export(a) => {
+            let correct = CorrectParams { framing: framing(a.framing), ..CorrectParams::default() };
+            let exports = ExportSpec { formats: a.to.iter().map(|f| f.format()).collect(), focal_px: a.focal, focal_mm: a.focal_mm };
+            ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct }.run(log)
+        }
+    })
+}
+
 fn main() -> ExitCode {
     // Parsed first: clap exits the process on --help and usage errors, before any drop.
     let cli = Cli::parse();
     let _runtime_dir = quiet_mesa_runtime_dir();
-    let log = cli::report::Log::new(cli.verbose, cli.quiet, cli.timings);
+    let log = Log::new(cli.verbose, cli.quiet, cli.timings);
     let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
     let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));
     let voter = match cli.voter {
@@ -378,36 +482,12 @@ fn main() -> ExitCode {
         Voter::Gpu => straighten::VoterChoice::Gpu,
         Voter::Cpu => straighten::VoterChoice::Cpu,
     };
-    let run = match cli.command {
-        Command::Correct(a) => cli::batch::Job::correct(a.input, a.estimation.params(), a.output, a.diagnostics, a.json, a.exports),
-        Command::Estimate(a) if a.joint => {
-            return cli::batch::joint_command(&a.input, a.estimation.params(), a.json, &a.exports, a.output_dir.as_deref(), a.force, choice, voter, &log);
-        }
-        Command::Estimate(a) => cli::batch::Job::estimate(a.input, a.estimation.params(), a.json, a.exports, a.output_dir, a.force),
-        Command::Apply(a) => cli::batch::Job::apply(a.input, a.model, a.output, a.json),
-        Command::Export(a) => {
-            let framing = OutputArgs {
-                output_dir: None,
-                force: false,
-                skip_existing: false,
-                framing: a.framing,
-                interpolation: InterpolationArg::Bilinear,
-                output_size: None,
-                quality: 95,
-            }
-            .correct_params();
-            let formats: Vec<_> = a.to.iter().map(|f| f.format()).collect();
-            return cli::batch::export_command(&a.model, &formats, a.output_dir.as_deref(), a.force, a.focal, a.focal_mm, framing, &log);
-        }
-    };
-    match run {
-        Ok(job) => {
-            let jobs = cli.jobs.map_or(3, usize::from);
-            job.run(choice, voter, jobs, &log)
-        }
-        Err(usage) => {
-            log.error(&usage);
-            ExitCode::from(2)
+    let jobs = cli.jobs.map_or(3, usize::from);
+    match run(cli.command, &Gpu { backend: choice, voter }, jobs, &log) {
+        Ok(code) => code,
+        Err(e) => {
+            log.error(&e.to_string());
+            ExitCode::from(e.exit_code())
         }
     }
 }

@@ -1,10 +1,11 @@
-//! Turning the command line's inputs into a deterministic list of image files.
+//! Turning the command line's inputs (files, directories, `--files-from`, `--shard`) into a
+//! deterministic list of image files.
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use super::super::InputArgs;
+use super::error::{Cause, Failure, Usage};
 
 /// `--shard K/N`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,6 +51,19 @@ impl FromStr for Size {
     }
 }
 
+/// What the command line names as input.
+#[derive(Clone, Debug, Default)]
+pub struct InputSpec {
+    /// Image files or directories.
+    pub inputs: Vec<PathBuf>,
+    /// Descend into subdirectories.
+    pub recursive: bool,
+    /// A file of more paths, one per line (`-`: standard input).
+    pub files_from: Option<PathBuf>,
+    /// Keep only this slice of the list.
+    pub shard: Option<Shard>,
+}
+
 /// File extensions taken from directories.
 pub const IMAGE_EXTENSIONS: &[&str] =
     &["png", "jpg", "jpeg", "tif", "tiff", "webp", "bmp", "gif", "tga", "pnm", "pbm", "pgm", "ppm", "qoi", "exr", "hdr", "ico", "dds", "ff", "avif"];
@@ -68,11 +82,11 @@ pub struct Input {
     pub relative_dir: PathBuf,
 }
 
-fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &mut Vec<String>) {
+fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &mut Vec<Failure>) {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) => {
-            errors.push(format!("{}: {e}", dir.display()));
+            errors.push(Failure { path: dir.to_path_buf(), cause: Cause::ListDirectory(e) });
             return;
         }
     };
@@ -90,19 +104,19 @@ fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &
     }
 }
 
-/// Expand files, directories and `--files-from`, then keep this shard. Errors reading a
-/// directory or the list are returned to be reported as failed inputs.
-pub fn expand(args: &InputArgs) -> Result<(Vec<Input>, Vec<String>), String> {
+/// Expand files, directories and `--files-from`, then keep this shard. Directories that cannot
+/// be read or hold no image are returned as failures, to be reported with the inputs.
+pub fn expand(args: &InputSpec) -> Result<(Vec<Input>, Vec<Failure>), Usage> {
     let mut listed: Vec<PathBuf> = args.inputs.clone();
     if let Some(list) = &args.files_from {
         let reader: Box<dyn BufRead> = if list.as_os_str() == "-" {
             Box::new(std::io::BufReader::new(std::io::stdin()))
         } else {
-            let f = std::fs::File::open(list).map_err(|e| format!("{}: {e}", list.display()))?;
+            let f = std::fs::File::open(list).map_err(|source| Usage::List { path: list.clone(), source })?;
             Box::new(std::io::BufReader::new(f))
         };
         for line in reader.lines() {
-            let line = line.map_err(|e| format!("{}: {e}", list.display()))?;
+            let line = line.map_err(|source| Usage::List { path: list.clone(), source })?;
             let t = line.trim_end_matches(['\r', '\n']);
             if !t.trim().is_empty() {
                 listed.push(PathBuf::from(t));
@@ -110,7 +124,7 @@ pub fn expand(args: &InputArgs) -> Result<(Vec<Input>, Vec<String>), String> {
         }
     }
     if listed.is_empty() {
-        return Err("no input images given (pass files, directories or --files-from LIST)".into());
+        return Err(Usage::NoInputs);
     }
     let mut out = Vec::new();
     let mut errors = Vec::new();
@@ -119,8 +133,7 @@ pub fn expand(args: &InputArgs) -> Result<(Vec<Input>, Vec<String>), String> {
             let before = out.len();
             walk(&p, Path::new(""), args.recursive, &mut out, &mut errors);
             if out.len() == before {
-                let hint = if args.recursive { "" } else { " (use --recursive for subdirectories)" };
-                errors.push(format!("{}: no images found in this directory{hint}", p.display()));
+                errors.push(Failure { path: p, cause: Cause::NoImages { recursive: args.recursive } });
             }
         } else {
             out.push(Input { path: p, relative_dir: PathBuf::new() });

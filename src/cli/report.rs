@@ -1,8 +1,31 @@
 //! What the command line prints: one-line errors, per-image lines or a progress bar on stderr,
-//! JSON lines on stdout in input order, and the summary line.
+//! JSON lines on stdout in input order, and the summary line. Every line goes through [`Log`],
+//! so that tests can capture what a run prints.
 
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
+
+use straighten::summary::FailureSummary;
+
+use super::error::Cause;
+
+/// Where the lines go: the process's standard streams, or (in tests) a buffer.
+#[derive(Clone, Debug)]
+enum Sink {
+    Std,
+    #[cfg(test)]
+    Capture(std::sync::Arc<std::sync::Mutex<Captured>>),
+}
+
+/// What a captured run printed.
+#[cfg(test)]
+#[derive(Clone, Debug, Default)]
+pub struct Captured {
+    /// Standard output.
+    pub out: String,
+    /// Standard error.
+    pub err: String,
+}
 
 /// Verbosity and where messages go.
 #[derive(Clone, Debug)]
@@ -15,30 +38,71 @@ pub struct Log {
     pub timings: bool,
     /// stderr is a terminal.
     pub tty: bool,
+    sink: Sink,
 }
 
 impl Log {
     /// From the global options.
     pub fn new(verbose: u8, quiet: bool, timings: bool) -> Self {
-        Log { verbose, quiet, timings, tty: std::io::stderr().is_terminal() }
+        Log { verbose, quiet, timings, tty: std::io::stderr().is_terminal(), sink: Sink::Std }
+    }
+
+    /// A log that keeps what it prints, for tests.
+    #[cfg(test)]
+    pub fn captured() -> (Self, std::sync::Arc<std::sync::Mutex<Captured>>) {
+        let c = std::sync::Arc::new(std::sync::Mutex::new(Captured::default()));
+        (Log { verbose: 0, quiet: false, timings: false, tty: false, sink: Sink::Capture(c.clone()) }, c)
+    }
+
+    /// One line on standard output.
+    pub fn out(&self, line: &str) {
+        match &self.sink {
+            Sink::Std => {
+                let mut out = std::io::stdout().lock();
+                let _ = writeln!(out, "{line}");
+                let _ = out.flush();
+            }
+            #[cfg(test)]
+            Sink::Capture(c) => {
+                if let Ok(mut c) = c.lock() {
+                    c.out.push_str(line);
+                    c.out.push('\n');
+                }
+            }
+        }
+    }
+
+    /// `straighten: line` on standard error.
+    fn err(&self, line: &str) {
+        match &self.sink {
+            Sink::Std => eprintln!("straighten: {line}"),
+            #[cfg(test)]
+            Sink::Capture(c) => {
+                if let Ok(mut c) = c.lock() {
+                    c.err.push_str("straighten: ");
+                    c.err.push_str(line);
+                    c.err.push('\n');
+                }
+            }
+        }
     }
 
     /// `straighten: message`, always.
     pub fn error(&self, msg: &str) {
-        eprintln!("straighten: {msg}");
+        self.err(msg);
     }
 
     /// A message unless `--quiet`.
     pub fn info(&self, msg: &str) {
         if !self.quiet {
-            eprintln!("straighten: {msg}");
+            self.err(msg);
         }
     }
 
     /// A message with `-v`.
     pub fn verbose(&self, msg: &str) {
         if self.verbose > 0 && !self.quiet {
-            eprintln!("straighten: {msg}");
+            self.err(msg);
         }
     }
 }
@@ -51,6 +115,15 @@ pub enum Outcome {
     Skipped { message: String },
     /// Failed; the reason and the JSON to print.
     Failed { reason: String, json: String },
+}
+
+impl Outcome {
+    /// The failure of input `name` for `cause`: its message and its JSON line.
+    pub fn failed(name: &str, cause: &Cause) -> Self {
+        let reason = cause.to_string();
+        let json = serde_json::to_string(&FailureSummary { input: name.to_string(), failed: true, reason: reason.clone() }).unwrap_or_default();
+        Outcome::Failed { reason, json }
+    }
 }
 
 /// Prints outcomes in input order, whatever order they arrive in, and counts them.
@@ -94,18 +167,17 @@ impl Collector {
     }
 
     fn emit(&mut self, name: &str, o: Outcome) {
-        let mut out = std::io::stdout().lock();
         match o {
             Outcome::Done { message, json, timings } => {
                 self.done += 1;
                 if self.json {
-                    let _ = writeln!(out, "{json}");
+                    self.log.out(&json);
                 }
                 if let Some(t) = timings {
                     self.print(&format!("{name}: {t}"));
                 }
                 if self.results_on_stdout && !self.json {
-                    let _ = writeln!(out, "{name}: {message}");
+                    self.log.out(&format!("{name}: {message}"));
                 } else if self.bar.is_none() && !self.log.quiet {
                     self.print(&format!("{name}: {message}"));
                 }
@@ -119,15 +191,11 @@ impl Collector {
             Outcome::Failed { reason, json } => {
                 self.failed += 1;
                 if self.json {
-                    let _ = writeln!(out, "{json}");
+                    self.log.out(&json);
                 }
-                match &self.bar {
-                    Some(b) => b.suspend(|| eprintln!("straighten: {name}: {reason}")),
-                    None => eprintln!("straighten: {name}: {reason}"),
-                }
+                self.print(&format!("{name}: {reason}"));
             }
         }
-        let _ = out.flush();
         if let Some(b) = &self.bar {
             b.inc(1);
         }
@@ -135,8 +203,8 @@ impl Collector {
 
     fn print(&self, line: &str) {
         match &self.bar {
-            Some(b) => b.suspend(|| eprintln!("straighten: {line}")),
-            None => eprintln!("straighten: {line}"),
+            Some(b) => b.suspend(|| self.log.error(line)),
+            None => self.log.error(line),
         }
     }
 
@@ -151,7 +219,7 @@ impl Collector {
                 parts.push(format!("{} skipped", self.skipped));
             }
             parts.push(format!("{} failed", self.failed));
-            eprintln!("straighten: {}", parts.join(", "));
+            self.log.error(&parts.join(", "));
         }
         (self.done, self.failed)
     }

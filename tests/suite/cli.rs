@@ -399,35 +399,6 @@ fn no_adapter_says_how_to_get_one() {
 }
 
 #[test]
-fn a_lost_device_is_replaced_and_the_batch_goes_on() {
-    if gpu().is_none() {
-        return;
-    }
-    let d = tempdir();
-    let p = d.path();
-    for i in 0..3 {
-        save(&photo(30 + i), &p.join(format!("f{i}.png")));
-    }
-    let start = std::time::Instant::now();
-    let r = run_in(p, &["correct", "f0.png", "f1.png", "f2.png"], &[("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER", "1")]);
-    assert!(start.elapsed().as_secs() < 120, "never hangs");
-    // The loss is reported, the images in flight are done again on a new device, and every image
-    // is corrected.
-    assert!(r.stderr.contains("the GPU device was lost; continuing on a new device"), "{}", r.stderr);
-    assert_eq!(r.code, 0, "{}", r.stderr);
-    assert!(r.stderr.contains("3 corrected, 0 failed"), "{}", r.stderr);
-    assert!((0..3).all(|i| p.join(format!("f{i}_corrected.png")).exists()));
-    // With one image at a time, too.
-    for i in 0..3 {
-        std::fs::remove_file(p.join(format!("f{i}_corrected.png"))).unwrap();
-        std::fs::remove_file(p.join(format!("f{i}.json"))).unwrap();
-    }
-    let r = run_in(p, &["correct", "-j", "1", "f0.png", "f1.png", "f2.png"], &[("STRAIGHTEN_TEST_LOSE_DEVICE_AFTER", "1")]);
-    assert_eq!(r.code, 0, "{}", r.stderr);
-    assert!(r.stderr.contains("continuing on a new device") && r.stderr.contains("3 corrected, 0 failed"), "{}", r.stderr);
-}
-
-#[test]
 fn help_documents_the_exit_status() {
     let d = tempdir();
     let r = run_in(d.path(), &["--help"], &[]);

@@ -1,0 +1,62 @@
+//! `straighten export`: a saved model converted for other tools, written through the
+//! scheduler's writer (all files or none, never over an existing one without `--force`).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use straighten::summary::parse_model;
+use straighten::CorrectParams;
+
+use super::super::error::{CliError, Failure, Usage};
+use super::super::names::{parent_or_dot, Planned};
+use super::super::report::Log;
+use super::super::scheduler::{write, WriteJob};
+use super::{ExportSpec, Exports};
+
+/// What `export` was asked.
+pub struct ExportTask<'a> {
+    /// The model file.
+    pub model: &'a Path,
+    /// Formats and focal lengths.
+    pub exports: &'a ExportSpec,
+    /// `-o`.
+    pub output_dir: Option<&'a Path>,
+    /// `--force`.
+    pub force: bool,
+    /// The framing the STMaps refer to.
+    pub correct: CorrectParams,
+}
+
+impl ExportTask<'_> {
+    /// Run and return the exit status.
+    pub fn run(&self, log: &Log) -> ExitCode {
+        match self.try_run() {
+            Ok(lines) => {
+                for l in lines {
+                    log.out(&l);
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                log.error(&e.to_string());
+                ExitCode::from(e.exit_code())
+            }
+        }
+    }
+
+    fn try_run(&self) -> Result<Vec<String>, CliError> {
+        let path = self.model.to_path_buf();
+        let text = std::fs::read_to_string(&path).map_err(|e| Usage::ModelUnreadable { path: path.clone(), reason: straighten::io::io_reason(&e) })?;
+        let m = parse_model(&text).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
+        let Some((w, h)) = m.size else { return Err(Usage::NoSize { path }.into()) };
+        let exports = Exports::new(self.exports, self.correct)?;
+        let dir: PathBuf = self.output_dir.map_or_else(|| parent_or_dot(&path), Path::to_path_buf);
+        let stem = path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
+        let p = Planned { input: path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
+        let fail = |cause| CliError::Failed(Failure { path: path.clone(), cause });
+        let (files, notes) = exports.files(&m.model, w, h, &p).map_err(fail)?;
+        let names: Vec<String> = files.iter().map(|f| f.path.display().to_string()).collect();
+        write(&WriteJob { input: path.clone(), files, force: self.force, message: String::new(), json: String::new(), timings: None }).map_err(fail)?;
+        Ok(names.iter().zip(notes.iter().chain(std::iter::repeat(&String::new()))).map(|(n, note)| format!("{n}: {note}")).collect())
+    }
+}

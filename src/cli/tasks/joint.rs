@@ -1,0 +1,127 @@
+//! `straighten estimate --joint`: one model fitted to the lines of all the images (the same
+//! lens, the same size), through the scheduler's decoders, device and writer.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use image::DynamicImage;
+
+use straighten::{CorrectParams, EstimateParams};
+
+use super::super::engine::Devices;
+use super::super::error::{CliError, Usage};
+use super::super::inputs::{expand, InputSpec};
+use super::super::names::{parent_or_dot, Planned};
+use super::super::report::Log;
+use super::super::scheduler::{write, Scheduler, WriteJob};
+use super::{ExportSpec, Exports};
+
+/// What `estimate --joint` was asked.
+pub struct JointTask<'a> {
+    /// The inputs.
+    pub input: &'a InputSpec,
+    /// Estimation parameters.
+    pub params: EstimateParams,
+    /// `--json`.
+    pub json: bool,
+    /// `--export`.
+    pub exports: &'a ExportSpec,
+    /// `-o`.
+    pub output_dir: Option<&'a Path>,
+    /// `--force`.
+    pub force: bool,
+}
+
+impl JointTask<'_> {
+    /// Run and return the exit status.
+    pub fn run(&self, devices: &dyn Devices, log: &Log) -> ExitCode {
+        match self.try_run(devices, log) {
+            Ok(code) => code,
+            Err(e) => {
+                log.error(&e.to_string());
+                ExitCode::from(e.exit_code())
+            }
+        }
+    }
+
+    fn try_run(&self, devices: &dyn Devices, log: &Log) -> Result<ExitCode, CliError> {
+        self.params.validate().map_err(Usage::Parameter)?;
+        let exports = Exports::new(self.exports, CorrectParams::default())?;
+        let (inputs, list_errors) = expand(self.input)?;
+        for e in &list_errors {
+            log.error(&e.to_string());
+        }
+        let sched = Scheduler::open(devices, 1, log).map_err(CliError::Device)?;
+        let paths: Vec<&Path> = inputs.iter().map(|i| i.path.as_path()).collect();
+        let mut images = Vec::new();
+        for (path, decoded) in paths.iter().zip(sched.decode_all(&paths)) {
+            match decoded {
+                Ok(d) => images.push(d.image),
+                Err(cause) => return Err(super::super::error::Failure { path: path.to_path_buf(), cause }.into()),
+            }
+        }
+        let refs: Vec<&DynamicImage> = images.iter().collect();
+        let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
+        let e = match sched.on_device(&|c| c.estimate_joint(&refs, &self.params).map_err(Into::into), &|| ()) {
+            Ok(e) => e,
+            Err(err) => {
+                log.error(&format!("{}: {err}", names.join(", ")));
+                if self.json {
+                    log.out(&serde_json::json!({"inputs": names, "failed": true, "reason": err.to_string()}).to_string());
+                }
+                return Ok(ExitCode::from(1));
+            }
+        };
+        let mut outputs = Vec::new();
+        let mut notes = Vec::new();
+        if !exports.is_empty() {
+            let first = &inputs[0];
+            let dir = self.output_dir.map_or_else(|| parent_or_dot(&first.path), Path::to_path_buf);
+            let stem = first.path.file_stem().map_or_else(|| "joint".to_string(), |s| format!("{}_joint", s.to_string_lossy()));
+            let p = Planned { input: first.path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
+            let done = exports.files(&e.model, e.width, e.height, &p).and_then(|(files, no)| {
+                outputs = files.iter().map(|f| f.path.display().to_string()).collect();
+                notes = no;
+                write(&WriteJob { input: p.input.clone(), files, force: self.force, message: String::new(), json: String::new(), timings: None })
+            });
+            if let Err(cause) = done {
+                log.error(&cause.to_string());
+                return Ok(ExitCode::from(1));
+            }
+        }
+        let per_image: Vec<serde_json::Value> =
+            names.iter().zip(&e.lines).map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)})).collect();
+        let lines: usize = e.lines.iter().map(Vec::len).sum();
+        let points: usize = e.lines.iter().map(|l| straighten::solver::count_points(l)).sum();
+        let mut obj = serde_json::json!({
+            "inputs": names,
+            "width": e.width,
+            "height": e.height,
+            "model": straighten::summary::ModelSummary::new(&e.model, e.width, e.height),
+            "lines": lines,
+            "points": points,
+            "error": e.error,
+            "hough_p": e.report.first_p,
+            "rounds": e.report.rounds,
+            "images": per_image,
+        });
+        if !outputs.is_empty() {
+            obj["outputs"] = serde_json::json!(outputs);
+        }
+        let (p1, p2) = e.model.normalized(e.width, e.height);
+        if self.json {
+            log.out(&obj.to_string());
+        } else {
+            log.out(&format!(
+                "{} images: {lines} lines, {points} points, {} p1 = {p1:.4} p2 = {p2:.4}, centre ({:.1}, {:.1}), error {:.3}{}",
+                names.len(),
+                e.model.kind,
+                e.model.cx,
+                e.model.cy,
+                e.error,
+                if notes.is_empty() { String::new() } else { format!("; {}", notes.join("; ")) }
+            ));
+        }
+        Ok(ExitCode::SUCCESS)
+    }
+}

@@ -1,0 +1,176 @@
+//! The work of each command, as tasks of the one scheduler: `correct`, `estimate` and `apply`
+//! ([`images`]) run per image; `estimate --joint` ([`joint`]) over all images at once; `export`
+//! ([`export`]) converts a model file. This module holds what they share: the exports, the batch
+//! driver (skipping, the device, the summary) and the lines they print.
+
+pub mod export;
+pub mod images;
+pub mod joint;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use straighten::export::{ExportFormat, ExportOptions};
+use straighten::{CorrectParams, DistortionModel, Estimate};
+
+use super::engine::Devices;
+use super::error::{Cause, Failure, Usage};
+use super::names::Planned;
+use super::report::{Collector, Log, Outcome};
+use super::scheduler::{Content, ImageTask, OutFile, Scheduler};
+
+/// The exports asked for (`--export`, `export --to`).
+#[derive(Clone, Debug, Default)]
+pub struct ExportSpec {
+    /// The formats, in the order given.
+    pub formats: Vec<ExportFormat>,
+    /// `--focal`.
+    pub focal_px: Option<f64>,
+    /// `--focal-mm`.
+    pub focal_mm: Option<f64>,
+}
+
+/// Validated exports.
+pub struct Exports {
+    formats: Vec<ExportFormat>,
+    options: ExportOptions,
+}
+
+impl Exports {
+    /// Check the focal lengths.
+    pub fn new(spec: &ExportSpec, correct: CorrectParams) -> Result<Self, Usage> {
+        for (name, v) in [("focal", spec.focal_px), ("focal-mm", spec.focal_mm)] {
+            if let Some(value) = v {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(Usage::NotPositive { name, value });
+                }
+            }
+        }
+        Ok(Exports { formats: spec.formats.clone(), options: ExportOptions { focal_px: spec.focal_px, focal_mm: spec.focal_mm, correct } })
+    }
+
+    /// No export asked for.
+    pub fn is_empty(&self) -> bool {
+        self.formats.is_empty()
+    }
+
+    /// The model in every format, as files named after `p`, and each format's note.
+    pub fn files(&self, model: &DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<OutFile>, Vec<String>), Cause> {
+        let mut files = Vec::new();
+        let mut notes = Vec::new();
+        for &f in &self.formats {
+            let e = straighten::export::export(model, w, h, f, &self.options)?;
+            for file in e.files {
+                files.push(OutFile { path: p.with_suffix(&file.suffix), content: Content::Bytes(file.bytes) });
+            }
+            notes.push(e.summary);
+        }
+        Ok((files, notes))
+    }
+}
+
+/// A batch of inputs, planned.
+pub struct Batch {
+    /// Where each input's outputs go.
+    pub planned: Vec<Planned>,
+    /// Directories that failed while listing the inputs.
+    pub list_errors: Vec<Failure>,
+    /// `--json`.
+    pub json: bool,
+    /// `--skip-existing`.
+    pub skip_existing: bool,
+    /// The per-image line is the result (`estimate`): on stdout.
+    pub results_on_stdout: bool,
+    /// `corrected` or `estimated`, for the summary.
+    pub verb: &'static str,
+}
+
+/// Run `task` over a batch and return the exit status.
+pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs: usize, log: &Log) -> ExitCode {
+    let total = batch.planned.len();
+    let mut collector = Collector::new(log, batch.json, total + batch.list_errors.len());
+    collector.results_on_stdout = batch.results_on_stdout;
+    // Inputs that need no device: existing outputs.
+    let mut todo: Vec<usize> = Vec::new();
+    for (i, p) in batch.planned.iter().enumerate() {
+        if batch.skip_existing && p.corrected().exists() {
+            collector.push(i, p.input.display().to_string(), Outcome::Skipped { message: format!("skipped, {} exists", p.corrected().display()) });
+        } else {
+            todo.push(i);
+        }
+    }
+    if !todo.is_empty() {
+        match Scheduler::open(devices, jobs, log) {
+            Ok(s) => collector = s.each(task, &batch.planned, &todo, collector),
+            Err(e) => {
+                log.error(&e.to_string());
+                return ExitCode::from(1);
+            }
+        }
+    }
+    for (k, f) in batch.list_errors.iter().enumerate() {
+        let name = f.path.display().to_string();
+        collector.push(total + k, name.clone(), Outcome::failed(&name, &f.cause));
+    }
+    let (_, failures) = collector.finish(batch.verb);
+    if failures > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// The one-line result of an estimate.
+pub fn describe(e: &Estimate) -> String {
+    let (p1, p2) = e.normalized();
+    format!(
+        "{} lines, {} points, {} p1 = {:.4} p2 = {:.4}, centre ({:.1}, {:.1}), error {:.3}",
+        e.lines.len(),
+        e.point_count(),
+        e.model.kind,
+        p1,
+        p2,
+        e.model.cx,
+        e.model.cy,
+        e.error
+    )
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.1}", d.as_secs_f64() * 1e3)
+}
+
+/// The `--timings` line of an estimate (and of its correction).
+pub fn timings_line(e: &Estimate, decode: Duration, correct: Option<(Duration, Option<Duration>)>) -> String {
+    let t = &e.report.timings;
+    let kernel = |g: Option<Duration>| g.map_or(String::new(), |g| format!(" (kernels {} ms)", ms(g)));
+    let mut s = format!(
+        "decode {} ms, gradient {} ms{}, canny {} ms ({} edge points), cleaning {} ms ({} left), first hough {} ms, optimisation {} ms (of which hough {} ms)",
+        ms(decode),
+        ms(t.gradient),
+        kernel(t.gradient_gpu),
+        ms(t.canny),
+        e.report.canny_points,
+        ms(t.cleaning),
+        e.report.edge_points,
+        ms(t.first_hough),
+        ms(t.optimisation),
+        ms(t.refinement_hough)
+    );
+    if let Some((c, g)) = correct {
+        s += &format!(", correct {} ms{}", ms(c), kernel(g));
+    }
+    s
+}
+
+/// The `--timings` line of `apply`.
+pub fn apply_timings_line(decode: Duration, correct: Duration, kernel: Option<Duration>) -> String {
+    let gpu = kernel.map_or(String::new(), |g| format!(" (kernel {:.1} ms)", g.as_secs_f64() * 1e3));
+    format!("decode {} ms, correct {} ms{gpu}", ms(decode), ms(correct))
+}
+
+/// Paths as printed.
+pub fn shown(paths: &[PathBuf]) -> Vec<String> {
+    paths.iter().map(|p| p.display().to_string()).collect()
+}
