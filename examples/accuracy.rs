@@ -33,10 +33,11 @@ struct Args {
     json: Option<PathBuf>,
     save: Option<PathBuf>,
     list: bool,
+    max_uncertainty: Option<f64>,
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { only: None, model: "true".into(), max_pixels: None, csv: None, json: None, save: None, list: false };
+    let mut a = Args { only: None, model: "true".into(), max_pixels: None, csv: None, json: None, save: None, list: false, max_uncertainty: None };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
@@ -48,6 +49,7 @@ fn parse() -> Result<Args, String> {
             "--json" => a.json = Some(value()?.into()),
             "--save" => a.save = Some(value()?.into()),
             "--list" => a.list = true,
+            "--max-uncertainty" => a.max_uncertainty = Some(value()?.parse().map_err(|e| format!("--max-uncertainty: {e}"))?),
             "-h" | "--help" => {
                 return Err(
                     "usage: accuracy [--only NAMES] [--model true|division|polynomial|both] [--max-pixels N] [--csv FILE] [--json FILE] [--save DIR] [--list]"
@@ -97,7 +99,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let corrector = Corrector::new()?;
     let adapter = corrector.context().describe();
     println!("adapter: {adapter}; {} scenes", specs.len());
-    let params = EstimateParams::default();
+    let params = EstimateParams { max_uncertainty_px: args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px), ..EstimateParams::default() };
     let start = Instant::now();
     let mut records = Vec::new();
     let mut render_s = 0.0;

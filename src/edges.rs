@@ -33,6 +33,10 @@ pub struct Edges {
     pub thresholds: (f32, f32),
     /// Cleaned edge points, in raster order.
     pub points: Vec<EdgePoint>,
+    /// The image area found inside a constant surround ([`crate::frame`]), when looked for.
+    pub area: crate::frame::ImageArea,
+    /// Edge points dropped on the rim of that area.
+    pub rim_points: usize,
 }
 
 /// Filter constants of the recursive Gaussian (Alvarez–Mazorra, ref. [6] of the paper): each of

@@ -87,6 +87,18 @@ pub enum Error {
         /// Why, in words (for example "no lines found").
         reason: String,
     },
+    /// The estimate was made but fails a test of plausibility (the gate of
+    /// [`crate::estimate`]): it is refused rather than returned.
+    #[error("unreliable estimate: {reason}")]
+    Unreliable {
+        /// The test that failed: `"non-finite model"`, `"centre outside the image"`,
+        /// `"uncertainty undefined"`, `"centre uncertainty"` or `"edge uncertainty"`.
+        test: &'static str,
+        /// The figure that failed it (pixels for the uncertainties; NaN where there is none).
+        figure: f64,
+        /// The whole reason in words, with the figure and the bound.
+        reason: String,
+    },
     /// The distortion model is not one-to-one over the image, so it cannot be inverted.
     #[error("the {kind} model (k1 = {k1:e}, k2 = {k2:e}) is not invertible over a {width}x{height} image")]
     NotInvertible {

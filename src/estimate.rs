@@ -8,12 +8,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::edges::{EdgePoint, Edges};
 use crate::error::{Error, Result};
+use crate::gate;
 use crate::hough::{self, HoughCall, HoughResult, HoughVoter};
 use crate::lines::LinePoints;
 use crate::model::{image_centre, DistortionModel};
 use crate::optimise;
-use crate::params::EstimateParams;
-use crate::solver;
+use crate::params::{CentreStrategy, EstimateParams};
+use crate::solver::{self, Unknowns};
+use crate::uncertainty::{self, Uncertainty};
 
 /// Wall time of each stage of an estimate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -53,10 +55,30 @@ pub struct EstimateReport {
     pub rounds: u32,
     /// Point count after each round.
     pub round_points: Vec<usize>,
+    /// Whether the pincushion search voted the slices below p = 0 (`report.slice_scores` are
+    /// then those slices' when one of them won).
+    pub pincushion_searched: bool,
+    /// Each round of Alg. 5 in detail.
+    pub round_details: Vec<RoundDetail>,
     /// Newton iterations over all minimisations.
     pub newton_iterations: u32,
     /// Stage timings.
     pub timings: Timings,
+}
+
+/// One round of Alg. 5: the minimisation, then the one-slice Hough call with its model.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundDetail {
+    /// The model the minimisation reached.
+    pub model: DistortionModel,
+    /// E (eq. 5) on the round's lines before and after the minimisation.
+    pub energy_before: f64,
+    /// See `energy_before`.
+    pub energy_after: f64,
+    /// Newton steps accepted.
+    pub accepted: u32,
+    /// Points the Hough call then found.
+    pub points: usize,
 }
 
 /// The result of an estimate.
@@ -75,6 +97,9 @@ pub struct Estimate {
     /// Mean squared distance from the corrected points to their lines (E of eq. 5 over the
     /// number of points) for the final model.
     pub error: f64,
+    /// Standard errors of the model ([`crate::uncertainty`]); `None` when undefined, which only an
+    /// estimate with the gate disabled can be.
+    pub uncertainty: Option<Uncertainty>,
     /// How it went.
     pub report: EstimateReport,
 }
@@ -101,6 +126,7 @@ pub fn estimate_from_edges(edges: &Edges, params: &EstimateParams, voter: &dyn H
         lines: j.lines.pop().unwrap_or_default(),
         edges: edges.points.clone(),
         error: j.error,
+        uncertainty: j.uncertainty,
         report: j.report,
     })
 }
@@ -118,9 +144,15 @@ pub struct JointEstimate {
     pub lines: Vec<Vec<LinePoints>>,
     /// Mean squared distance from the corrected points to their lines (Alg. 5), over all images.
     pub error: f64,
+    /// Standard errors of the model ([`crate::uncertainty`]); `None` when undefined, which only an
+    /// estimate with the gate disabled can be.
+    pub uncertainty: Option<Uncertainty>,
     /// How it went (counts summed over the images).
     pub report: EstimateReport,
 }
+
+/// How many slices below p = 0 the pincushion search votes (p = −0.1 … −0.5 at the default step).
+pub const PINCUSHION_SLICES: usize = 5;
 
 /// Stages 2 and 3 for several images of one lens: in the first Hough call the reliability v_i of
 /// a slice is summed over the images and the best slice is common; every image keeps its own
@@ -148,12 +180,30 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let t = Instant::now();
     let identity = DistortionModel::identity(kind, cx, cy);
     let slices = params.hough.slices();
-    let call = HoughCall { initial: identity, kind, slices: &slices, params: &params.hough, width, height };
-    let votes: Vec<hough::HoughVotes> = sets.iter().map(|e| hough::hough_votes(&e.points, &call, voter)).collect::<Result<_>>()?;
-    let mut total = vec![0.0; slices.len()];
-    for v in &votes {
-        for (t, s) in total.iter_mut().zip(v.scores()) {
-            *t += s;
+    let vote = |slices: &[f64]| -> Result<(Vec<hough::HoughVotes>, Vec<f64>)> {
+        let call = HoughCall { initial: identity, kind, slices, params: &params.hough, width, height };
+        let votes: Vec<hough::HoughVotes> = sets.iter().map(|e| hough::hough_votes(&e.points, &call, voter)).collect::<Result<_>>()?;
+        let mut total = vec![0.0; slices.len()];
+        for v in &votes {
+            for (t, s) in total.iter_mut().zip(v.scores()) {
+                *t += s;
+            }
+        }
+        Ok((votes, total))
+    };
+    let (mut votes, mut total) = vote(&slices)?;
+    let mut slices = slices;
+    // Pincushion search (not in the paper, whose range starts at p = 0): when v_i still rises
+    // towards p = 0, the data asks for p < 0, and the slices below 0 are voted too; they win if
+    // one of them is more reliable than every slice of the range.
+    if params.hough.search_pincushion && params.hough.p_min == 0.0 && params.hough.p_step > 0.0 && total.len() >= 2 && total[0] >= total[1] {
+        let below: Vec<f64> = (1..=PINCUSHION_SLICES).rev().map(|k| -(k as f64) * params.hough.p_step).collect();
+        let (neg_votes, neg_total) = vote(&below)?;
+        let best_here = total[hough::best_of(&total)];
+        let best_below = neg_total[hough::best_of(&neg_total)];
+        report.pincushion_searched = true;
+        if best_below > best_here {
+            (votes, total, slices) = (neg_votes, neg_total, below);
         }
     }
     let best = hough::best_of(&total);
@@ -181,6 +231,10 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     // Alg. 5: the energy reached by the minimisation that gave the best model, over the number
     // of points of its lines.
     let error = final_error / points as f64;
+    let unknowns = if params.solver.centre == CentreStrategy::Fixed { Unknowns::Distortion } else { Unknowns::DistortionAndCentre };
+    let all: Vec<LinePoints> = lines.iter().flatten().cloned().collect();
+    let uncertainty = uncertainty::uncertainty(&model, &all, width, height, &first_set.area, unknowns);
+    gate::check(&model, uncertainty.as_ref(), width, height, params)?;
     report.timings = timings;
-    Ok(JointEstimate { model, width, height, lines, error, report })
+    Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })
 }

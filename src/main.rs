@@ -196,6 +196,10 @@ struct EstimationArgs {
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
     vote_weight: VoteWeightArg,
+    /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
+    /// (default: 2 % of the image diagonal for the centre, 20 % for the edge; `inf` disables it).
+    #[arg(long, value_name = "PX", allow_negative_numbers = true)]
+    max_uncertainty: Option<f64>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -334,6 +338,7 @@ impl EstimationArgs {
         if self.no_centre_opt {
             p.solver.centre = straighten::CentreStrategy::Fixed;
         }
+        p.max_uncertainty_px = self.max_uncertainty;
         p
     }
 }

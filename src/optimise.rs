@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::edges::Edges;
 use crate::error::Result;
-use crate::estimate::{EstimateReport, Timings};
+use crate::estimate::{EstimateReport, RoundDetail, Timings};
 use crate::hough::{self, HoughCall, HoughResult, HoughVoter};
 use crate::lines::LinePoints;
 use crate::model::DistortionModel;
@@ -56,12 +56,15 @@ pub fn iterative_optimisation(
     let mut best_lines = lines.clone();
     let mut final_error = solver::energy(&flat(&lines), &previous_model);
     let mut num_points = count(&lines);
+    // The most points any Hough call found (for the tolerance rule below).
+    let mut most_points = num_points;
     let mut best_points = num_points;
     let mut next_points = num_points;
     let mut fails = 0;
     let mut rounds = 0;
     while (next_points as f64 > num_points as f64 * (1.0 + s.growth_tolerance) || fails < s.max_fails) && rounds < s.max_rounds {
         rounds += 1;
+        let energy_before = solver::energy(&flat(&lines), &previous_model);
         let m: Minimisation = minimise(&previous_model, &flat(&lines), width, height, s.centre, s);
         report.newton_iterations += m.iterations;
         previous_model = m.model;
@@ -70,15 +73,23 @@ pub fn iterative_optimisation(
         let found: Vec<Vec<LinePoints>> = sets.iter().map(|e| hough::hough(&e.points, &refinement, voter).map(|r| r.lines)).collect::<Result<_>>()?;
         timings.refinement_hough += t.elapsed();
         let local = count(&found);
+        // Alg. 5 keeps a round only if its Hough call finds more points than any before. Once
+        // the count saturates (at max_lines, or every line found), a better model finds about
+        // as many, and Alg. 5 discards every later round: on chicago.png it returns the
+        // one-parameter model of the first Hough call untouched. We also keep a round whose
+        // count is within the growth tolerance (1 %) of the most found so far, so that the
+        // later, more refined model of a saturated count wins. Not in the paper.
+        let tie = local as f64 >= most_points as f64 * (1.0 - s.growth_tolerance);
+        most_points = most_points.max(local);
         report.round_points.push(local);
-        if local > next_points {
-            if local > best_points {
-                best_lines = found.clone();
-                best_points = local;
-                best_model = previous_model;
-                final_error = m.energy;
-            }
-        } else {
+        report.round_details.push(RoundDetail { model: m.model, energy_before, energy_after: m.energy, accepted: m.accepted, points: local });
+        if (local > next_points && local > best_points) || tie {
+            best_lines = found.clone();
+            best_points = local;
+            best_model = previous_model;
+            final_error = m.energy;
+        }
+        if local <= next_points {
             fails += 1;
         }
         num_points = next_points;
@@ -93,5 +104,24 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
     match strategy {
         CentreStrategy::Fixed => solver::minimise(model, lines, width, height, Unknowns::Distortion, s),
         CentreStrategy::Free => solver::minimise(model, lines, width, height, Unknowns::DistortionAndCentre, s),
+        CentreStrategy::Guarded => {
+            let fixed = solver::minimise(model, lines, width, height, Unknowns::Distortion, s);
+            let free = solver::minimise(&fixed.model, lines, width, height, Unknowns::DistortionAndCentre, s);
+            authors_guard(fixed, free, width, height)
+        }
+    }
+}
+
+/// The authors' guard on a minimisation with the centre free (their implementation, not the
+/// paper): `free` was started from `fixed`, the result with the centre fixed; the fixed-centre
+/// result stands if the free centre moved more than 0.2·W or 0.2·H from it, or if the free model
+/// is not one-to-one over the image. Iterations are summed either way.
+pub fn authors_guard(fixed: Minimisation, free: Minimisation, width: u32, height: u32) -> Minimisation {
+    let iterations = fixed.iterations + free.iterations;
+    let ran_off = (free.model.cx - fixed.model.cx).abs() > 0.2 * f64::from(width) || (free.model.cy - fixed.model.cy).abs() > 0.2 * f64::from(height);
+    if ran_off || !free.model.is_invertible(width, height) {
+        Minimisation { iterations, ..fixed }
+    } else {
+        Minimisation { iterations, accepted: fixed.accepted + free.accepted, ..free }
     }
 }

@@ -56,6 +56,10 @@ pub struct CleanParams {
     pub isolated_min_neighbors: u32,
     /// Passes of isolated-point removal (Alg. 3 allows 4).
     pub isolated_passes: u32,
+    /// Edge points within this many pixels of the rim of a constant surround (a circular
+    /// fisheye's black border, letterboxing: [`crate::frame`]) are dropped; 0 keeps them. Not in
+    /// the paper.
+    pub rim_margin_px: f64,
 }
 
 impl Default for CleanParams {
@@ -67,6 +71,7 @@ impl Default for CleanParams {
             min_point_distance_px: 1,
             isolated_min_neighbors: 2,
             isolated_passes: 4,
+            rim_margin_px: 8.0,
         }
     }
 }
@@ -113,6 +118,9 @@ pub struct HoughParams {
     pub min_line_score: f64,
     /// Weight of a vote.
     pub vote_weight: VoteWeight,
+    /// With `p_min` = 0: when v_i rises towards p = 0, also vote p = −0.1 … −0.5 (pincushion).
+    /// Not in the paper. Default on.
+    pub search_pincushion: bool,
 }
 
 impl Default for HoughParams {
@@ -129,6 +137,7 @@ impl Default for HoughParams {
             min_peak_score: 10.0,
             min_line_score: 20.0,
             vote_weight: VoteWeight::DistanceAndAngle,
+            search_pincushion: true,
         }
     }
 }
@@ -168,8 +177,12 @@ pub enum CentreStrategy {
     Fixed,
     /// The centre is optimised with p1 and p2 in every minimisation (Alg. 7 as the paper writes
     /// it), unguarded.
-    #[default]
     Free,
+    /// The authors' guard (their implementation, not the paper): every minimisation first solves
+    /// p1, p2 with the centre fixed, then all four from there, and keeps the fixed-centre result
+    /// if the centre moved more than 0.2·W or 0.2·H or the model is not invertible.
+    #[default]
+    Guarded,
 }
 
 /// Stage 3, the iterative optimisation (§2.3, Alg. 5, 7, 20, 21).
@@ -200,7 +213,7 @@ pub struct SolverParams {
 impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
-            centre: CentreStrategy::Free,
+            centre: CentreStrategy::Guarded,
             h_p: 1e-4,
             h_centre_px: 1e-2,
             gamma: 10.0,
@@ -227,6 +240,11 @@ pub struct EstimateParams {
     pub hough: HoughParams,
     /// Iterative optimisation.
     pub solver: SolverParams,
+    /// The gate on the result ([`crate::gate`]): an estimate whose centre or edge uncertainty
+    /// ([`crate::uncertainty`]) exceeds this many pixels is refused as unreliable. `None`: 2 % of
+    /// the image diagonal for the centre, 20 % for the edge; infinity disables the bound (the
+    /// other tests of the gate remain).
+    pub max_uncertainty_px: Option<f64>,
 }
 
 fn check_finite(name: &'static str, v: f64) -> Result<()> {
@@ -323,6 +341,11 @@ impl EstimateParams {
         check_positive("gamma", s.gamma)?;
         check_positive("tolerance", s.tolerance)?;
         check_positive("growth-tolerance", s.growth_tolerance)?;
+        if let Some(u) = self.max_uncertainty_px {
+            if !(u > 0.0) {
+                return Err(Error::param("max-uncertainty", u, "must be a positive number of pixels (inf disables the bound)"));
+            }
+        }
         Ok(())
     }
 }

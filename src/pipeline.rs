@@ -13,6 +13,7 @@ pub use crate::edges::GreyImage;
 use crate::edges::{self, Edges, RecursiveGaussian};
 use crate::error::{Error, Result};
 pub use crate::estimate::{estimate_from_edges, estimate_joint_from_edges, Estimate, EstimateReport, JointEstimate, Timings};
+use crate::frame;
 use crate::gpu::edges::EdgeKernels;
 use crate::gpu::hough::GpuHough;
 use crate::gpu::remap::RemapKernels;
@@ -161,6 +162,11 @@ impl Corrector {
         timings.canny = t.elapsed();
         let t = Instant::now();
         edges::clean(&mut e, &params.clean);
+        if params.clean.rim_margin_px > 0.0 {
+            let area = frame::find_image_area(grey);
+            e.rim_points = frame::drop_rim_points(&mut e.points, &area, params.clean.rim_margin_px);
+            e.area = area;
+        }
         timings.cleaning = t.elapsed();
         Ok(e)
     }

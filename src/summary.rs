@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::estimate::Estimate;
 use crate::model::{DistortionModel, ModelKind};
+use crate::uncertainty::Uncertainty;
 
 /// A model with its normalised parameters (eq. 12–15) for the image it belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -56,6 +57,10 @@ pub struct EstimateSummary {
     pub points: usize,
     /// Mean squared distance from the corrected points to their lines (Alg. 5).
     pub error: f64,
+    /// One-sigma standard errors of the centre and of the farthest corner's corrected position,
+    /// in pixels ([`crate::uncertainty`]); absent when undefined.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub uncertainty: Option<Uncertainty>,
     /// Normalised distortion parameter of the best slice of the first Hough call.
     pub hough_p: f64,
     /// Rounds of the iterative optimisation.
@@ -76,6 +81,7 @@ impl EstimateSummary {
             lines: e.lines.len(),
             points: e.point_count(),
             error: e.error,
+            uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
             rounds: e.report.rounds,
             outputs: Vec::new(),

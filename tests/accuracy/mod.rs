@@ -77,6 +77,8 @@ pub struct EstimateFigures {
     pub error: f64,
     /// Rounds of the optimisation.
     pub rounds: u32,
+    /// The estimator's one-sigma uncertainties (centre, edge), pixels.
+    pub uncertainty: Option<(f64, f64)>,
 }
 
 /// Every figure of one estimate of one scene.
@@ -127,6 +129,7 @@ pub fn run(corrector: &Corrector, r: &Rendered, kind: ModelKind, params: &Estima
                 points: e.point_count(),
                 error: e.error,
                 rounds: e.report.rounds,
+                uncertainty: e.uncertainty.map(|u| (u.centre_px, u.edge_px)),
             };
             (None, Some(figures), Some(score::score(lines, truth, &e.model)))
         }

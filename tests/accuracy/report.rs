@@ -144,7 +144,7 @@ pub fn csv(records: &[Record]) -> String {
     let mut s = String::from(
         "name,category,width,height,true_kind,true_p1,true_p2,true_cx,true_cy,centre_offset_px,centre_offset_pct,circle_radius,\
          estimated_kind,refused,est_p1,est_p2,est_cx,est_cy,lines,points,error,rounds,straightness,straightness_before,lines_scored,\
-         centre_error,field_rms,field_max,field_points,field_scale,corner_x,corner_y,corner_error,corner_error_raw,edge_error,grotesque,render_s,estimate_s\n",
+         centre_error,field_rms,field_max,field_points,field_scale,corner_x,corner_y,corner_error,corner_error_raw,edge_error,grotesque,render_s,estimate_s,corner_error_input,sigma_centre,sigma_edge\n",
     );
     for r in records {
         let e = r.estimate.as_ref();
@@ -188,6 +188,9 @@ pub fn csv(records: &[Record]) -> String {
             r.grotesque.to_string(),
             format!("{:.3}", r.render_s),
             format!("{:.3}", r.estimate_s),
+            opt(c.map(|c| c.corner_error_input)),
+            opt(e.and_then(|e| e.uncertainty).map(|u| u.0)),
+            opt(e.and_then(|e| e.uncertainty).map(|u| u.1)),
         ];
         let row: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
         s.push_str(&row.join(","));

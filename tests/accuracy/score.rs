@@ -83,6 +83,11 @@ pub struct Score {
     /// s, t: the corner, except for a fisheye, where it is the farthest point inside the image
     /// circle (its corners lie in the black border).
     pub edge_error: f64,
+    /// The factor that brings the true corrected field to the input's size (mean distance from
+    /// the true centre over the grid, input over corrected), and `corner_error` so scaled: the
+    /// units of the estimator's uncertainty σe.
+    pub to_input: f64,
+    pub corner_error_input: f64,
 }
 
 impl Score {
@@ -112,7 +117,13 @@ pub fn score(lines: &[Segment], truth: &Truth, estimate: &DistortionModel) -> Sc
     let (ce, cu) = (undistort(estimate, corner), undistort(&truth.model, corner));
     let far = |p: &[f64; 2]| (p[0] - estimate.cx).hypot(p[1] - estimate.cy);
     let edge_error = grid.iter().zip(&d).max_by(|a, b| far(a.0).total_cmp(&far(b.0))).map_or(f64::NAN, |(_, e)| *e);
+    let tc = [truth.model.cx, truth.model.cy];
+    let r = |p: [f64; 2]| (p[0] - tc[0]).hypot(p[1] - tc[1]);
+    let (rin, rout) = pairs.iter().zip(&grid).fold((0.0, 0.0), |(a, b), ((_, u), p)| (a + r(*p), b + r(*u)));
+    let to_input = if rout > 0.0 { rin / rout } else { 1.0 };
     Score {
+        to_input,
+        corner_error_input: finite_or_inf(to_input * err(ce, cu)),
         straightness,
         lines_scored,
         centre_error: finite_or_inf(centre_error),

@@ -15,3 +15,4 @@ mod maths;
 mod pipeline;
 mod reference;
 mod shaders;
+mod trust;

@@ -19,8 +19,10 @@ fn division_model_matches_the_reference() {
     assert!((cx - 523.3).hypot(cy - 349.2) <= 4.0, "centre ({cx}, {cy})");
     // The issue asks for 40-52 lines; this implementation finds 53 (see README, "Differences
     // from the authors' implementation": their line search spends about half of its 100 slots on
-    // echoes of lines already found). The bound is widened by that one line and no more.
-    assert!((40..=53).contains(&e.lines.len()), "{} lines", e.lines.len());
+    // echoes of lines already found), and 54 with the authors' centre guard (issue 9), which
+    // also brings the centre to 0.25 px of theirs. The bound is widened by those lines and no
+    // more.
+    assert!((40..=54).contains(&e.lines.len()), "{} lines", e.lines.len());
     assert!((4300..=5800).contains(&e.point_count()), "{} points", e.point_count());
     assert!(e.error <= 1.0, "error {}", e.error);
     assert!(e.model.k1 < 0.0 && e.model.k2 < 0.0, "barrel correction: {:?}", e.model);

@@ -105,6 +105,9 @@ impl JointTask<'_> {
             "rounds": e.report.rounds,
             "images": per_image,
         });
+        if let Some(u) = e.uncertainty {
+            obj["uncertainty"] = serde_json::json!(u);
+        }
         if !outputs.is_empty() {
             obj["outputs"] = serde_json::json!(outputs);
         }

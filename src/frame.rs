@@ -1,0 +1,225 @@
+//! The image area of a photo whose surround is constant (not in the paper): the black outside the
+//! image circle of a circular fisheye, letterbox or pillarbox bands, a plain frame. The rim of such
+//! an area is a strong edge that is not a straight line of the scene (a circle, or a straight
+//! frame that the lens did not bend), and line detection takes it for one; stage 1 drops the
+//! edge points on it.
+//!
+//! The surround is found by a flood fill from the image border over pixels within a few grey
+//! levels of the border's median. It counts only when its inner boundary is a circle (algebraic
+//! least-squares fit, RMS residual of at most [`MAX_FIT_RMS_PX`]) or an axis-aligned rectangle;
+//! anything else (a uniform sky or wall touching the border) is left alone, so that scenes
+//! without a surround are unaffected.
+
+use std::collections::VecDeque;
+
+use crate::edges::{EdgePoint, GreyImage};
+use crate::solver::solve;
+
+/// Grey levels (0–255) within which a pixel belongs to the surround.
+pub const SURROUND_TOLERANCE: f32 = 6.0;
+/// Largest RMS distance of the boundary to the fitted circle or rectangle, in pixels.
+pub const MAX_FIT_RMS_PX: f64 = 1.5;
+/// Boundary points within this distance of the fitted circle are its inliers, in pixels.
+pub const RIM_INLIER_PX: f64 = 3.0;
+/// Smallest share of the boundary that must lie on the fitted circle.
+pub const MIN_RIM_SHARE: f64 = 0.6;
+/// Smallest share of the image the surround must cover.
+pub const MIN_SURROUND_SHARE: f64 = 0.01;
+
+/// Where the picture is inside the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum ImageArea {
+    /// The whole frame (no constant surround found).
+    #[default]
+    Whole,
+    /// A disc: a circular fisheye's image circle.
+    Circle {
+        /// Centre, x.
+        cx: f64,
+        /// Centre, y.
+        cy: f64,
+        /// Radius of the boundary, pixels.
+        radius: f64,
+    },
+    /// An axis-aligned rectangle inside a constant band or frame (pixel-centre bounds, inclusive).
+    Rectangle {
+        /// Left column.
+        x0: f64,
+        /// Top row.
+        y0: f64,
+        /// Right column.
+        x1: f64,
+        /// Bottom row.
+        y1: f64,
+    },
+}
+
+impl ImageArea {
+    /// Whether `(x, y)` is outside the area or within `margin` pixels of its rim.
+    pub fn near_rim(&self, x: f64, y: f64, margin: f64) -> bool {
+        match *self {
+            ImageArea::Whole => false,
+            ImageArea::Circle { cx, cy, radius } => (x - cx).hypot(y - cy) >= radius - margin,
+            ImageArea::Rectangle { x0, y0, x1, y1 } => x <= x0 + margin || x >= x1 - margin || y <= y0 + margin || y >= y1 - margin,
+        }
+    }
+}
+
+/// Find the image area of `grey` (see the module documentation).
+pub fn find_image_area(grey: &GreyImage) -> ImageArea {
+    let (w, h) = (grey.width as usize, grey.height as usize);
+    if w < 8 || h < 8 || grey.data.len() != w * h {
+        return ImageArea::Whole;
+    }
+    let perimeter: Vec<usize> = (0..w).flat_map(|x| [x, (h - 1) * w + x]).chain((1..h - 1).flat_map(|y| [y * w, y * w + w - 1])).collect();
+    let mut values: Vec<f32> = perimeter.iter().map(|&i| grey.data[i]).collect();
+    values.sort_by(f32::total_cmp);
+    let median = values[values.len() / 2];
+    let close = |i: usize| (grey.data[i] - median).abs() <= SURROUND_TOLERANCE;
+    if perimeter.iter().filter(|&&i| close(i)).count() * 2 < perimeter.len() {
+        return ImageArea::Whole;
+    }
+
+    // Flood fill of the surround from the border.
+    let mut mask = vec![false; w * h];
+    let mut queue: VecDeque<usize> = VecDeque::new();
+    for &i in &perimeter {
+        if close(i) && !mask[i] {
+            mask[i] = true;
+            queue.push_back(i);
+        }
+    }
+    let mut area = 0usize;
+    while let Some(i) = queue.pop_front() {
+        area += 1;
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if !mask[j] && close(j) {
+                mask[j] = true;
+                queue.push_back(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < h {
+            visit(i + w);
+        }
+    }
+    if (area as f64) < MIN_SURROUND_SHARE * (w * h) as f64 || area == w * h {
+        return ImageArea::Whole;
+    }
+
+    // The inner boundary: surround pixels next to the picture, off the frame's own border.
+    let mut boundary: Vec<(f64, f64)> = Vec::new();
+    let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if !mask[i] {
+                bx0 = bx0.min(x);
+                by0 = by0.min(y);
+                bx1 = bx1.max(x);
+                by1 = by1.max(y);
+                continue;
+            }
+            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+                continue;
+            }
+            if !mask[i - 1] || !mask[i + 1] || !mask[i - w] || !mask[i + w] {
+                boundary.push((x as f64, y as f64));
+            }
+        }
+    }
+    if boundary.len() < 32 || bx0 > bx1 {
+        return ImageArea::Whole;
+    }
+    if let Some(c) = fit_circle(&boundary) {
+        return c;
+    }
+    fit_rectangle(&boundary, (bx0, by0, bx1, by1))
+}
+
+/// An algebraic (Kåsa) circle through the boundary points, refitted on its inliers (the flood
+/// fill may leak into dark parts of the picture that touch the rim, whose boundary lies inside
+/// the circle), kept if most points are inliers and they fit it well.
+fn fit_circle(points: &[(f64, f64)]) -> Option<ImageArea> {
+    let mut inliers: Vec<(f64, f64)> = points.to_vec();
+    let mut fit = kasa(&inliers)?;
+    for _ in 0..4 {
+        let (cx, cy, radius) = fit;
+        inliers = points.iter().copied().filter(|&(x, y)| ((x - cx).hypot(y - cy) - radius).abs() <= RIM_INLIER_PX).collect();
+        if inliers.len() < 32 {
+            return None;
+        }
+        fit = kasa(&inliers)?;
+    }
+    let (cx, cy, radius) = fit;
+    let rms = (inliers.iter().map(|&(x, y)| ((x - cx).hypot(y - cy) - radius).powi(2)).sum::<f64>() / inliers.len() as f64).sqrt();
+    let share = inliers.len() as f64 / points.len() as f64;
+    (rms <= MAX_FIT_RMS_PX && share >= MIN_RIM_SHARE).then_some(ImageArea::Circle { cx, cy, radius })
+}
+
+/// The least-squares circle x² + y² + D x + E y + F = 0 through `points` (centred for
+/// conditioning): centre and radius.
+fn kasa(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    let n = points.len() as f64;
+    let (mx, my) = points.iter().fold((0.0, 0.0), |(a, b), &(x, y)| (a + x / n, b + y / n));
+    let mut a = [[0.0f64; 3]; 3];
+    let mut b = [0.0f64; 3];
+    for &(x, y) in points {
+        let (u, v) = (x - mx, y - my);
+        let row = [u, v, 1.0];
+        let z = -(u * u + v * v);
+        for i in 0..3 {
+            for j in 0..3 {
+                a[i][j] += row[i] * row[j];
+            }
+            b[i] += row[i] * z;
+        }
+    }
+    let [d, e, f] = solve(a, b)?;
+    let (cu, cv) = (-d / 2.0, -e / 2.0);
+    let r2 = cu * cu + cv * cv - f;
+    (r2 > 0.0 && r2.is_finite()).then(|| (cu + mx, cv + my, r2.sqrt()))
+}
+
+/// The picture's bounding box, kept if the boundary lies on its sides.
+fn fit_rectangle(points: &[(f64, f64)], (x0, y0, x1, y1): (usize, usize, usize, usize)) -> ImageArea {
+    // The boundary pixels are surround pixels just outside the box.
+    let (fx0, fy0, fx1, fy1) = (x0 as f64 - 1.0, y0 as f64 - 1.0, x1 as f64 + 1.0, y1 as f64 + 1.0);
+    let n = points.len() as f64;
+    let ms = points
+        .iter()
+        .map(|&(x, y)| {
+            let dx = (x - fx0).abs().min((x - fx1).abs());
+            let dy = (y - fy0).abs().min((y - fy1).abs());
+            let inside = x >= fx0 && x <= fx1 && y >= fy0 && y <= fy1;
+            if inside {
+                dx.min(dy).powi(2)
+            } else {
+                0.0
+            }
+        })
+        .sum::<f64>()
+        / n;
+    if ms.sqrt() <= MAX_FIT_RMS_PX {
+        ImageArea::Rectangle { x0: x0 as f64, y0: y0 as f64, x1: x1 as f64, y1: y1 as f64 }
+    } else {
+        ImageArea::Whole
+    }
+}
+
+/// Drop the edge points on the rim of `area` (within `margin` pixels of it, or outside it).
+/// Returns how many were dropped.
+pub fn drop_rim_points(points: &mut Vec<EdgePoint>, area: &ImageArea, margin: f64) -> usize {
+    let before = points.len();
+    points.retain(|p| !area.near_rim(f64::from(p.x), f64::from(p.y), margin));
+    before - points.len()
+}

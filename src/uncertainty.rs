@@ -1,0 +1,243 @@
+//! How far an estimate can be trusted (not in the paper, which gives no error bars): one-sigma
+//! standard errors of the model from the Gauss–Newton covariance of the variables of Alg. 7,
+//! d = (p1, p2, xc, yc), at the optimum of E (eq. 5).
+//!
+//! E is a sum of squared residuals: the signed distance of each corrected line point to the
+//! total-least-squares line of its line, refitted for every d (the lines are profiled out, as E
+//! itself does). With J the Jacobian of the residuals over the free variables (central
+//! differences), the covariance is taken as the larger of
+//!
+//! * the classical σ²(JᵀJ)⁻¹, σ² = E / (N − n − 2L) (N points, n free variables, L lines of two
+//!   parameters each), and
+//! * the line-clustered sandwich (JᵀJ)⁻¹ (Σ_lines J_lᵀ r_l r_lᵀ J_l) (JᵀJ)⁻¹ · L/(L − 1), which stays
+//!   honest when the points of a line are correlated (the Gaussian of stage 1 smooths over a few
+//!   pixels) or when a line is not really straight (a curved decoy taken for a line).
+//!
+//! Two figures are derived from it, in pixels:
+//!
+//! * `centre_px`: √(var xc + var yc), the centre's standard error (0 when the centre is fixed);
+//! * `edge_px`: the standard error of the corrected position of the image corner farthest from
+//!   the centre (for a circular fisheye, the farthest point of its image circle: the corners are
+//!   black), after removing from every perturbation of the field the best scale and shift
+//!   (least squares over a grid of image points): what a user sees, since a corrected image is
+//!   always rescaled and reframed. It is in pixels of the input: the corrected field is rescaled
+//!   so that its mean distance from the centre over the image equals the input's (the corrected
+//!   image shown at the input's size).
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::frame::ImageArea;
+use crate::lines::{LineEquation, LinePoints};
+use crate::model::DistortionModel;
+use crate::solver::{self, Unknowns};
+
+/// One-sigma standard errors of an estimate, in pixels (see the module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Uncertainty {
+    /// Standard error of the distortion centre, √(var xc + var yc); 0 when it was fixed.
+    pub centre_px: f64,
+    /// Standard error of the corrected position of the farthest image corner, after the best
+    /// scale and shift of the field, with the field at the input's size.
+    pub edge_px: f64,
+}
+
+/// The statistical covariance covers the noise of the edge points only, not the bias of their
+/// localisation (Canny's on curved edges, the pixel grid); on the accuracy benchmark
+/// (`docs/accuracy.md`) the true error at the edge exceeded 3σ of the statistical figure in a
+/// third of the scenes. Both figures are inflated by this factor, which brings that below 10 %.
+pub const INFLATION: f64 = 2.0;
+
+/// Central-difference steps for (p1, p2, xc, yc): small against any meaningful change, large
+/// against rounding (E is smooth in d).
+const STEPS: [f64; 4] = [1e-4, 1e-4, 1e-2, 1e-2];
+
+/// Grid of image points (per side) over which the scale and shift of the field are removed.
+const FIELD_GRID: usize = 9;
+
+/// The residuals of `lines` under `model`, line by line: the signed distance of each corrected
+/// point to its line's total-least-squares fit. `orient` holds, per line, a normal the fitted
+/// normal is made to agree with (so that residual signs do not flip between nearby models);
+/// lines with fewer than three points give none.
+fn residuals(lines: &[LinePoints], model: &DistortionModel, orient: &[DVec2], out: &mut Vec<f64>) -> bool {
+    out.clear();
+    let mut pts: Vec<DVec2> = Vec::new();
+    for (l, n) in lines.iter().zip(orient) {
+        if l.original.len() < 3 {
+            continue;
+        }
+        pts.clear();
+        pts.extend(l.original.iter().map(|p| {
+            let (x, y) = model.undistort(p.x, p.y);
+            DVec2::new(x, y)
+        }));
+        let Some((mut eq, _)) = LineEquation::fit(pts.iter().copied()) else { return false };
+        if DVec2::new(eq.a, eq.b).dot(*n) < 0.0 {
+            eq = LineEquation { a: -eq.a, b: -eq.b, c: -eq.c };
+        }
+        out.extend(pts.iter().map(|&p| eq.eval(p)));
+    }
+    out.iter().all(|r| r.is_finite())
+}
+
+/// Invert a small symmetric positive definite matrix; `None` if singular.
+fn invert(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut cols = Vec::with_capacity(n);
+    for k in 0..n {
+        let mut m = a.to_vec();
+        let mut e = vec![0.0; n];
+        e[k] = 1.0;
+        cols.push(solver::solve_rows(&mut m, e)?);
+    }
+    Some((0..n).map(|i| (0..n).map(|j| cols[j][i]).collect()).collect())
+}
+
+/// The uncertainty of `model` fitted to `lines` on a `width`×`height` image, the centre free or
+/// fixed as `unknowns` says. `None` when it is undefined: too few points or lines for the
+/// variables, or a Jacobian without full rank (the lines do not constrain the model).
+pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, height: u32, area: &ImageArea, unknowns: Unknowns) -> Option<Uncertainty> {
+    let active: &[usize] = match unknowns {
+        Unknowns::Distortion => &[0, 1],
+        Unknowns::DistortionAndCentre => &[0, 1, 2, 3],
+    };
+    let n = active.len();
+    let d0 = solver::to_vars(model, width, height);
+    let kind = model.kind;
+    let at = |k: usize, s: f64| -> Option<DistortionModel> {
+        let mut d = d0;
+        d[k] += s;
+        solver::from_vars(kind, &d, width, height)
+    };
+
+    // Residuals at the optimum, with each line's normal as the reference orientation.
+    let orient: Vec<DVec2> = lines
+        .iter()
+        .map(|l| {
+            let pts: Vec<DVec2> = l.original.iter().map(|p| DVec2::from(model.undistort(p.x, p.y))).collect();
+            LineEquation::fit(pts.into_iter()).map_or(DVec2::X, |(e, _)| DVec2::new(e.a, e.b))
+        })
+        .collect();
+    let mut r0 = Vec::new();
+    if !residuals(lines, model, &orient, &mut r0) {
+        return None;
+    }
+    let sizes: Vec<usize> = lines.iter().map(|l| l.original.len()).filter(|&s| s >= 3).collect();
+    let (points, line_count) = (r0.len(), sizes.len());
+    if line_count < 2 || points <= n + 2 * line_count {
+        return None;
+    }
+
+    // J, column by column (central differences).
+    let mut jac: Vec<Vec<f64>> = Vec::with_capacity(n);
+    let (mut plus, mut minus) = (Vec::new(), Vec::new());
+    for &k in active {
+        let h = STEPS[k];
+        let (mp, mm) = (at(k, h)?, at(k, -h)?);
+        if !residuals(lines, &mp, &orient, &mut plus) || !residuals(lines, &mm, &orient, &mut minus) || plus.len() != points || minus.len() != points {
+            return None;
+        }
+        jac.push(plus.iter().zip(&minus).map(|(a, b)| (a - b) / (2.0 * h)).collect());
+    }
+
+    // Classical and line-clustered covariances.
+    let jtj: Vec<Vec<f64>> = (0..n).map(|a| (0..n).map(|b| jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum()).collect()).collect();
+    let inv = invert(&jtj)?;
+    let energy: f64 = r0.iter().map(|r| r * r).sum();
+    let sigma2 = energy / (points - n - 2 * line_count) as f64;
+    let mut meat = vec![vec![0.0; n]; n];
+    let mut start = 0;
+    for &s in &sizes {
+        let score: Vec<f64> = (0..n).map(|a| (start..start + s).map(|i| jac[a][i] * r0[i]).sum()).collect();
+        for a in 0..n {
+            for b in 0..n {
+                meat[a][b] += score[a] * score[b];
+            }
+        }
+        start += s;
+    }
+    let small_sample = line_count as f64 / (line_count as f64 - 1.0);
+    let sandwich: Vec<Vec<f64>> = (0..n)
+        .map(|a| (0..n).map(|b| small_sample * (0..n).map(|i| (0..n).map(|j| inv[a][i] * meat[i][j] * inv[j][b]).sum::<f64>()).sum::<f64>()).collect())
+        .collect();
+
+    // The point of the picture farthest from the centre (a corner, or on the rim of a
+    // fisheye's image circle), and the field's perturbation by each variable with the best
+    // scale and shift removed, over a grid of the picture.
+    let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
+    let c = DVec2::new(model.cx, model.cy);
+    let corner = edge_point(area, w, h, c);
+    let grid: Vec<DVec2> = (0..FIELD_GRID)
+        .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(w * i as f64 / (FIELD_GRID - 1) as f64, h * j as f64 / (FIELD_GRID - 1) as f64)))
+        .filter(|p| !area.near_rim(p.x, p.y, 0.0))
+        .collect();
+    if grid.len() < 4 {
+        return None;
+    }
+    let field = |m: &DistortionModel, p: DVec2| DVec2::from(m.undistort(p.x, p.y));
+    let base: Vec<DVec2> = grid.iter().map(|&p| field(model, p)).collect();
+    let mut aligned: Vec<DVec2> = Vec::with_capacity(n);
+    for &k in active {
+        let step = STEPS[k];
+        let (mp, mm) = (at(k, step)?, at(k, -step)?);
+        let deriv = |p: DVec2| (field(&mp, p) - field(&mm, p)) / (2.0 * step);
+        let d: Vec<DVec2> = grid.iter().map(|&p| deriv(p)).collect();
+        let (s, t) = best_scale_shift(&base, &d)?;
+        aligned.push(deriv(corner) - (field(model, corner) * s + t));
+    }
+
+    // Pixels of the input: the corrected field rescaled to the input's size (its mean distance
+    // from the centre over the grid made equal to the input's).
+    let (rin, rout) = grid.iter().zip(&base).fold((0.0, 0.0), |(a, b), (&p, &q)| (a + p.distance(c), b + q.distance(c)));
+    let to_input = if rout > 0.0 { rin / rout } else { 1.0 };
+    let spread = |cov: &[Vec<f64>]| -> (f64, f64) {
+        let centre = if n == 4 { (cov[2][2] + cov[3][3]).max(0.0).sqrt() } else { 0.0 };
+        let mut var = 0.0;
+        for a in 0..n {
+            for b in 0..n {
+                var += cov[a][b] * aligned[a].dot(aligned[b]);
+            }
+        }
+        (centre, to_input * var.max(0.0).sqrt())
+    };
+    let classical: Vec<Vec<f64>> = inv.iter().map(|row| row.iter().map(|v| v * sigma2).collect()).collect();
+    let (c1, e1) = spread(&classical);
+    let (c2, e2) = spread(&sandwich);
+    let u = Uncertainty { centre_px: INFLATION * c1.max(c2), edge_px: INFLATION * e1.max(e2) };
+    (u.centre_px.is_finite() && u.edge_px.is_finite()).then_some(u)
+}
+
+/// The point of the picture farthest from `centre`: the farthest image corner, or for a
+/// circular image area the farthest point of its rim inside the frame, or a rectangle's corner.
+fn edge_point(area: &ImageArea, w: f64, h: f64, centre: DVec2) -> DVec2 {
+    let candidates: Vec<DVec2> = match *area {
+        ImageArea::Whole => vec![DVec2::ZERO, DVec2::new(w, 0.0), DVec2::new(0.0, h), DVec2::new(w, h)],
+        ImageArea::Rectangle { x0, y0, x1, y1 } => vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x0, y1), DVec2::new(x1, y1)],
+        ImageArea::Circle { cx, cy, radius } => (0..256)
+            .map(|k| {
+                let t = std::f64::consts::TAU * f64::from(k) / 256.0;
+                DVec2::new(cx + (radius - 1.0) * t.cos(), cy + (radius - 1.0) * t.sin()).clamp(DVec2::ZERO, DVec2::new(w, h))
+            })
+            .collect(),
+    };
+    candidates.into_iter().max_by(|a, b| a.distance_squared(centre).total_cmp(&b.distance_squared(centre))).unwrap_or(DVec2::ZERO)
+}
+
+/// The scale s and shift t that best explain a perturbation `d` of the field `base` as
+/// `s·base + t` (least squares): the part of a perturbation that reframing removes.
+fn best_scale_shift(base: &[DVec2], d: &[DVec2]) -> Option<(f64, DVec2)> {
+    let n = base.len() as f64;
+    let mean_b = base.iter().copied().sum::<DVec2>() / n;
+    let mean_d = d.iter().copied().sum::<DVec2>() / n;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (b, x) in base.iter().zip(d) {
+        let cb = *b - mean_b;
+        num += cb.dot(*x - mean_d);
+        den += cb.length_squared();
+    }
+    if !(den > 0.0) {
+        return None;
+    }
+    let s = num / den;
+    Some((s, mean_d - mean_b * s))
+}

@@ -1,0 +1,215 @@
+//! Estimates you can trust (issue 9): the authors' centre guard, the uncertainty against a
+//! Monte-Carlo estimate, the gate (refused and accepted, through the CLI), and the rim of a
+//! circular fisheye.
+
+use std::path::Path;
+use std::process::Command;
+
+use straighten::frame::{self, ImageArea};
+use straighten::optimise::authors_guard;
+use straighten::solver::{Minimisation, StopReason};
+use straighten::uncertainty::INFLATION;
+use straighten::{DistortionModel, EstimateParams, GreyImage, ModelKind};
+
+use crate::accuracy::bench;
+use crate::common::gpu;
+
+const BIN: &str = env!("CARGO_BIN_EXE_straighten");
+
+fn minimisation(cx: f64, cy: f64, k1: f64) -> Minimisation {
+    Minimisation {
+        model: DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy },
+        energy: 1.0,
+        iterations: 3,
+        accepted: 2,
+        stop: StopReason::Converged,
+    }
+}
+
+#[test]
+fn the_authors_guard_keeps_the_fixed_centre_when_the_free_one_runs_off() {
+    let (w, h) = (1000, 800);
+    let fixed = minimisation(499.5, 399.5, -1e-7);
+    // Moved by 0.19 W and 0.19 H: kept.
+    let near = minimisation(499.5 + 190.0, 399.5 - 152.0, -1e-7);
+    let g = authors_guard(fixed, near, w, h);
+    assert_eq!(g.model, near.model);
+    assert_eq!((g.iterations, g.accepted), (6, 4));
+    // Moved by 0.21 W in x, or 0.21 H in y: the fixed-centre result stands.
+    for far in [minimisation(499.5 + 210.0, 399.5, -1e-7), minimisation(499.5, 399.5 + 168.0, -1e-7)] {
+        let g = authors_guard(fixed, far, w, h);
+        assert_eq!(g.model, fixed.model);
+        assert_eq!(g.iterations, 6);
+    }
+    // A free model that folds the image is not taken either.
+    let folding = minimisation(499.5, 399.5, 1e-5);
+    assert!(!folding.model.is_invertible(w, h));
+    assert_eq!(authors_guard(fixed, folding, w, h).model, fixed.model);
+}
+
+/// A scene of the accuracy benchmark, rendered, with its truth.
+fn scene(name: &str) -> bench::Rendered {
+    let spec = bench::catalogue::all().into_iter().find(|s| s.name == name).unwrap_or_else(|| panic!("no scene {name}"));
+    bench::render(&spec)
+}
+
+#[test]
+fn the_uncertainty_matches_a_monte_carlo_estimate() {
+    let Some(c) = gpu() else { return };
+    // One scene, its noise re-drawn 30 times.
+    let spec = bench::catalogue::all().into_iter().find(|s| s.name == "grid-div-mild-640").unwrap_or_else(|| panic!("no scene"));
+    let built = spec.build();
+    let params = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() };
+    let (mut centres, mut corner, mut sigma_c, mut sigma_e) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for draw in 0..30u64 {
+        let render = bench::scene::RenderParams { seed: built.render.seed ^ (draw * 0x9E37_79B9), ..built.render };
+        let img = bench::scene::render(&built.scene, &built.truth, &render);
+        let e = c.estimate(&img, &params).unwrap_or_else(|err| panic!("draw {draw}: {err}"));
+        let u = e.uncertainty.unwrap_or_else(|| panic!("draw {draw}: no uncertainty"));
+        let truth = bench::score::Truth { model: built.truth, width: spec.width, height: spec.height, circle: None };
+        let s = bench::score::score(built.scene.lines(), &truth, &e.model);
+        centres.push((e.model.cx, e.model.cy));
+        corner.push(s.corner_error_input);
+        sigma_c.push(u.centre_px);
+        sigma_e.push(u.edge_px);
+    }
+    let n = centres.len() as f64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mx, my) = (centres.iter().map(|c| c.0).sum::<f64>() / n, centres.iter().map(|c| c.1).sum::<f64>() / n);
+    let spread_c = (centres.iter().map(|c| (c.0 - mx).powi(2) + (c.1 - my).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let statistical_c = mean(&sigma_c) / INFLATION;
+    let rms_corner = (corner.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+    eprintln!(
+        "centre: Monte-Carlo spread {spread_c:.3} px, statistical sigma {statistical_c:.3} px (reported {:.3}); corner error RMS {rms_corner:.3} px, reported sigma_e {:.3}",
+        mean(&sigma_c),
+        mean(&sigma_e)
+    );
+    // The statistical part of the covariance predicts the noise's effect on the centre within a
+    // factor of three either way, and the reported figures cover the true errors.
+    assert!(spread_c <= 3.0 * statistical_c && spread_c >= statistical_c / 3.0, "spread {spread_c} against sigma {statistical_c}");
+    assert!(rms_corner <= 3.0 * mean(&sigma_e), "corner error RMS {rms_corner} against sigma_e {}", mean(&sigma_e));
+}
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(BIN).args(args).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap_or_else(|e| panic!("{BIN}: {e}"));
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect()).unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn the_gate_refuses_a_grotesque_estimate_and_accepts_a_good_one() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    // A sparse scene with curved decoys, whose estimate is grotesque (docs/accuracy.md).
+    let sparse = dir.path().join("sparse.png");
+    scene("sparse-div-strong-640").image.save(&sparse).unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("out");
+    let (code, stdout, stderr) = run(&["correct", sparse.to_str().unwrap_or_default(), "-o", out.to_str().unwrap_or_default(), "--json"]);
+    assert_eq!(code, 1, "refused: exit status 1; stderr {stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(v["failed"], true);
+    let reason = v["reason"].as_str().unwrap_or_default();
+    assert!(reason.starts_with("unreliable estimate: ") && reason.contains(" uncertainty ") && reason.contains("limit"), "{reason}");
+    assert!(files(&out).iter().all(|f| !f.contains("corrected")), "no corrected image: {:?}", files(&out));
+    // With the bound disabled the same image is corrected.
+    let (code, _, stderr) = run(&["correct", sparse.to_str().unwrap_or_default(), "-o", out.to_str().unwrap_or_default(), "--max-uncertainty", "inf"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(files(&out).contains(&"sparse_corrected.png".to_string()), "{:?}", files(&out));
+
+    // The example is accepted, with its uncertainty in the JSON; a tight bound refuses it.
+    let building = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png");
+    let (code, stdout, stderr) = run(&["estimate", building, "--json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    let (sc, se) = (v["uncertainty"]["centre_px"].as_f64().unwrap_or(f64::NAN), v["uncertainty"]["edge_px"].as_f64().unwrap_or(f64::NAN));
+    assert!(sc > 0.0 && sc < 10.0 && se > sc && se.is_finite(), "uncertainty {sc} {se}");
+    let (code, stdout, _) = run(&["estimate", building, "--json", "--max-uncertainty", "0.5"]);
+    assert_eq!(code, 1);
+    assert!(stdout.contains("unreliable estimate: centre uncertainty") && stdout.contains("limit 0.5 px"), "{stdout}");
+    // A bound that is not a positive number is a usage error.
+    assert_eq!(run(&["estimate", building, "--max-uncertainty", "-1"]).0, 2);
+}
+
+/// A circular fisheye's frame: black outside a circle, a checkerboard inside, and a black blob on
+/// the rim (the flood fill leaks into it; the circle fit must ignore it).
+fn fisheye_frame(w: u32, h: u32, cx: f64, cy: f64, r: f64) -> GreyImage {
+    let data = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (f64::from(x), f64::from(y))))
+        .map(|(x, y)| {
+            if (x - cx).hypot(y - cy) > r || (x - (cx + r)).hypot(y - cy) < 30.0 {
+                0.0
+            } else if ((x / 40.0).floor() as i64 + (y / 40.0).floor() as i64).rem_euclid(2) == 0 {
+                40.0
+            } else {
+                200.0
+            }
+        })
+        .collect();
+    GreyImage { width: w, height: h, data }
+}
+
+#[test]
+fn the_rim_of_a_circular_fisheye_is_found_and_its_edges_dropped() {
+    let img = fisheye_frame(640, 600, 330.3, 296.8, 270.0);
+    let found = frame::find_image_area(&img);
+    let ImageArea::Circle { cx, cy, radius } = found else { panic!("no circle found: {found:?}") };
+    assert!((cx - 330.3).abs() < 1.0 && (cy - 296.8).abs() < 1.0 && (radius - 270.0).abs() < 1.5, "circle ({cx}, {cy}) r {radius}");
+    // A circle wider than the frame's height (clipped top and bottom) is found too.
+    let clipped = fisheye_frame(800, 500, 400.0, 250.0, 330.0);
+    assert!(matches!(frame::find_image_area(&clipped), ImageArea::Circle { radius, .. } if (radius - 330.0).abs() < 1.5));
+    // Letterboxing: a rectangle.
+    let mut boxed = fisheye_frame(400, 300, 200.0, 150.0, 1e9);
+    for (i, v) in boxed.data.iter_mut().enumerate() {
+        let y = i / 400;
+        if !(40..260).contains(&y) {
+            *v = 0.0;
+        }
+    }
+    assert!(matches!(frame::find_image_area(&boxed), ImageArea::Rectangle { y0, y1, .. } if y0 == 40.0 && y1 == 259.0));
+    // A uniform region that touches the border but is not a circle or a band (a sky over a
+    // roofline) is left alone, and so is a photo without a surround.
+    let sky = GreyImage {
+        width: 300,
+        height: 200,
+        data: (0..200 * 300).map(|i| if (i / 300) as f64 > 60.0 + 30.0 * ((i % 300) as f64 / 25.0).sin() { 120.0 } else { 230.0 }).collect(),
+    };
+    assert_eq!(frame::find_image_area(&sky), ImageArea::Whole);
+    let photo = GreyImage::from_image(&image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap_or_else(|e| panic!("{e}")));
+    assert_eq!(frame::find_image_area(&photo), ImageArea::Whole);
+    // The edge points on and outside the rim go, those inside stay.
+    let pt = |x: u32, y: u32| straighten::edges::EdgePoint { x, y, tx: 1.0, ty: 0.0, eosm: 1.0 };
+    let area = ImageArea::Circle { cx: 330.3, cy: 296.8, radius: 270.0 };
+    let mut points = vec![pt(330, 297), pt(330, 30), pt(330, 20), pt(5, 5), pt(590, 297), pt(605, 297)];
+    assert_eq!(frame::drop_rim_points(&mut points, &area, 8.0), 4);
+    assert_eq!(points, vec![pt(330, 297), pt(590, 297)]);
+}
+
+#[test]
+fn checker_board_png_is_straightened_or_refused_with_a_reason() {
+    let Some(c) = gpu() else { return };
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/checker_board.png");
+    let Ok(img) = image::open(path) else {
+        eprintln!("{path} is not here: skipped");
+        return;
+    };
+    assert!(matches!(frame::find_image_area(&GreyImage::from_image(&img)), ImageArea::Circle { .. }), "its image circle is found");
+    match c.estimate(&img, &EstimateParams::default()) {
+        Err(straighten::Error::Unreliable { test, figure, reason }) => {
+            eprintln!("refused: {reason}");
+            assert!(test.contains("uncertainty") && figure.is_finite());
+        }
+        Err(e) => panic!("failed otherwise: {e}"),
+        Ok(e) => {
+            // Accepted: then it must be plausible (its centre near the image circle's).
+            assert!((e.model.cx - 725.0).hypot(e.model.cy - 702.0) < 0.05 * 1440.0, "{:?}", e.model);
+        }
+    }
+}
