@@ -17,7 +17,7 @@ use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind};
 
 use cli::engine::{Devices, Gpu};
 use cli::error::{CliError, Usage};
-use cli::inputs::{expand, InputSpec};
+use cli::inputs::{expand, keep_shard, InputSpec};
 use cli::names::{plan, Planned};
 use cli::report::Log;
 use cli::tasks::images::{ApplyTask, CorrectTask, EstimateTask};
@@ -394,14 +394,27 @@ fn framing(f: FramingArg) -> Framing {
     }
 }
 
-/// The inputs, listed and their outputs planned.
-fn planned(input: &InputArgs, output_dir: Option<&std::path::Path>) -> Result<(Vec<Planned>, Vec<cli::error::Failure>), Usage> {
-    let (inputs, errors) = expand(&input.spec())?;
-    Ok((plan(&inputs, output_dir), errors))
+/// The inputs, listed, their outputs planned (over the whole list), and this shard's kept.
+fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, skip_existing: bool, verb: &'static str) -> Result<Batch, Usage> {
+    let spec = input.spec();
+    let listed = expand(&spec)?;
+    let planned: Vec<Planned> = keep_shard(plan(&listed.inputs, output_dir), spec.shard);
+    Ok(Batch { planned, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
 }
+
+/// The most distortion slices of the Hough transform (the library's bound, checked here before
+/// the count can overflow).
+const MAX_SLICES: f64 = 10_000.0;
 
 fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
     let p = e.params();
+    let h = &p.hough;
+    let slices = (h.p_max - h.p_min) / h.p_step;
+    if h.p_step > 0.0 && h.p_max > h.p_min && !(slices <= MAX_SLICES) {
+        let name = if h.p_max.abs() >= h.p_min.abs() { "p-max" } else { "p-min" };
+        let value = if name == "p-max" { h.p_max } else { h.p_min };
+        return Err(Usage::Range { name, value: value.to_string(), reason: "gives more than 10000 distortion slices (p-max - p-min at most 10000 x p-step)" });
+    }
     p.validate().map_err(Usage::Parameter)?;
     Ok(p)
 }
@@ -414,10 +427,11 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             let params = validated(&a.estimation)?;
             let correct = a.output.correct_params();
             let exports = Exports::new(&a.exports.spec(), correct)?;
-            let (planned, list_errors) = planned(&a.input, a.output.output_dir.as_deref())?;
             let o = &a.output;
-            let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force: o.force, quality: o.quality, timings };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
+            let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
+            // Resuming replaces what an interrupted run left of an input without its marker.
+            let force = o.force || o.skip_existing;
+            let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force, quality: o.quality, timings };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Estimate(a) if a.joint => {
@@ -436,9 +450,8 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         Command::Estimate(a) => {
             let params = validated(&a.estimation)?;
             let exports = Exports::new(&a.exports.spec(), CorrectParams::default())?;
-            let (planned, list_errors) = planned(&a.input, a.output_dir.as_deref())?;
+            let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
             let task = EstimateTask { params, exports, force: a.force, timings };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: false, results_on_stdout: true, verb: "estimated" };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Apply(a) => {
@@ -449,7 +462,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 model.model.check_invertible(w, h).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
             }
             let o = &a.output;
-            let (planned, list_errors) = planned(&a.input, o.output_dir.as_deref())?;
+            let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
             let task = ApplyTask {
                 model,
                 model_path: path,
@@ -459,7 +472,6 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 timings,
                 plans: Mutex::new(HashMap::new()),
             };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Export(a) => {
@@ -474,6 +486,7 @@ fn main() -> ExitCode {
     // Parsed first: clap exits the process on --help and usage errors, before any drop.
     let cli = Cli::parse();
     let _runtime_dir = quiet_mesa_runtime_dir();
+    cli::stop::install();
     let log = Log::new(cli.verbose, cli.quiet, cli.timings);
     let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
     let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));

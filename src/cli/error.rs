@@ -15,6 +15,37 @@ pub enum Cause {
     /// A directory could not be listed.
     #[error("{0}")]
     ListDirectory(std::io::Error),
+    /// An input that is not a regular file (a FIFO would block the batch).
+    #[error("not a regular file ({kind})")]
+    NotRegular {
+        /// What it is.
+        kind: &'static str,
+    },
+    /// An input file larger than the command line reads.
+    #[error("file too large ({bytes} bytes; at most {max})")]
+    FileTooLarge {
+        /// Its size.
+        bytes: u64,
+        /// The bound.
+        max: u64,
+    },
+    /// A model whose inverse table (Alg. 8) over this image would be larger than any useful
+    /// correction: refused before anything is allocated.
+    #[error("the correction is too large for a {}x{} image: the {kind} model (k1 = {k1:e}, k2 = {k2:e}) moves the furthest corner to a radius of {radius:.3e} pixels (at most {max})", .size.0, .size.1)]
+    TableTooLarge {
+        /// Model type.
+        kind: &'static str,
+        /// First coefficient.
+        k1: f64,
+        /// Second coefficient.
+        k2: f64,
+        /// The image size.
+        size: (u32, u32),
+        /// The undistorted radius of the furthest corner.
+        radius: f64,
+        /// The bound.
+        max: f64,
+    },
     /// A directory given as input holds no image.
     #[error("no images found in this directory{}", if *.recursive { "" } else { " (use --recursive for subdirectories)" })]
     NoImages {
@@ -62,10 +93,12 @@ pub enum Cause {
         source: std::io::Error,
     },
     /// An output exists and `--force` was not given.
-    #[error("{} exists (use --force to overwrite, --skip-existing to skip)", .path.display())]
+    #[error("{} exists (use --force to overwrite{})", .path.display(), if *.resumable { ", --skip-existing to skip" } else { "" })]
     Exists {
         /// The output.
         path: PathBuf,
+        /// The command takes `--skip-existing`.
+        resumable: bool,
     },
     /// An output would replace the input it is made from.
     #[error("refusing to overwrite the input with the output {}", .path.display())]
@@ -107,6 +140,16 @@ pub enum Usage {
         name: &'static str,
         /// Its value.
         value: f64,
+    },
+    /// A value beyond what can be meant (and what sizes and counts derived from it can hold).
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    Range {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// Which values are allowed.
+        reason: &'static str,
     },
     /// No input at all.
     #[error("no input images given (pass files, directories or --files-from LIST)")]
@@ -155,6 +198,9 @@ pub enum CliError {
     /// A file of a single-result command failed (exit status 1).
     #[error("{0}")]
     Failed(#[from] Failure),
+    /// A bug in a single-result command (exit status 1).
+    #[error("{0}")]
+    Internal(Cause),
 }
 
 impl CliError {
@@ -162,7 +208,7 @@ impl CliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Usage(_) => 2,
-            CliError::Device(_) | CliError::Failed(_) => 1,
+            CliError::Device(_) | CliError::Failed(_) | CliError::Internal(_) => 1,
         }
     }
 }

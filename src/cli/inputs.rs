@@ -1,6 +1,8 @@
-//! Turning the command line's inputs (files, directories, `--files-from`, `--shard`) into a
-//! deterministic list of image files.
+//! Turning the command line's inputs (files, directories, `--files-from`) into a deterministic
+//! list of image files, each file once; `--shard` keeps a slice of it. A directory scan follows
+//! no directory link (a link to `.` would loop) and passes over straighten's own outputs.
 
+use std::collections::{HashMap, HashSet};
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -82,6 +84,23 @@ pub struct Input {
     pub relative_dir: PathBuf,
 }
 
+/// The suffixes of straighten's own outputs that a directory scan could take for inputs.
+const OWN_SUFFIXES: &[&str] = &["_corrected", "_edges", "_lines", "_stmap_undistort", "_stmap_redistort"];
+
+/// Whether `stem` names one of our outputs of an image whose stem is in `stems` (`a_corrected`
+/// for `a`, `a-2_edges` for the second `a`, `a_joint_stmap_undistort` for a joint estimate).
+fn is_own_output(stem: &str, stems: &HashSet<String>) -> bool {
+    OWN_SUFFIXES.iter().filter_map(|s| stem.strip_suffix(s)).any(|base| {
+        let base = base.strip_suffix("_joint").unwrap_or(base);
+        let unsuffixed = base.rsplit_once('-').filter(|(_, n)| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit())).map(|(b, _)| b);
+        stems.contains(base) || unsuffixed.is_some_and(|b| stems.contains(b))
+    })
+}
+
+fn stem_of(p: &Path) -> String {
+    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
 fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &mut Vec<Failure>) {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
@@ -90,23 +109,36 @@ fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &
             return;
         }
     };
-    let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
-    paths.sort();
-    for p in paths {
-        if p.is_dir() {
+    // Directory links are not followed (like `find`): a link to `.` would loop for ever.
+    let mut entries: Vec<(PathBuf, bool)> = entries.filter_map(|e| e.ok()).map(|e| (e.path(), e.file_type().is_ok_and(|t| t.is_dir()))).collect();
+    entries.sort();
+    let stems: HashSet<String> = entries.iter().filter(|(p, d)| !d && is_image(p)).map(|(p, _)| stem_of(p)).collect();
+    for (p, is_dir) in entries {
+        if is_dir {
             if recursive {
                 let name = p.file_name().map(PathBuf::from).unwrap_or_default();
                 walk(&p, &rel.join(name), true, out, errors);
             }
-        } else if is_image(&p) {
+        } else if is_image(&p) && !p.is_dir() && !is_own_output(&stem_of(&p), &stems) {
             out.push(Input { path: p, relative_dir: rel.to_path_buf() });
         }
     }
 }
 
-/// Expand files, directories and `--files-from`, then keep this shard. Directories that cannot
-/// be read or hold no image are returned as failures, to be reported with the inputs.
-pub fn expand(args: &InputSpec) -> Result<(Vec<Input>, Vec<Failure>), Usage> {
+/// The inputs, listed.
+#[derive(Debug, Default)]
+pub struct Listed {
+    /// The files, each once, in order.
+    pub inputs: Vec<Input>,
+    /// Directories that cannot be read or hold no image.
+    pub failures: Vec<Failure>,
+    /// Files given again by another name (or found twice), and the name first given.
+    pub duplicates: Vec<(PathBuf, PathBuf)>,
+}
+
+/// Expand files, directories and `--files-from` (not yet sharded: the names of the outputs are
+/// made from the whole list, so that a shard writes the names an unsharded run would).
+pub fn expand(args: &InputSpec) -> Result<Listed, Usage> {
     let mut listed: Vec<PathBuf> = args.inputs.clone();
     if let Some(list) = &args.files_from {
         let reader: Box<dyn BufRead> = if list.as_os_str() == "-" {
@@ -126,21 +158,43 @@ pub fn expand(args: &InputSpec) -> Result<(Vec<Input>, Vec<Failure>), Usage> {
     if listed.is_empty() {
         return Err(Usage::NoInputs);
     }
-    let mut out = Vec::new();
-    let mut errors = Vec::new();
+    let mut found = Vec::new();
+    let mut failures = Vec::new();
     for p in listed {
         if p.is_dir() {
-            let before = out.len();
-            walk(&p, Path::new(""), args.recursive, &mut out, &mut errors);
-            if out.len() == before {
-                errors.push(Failure { path: p, cause: Cause::NoImages { recursive: args.recursive } });
+            let before = found.len();
+            walk(&p, Path::new(""), args.recursive, &mut found, &mut failures);
+            if found.len() == before {
+                failures.push(Failure { path: p, cause: Cause::NoImages { recursive: args.recursive } });
             }
         } else {
-            out.push(Input { path: p, relative_dir: PathBuf::new() });
+            found.push(Input { path: p, relative_dir: PathBuf::new() });
         }
     }
-    if let Some(s) = args.shard {
-        out = out.into_iter().enumerate().filter(|(i, _)| i % s.n == s.k - 1).map(|(_, x)| x).collect();
+    // Each file once, by its identity (two names, a link, a hard link).
+    let mut first: HashMap<(u64, u64), PathBuf> = HashMap::new();
+    let mut inputs = Vec::with_capacity(found.len());
+    let mut duplicates = Vec::new();
+    for i in found {
+        use std::os::unix::fs::MetadataExt;
+        match std::fs::metadata(&i.path).ok().filter(|m| m.is_file()).map(|m| (m.dev(), m.ino())) {
+            Some(id) => match first.get(&id) {
+                Some(f) => duplicates.push((i.path, f.clone())),
+                None => {
+                    first.insert(id, i.path.clone());
+                    inputs.push(i);
+                }
+            },
+            None => inputs.push(i),
+        }
     }
-    Ok((out, errors))
+    Ok(Listed { inputs, failures, duplicates })
+}
+
+/// The `shard`'s slice of `items` (every N-th from the K-th), or all of them.
+pub fn keep_shard<T>(items: Vec<T>, shard: Option<Shard>) -> Vec<T> {
+    match shard {
+        Some(s) => items.into_iter().enumerate().filter(|(i, _)| i % s.n == s.k - 1).map(|(_, x)| x).collect(),
+        None => items,
+    }
 }

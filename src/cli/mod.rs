@@ -1,14 +1,16 @@
 //! The machinery of the command line, free of argument parsing (`main.rs` turns the parsed
 //! options into the plain types here):
 //!
-//! - `inputs`: the list of input files; `names`: where their outputs go;
+//! - `inputs`: the list of input files; `names`: where their outputs go; `decode`: reading one;
 //! - `scheduler`: decode → task → write for every command, with the pixel budget, the device
 //!   replaced after a loss, and outcomes in input order; `engine`: the device it runs on (a trait,
 //!   so that tests can put a double in its place);
 //! - `tasks`: what each command does with an input (`correct`, `estimate`, `apply`, `--joint`,
 //!   `export`);
-//! - `output`: encoding; `write`: atomic writes; `report`: what is printed; `error`: the failures.
+//! - `output`: encoding; `write`: atomic writes; `report`: what is printed; `error`: the failures;
+//!   `stop`: ending a batch cleanly on a signal or a closed stdout.
 
+pub mod decode;
 pub mod engine;
 pub mod error;
 pub mod inputs;
@@ -16,6 +18,7 @@ pub mod names;
 pub mod output;
 pub mod report;
 pub mod scheduler;
+pub mod stop;
 pub mod tasks;
 pub mod write;
 

@@ -1,6 +1,7 @@
 //! What the command line prints: one-line errors, per-image lines or a progress bar on stderr,
 //! JSON lines on stdout in input order, and the summary line. Every line goes through [`Log`],
-//! so that tests can capture what a run prints.
+//! so that tests can capture what a run prints; control characters (in file names) are escaped
+//! as `ls` does, and a closed stdout asks the batch to stop instead of failing.
 
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
@@ -8,6 +9,27 @@ use std::io::{IsTerminal, Write};
 use straighten::summary::FailureSummary;
 
 use super::error::Cause;
+use super::stop;
+
+/// `s` with its control characters escaped (`\n`, `\t`, `\x1b`, …), so that a file name can
+/// neither break a message over lines nor send escape codes to the terminal.
+pub fn escaped(s: &str) -> std::borrow::Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return s.into();
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        match c {
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            c if c.is_control() && (c as u32) < 0x100 => out.push_str(&format!("\\x{:02x}", c as u32)),
+            c if c.is_control() => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.into()
+}
 
 /// Where the lines go: the process's standard streams, or (in tests) a buffer.
 #[derive(Clone, Debug)]
@@ -58,14 +80,20 @@ impl Log {
     pub fn out(&self, line: &str) {
         match &self.sink {
             Sink::Std => {
+                if stop::requested() == Some(stop::CLOSED_PIPE) {
+                    return;
+                }
                 let mut out = std::io::stdout().lock();
-                let _ = writeln!(out, "{line}");
-                let _ = out.flush();
+                let r = writeln!(out, "{}", escaped(line)).and_then(|_| out.flush());
+                if r.is_err_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) {
+                    // Nobody reads any more: stop the batch quietly, as a pipeline expects.
+                    stop::request(stop::CLOSED_PIPE);
+                }
             }
             #[cfg(test)]
             Sink::Capture(c) => {
                 if let Ok(mut c) = c.lock() {
-                    c.out.push_str(line);
+                    c.out.push_str(&escaped(line));
                     c.out.push('\n');
                 }
             }
@@ -75,12 +103,14 @@ impl Log {
     /// `straighten: line` on standard error.
     fn err(&self, line: &str) {
         match &self.sink {
-            Sink::Std => eprintln!("straighten: {line}"),
+            Sink::Std => {
+                let _ = writeln!(std::io::stderr(), "straighten: {}", escaped(line));
+            }
             #[cfg(test)]
             Sink::Capture(c) => {
                 if let Ok(mut c) = c.lock() {
                     c.err.push_str("straighten: ");
-                    c.err.push_str(line);
+                    c.err.push_str(&escaped(line));
                     c.err.push('\n');
                 }
             }
@@ -208,8 +238,17 @@ impl Collector {
         }
     }
 
-    /// Finish: clear the bar and print `N corrected, M failed` (with `verb` for the first).
-    pub fn finish(self, verb: &str) -> (usize, usize) {
+    /// Outcomes held back, waiting for an earlier input.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Finish: print what was held back (after a stop, earlier inputs may never come), clear the
+    /// bar and print `N corrected, M failed` (with `verb` for the first).
+    pub fn finish(mut self, verb: &str) -> (usize, usize) {
+        while let Some((_, (name, o))) = self.pending.pop_first() {
+            self.emit(&name, o);
+        }
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }

@@ -1,8 +1,10 @@
 //! One scheduler for every command: decode → task → write. Decoding runs on a few threads ahead
 //! of the device stage; the device stage runs `--jobs` images at a time within a pixel budget,
 //! replaces a lost device and tries the images in flight once more; encoding and atomic writes run
-//! on other threads behind it; outcomes are reported in input order. The work of each command is
-//! an [`ImageTask`]; the scheduler knows nothing of what it computes.
+//! on other threads behind it; outcomes are reported in input order. A panic on any of these
+//! threads fails one input, never the batch. On a stop request (a signal, a closed stdout) no new
+//! input is started and those in flight are finished. The work of each command is an
+//! [`ImageTask`]; the scheduler knows nothing of what it computes.
 
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
@@ -13,14 +15,16 @@ use std::time::{Duration, Instant};
 
 use image::{DynamicImage, ImageFormat};
 
-use straighten::io::{decode_file, Decoded, Metadata};
+use straighten::io::{Decoded, Metadata};
 
+use super::decode::decode_input;
 use super::engine::{Devices, Engine};
 use super::error::Cause;
 use super::names::Planned;
 use super::output::encode;
 use super::report::{Collector, Log, Outcome};
-use super::write::{commit, refuse_overwriting_input, stage};
+use super::stop;
+use super::write::{commit, stage, Protected};
 
 /// What the device stage of one input asks for next.
 pub enum Step {
@@ -57,12 +61,12 @@ pub struct OutFile {
 
 /// The outputs of one input, written all or none.
 pub struct WriteJob {
-    /// The input they are made from (never overwritten).
-    pub input: PathBuf,
     /// The files, renamed into place in this order.
     pub files: Vec<OutFile>,
     /// Replace existing files.
     pub force: bool,
+    /// The command takes `--skip-existing` (for the advice when a file exists).
+    pub resumable: bool,
     /// The line to log once written.
     pub message: String,
     /// The JSON line to print once written.
@@ -71,11 +75,16 @@ pub struct WriteJob {
     pub timings: Option<String>,
 }
 
-/// Encode, stage and commit every file of a job; the paths written.
-pub fn write(job: &WriteJob) -> Result<Vec<PathBuf>, Cause> {
+/// Encode, stage and commit every file of a job, none over an input of the batch; the paths
+/// written. A panic (a bug in an encoder) is this job's failure.
+pub fn write(job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
+    std::panic::catch_unwind(AssertUnwindSafe(|| write_files(job, inputs))).unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
+}
+
+fn write_files(job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
     let mut staged = Vec::with_capacity(job.files.len());
     for f in &job.files {
-        refuse_overwriting_input(&f.path, &job.input)?;
+        inputs.check(&f.path)?;
         let st = match &f.content {
             Content::Bytes(b) => stage(&f.path, b)?,
             Content::Image { image, format, quality, metadata } => {
@@ -85,7 +94,7 @@ pub fn write(job: &WriteJob) -> Result<Vec<PathBuf>, Cause> {
         };
         staged.push(st);
     }
-    commit(staged, job.force)
+    commit(staged, job.force, job.resumable)
 }
 
 /// The device stage of one command, run on one decoded input at a time.
@@ -94,6 +103,11 @@ pub trait ImageTask: Sync {
     fn run(&self, engine: &dyn Engine, item: &Planned, name: &str, decoded: &Decoded, decode_time: Duration) -> Result<Step, Cause>;
     /// The device was replaced: drop what was made for the old one.
     fn device_replaced(&self) {}
+    /// The file whose existence says that an input is done (written last), if the task writes
+    /// one: `--skip-existing` skips those inputs.
+    fn marker(&self, _item: &Planned) -> Option<PathBuf> {
+        None
+    }
 }
 
 /// Pixels the device stage may hold at once across its workers (about 1 GB of working memory):
@@ -149,7 +163,7 @@ struct Slot {
 }
 
 /// A panic's message.
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+pub fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
     p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default()
 }
 
@@ -207,7 +221,8 @@ impl<'a> Scheduler<'a> {
         }
     }
 
-    /// Decoder threads over `paths[todo[k]]`, in order of `todo`, a few images ahead.
+    /// Decoder threads over `paths[todo[k]]`, in order of `todo`, a few images ahead; they stop
+    /// on a stop request.
     fn decoders<'s>(scope: &'s std::thread::Scope<'s, '_>, paths: &'s [&'s Path], todo: &'s [usize]) -> Decodes {
         let decoders = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
         let (tx, rx) = sync_channel(decoders);
@@ -217,8 +232,13 @@ impl<'a> Scheduler<'a> {
             scope.spawn(move || loop {
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&i) = todo.get(k) else { break };
+                if stop::requested().is_some() {
+                    break;
+                }
                 let t = Instant::now();
-                let r = decode_file(paths[i]).map(|img| (img, t.elapsed())).map_err(Cause::Library);
+                let r = std::panic::catch_unwind(|| decode_input(paths[i]))
+                    .unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
+                    .map(|img| (img, t.elapsed()));
                 if tx.send((i, r)).is_err() {
                     break;
                 }
@@ -239,9 +259,9 @@ impl<'a> Scheduler<'a> {
         out.into_iter().map(|r| r.unwrap_or(Err(Cause::Internal { what: "an image was not decoded".into() }))).collect()
     }
 
-    /// Run `task` on the inputs `planned[todo[..]]`, writing with `writers` threads; the outcomes
-    /// go to `collector` in input order.
-    pub fn each(&self, task: &dyn ImageTask, planned: &[Planned], todo: &[usize], mut collector: Collector) -> Collector {
+    /// Run `task` on the inputs `planned[todo[..]]`, writing with two threads, never over one of
+    /// `inputs`; the outcomes go to `collector` in input order.
+    pub fn each(&self, task: &dyn ImageTask, planned: &[Planned], todo: &[usize], inputs: &Protected, mut collector: Collector) -> Collector {
         let writers = 2;
         let paths: Vec<&Path> = planned.iter().map(|p| p.input.as_path()).collect();
         let log = self.log;
@@ -252,7 +272,7 @@ impl<'a> Scheduler<'a> {
             let wr_rx = Arc::new(Mutex::new(wr_rx));
             for _ in 0..writers {
                 let (rx, tx) = (wr_rx.clone(), out_tx.clone());
-                s.spawn(move || writer(rx, tx, log.timings));
+                s.spawn(move || writer(rx, tx, inputs, log.timings));
             }
             let collect = s.spawn(move || {
                 for (i, name, o) in out_rx {
@@ -269,6 +289,10 @@ impl<'a> Scheduler<'a> {
                     gs.spawn(move || loop {
                         let next = dec_rx.lock().ok().and_then(|rx| rx.recv().ok());
                         let Some((i, decoded)) = next else { break };
+                        if stop::requested().is_some() {
+                            // Drained, not done: the decoders stop and the channel closes.
+                            continue;
+                        }
                         let p = &planned[i];
                         let name = p.input.display().to_string();
                         let (decoded, decode_time) = match decoded {
@@ -306,7 +330,7 @@ impl<'a> Scheduler<'a> {
 
 type WriteQueue = Arc<Mutex<Receiver<(usize, String, WriteJob)>>>;
 
-fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, timings: bool) {
+fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, inputs: &Protected, timings: bool) {
     loop {
         let next = {
             let Ok(guard) = rx.lock() else { return };
@@ -314,7 +338,7 @@ fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, timings: bool) {
         };
         let Ok((index, name, job)) = next else { return };
         let t = Instant::now();
-        let outcome = match write(&job) {
+        let outcome = match write(&job, inputs) {
             Ok(_) => Outcome::Done {
                 message: job.message,
                 json: job.json,

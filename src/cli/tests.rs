@@ -44,7 +44,7 @@ fn inputs(paths: &[PathBuf]) -> Vec<Input> {
 }
 
 fn batch(paths: &[PathBuf], json: bool, verb: &'static str) -> Batch {
-    Batch { planned: plan(&inputs(paths), None), list_errors: Vec::new(), json, skip_existing: false, results_on_stdout: false, verb }
+    Batch { planned: plan(&inputs(paths), None), list_errors: Vec::new(), duplicates: Vec::new(), json, skip_existing: false, results_on_stdout: false, verb }
 }
 
 fn no_exports() -> Exports {

@@ -6,8 +6,10 @@ mod common;
 
 mod batch;
 mod cli;
+mod crash;
 mod export;
 mod fuzz;
+mod hostile;
 mod kernels;
 mod limits;
 mod maths;

@@ -11,7 +11,8 @@ use super::super::error::{CliError, Failure, Usage};
 use super::super::names::{parent_or_dot, Planned};
 use super::super::report::Log;
 use super::super::scheduler::{write, WriteJob};
-use super::{ExportSpec, Exports};
+use super::super::write::Protected;
+use super::{internal, ExportSpec, Exports};
 
 /// What `export` was asked.
 pub struct ExportTask<'a> {
@@ -30,7 +31,9 @@ pub struct ExportTask<'a> {
 impl ExportTask<'_> {
     /// Run and return the exit status.
     pub fn run(&self, log: &Log) -> ExitCode {
-        match self.try_run() {
+        // A panic is a bug; it is reported as one, like a failed input of a batch.
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run()));
+        match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
             Ok(lines) => {
                 for l in lines {
                     log.out(&l);
@@ -56,7 +59,11 @@ impl ExportTask<'_> {
         let fail = |cause| CliError::Failed(Failure { path: path.clone(), cause });
         let (files, notes) = exports.files(&m.model, w, h, &p).map_err(fail)?;
         let names: Vec<String> = files.iter().map(|f| f.path.display().to_string()).collect();
-        write(&WriteJob { input: path.clone(), files, force: self.force, message: String::new(), json: String::new(), timings: None }).map_err(fail)?;
+        write(
+            &WriteJob { files, force: self.force, resumable: false, message: String::new(), json: String::new(), timings: None },
+            &Protected::new([path.as_path()]),
+        )
+        .map_err(fail)?;
         Ok(names.iter().zip(notes.iter().chain(std::iter::repeat(&String::new()))).map(|(n, note)| format!("{n}: {note}")).collect())
     }
 }

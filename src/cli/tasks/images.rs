@@ -18,7 +18,7 @@ use super::super::error::Cause;
 use super::super::names::Planned;
 use super::super::report::Outcome;
 use super::super::scheduler::{Content, ImageTask, OutFile, Step, WriteJob};
-use super::{apply_timings_line, describe, shown, timings_line, Exports};
+use super::{apply_timings_line, check_table, describe, shown, timings_line, Exports};
 
 /// `straighten correct`.
 pub struct CorrectTask {
@@ -44,6 +44,7 @@ impl ImageTask for CorrectTask {
         let (w, h) = (img.width(), img.height());
         let e = c.estimate(img, &self.params)?;
         let t = Instant::now();
+        check_table(&e.model, w, h)?;
         let plan = RemapPlan::new(&e.model, w, h, &self.correct)?;
         let (corrected, remap_gpu) = c.correct(img, &plan)?;
         let correct_time = (t.elapsed(), remap_gpu);
@@ -64,20 +65,24 @@ impl ImageTask for CorrectTask {
             files.extend(exported);
             message = format!("{message}; {}", notes.join("; "));
         }
-        // The model file is listed second (its own outputs name it there) and written second.
+        // The model file is listed second, and written last: it marks the input as done.
         let mut paths: Vec<PathBuf> = files.iter().map(|f| f.path.clone()).collect();
         paths.insert(json_at, p.json());
         s.outputs = shown(&paths);
         let json_file = serde_json::to_string_pretty(&s).unwrap_or_default() + "\n";
-        files.insert(json_at, OutFile { path: p.json(), content: Content::Bytes(json_file.into_bytes()) });
+        files.push(OutFile { path: p.json(), content: Content::Bytes(json_file.into_bytes()) });
         Ok(Step::Write(WriteJob {
-            input: p.input.clone(),
             files,
             force: self.force,
+            resumable: true,
             message,
             json: serde_json::to_string(&s).unwrap_or_default(),
             timings: self.timings.then(|| timings_line(&e, decode_time, Some(correct_time))),
         }))
+    }
+
+    fn marker(&self, p: &Planned) -> Option<PathBuf> {
+        Some(p.json())
     }
 }
 
@@ -105,9 +110,9 @@ impl ImageTask for EstimateTask {
         let (files, notes) = self.exports.files(&e.model, img.width(), img.height(), p)?;
         s.outputs = files.iter().map(|f| f.path.display().to_string()).collect();
         Ok(Step::Write(WriteJob {
-            input: p.input.clone(),
             files,
             force: self.force,
+            resumable: false,
             message: format!("{}; {}", describe(&e), notes.join("; ")),
             json: serde_json::to_string(&s).unwrap_or_default(),
             timings,
@@ -138,6 +143,7 @@ impl ApplyTask {
         if let Some(plan) = self.plans.lock().ok().and_then(|c| c.get(&(w, h)).cloned()) {
             return Ok(plan);
         }
+        check_table(&self.model.model, w, h)?;
         let plan = RemapPlan::new(&self.model.model, w, h, &self.correct)?;
         if let Ok(mut c) = self.plans.lock() {
             c.insert((w, h), plan.clone());
@@ -168,9 +174,9 @@ impl ImageTask for ApplyTask {
         });
         let content = Content::Image { image: corrected, format: p.format, quality: self.quality, metadata: decoded.metadata.clone() };
         Ok(Step::Write(WriteJob {
-            input: p.input.clone(),
             files: vec![OutFile { path: p.corrected(), content }],
             force: self.force,
+            resumable: true,
             message: format!("-> {}", p.corrected().display()),
             json: line.to_string(),
             timings: self.timings.then(|| apply_timings_line(decode_time, correct_time, remap_gpu)),
@@ -181,5 +187,9 @@ impl ImageTask for ApplyTask {
         if let Ok(mut c) = self.plans.lock() {
             c.clear();
         }
+    }
+
+    fn marker(&self, p: &Planned) -> Option<PathBuf> {
+        Some(p.corrected())
     }
 }

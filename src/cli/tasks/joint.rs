@@ -10,11 +10,12 @@ use straighten::{CorrectParams, EstimateParams};
 
 use super::super::engine::Devices;
 use super::super::error::{CliError, Usage};
-use super::super::inputs::{expand, InputSpec};
+use super::super::inputs::{expand, keep_shard, InputSpec};
 use super::super::names::{parent_or_dot, Planned};
 use super::super::report::Log;
 use super::super::scheduler::{write, Scheduler, WriteJob};
-use super::{ExportSpec, Exports};
+use super::super::write::Protected;
+use super::{internal, ExportSpec, Exports};
 
 /// What `estimate --joint` was asked.
 pub struct JointTask<'a> {
@@ -35,7 +36,9 @@ pub struct JointTask<'a> {
 impl JointTask<'_> {
     /// Run and return the exit status.
     pub fn run(&self, devices: &dyn Devices, log: &Log) -> ExitCode {
-        match self.try_run(devices, log) {
+        // A panic is a bug; it is reported as one, like a failed input of a batch.
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run(devices, log)));
+        match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
             Ok(code) => code,
             Err(e) => {
                 log.error(&e.to_string());
@@ -47,10 +50,11 @@ impl JointTask<'_> {
     fn try_run(&self, devices: &dyn Devices, log: &Log) -> Result<ExitCode, CliError> {
         self.params.validate().map_err(Usage::Parameter)?;
         let exports = Exports::new(self.exports, CorrectParams::default())?;
-        let (inputs, list_errors) = expand(self.input)?;
-        for e in &list_errors {
+        let listed = expand(self.input)?;
+        for e in &listed.failures {
             log.error(&e.to_string());
         }
+        let inputs = keep_shard(listed.inputs, self.input.shard);
         let sched = Scheduler::open(devices, 1, log).map_err(CliError::Device)?;
         let paths: Vec<&Path> = inputs.iter().map(|i| i.path.as_path()).collect();
         let mut images = Vec::new();
@@ -60,6 +64,7 @@ impl JointTask<'_> {
                 Err(cause) => return Err(super::super::error::Failure { path: path.to_path_buf(), cause }.into()),
             }
         }
+        let protected = Protected::new(paths.iter().copied());
         let refs: Vec<&DynamicImage> = images.iter().collect();
         let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
         let e = match sched.on_device(&|c| c.estimate_joint(&refs, &self.params).map_err(Into::into), &|| ()) {
@@ -82,7 +87,7 @@ impl JointTask<'_> {
             let done = exports.files(&e.model, e.width, e.height, &p).and_then(|(files, no)| {
                 outputs = files.iter().map(|f| f.path.display().to_string()).collect();
                 notes = no;
-                write(&WriteJob { input: p.input.clone(), files, force: self.force, message: String::new(), json: String::new(), timings: None })
+                write(&WriteJob { files, force: self.force, resumable: false, message: String::new(), json: String::new(), timings: None }, &protected)
             });
             if let Err(cause) = done {
                 log.error(&cause.to_string());

@@ -19,6 +19,27 @@ use super::error::{Cause, Failure, Usage};
 use super::names::Planned;
 use super::report::{Collector, Log, Outcome};
 use super::scheduler::{Content, ImageTask, OutFile, Scheduler};
+use super::stop;
+use super::write::{remove_stale_temporaries, Protected};
+
+/// The largest focal length accepted, in pixels, and in millimetres.
+const MAX_FOCAL_PX: f64 = 1e6;
+const MAX_FOCAL_MM: f64 = 1e4;
+
+/// The largest undistorted radius of an image's furthest corner that a correction may reach, in
+/// pixels: the inverse table (Alg. 8) holds one entry a pixel of it, and a framing scales the
+/// output by it. 2^22 (4 million) is 90 times the corner of the largest image accepted.
+pub const MAX_CORRECTED_RADIUS: f64 = (1u64 << 22) as f64;
+
+/// Refuse a model that moves the furthest corner of a `w`×`h` image beyond
+/// [`MAX_CORRECTED_RADIUS`], before any table is allocated for it.
+pub fn check_table(model: &DistortionModel, w: u32, h: u32) -> Result<(), Cause> {
+    let radius = model.radial(model.r_max(w, h));
+    if radius.is_finite() && radius.abs() <= MAX_CORRECTED_RADIUS {
+        return Ok(());
+    }
+    Err(Cause::TableTooLarge { kind: model.kind.name(), k1: model.k1, k2: model.k2, size: (w, h), radius, max: MAX_CORRECTED_RADIUS })
+}
 
 /// The exports asked for (`--export`, `export --to`).
 #[derive(Clone, Debug, Default)]
@@ -40,10 +61,17 @@ pub struct Exports {
 impl Exports {
     /// Check the focal lengths.
     pub fn new(spec: &ExportSpec, correct: CorrectParams) -> Result<Self, Usage> {
-        for (name, v) in [("focal", spec.focal_px), ("focal-mm", spec.focal_mm)] {
+        for (name, v, max) in [("focal", spec.focal_px, MAX_FOCAL_PX), ("focal-mm", spec.focal_mm, MAX_FOCAL_MM)] {
             if let Some(value) = v {
                 if !(value.is_finite() && value > 0.0) {
                     return Err(Usage::NotPositive { name, value });
+                }
+                if value > max {
+                    return Err(Usage::Range {
+                        name,
+                        value: value.to_string(),
+                        reason: if max == MAX_FOCAL_PX { "must be at most 1e6 pixels" } else { "must be at most 1e4 mm" },
+                    });
                 }
             }
         }
@@ -59,6 +87,9 @@ impl Exports {
     pub fn files(&self, model: &DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<OutFile>, Vec<String>), Cause> {
         let mut files = Vec::new();
         let mut notes = Vec::new();
+        if !self.formats.is_empty() {
+            check_table(model, w, h)?;
+        }
         for &f in &self.formats {
             let e = straighten::export::export(model, w, h, f, &self.options)?;
             for file in e.files {
@@ -76,6 +107,8 @@ pub struct Batch {
     pub planned: Vec<Planned>,
     /// Directories that failed while listing the inputs.
     pub list_errors: Vec<Failure>,
+    /// Inputs given again by another name, and the name they were first given by.
+    pub duplicates: Vec<(PathBuf, PathBuf)>,
     /// `--json`.
     pub json: bool,
     /// `--skip-existing`.
@@ -89,36 +122,56 @@ pub struct Batch {
 /// Run `task` over a batch and return the exit status.
 pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs: usize, log: &Log) -> ExitCode {
     let total = batch.planned.len();
-    let mut collector = Collector::new(log, batch.json, total + batch.list_errors.len());
+    let all = total + batch.duplicates.len() + batch.list_errors.len();
+    let mut collector = Collector::new(log, batch.json, all);
     collector.results_on_stdout = batch.results_on_stdout;
-    // Inputs that need no device: existing outputs.
+    // What a run killed while writing left in these directories.
+    remove_stale_temporaries(batch.planned.iter().map(|p| p.dir.as_path()));
+    // Inputs that need no device: done before (their completion marker exists).
     let mut todo: Vec<usize> = Vec::new();
     for (i, p) in batch.planned.iter().enumerate() {
-        if batch.skip_existing && p.corrected().exists() {
-            collector.push(i, p.input.display().to_string(), Outcome::Skipped { message: format!("skipped, {} exists", p.corrected().display()) });
-        } else {
-            todo.push(i);
+        match task.marker(p).filter(|m| batch.skip_existing && m.exists()) {
+            Some(m) => collector.push(i, p.input.display().to_string(), Outcome::Skipped { message: format!("skipped, {} exists", m.display()) }),
+            None => todo.push(i),
         }
     }
     if !todo.is_empty() {
         match Scheduler::open(devices, jobs, log) {
-            Ok(s) => collector = s.each(task, &batch.planned, &todo, collector),
+            Ok(s) => {
+                let inputs = Protected::new(batch.planned.iter().map(|p| p.input.as_path()));
+                collector = s.each(task, &batch.planned, &todo, &inputs, collector);
+            }
             Err(e) => {
                 log.error(&e.to_string());
                 return ExitCode::from(1);
             }
         }
     }
+    for (k, (path, first)) in batch.duplicates.iter().enumerate() {
+        collector.push(total + k, path.display().to_string(), Outcome::Skipped { message: format!("skipped, the same file as {}", first.display()) });
+    }
     for (k, f) in batch.list_errors.iter().enumerate() {
         let name = f.path.display().to_string();
-        collector.push(total + k, name.clone(), Outcome::failed(&name, &f.cause));
+        collector.push(total + batch.duplicates.len() + k, name.clone(), Outcome::failed(&name, &f.cause));
     }
+    let reported = collector.done + collector.skipped + collector.failed + collector.pending();
     let (_, failures) = collector.finish(batch.verb);
+    if let Some(signal) = stop::requested() {
+        if signal != stop::CLOSED_PIPE {
+            log.error(&format!("interrupted ({}): {} inputs not processed", stop::name(signal), all.saturating_sub(reported)));
+        }
+        return ExitCode::from(128 + signal as u8);
+    }
     if failures > 0 {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// A panic of a single-result command, as its error.
+pub fn internal(p: &(dyn std::any::Any + Send)) -> super::error::CliError {
+    super::error::CliError::Internal(Cause::Internal { what: super::scheduler::panic_message(p) })
 }
 
 /// The one-line result of an estimate.
