@@ -162,9 +162,11 @@ struct InputArgs {
     #[arg(long, value_name = "LIST")]
     files_from: Option<PathBuf>,
     /// Process only the K-th of N deterministic slices of the input list (K in 1..=N), to spread a
-    /// batch over N machines.
-    #[arg(long, value_name = "K/N")]
-    shard: Option<cli::inputs::Shard>,
+    /// batch over N machines. `auto` takes K and N from a Slurm job array (SLURM_ARRAY_TASK_ID,
+    /// _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a Kubernetes Indexed
+    /// Job's 0-based JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "K/N|auto|auto/N")]
+    shard: Option<ShardArg>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -373,9 +375,35 @@ fn quiet_mesa_runtime_dir() -> Option<tempfile::TempDir> {
     Some(dir)
 }
 
+/// `--shard`: given, or from the job scheduler.
+#[derive(Clone, Copy, Debug)]
+enum ShardArg {
+    Given(cli::inputs::Shard),
+    Auto(Option<usize>),
+}
+
+impl std::str::FromStr for ShardArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().strip_prefix("auto") {
+            Some("") => Ok(ShardArg::Auto(None)),
+            Some(rest) => {
+                let n = rest.strip_prefix('/').and_then(|n| n.trim().parse::<usize>().ok()).filter(|&n| n > 0);
+                n.map(|n| ShardArg::Auto(Some(n))).ok_or_else(|| format!("expected auto or auto/N, got {s:?}"))
+            }
+            None => s.parse().map(ShardArg::Given),
+        }
+    }
+}
+
 impl InputArgs {
-    fn spec(&self) -> InputSpec {
-        InputSpec { inputs: self.inputs.clone(), recursive: self.recursive, files_from: self.files_from.clone(), shard: self.shard }
+    fn spec(&self) -> Result<InputSpec, Usage> {
+        let shard = match self.shard {
+            None => None,
+            Some(ShardArg::Given(s)) => Some(s),
+            Some(ShardArg::Auto(n)) => Some(cli::inputs::scheduler_shard(n, |k| std::env::var(k).ok())?),
+        };
+        Ok(InputSpec { inputs: self.inputs.clone(), recursive: self.recursive, files_from: self.files_from.clone(), shard })
     }
 }
 
@@ -396,7 +424,7 @@ fn framing(f: FramingArg) -> Framing {
 
 /// The inputs, listed, their outputs planned (over the whole list), and this shard's kept.
 fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, skip_existing: bool, verb: &'static str) -> Result<Batch, Usage> {
-    let spec = input.spec();
+    let spec = input.spec()?;
     let listed = expand(&spec)?;
     let planned: Vec<Planned> = keep_shard(plan(&listed.inputs, output_dir), spec.shard);
     Ok(Batch { planned, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
@@ -435,7 +463,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Estimate(a) if a.joint => {
-            let input = a.input.spec();
+            let input = a.input.spec()?;
             let exports = a.exports.spec();
             let task = JointTask {
                 input: &input,
@@ -487,7 +515,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let _runtime_dir = quiet_mesa_runtime_dir();
     cli::stop::install();
-    let log = Log::new(cli.verbose, cli.quiet, cli.timings);
+    // -vv: every stage's time, as --timings.
+    let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
     let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
     let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));
     let voter = match cli.voter {

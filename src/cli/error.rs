@@ -151,6 +151,12 @@ pub enum Usage {
         /// Which values are allowed.
         reason: &'static str,
     },
+    /// `--shard auto` found no usable index in the environment.
+    #[error("--shard auto: {reason}")]
+    ShardAuto {
+        /// What is missing or wrong.
+        reason: String,
+    },
     /// No input at all.
     #[error("no input images given (pass files, directories or --files-from LIST)")]
     NoInputs,

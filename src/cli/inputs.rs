@@ -31,6 +31,39 @@ impl FromStr for Shard {
     }
 }
 
+/// The shard a job scheduler gives this process (`--shard auto`, `--shard auto/N`): a Slurm job
+/// array's task (`SLURM_ARRAY_TASK_ID` counted from `SLURM_ARRAY_TASK_MIN` in steps of
+/// `SLURM_ARRAY_TASK_STEP`, of `SLURM_ARRAY_TASK_COUNT` or N), or a Kubernetes Indexed Job's
+/// 0-based `JOB_COMPLETION_INDEX` (of N, which Kubernetes does not export). `env` reads the
+/// environment.
+pub fn scheduler_shard(count: Option<usize>, env: impl Fn(&str) -> Option<String>) -> Result<Shard, Usage> {
+    let num = |name: &'static str| -> Result<Option<usize>, Usage> {
+        match env(name) {
+            None => Ok(None),
+            Some(v) => v.trim().parse().map(Some).map_err(|_| Usage::ShardAuto { reason: format!("{name} = {v:?} is not a whole number") }),
+        }
+    };
+    let (index, n) = if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+        let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let step = num("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+        let n = count
+            .or(num("SLURM_ARRAY_TASK_COUNT")?)
+            .ok_or_else(|| Usage::ShardAuto { reason: "SLURM_ARRAY_TASK_COUNT is not set: pass --shard auto/N".into() })?;
+        let index =
+            id.checked_sub(min).ok_or_else(|| Usage::ShardAuto { reason: format!("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}") })? / step;
+        (index, n)
+    } else if let Some(index) = num("JOB_COMPLETION_INDEX")? {
+        let n = count.ok_or_else(|| Usage::ShardAuto { reason: "JOB_COMPLETION_INDEX gives no count: pass --shard auto/N".into() })?;
+        (index, n)
+    } else {
+        return Err(Usage::ShardAuto { reason: "neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set".into() });
+    };
+    if n == 0 || index >= n {
+        return Err(Usage::ShardAuto { reason: format!("task {index} (counted from 0) of {n}: need an index below the count") });
+    }
+    Ok(Shard { k: index + 1, n })
+}
+
 /// `--output-size WxH`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Size {

@@ -141,13 +141,27 @@ impl Log {
 pub enum Outcome {
     /// Done; the line to log and the JSON to print.
     Done { message: String, json: String, timings: Option<String> },
-    /// Skipped (`--skip-existing`).
-    Skipped { message: String },
+    /// Skipped (`--skip-existing`, a file given twice); the reason and the JSON to print.
+    Skipped { reason: String, json: String },
     /// Failed; the reason and the JSON to print.
     Failed { reason: String, json: String },
 }
 
+/// The JSON line of a skipped input.
+#[derive(serde::Serialize)]
+struct SkipSummary<'a> {
+    input: &'a str,
+    skipped: bool,
+    reason: &'a str,
+}
+
 impl Outcome {
+    /// Input `name` skipped for `reason` (`out/a.json exists`).
+    pub fn skipped(name: &str, reason: String) -> Self {
+        let json = serde_json::to_string(&SkipSummary { input: name, skipped: true, reason: &reason }).unwrap_or_default();
+        Outcome::Skipped { reason, json }
+    }
+
     /// The failure of input `name` for `cause`: its message and its JSON line.
     pub fn failed(name: &str, cause: &Cause) -> Self {
         let reason = cause.to_string();
@@ -212,10 +226,13 @@ impl Collector {
                     self.print(&format!("{name}: {message}"));
                 }
             }
-            Outcome::Skipped { message } => {
+            Outcome::Skipped { reason, json } => {
                 self.skipped += 1;
+                if self.json {
+                    self.log.out(&json);
+                }
                 if self.bar.is_none() && !self.log.quiet {
-                    self.print(&format!("{name}: {message}"));
+                    self.print(&format!("{name}: skipped, {reason}"));
                 }
             }
             Outcome::Failed { reason, json } => {

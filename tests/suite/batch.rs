@@ -248,3 +248,103 @@ fn colour_profiles_are_carried_over_and_models_exported() {
     assert!(p.join("x/a_cameras.txt").exists());
     assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).0, 1, "no clobbering");
 }
+
+/// The positions of `keys` in a JSON line, to check their order.
+fn key_order(line: &str, keys: &[&str]) -> Vec<usize> {
+    keys.iter().map(|k| line.find(&format!("\"{k}\":")).unwrap_or_else(|| panic!("{k} in {line}"))).collect()
+}
+
+#[test]
+fn skipped_lines_quiet_exports_stage_times_and_one_key_order() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    photo(80).save(p.join("a.png")).unwrap();
+    photo(81).save(p.join("b.png")).unwrap();
+    let (code, _, err) = run(p, &["correct", "a.png", "-o", "o"]);
+    assert_eq!(code, 0, "{err}");
+    // --skip-existing --json: a line for the skipped input too.
+    let (code, out, err) = run(p, &["correct", "a.png", "-o", "o", "--skip-existing", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v, serde_json::json!({"input": "a.png", "skipped": true, "reason": "o/a.json exists"}));
+    // -q silences the export command's lines.
+    let (code, out, err) = run(p, &["-q", "export", "o/a.json", "--to", "colmap", "-o", "x"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(out, "", "quiet");
+    assert!(p.join("x/a_cameras.txt").exists());
+    // -vv prints every stage's time.
+    let (_, _, err) = run(p, &["-vv", "estimate", "a.png"]);
+    assert!(err.contains("first hough") && err.contains("decode"), "{err}");
+    // One key order: estimate's, for apply and --joint too.
+    let (_, est, _) = run(p, &["estimate", "--json", "a.png"]);
+    let (code, app, err) = run(p, &["apply", "--json", "--model", "o/a.json", "b.png", "-o", "ap"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, joint, err) = run(p, &["estimate", "--joint", "--json", "a.png", "b.png"]);
+    assert_eq!(code, 0, "{err}");
+    for (what, line) in [("estimate", &est), ("apply", &app), ("joint", &joint)] {
+        let top: &[&str] = if what == "joint" { &["inputs", "width", "height", "model"] } else { &["input", "width", "height", "model"] };
+        let at = key_order(line, top);
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{what}: {line}");
+        let model = key_order(line, &["type", "k1", "k2", "cx", "cy", "p1", "p2"]);
+        assert!(model.windows(2).all(|w| w[0] < w[1]), "{what}: {line}");
+    }
+    assert!(key_order(&joint, &["lines", "points", "error", "hough_p", "rounds", "images"]).windows(2).all(|w| w[0] < w[1]), "{joint}");
+}
+
+#[test]
+fn shard_auto_takes_the_index_of_the_job_scheduler() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    std::fs::create_dir(p.join("in")).unwrap();
+    for i in 0..3 {
+        photo(90 + i).save(p.join(format!("in/s{i}.png"))).unwrap();
+    }
+    let vars = ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_STEP", "SLURM_ARRAY_TASK_COUNT", "JOB_COMPLETION_INDEX"];
+    let with_env = |shard: &str, env: &[(&str, String)]| {
+        let mut c = Command::new(BIN);
+        c.current_dir(p).args(["estimate", "--json", "in", "--shard", shard]);
+        for v in vars {
+            c.env_remove(v);
+        }
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        (o.status.code(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let inputs =
+        |out: &str| out.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap().to_string()).collect::<Vec<_>>();
+    // A Slurm array --array=5-9:2 (tasks 5, 7, 9), and a Kubernetes Indexed Job of 3 (0, 1, 2).
+    let mut slurm = Vec::new();
+    let mut k8s = Vec::new();
+    for t in 0..3 {
+        let env = [
+            ("SLURM_ARRAY_TASK_ID", (5 + 2 * t).to_string()),
+            ("SLURM_ARRAY_TASK_MIN", "5".into()),
+            ("SLURM_ARRAY_TASK_STEP", "2".into()),
+            ("SLURM_ARRAY_TASK_COUNT", "3".into()),
+        ];
+        let (code, out, err) = with_env("auto", &env);
+        assert_eq!(code, Some(0), "{err}");
+        slurm.extend(inputs(&out));
+        let (code, out, err) = with_env("auto/3", &[("JOB_COMPLETION_INDEX", t.to_string())]);
+        assert_eq!(code, Some(0), "{err}");
+        k8s.extend(inputs(&out));
+    }
+    slurm.sort();
+    k8s.sort();
+    assert_eq!(slurm, ["in/s0.png", "in/s1.png", "in/s2.png"]);
+    assert_eq!(k8s, slurm);
+    // Without a scheduler's index, or with an index beyond the count: a usage error.
+    let (code, _, err) = with_env("auto", &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--shard auto: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX"), "{err}");
+    assert_eq!(with_env("auto", &[("JOB_COMPLETION_INDEX", "0".into())]).0, Some(2));
+    assert_eq!(with_env("auto/3", &[("JOB_COMPLETION_INDEX", "3".into())]).0, Some(2));
+}

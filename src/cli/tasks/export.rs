@@ -35,8 +35,9 @@ impl ExportTask<'_> {
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run()));
         match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
             Ok(lines) => {
-                for l in lines {
-                    log.out(&l);
+                // The files written and their residuals: information, silenced by -q.
+                for l in lines.iter().filter(|_| !log.quiet) {
+                    log.out(l);
                 }
                 ExitCode::SUCCESS
             }

@@ -120,6 +120,16 @@ impl ImageTask for EstimateTask {
     }
 }
 
+/// The JSON line of `apply`, its keys in the order of `estimate`'s.
+#[derive(serde::Serialize)]
+struct ApplySummary<'a> {
+    input: &'a str,
+    width: u32,
+    height: u32,
+    model: ModelSummary,
+    outputs: Vec<String>,
+}
+
 /// `straighten apply`.
 pub struct ApplyTask {
     /// The model.
@@ -165,20 +175,20 @@ impl ImageTask for ApplyTask {
         let t = Instant::now();
         let (corrected, remap_gpu) = c.correct(img, &plan)?;
         let correct_time = t.elapsed();
-        let line = serde_json::json!({
-            "input": name,
-            "width": w,
-            "height": h,
-            "model": ModelSummary::new(&self.model.model, w, h),
-            "outputs": [p.corrected().display().to_string()],
-        });
+        let line = ApplySummary {
+            input: name,
+            width: w,
+            height: h,
+            model: ModelSummary::new(&self.model.model, w, h),
+            outputs: vec![p.corrected().display().to_string()],
+        };
         let content = Content::Image { image: corrected, format: p.format, quality: self.quality, metadata: decoded.metadata.clone() };
         Ok(Step::Write(WriteJob {
             files: vec![OutFile { path: p.corrected(), content }],
             force: self.force,
             resumable: true,
             message: format!("-> {}", p.corrected().display()),
-            json: line.to_string(),
+            json: serde_json::to_string(&line).unwrap_or_default(),
             timings: self.timings.then(|| apply_timings_line(decode_time, correct_time, remap_gpu)),
         }))
     }

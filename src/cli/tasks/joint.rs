@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use image::DynamicImage;
 
+use straighten::summary::ModelSummary;
 use straighten::{CorrectParams, EstimateParams};
 
 use super::super::engine::Devices;
@@ -16,6 +17,39 @@ use super::super::report::Log;
 use super::super::scheduler::{write, Scheduler, WriteJob};
 use super::super::write::Protected;
 use super::{internal, ExportSpec, Exports};
+
+/// The JSON of a joint estimate, its keys in the order of `estimate`'s.
+#[derive(serde::Serialize)]
+struct JointSummary<'a> {
+    inputs: &'a [String],
+    width: u32,
+    height: u32,
+    model: ModelSummary,
+    lines: usize,
+    points: usize,
+    error: f64,
+    hough_p: f64,
+    rounds: u32,
+    images: Vec<JointImage<'a>>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    outputs: Vec<String>,
+}
+
+/// One image of a joint estimate.
+#[derive(serde::Serialize)]
+struct JointImage<'a> {
+    input: &'a str,
+    lines: usize,
+    points: usize,
+}
+
+/// The JSON of a failed joint estimate.
+#[derive(serde::Serialize)]
+struct JointFailure<'a> {
+    inputs: &'a [String],
+    failed: bool,
+    reason: String,
+}
 
 /// What `estimate --joint` was asked.
 pub struct JointTask<'a> {
@@ -72,7 +106,8 @@ impl JointTask<'_> {
             Err(err) => {
                 log.error(&format!("{}: {err}", names.join(", ")));
                 if self.json {
-                    log.out(&serde_json::json!({"inputs": names, "failed": true, "reason": err.to_string()}).to_string());
+                    let failure = JointFailure { inputs: &names, failed: true, reason: err.to_string() };
+                    log.out(&serde_json::to_string(&failure).unwrap_or_default());
                 }
                 return Ok(ExitCode::from(1));
             }
@@ -94,28 +129,26 @@ impl JointTask<'_> {
                 return Ok(ExitCode::from(1));
             }
         }
-        let per_image: Vec<serde_json::Value> =
-            names.iter().zip(&e.lines).map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)})).collect();
+        let images: Vec<JointImage> =
+            names.iter().zip(&e.lines).map(|(n, l)| JointImage { input: n, lines: l.len(), points: straighten::solver::count_points(l) }).collect();
         let lines: usize = e.lines.iter().map(Vec::len).sum();
         let points: usize = e.lines.iter().map(|l| straighten::solver::count_points(l)).sum();
-        let mut obj = serde_json::json!({
-            "inputs": names,
-            "width": e.width,
-            "height": e.height,
-            "model": straighten::summary::ModelSummary::new(&e.model, e.width, e.height),
-            "lines": lines,
-            "points": points,
-            "error": e.error,
-            "hough_p": e.report.first_p,
-            "rounds": e.report.rounds,
-            "images": per_image,
-        });
-        if !outputs.is_empty() {
-            obj["outputs"] = serde_json::json!(outputs);
-        }
+        let obj = JointSummary {
+            inputs: &names,
+            width: e.width,
+            height: e.height,
+            model: ModelSummary::new(&e.model, e.width, e.height),
+            lines,
+            points,
+            error: e.error,
+            hough_p: e.report.first_p,
+            rounds: e.report.rounds,
+            images,
+            outputs,
+        };
         let (p1, p2) = e.model.normalized(e.width, e.height);
         if self.json {
-            log.out(&obj.to_string());
+            log.out(&serde_json::to_string(&obj).unwrap_or_default());
         } else {
             log.out(&format!(
                 "{} images: {lines} lines, {points} points, {} p1 = {p1:.4} p2 = {p2:.4}, centre ({:.1}, {:.1}), error {:.3}{}",

@@ -131,7 +131,10 @@ pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs
     let mut todo: Vec<usize> = Vec::new();
     for (i, p) in batch.planned.iter().enumerate() {
         match task.marker(p).filter(|m| batch.skip_existing && m.exists()) {
-            Some(m) => collector.push(i, p.input.display().to_string(), Outcome::Skipped { message: format!("skipped, {} exists", m.display()) }),
+            Some(m) => {
+                let name = p.input.display().to_string();
+                collector.push(i, name.clone(), Outcome::skipped(&name, format!("{} exists", m.display())))
+            }
             None => todo.push(i),
         }
     }
@@ -148,7 +151,8 @@ pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs
         }
     }
     for (k, (path, first)) in batch.duplicates.iter().enumerate() {
-        collector.push(total + k, path.display().to_string(), Outcome::Skipped { message: format!("skipped, the same file as {}", first.display()) });
+        let name = path.display().to_string();
+        collector.push(total + k, name.clone(), Outcome::skipped(&name, format!("the same file as {}", first.display())));
     }
     for (k, f) in batch.list_errors.iter().enumerate() {
         let name = f.path.display().to_string();
