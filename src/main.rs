@@ -22,6 +22,7 @@ use cli::names::{plan, Planned};
 use cli::report::Log;
 use cli::tasks::images::{ApplyTask, CorrectTask, EstimateTask};
 use cli::tasks::{export::ExportTask, joint::JointTask, run_batch, Batch, ExportSpec, Exports};
+use cli::write::Protected;
 
 const EXIT_CODES: &str = "\
 Exit status:
@@ -426,8 +427,10 @@ fn framing(f: FramingArg) -> Framing {
 fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, skip_existing: bool, verb: &'static str) -> Result<Batch, Usage> {
     let spec = input.spec()?;
     let listed = expand(&spec)?;
+    // No output may replace an input of the whole batch, this shard's or another's.
+    let inputs = Protected::new(listed.inputs.iter().map(|i| i.path.as_path()));
     let planned: Vec<Planned> = keep_shard(plan(&listed.inputs, output_dir), spec.shard);
-    Ok(Batch { planned, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
+    Ok(Batch { planned, inputs, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
 }
 
 /// The most distortion slices of the Hough transform (the library's bound, checked here before
@@ -438,7 +441,7 @@ fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
     let p = e.params();
     let h = &p.hough;
     let slices = (h.p_max - h.p_min) / h.p_step;
-    if h.p_step > 0.0 && h.p_max > h.p_min && !(slices <= MAX_SLICES) {
+    if h.p_step > 0.0 && h.p_max > h.p_min && (slices.is_nan() || slices > MAX_SLICES) {
         let name = if h.p_max.abs() >= h.p_min.abs() { "p-max" } else { "p-min" };
         let value = if name == "p-max" { h.p_max } else { h.p_min };
         return Err(Usage::Range { name, value: value.to_string(), reason: "gives more than 10000 distortion slices (p-max - p-min at most 10000 x p-step)" });

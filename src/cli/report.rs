@@ -31,6 +31,16 @@ pub fn escaped(s: &str) -> std::borrow::Cow<'_, str> {
     out.into()
 }
 
+/// A JSON line safe for a terminal: serde escapes the C0 controls; DEL and the C1 controls
+/// (which a terminal may take for escape codes) become `\u007f`, `\u009b`, … (still JSON).
+pub fn json_safe(s: &str) -> std::borrow::Cow<'_, str> {
+    let risky = |c: char| c == '\u{7f}' || ('\u{80}'..='\u{9f}').contains(&c);
+    if !s.chars().any(risky) {
+        return s.into();
+    }
+    s.chars().map(|c| if risky(c) { format!("\\u{:04x}", c as u32) } else { c.to_string() }).collect::<String>().into()
+}
+
 /// Where the lines go: the process's standard streams, or (in tests) a buffer.
 #[derive(Clone, Debug)]
 enum Sink {
@@ -76,15 +86,24 @@ impl Log {
         (Log { verbose: 0, quiet: false, timings: false, tty: false, sink: Sink::Capture(c.clone()) }, c)
     }
 
-    /// One line on standard output.
+    /// One line of text on standard output.
     pub fn out(&self, line: &str) {
+        self.stdout(&escaped(line));
+    }
+
+    /// One JSON line on standard output.
+    pub fn json(&self, line: &str) {
+        self.stdout(&json_safe(line));
+    }
+
+    fn stdout(&self, line: &str) {
         match &self.sink {
             Sink::Std => {
                 if stop::requested() == Some(stop::CLOSED_PIPE) {
                     return;
                 }
                 let mut out = std::io::stdout().lock();
-                let r = writeln!(out, "{}", escaped(line)).and_then(|_| out.flush());
+                let r = writeln!(out, "{line}").and_then(|_| out.flush());
                 if r.is_err_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) {
                     // Nobody reads any more: stop the batch quietly, as a pipeline expects.
                     stop::request(stop::CLOSED_PIPE);
@@ -93,7 +112,7 @@ impl Log {
             #[cfg(test)]
             Sink::Capture(c) => {
                 if let Ok(mut c) = c.lock() {
-                    c.out.push_str(&escaped(line));
+                    c.out.push_str(line);
                     c.out.push('\n');
                 }
             }
@@ -215,7 +234,7 @@ impl Collector {
             Outcome::Done { message, json, timings } => {
                 self.done += 1;
                 if self.json {
-                    self.log.out(&json);
+                    self.log.json(&json);
                 }
                 if let Some(t) = timings {
                     self.print(&format!("{name}: {t}"));
@@ -229,7 +248,7 @@ impl Collector {
             Outcome::Skipped { reason, json } => {
                 self.skipped += 1;
                 if self.json {
-                    self.log.out(&json);
+                    self.log.json(&json);
                 }
                 if self.bar.is_none() && !self.log.quiet {
                     self.print(&format!("{name}: skipped, {reason}"));
@@ -238,7 +257,7 @@ impl Collector {
             Outcome::Failed { reason, json } => {
                 self.failed += 1;
                 if self.json {
-                    self.log.out(&json);
+                    self.log.json(&json);
                 }
                 self.print(&format!("{name}: {reason}"));
             }

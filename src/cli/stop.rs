@@ -21,11 +21,12 @@ extern "C" fn on_signal(signal: libc::c_int) {
 pub fn install() {
     for signal in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: a zeroed sigaction with a handler that only stores an atomic; SA_RESETHAND
-        // restores the default action after the first delivery.
+        // restores the default action after the first delivery, SA_RESTART resumes the
+        // system calls it interrupts.
         unsafe {
             let mut action: libc::sigaction = std::mem::zeroed();
             action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            action.sa_flags = libc::SA_RESETHAND;
+            action.sa_flags = libc::SA_RESETHAND | libc::SA_RESTART;
             libc::sigemptyset(&mut action.sa_mask);
             libc::sigaction(signal, &action, std::ptr::null_mut());
         }

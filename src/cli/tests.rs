@@ -44,7 +44,16 @@ fn inputs(paths: &[PathBuf]) -> Vec<Input> {
 }
 
 fn batch(paths: &[PathBuf], json: bool, verb: &'static str) -> Batch {
-    Batch { planned: plan(&inputs(paths), None), list_errors: Vec::new(), duplicates: Vec::new(), json, skip_existing: false, results_on_stdout: false, verb }
+    Batch {
+        planned: plan(&inputs(paths), None),
+        inputs: super::write::Protected::new(paths.iter().map(PathBuf::as_path)),
+        list_errors: Vec::new(),
+        duplicates: Vec::new(),
+        json,
+        skip_existing: false,
+        results_on_stdout: false,
+        verb,
+    }
 }
 
 fn no_exports() -> Exports {

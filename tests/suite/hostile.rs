@@ -206,11 +206,12 @@ fn a_model_that_would_need_a_gigantic_table_is_refused() {
     }
 }
 
-/// Spawn with stdout closed before anything is printed.
+/// Spawn with stdout closed before anything is printed (the read end of its pipe is dropped at
+/// once; the program needs a device before it prints).
 fn with_closed_stdout(dir: &Path, args: &[&str]) -> (Option<i32>, String) {
-    let (reader, writer) = std::io::pipe().unwrap();
-    drop(reader);
-    let o = Command::new(BIN).current_dir(dir).args(args).stdout(writer).stderr(Stdio::piped()).output().unwrap();
+    let mut child = Command::new(BIN).current_dir(dir).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
     (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
@@ -361,10 +362,10 @@ fn control_characters_in_names_are_escaped() {
     }
     let d = tempdir();
     let p = d.path();
-    for n in ["new\nline.png", "esc\x1b[31mred.png", "tab\there.png"] {
+    for n in ["new\nline.png", "esc\x1b[31mred.png", "tab\there.png", "del\u{7f}c1\u{9b}.png"] {
         std::fs::write(p.join(n), b"broken").unwrap();
     }
-    let r = run(p, &["estimate", "new\nline.png", "esc\x1b[31mred.png", "tab\there.png", "--json"]);
+    let r = run(p, &["estimate", "new\nline.png", "esc\x1b[31mred.png", "tab\there.png", "del\u{7f}c1\u{9b}.png", "--json"]);
     assert_eq!(r.code, Some(1));
     assert!(!r.stderr.contains('\x1b') && !r.stderr.contains('\t'), "{:?}", r.stderr);
     assert!(
@@ -372,10 +373,13 @@ fn control_characters_in_names_are_escaped() {
         "{}",
         r.stderr
     );
-    assert_eq!(r.stderr.lines().count(), 4, "three failures and the summary: {:?}", r.stderr);
-    // JSON keeps the real name (escaped as JSON escapes it).
-    let v: serde_json::Value = serde_json::from_str(r.stdout.lines().next().unwrap()).unwrap();
-    assert_eq!(v["input"], "new\nline.png");
+    assert_eq!(r.stderr.lines().count(), 5, "four failures and the summary: {:?}", r.stderr);
+    assert!(!r.stderr.contains('\u{7f}') && !r.stderr.contains('\u{9b}'), "{:?}", r.stderr);
+    // JSON keeps the real name (escaped as JSON escapes it), and stays JSON.
+    let v: Vec<serde_json::Value> = r.stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(v[0]["input"], "new\nline.png");
+    assert_eq!(v[3]["input"], "del\u{7f}c1\u{9b}.png");
+    assert!(!r.stdout.contains('\u{9b}'), "no raw C1 control on stdout");
 }
 
 #[test]

@@ -15,6 +15,7 @@ use super::super::inputs::{expand, keep_shard, InputSpec};
 use super::super::names::{parent_or_dot, Planned};
 use super::super::report::Log;
 use super::super::scheduler::{write, Scheduler, WriteJob};
+use super::super::stop;
 use super::super::write::Protected;
 use super::{internal, ExportSpec, Exports};
 
@@ -92,7 +93,12 @@ impl JointTask<'_> {
         let sched = Scheduler::open(devices, 1, log).map_err(CliError::Device)?;
         let paths: Vec<&Path> = inputs.iter().map(|i| i.path.as_path()).collect();
         let mut images = Vec::new();
-        for (path, decoded) in paths.iter().zip(sched.decode_all(&paths)) {
+        let decoded = sched.decode_all(&paths);
+        if let Some(signal) = stop::requested() {
+            log.error(&format!("interrupted ({}) while decoding", stop::name(signal)));
+            return Ok(ExitCode::from(128 + signal as u8));
+        }
+        for (path, decoded) in paths.iter().zip(decoded) {
             match decoded {
                 Ok(d) => images.push(d.image),
                 Err(cause) => return Err(super::super::error::Failure { path: path.to_path_buf(), cause }.into()),
@@ -107,7 +113,7 @@ impl JointTask<'_> {
                 log.error(&format!("{}: {err}", names.join(", ")));
                 if self.json {
                     let failure = JointFailure { inputs: &names, failed: true, reason: err.to_string() };
-                    log.out(&serde_json::to_string(&failure).unwrap_or_default());
+                    log.json(&serde_json::to_string(&failure).unwrap_or_default());
                 }
                 return Ok(ExitCode::from(1));
             }
@@ -148,7 +154,7 @@ impl JointTask<'_> {
         };
         let (p1, p2) = e.model.normalized(e.width, e.height);
         if self.json {
-            log.out(&serde_json::to_string(&obj).unwrap_or_default());
+            log.json(&serde_json::to_string(&obj).unwrap_or_default());
         } else {
             log.out(&format!(
                 "{} images: {lines} lines, {points} points, {} p1 = {p1:.4} p2 = {p2:.4}, centre ({:.1}, {:.1}), error {:.3}{}",

@@ -105,6 +105,8 @@ impl Exports {
 pub struct Batch {
     /// Where each input's outputs go.
     pub planned: Vec<Planned>,
+    /// Every input of the batch (of every shard), which no output may replace.
+    pub inputs: Protected,
     /// Directories that failed while listing the inputs.
     pub list_errors: Vec<Failure>,
     /// Inputs given again by another name, and the name they were first given by.
@@ -140,10 +142,7 @@ pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs
     }
     if !todo.is_empty() {
         match Scheduler::open(devices, jobs, log) {
-            Ok(s) => {
-                let inputs = Protected::new(batch.planned.iter().map(|p| p.input.as_path()));
-                collector = s.each(task, &batch.planned, &todo, &inputs, collector);
-            }
+            Ok(s) => collector = s.each(task, &batch.planned, &todo, &batch.inputs, collector),
             Err(e) => {
                 log.error(&e.to_string());
                 return ExitCode::from(1);
