@@ -146,9 +146,25 @@ struct ExportArgs {
     /// Focal length of the lens in millimetres, for the Lensfun entry.
     #[arg(long, value_name = "MM")]
     focal_mm: Option<f64>,
+    #[command(flatten)]
+    stmap: StmapFrame,
+}
+
+/// The corrected frame an STMap refers to (`export`, `estimate --export stmap`).
+#[derive(Args, Debug, Clone, Copy)]
+struct StmapFrame {
     /// Framing of the corrected image the STMaps refer to.
     #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
     framing: FramingArg,
+    /// Size of the corrected image the STMaps refer to, WxH (default: the input's).
+    #[arg(long, value_name = "WxH")]
+    output_size: Option<cli::inputs::Size>,
+}
+
+impl StmapFrame {
+    fn correct_params(self) -> CorrectParams {
+        CorrectParams { framing: framing(self.framing), output_size: self.output_size.map(|s| (s.width, s.height)), ..CorrectParams::default() }
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -265,6 +281,8 @@ struct EstimateArgs {
     /// Overwrite existing exported files.
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    stmap: StmapFrame,
 }
 
 #[derive(Args, Debug)]
@@ -473,6 +491,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 params: a.estimation.params(),
                 json: a.json,
                 exports: &exports,
+                correct: a.stmap.correct_params(),
                 output_dir: a.output_dir.as_deref(),
                 force: a.force,
             };
@@ -480,7 +499,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Estimate(a) => {
             let params = validated(&a.estimation)?;
-            let exports = Exports::new(&a.exports.spec(), CorrectParams::default())?;
+            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params())?;
             let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
             let task = EstimateTask { params, exports, force: a.force, timings };
             run_batch(&task, batch, devices, jobs, log)
@@ -506,7 +525,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Export(a) => {
-            let correct = CorrectParams { framing: framing(a.framing), ..CorrectParams::default() };
+            let correct = a.stmap.correct_params();
             let exports = ExportSpec { formats: a.to.iter().map(|f| f.format()).collect(), focal_px: a.focal, focal_mm: a.focal_mm };
             ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct }.run(log)
         }

@@ -348,3 +348,29 @@ fn shard_auto_takes_the_index_of_the_job_scheduler() {
     assert_eq!(with_env("auto", &[("JOB_COMPLETION_INDEX", "0".into())]).0, Some(2));
     assert_eq!(with_env("auto/3", &[("JOB_COMPLETION_INDEX", "3".into())]).0, Some(2));
 }
+
+#[test]
+fn stmaps_take_the_framing_and_size_everywhere() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    photo(95).save(p.join("a.png")).unwrap();
+    let dims = |f: &str| {
+        let i = image::open(p.join(f)).unwrap();
+        (i.width(), i.height())
+    };
+    let (code, out, err) = run(p, &["estimate", "a.png", "--json", "--export", "stmap", "--framing", "fill", "--output-size", "200x100", "-o", "e"]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::write(p.join("m.json"), out.trim()).unwrap();
+    assert_eq!(dims("e/a_stmap_undistort.exr"), (200, 100));
+    assert_eq!(dims("e/a_stmap_redistort.exr"), (320, 240));
+    for (framing, dir) in [("fit", "fit"), ("authors", "authors")] {
+        let (code, _, err) = run(p, &["export", "m.json", "--to", "stmap", "--framing", framing, "--output-size", "640x480", "-o", dir]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(dims(&format!("{dir}/m_stmap_undistort.exr")), (640, 480));
+    }
+    let map = |dir: &str| image::open(p.join(dir).join("m_stmap_undistort.exr")).unwrap().to_rgb32f();
+    assert_ne!(map("fit"), map("authors"), "the framing changes the map");
+}

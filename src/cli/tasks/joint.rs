@@ -62,6 +62,8 @@ pub struct JointTask<'a> {
     pub json: bool,
     /// `--export`.
     pub exports: &'a ExportSpec,
+    /// The frame the STMaps refer to.
+    pub correct: CorrectParams,
     /// `-o`.
     pub output_dir: Option<&'a Path>,
     /// `--force`.
@@ -84,7 +86,7 @@ impl JointTask<'_> {
 
     fn try_run(&self, devices: &dyn Devices, log: &Log) -> Result<ExitCode, CliError> {
         self.params.validate().map_err(Usage::Parameter)?;
-        let exports = Exports::new(self.exports, CorrectParams::default())?;
+        let exports = Exports::new(self.exports, self.correct)?;
         let listed = expand(self.input)?;
         for e in &listed.failures {
             log.error(&e.to_string());
