@@ -17,11 +17,12 @@ use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind};
 
 use cli::engine::{Devices, Gpu};
 use cli::error::{CliError, Usage};
-use cli::inputs::{expand, InputSpec};
+use cli::inputs::{expand, keep_shard, InputSpec};
 use cli::names::{plan, Planned};
 use cli::report::Log;
 use cli::tasks::images::{ApplyTask, CorrectTask, EstimateTask};
 use cli::tasks::{export::ExportTask, joint::JointTask, run_batch, Batch, ExportSpec, Exports};
+use cli::write::Protected;
 
 const EXIT_CODES: &str = "\
 Exit status:
@@ -145,9 +146,25 @@ struct ExportArgs {
     /// Focal length of the lens in millimetres, for the Lensfun entry.
     #[arg(long, value_name = "MM")]
     focal_mm: Option<f64>,
+    #[command(flatten)]
+    stmap: StmapFrame,
+}
+
+/// The corrected frame an STMap refers to (`export`, `estimate --export stmap`).
+#[derive(Args, Debug, Clone, Copy)]
+struct StmapFrame {
     /// Framing of the corrected image the STMaps refer to.
     #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
     framing: FramingArg,
+    /// Size of the corrected image the STMaps refer to, WxH (default: the input's).
+    #[arg(long, value_name = "WxH")]
+    output_size: Option<cli::inputs::Size>,
+}
+
+impl StmapFrame {
+    fn correct_params(self) -> CorrectParams {
+        CorrectParams { framing: framing(self.framing), output_size: self.output_size.map(|s| (s.width, s.height)), ..CorrectParams::default() }
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -162,9 +179,11 @@ struct InputArgs {
     #[arg(long, value_name = "LIST")]
     files_from: Option<PathBuf>,
     /// Process only the K-th of N deterministic slices of the input list (K in 1..=N), to spread a
-    /// batch over N machines.
-    #[arg(long, value_name = "K/N")]
-    shard: Option<cli::inputs::Shard>,
+    /// batch over N machines. `auto` takes K and N from a Slurm job array (SLURM_ARRAY_TASK_ID,
+    /// _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a Kubernetes Indexed
+    /// Job's 0-based JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "K/N|auto|auto/N")]
+    shard: Option<ShardArg>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -266,6 +285,8 @@ struct EstimateArgs {
     /// Overwrite existing exported files.
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    stmap: StmapFrame,
 }
 
 #[derive(Args, Debug)]
@@ -380,9 +401,35 @@ fn quiet_mesa_runtime_dir() -> Option<tempfile::TempDir> {
     Some(dir)
 }
 
+/// `--shard`: given, or from the job scheduler.
+#[derive(Clone, Copy, Debug)]
+enum ShardArg {
+    Given(cli::inputs::Shard),
+    Auto(Option<usize>),
+}
+
+impl std::str::FromStr for ShardArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().strip_prefix("auto") {
+            Some("") => Ok(ShardArg::Auto(None)),
+            Some(rest) => {
+                let n = rest.strip_prefix('/').and_then(|n| n.trim().parse::<usize>().ok()).filter(|&n| n > 0);
+                n.map(|n| ShardArg::Auto(Some(n))).ok_or_else(|| format!("expected auto or auto/N, got {s:?}"))
+            }
+            None => s.parse().map(ShardArg::Given),
+        }
+    }
+}
+
 impl InputArgs {
-    fn spec(&self) -> InputSpec {
-        InputSpec { inputs: self.inputs.clone(), recursive: self.recursive, files_from: self.files_from.clone(), shard: self.shard }
+    fn spec(&self) -> Result<InputSpec, Usage> {
+        let shard = match self.shard {
+            None => None,
+            Some(ShardArg::Given(s)) => Some(s),
+            Some(ShardArg::Auto(n)) => Some(cli::inputs::scheduler_shard(n, |k| std::env::var(k).ok())?),
+        };
+        Ok(InputSpec { inputs: self.inputs.clone(), recursive: self.recursive, files_from: self.files_from.clone(), shard })
     }
 }
 
@@ -401,14 +448,29 @@ fn framing(f: FramingArg) -> Framing {
     }
 }
 
-/// The inputs, listed and their outputs planned.
-fn planned(input: &InputArgs, output_dir: Option<&std::path::Path>) -> Result<(Vec<Planned>, Vec<cli::error::Failure>), Usage> {
-    let (inputs, errors) = expand(&input.spec())?;
-    Ok((plan(&inputs, output_dir), errors))
+/// The inputs, listed, their outputs planned (over the whole list), and this shard's kept.
+fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, skip_existing: bool, verb: &'static str) -> Result<Batch, Usage> {
+    let spec = input.spec()?;
+    let listed = expand(&spec)?;
+    // No output may replace an input of the whole batch, this shard's or another's.
+    let inputs = Protected::new(listed.inputs.iter().map(|i| i.path.as_path()));
+    let planned: Vec<Planned> = keep_shard(plan(&listed.inputs, output_dir), spec.shard);
+    Ok(Batch { planned, inputs, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
 }
+
+/// The most distortion slices of the Hough transform (the library's bound, checked here before
+/// the count can overflow).
+const MAX_SLICES: f64 = 10_000.0;
 
 fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
     let p = e.params();
+    let h = &p.hough;
+    let slices = (h.p_max - h.p_min) / h.p_step;
+    if h.p_step > 0.0 && h.p_max > h.p_min && (slices.is_nan() || slices > MAX_SLICES) {
+        let name = if h.p_max.abs() >= h.p_min.abs() { "p-max" } else { "p-min" };
+        let value = if name == "p-max" { h.p_max } else { h.p_min };
+        return Err(Usage::Range { name, value: value.to_string(), reason: "gives more than 10000 distortion slices (p-max - p-min at most 10000 x p-step)" });
+    }
     p.validate().map_err(Usage::Parameter)?;
     Ok(p)
 }
@@ -421,20 +483,22 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             let params = validated(&a.estimation)?;
             let correct = a.output.correct_params();
             let exports = Exports::new(&a.exports.spec(), correct)?;
-            let (planned, list_errors) = planned(&a.input, a.output.output_dir.as_deref())?;
             let o = &a.output;
-            let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force: o.force, quality: o.quality, timings };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
+            let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
+            // Resuming replaces what an interrupted run left of an input without its marker.
+            let force = o.force || o.skip_existing;
+            let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force, quality: o.quality, timings };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Estimate(a) if a.joint => {
-            let input = a.input.spec();
+            let input = a.input.spec()?;
             let exports = a.exports.spec();
             let task = JointTask {
                 input: &input,
                 params: a.estimation.params(),
                 json: a.json,
                 exports: &exports,
+                correct: a.stmap.correct_params(),
                 output_dir: a.output_dir.as_deref(),
                 force: a.force,
             };
@@ -442,10 +506,9 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Estimate(a) => {
             let params = validated(&a.estimation)?;
-            let exports = Exports::new(&a.exports.spec(), CorrectParams::default())?;
-            let (planned, list_errors) = planned(&a.input, a.output_dir.as_deref())?;
+            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params())?;
+            let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
             let task = EstimateTask { params, exports, force: a.force, timings };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: false, results_on_stdout: true, verb: "estimated" };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Apply(a) => {
@@ -456,7 +519,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 model.model.check_invertible(w, h).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
             }
             let o = &a.output;
-            let (planned, list_errors) = planned(&a.input, o.output_dir.as_deref())?;
+            let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
             let task = ApplyTask {
                 model,
                 model_path: path,
@@ -466,11 +529,10 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 timings,
                 plans: Mutex::new(HashMap::new()),
             };
-            let batch = Batch { planned, list_errors, json: a.json, skip_existing: o.skip_existing, results_on_stdout: false, verb: "corrected" };
             run_batch(&task, batch, devices, jobs, log)
         }
         Command::Export(a) => {
-            let correct = CorrectParams { framing: framing(a.framing), ..CorrectParams::default() };
+            let correct = a.stmap.correct_params();
             let exports = ExportSpec { formats: a.to.iter().map(|f| f.format()).collect(), focal_px: a.focal, focal_mm: a.focal_mm };
             ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct }.run(log)
         }
@@ -481,7 +543,9 @@ fn main() -> ExitCode {
     // Parsed first: clap exits the process on --help and usage errors, before any drop.
     let cli = Cli::parse();
     let _runtime_dir = quiet_mesa_runtime_dir();
-    let log = Log::new(cli.verbose, cli.quiet, cli.timings);
+    cli::stop::install();
+    // -vv: every stage's time, as --timings.
+    let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
     let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
     let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));
     let voter = match cli.voter {

@@ -1,6 +1,7 @@
 //! What the command line prints: one-line errors, per-image lines or a progress bar on stderr,
 //! JSON lines on stdout in input order, and the summary line. Every line goes through [`Log`],
-//! so that tests can capture what a run prints.
+//! so that tests can capture what a run prints; control characters (in file names) are escaped
+//! as `ls` does, and a closed stdout asks the batch to stop instead of failing.
 
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
@@ -8,6 +9,37 @@ use std::io::{IsTerminal, Write};
 use straighten::summary::FailureSummary;
 
 use super::error::Cause;
+use super::stop;
+
+/// `s` with its control characters escaped (`\n`, `\t`, `\x1b`, …), so that a file name can
+/// neither break a message over lines nor send escape codes to the terminal.
+pub fn escaped(s: &str) -> std::borrow::Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return s.into();
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        match c {
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            c if c.is_control() && (c as u32) < 0x100 => out.push_str(&format!("\\x{:02x}", c as u32)),
+            c if c.is_control() => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.into()
+}
+
+/// A JSON line safe for a terminal: serde escapes the C0 controls; DEL and the C1 controls
+/// (which a terminal may take for escape codes) become `\u007f`, `\u009b`, … (still JSON).
+pub fn json_safe(s: &str) -> std::borrow::Cow<'_, str> {
+    let risky = |c: char| c == '\u{7f}' || ('\u{80}'..='\u{9f}').contains(&c);
+    if !s.chars().any(risky) {
+        return s.into();
+    }
+    s.chars().map(|c| if risky(c) { format!("\\u{:04x}", c as u32) } else { c.to_string() }).collect::<String>().into()
+}
 
 /// Where the lines go: the process's standard streams, or (in tests) a buffer.
 #[derive(Clone, Debug)]
@@ -54,13 +86,28 @@ impl Log {
         (Log { verbose: 0, quiet: false, timings: false, tty: false, sink: Sink::Capture(c.clone()) }, c)
     }
 
-    /// One line on standard output.
+    /// One line of text on standard output.
     pub fn out(&self, line: &str) {
+        self.stdout(&escaped(line));
+    }
+
+    /// One JSON line on standard output.
+    pub fn json(&self, line: &str) {
+        self.stdout(&json_safe(line));
+    }
+
+    fn stdout(&self, line: &str) {
         match &self.sink {
             Sink::Std => {
+                if stop::requested() == Some(stop::CLOSED_PIPE) {
+                    return;
+                }
                 let mut out = std::io::stdout().lock();
-                let _ = writeln!(out, "{line}");
-                let _ = out.flush();
+                let r = writeln!(out, "{line}").and_then(|_| out.flush());
+                if r.is_err_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) {
+                    // Nobody reads any more: stop the batch quietly, as a pipeline expects.
+                    stop::request(stop::CLOSED_PIPE);
+                }
             }
             #[cfg(test)]
             Sink::Capture(c) => {
@@ -75,12 +122,14 @@ impl Log {
     /// `straighten: line` on standard error.
     fn err(&self, line: &str) {
         match &self.sink {
-            Sink::Std => eprintln!("straighten: {line}"),
+            Sink::Std => {
+                let _ = writeln!(std::io::stderr(), "straighten: {}", escaped(line));
+            }
             #[cfg(test)]
             Sink::Capture(c) => {
                 if let Ok(mut c) = c.lock() {
                     c.err.push_str("straighten: ");
-                    c.err.push_str(line);
+                    c.err.push_str(&escaped(line));
                     c.err.push('\n');
                 }
             }
@@ -111,13 +160,27 @@ impl Log {
 pub enum Outcome {
     /// Done; the line to log and the JSON to print.
     Done { message: String, json: String, timings: Option<String> },
-    /// Skipped (`--skip-existing`).
-    Skipped { message: String },
+    /// Skipped (`--skip-existing`, a file given twice); the reason and the JSON to print.
+    Skipped { reason: String, json: String },
     /// Failed; the reason and the JSON to print.
     Failed { reason: String, json: String },
 }
 
+/// The JSON line of a skipped input.
+#[derive(serde::Serialize)]
+struct SkipSummary<'a> {
+    input: &'a str,
+    skipped: bool,
+    reason: &'a str,
+}
+
 impl Outcome {
+    /// Input `name` skipped for `reason` (`out/a.json exists`).
+    pub fn skipped(name: &str, reason: String) -> Self {
+        let json = serde_json::to_string(&SkipSummary { input: name, skipped: true, reason: &reason }).unwrap_or_default();
+        Outcome::Skipped { reason, json }
+    }
+
     /// The failure of input `name` for `cause`: its message and its JSON line.
     pub fn failed(name: &str, cause: &Cause) -> Self {
         let reason = cause.to_string();
@@ -171,7 +234,7 @@ impl Collector {
             Outcome::Done { message, json, timings } => {
                 self.done += 1;
                 if self.json {
-                    self.log.out(&json);
+                    self.log.json(&json);
                 }
                 if let Some(t) = timings {
                     self.print(&format!("{name}: {t}"));
@@ -182,16 +245,19 @@ impl Collector {
                     self.print(&format!("{name}: {message}"));
                 }
             }
-            Outcome::Skipped { message } => {
+            Outcome::Skipped { reason, json } => {
                 self.skipped += 1;
+                if self.json {
+                    self.log.json(&json);
+                }
                 if self.bar.is_none() && !self.log.quiet {
-                    self.print(&format!("{name}: {message}"));
+                    self.print(&format!("{name}: skipped, {reason}"));
                 }
             }
             Outcome::Failed { reason, json } => {
                 self.failed += 1;
                 if self.json {
-                    self.log.out(&json);
+                    self.log.json(&json);
                 }
                 self.print(&format!("{name}: {reason}"));
             }
@@ -208,8 +274,17 @@ impl Collector {
         }
     }
 
-    /// Finish: clear the bar and print `N corrected, M failed` (with `verb` for the first).
-    pub fn finish(self, verb: &str) -> (usize, usize) {
+    /// Outcomes held back, waiting for an earlier input.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Finish: print what was held back (after a stop, earlier inputs may never come), clear the
+    /// bar and print `N corrected, M failed` (with `verb` for the first).
+    pub fn finish(mut self, verb: &str) -> (usize, usize) {
+        while let Some((_, (name, o))) = self.pending.pop_first() {
+            self.emit(&name, o);
+        }
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }

@@ -6,15 +6,53 @@ use std::process::ExitCode;
 
 use image::DynamicImage;
 
+use straighten::summary::ModelSummary;
 use straighten::{CorrectParams, EstimateParams};
 
 use super::super::engine::Devices;
 use super::super::error::{CliError, Usage};
-use super::super::inputs::{expand, InputSpec};
+use super::super::inputs::{expand, keep_shard, InputSpec};
 use super::super::names::{parent_or_dot, Planned};
 use super::super::report::Log;
 use super::super::scheduler::{write, Scheduler, WriteJob};
-use super::{ExportSpec, Exports};
+use super::super::stop;
+use super::super::write::Protected;
+use super::{internal, ExportSpec, Exports};
+
+/// The JSON of a joint estimate, its keys in the order of `estimate`'s.
+#[derive(serde::Serialize)]
+struct JointSummary<'a> {
+    inputs: &'a [String],
+    width: u32,
+    height: u32,
+    model: ModelSummary,
+    lines: usize,
+    points: usize,
+    error: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    uncertainty: Option<straighten::Uncertainty>,
+    hough_p: f64,
+    rounds: u32,
+    images: Vec<JointImage<'a>>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    outputs: Vec<String>,
+}
+
+/// One image of a joint estimate.
+#[derive(serde::Serialize)]
+struct JointImage<'a> {
+    input: &'a str,
+    lines: usize,
+    points: usize,
+}
+
+/// The JSON of a failed joint estimate.
+#[derive(serde::Serialize)]
+struct JointFailure<'a> {
+    inputs: &'a [String],
+    failed: bool,
+    reason: String,
+}
 
 /// What `estimate --joint` was asked.
 pub struct JointTask<'a> {
@@ -26,6 +64,8 @@ pub struct JointTask<'a> {
     pub json: bool,
     /// `--export`.
     pub exports: &'a ExportSpec,
+    /// The frame the STMaps refer to.
+    pub correct: CorrectParams,
     /// `-o`.
     pub output_dir: Option<&'a Path>,
     /// `--force`.
@@ -35,7 +75,9 @@ pub struct JointTask<'a> {
 impl JointTask<'_> {
     /// Run and return the exit status.
     pub fn run(&self, devices: &dyn Devices, log: &Log) -> ExitCode {
-        match self.try_run(devices, log) {
+        // A panic is a bug; it is reported as one, like a failed input of a batch.
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run(devices, log)));
+        match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
             Ok(code) => code,
             Err(e) => {
                 log.error(&e.to_string());
@@ -46,20 +88,27 @@ impl JointTask<'_> {
 
     fn try_run(&self, devices: &dyn Devices, log: &Log) -> Result<ExitCode, CliError> {
         self.params.validate().map_err(Usage::Parameter)?;
-        let exports = Exports::new(self.exports, CorrectParams::default())?;
-        let (inputs, list_errors) = expand(self.input)?;
-        for e in &list_errors {
+        let exports = Exports::new(self.exports, self.correct)?;
+        let listed = expand(self.input)?;
+        for e in &listed.failures {
             log.error(&e.to_string());
         }
+        let inputs = keep_shard(listed.inputs, self.input.shard);
         let sched = Scheduler::open(devices, 1, log).map_err(CliError::Device)?;
         let paths: Vec<&Path> = inputs.iter().map(|i| i.path.as_path()).collect();
         let mut images = Vec::new();
-        for (path, decoded) in paths.iter().zip(sched.decode_all(&paths)) {
+        let decoded = sched.decode_all(&paths);
+        if let Some(signal) = stop::requested() {
+            log.error(&format!("interrupted ({}) while decoding", stop::name(signal)));
+            return Ok(ExitCode::from(128 + signal as u8));
+        }
+        for (path, decoded) in paths.iter().zip(decoded) {
             match decoded {
                 Ok(d) => images.push(d.image),
                 Err(cause) => return Err(super::super::error::Failure { path: path.to_path_buf(), cause }.into()),
             }
         }
+        let protected = Protected::new(paths.iter().copied());
         let refs: Vec<&DynamicImage> = images.iter().collect();
         let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
         let e = match sched.on_device(&|c| c.estimate_joint(&refs, &self.params).map_err(Into::into), &|| ()) {
@@ -67,7 +116,8 @@ impl JointTask<'_> {
             Err(err) => {
                 log.error(&format!("{}: {err}", names.join(", ")));
                 if self.json {
-                    log.out(&serde_json::json!({"inputs": names, "failed": true, "reason": err.to_string()}).to_string());
+                    let failure = JointFailure { inputs: &names, failed: true, reason: err.to_string() };
+                    log.json(&serde_json::to_string(&failure).unwrap_or_default());
                 }
                 return Ok(ExitCode::from(1));
             }
@@ -82,38 +132,34 @@ impl JointTask<'_> {
             let done = exports.files(&e.model, e.width, e.height, &p).and_then(|(files, no)| {
                 outputs = files.iter().map(|f| f.path.display().to_string()).collect();
                 notes = no;
-                write(&WriteJob { input: p.input.clone(), files, force: self.force, message: String::new(), json: String::new(), timings: None })
+                write(&WriteJob { files, force: self.force, resumable: false, message: String::new(), json: String::new(), timings: None }, &protected)
             });
             if let Err(cause) = done {
                 log.error(&cause.to_string());
                 return Ok(ExitCode::from(1));
             }
         }
-        let per_image: Vec<serde_json::Value> =
-            names.iter().zip(&e.lines).map(|(n, l)| serde_json::json!({"input": n, "lines": l.len(), "points": straighten::solver::count_points(l)})).collect();
+        let images: Vec<JointImage> =
+            names.iter().zip(&e.lines).map(|(n, l)| JointImage { input: n, lines: l.len(), points: straighten::solver::count_points(l) }).collect();
         let lines: usize = e.lines.iter().map(Vec::len).sum();
         let points: usize = e.lines.iter().map(|l| straighten::solver::count_points(l)).sum();
-        let mut obj = serde_json::json!({
-            "inputs": names,
-            "width": e.width,
-            "height": e.height,
-            "model": straighten::summary::ModelSummary::new(&e.model, e.width, e.height),
-            "lines": lines,
-            "points": points,
-            "error": e.error,
-            "hough_p": e.report.first_p,
-            "rounds": e.report.rounds,
-            "images": per_image,
-        });
-        if let Some(u) = e.uncertainty {
-            obj["uncertainty"] = serde_json::json!(u);
-        }
-        if !outputs.is_empty() {
-            obj["outputs"] = serde_json::json!(outputs);
-        }
+        let obj = JointSummary {
+            inputs: &names,
+            width: e.width,
+            height: e.height,
+            model: ModelSummary::new(&e.model, e.width, e.height),
+            lines,
+            points,
+            error: e.error,
+            uncertainty: e.uncertainty,
+            hough_p: e.report.first_p,
+            rounds: e.report.rounds,
+            images,
+            outputs,
+        };
         let (p1, p2) = e.model.normalized(e.width, e.height);
         if self.json {
-            log.out(&obj.to_string());
+            log.json(&serde_json::to_string(&obj).unwrap_or_default());
         } else {
             log.out(&format!(
                 "{} images: {lines} lines, {points} points, {} p1 = {p1:.4} p2 = {p2:.4}, centre ({:.1}, {:.1}), error {:.3}{}",
