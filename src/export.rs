@@ -245,8 +245,37 @@ fn opencv_yaml(width: u32, height: u32, f: f64, c: DVec2, coeffs: &[f64], model_
     )
 }
 
-fn opencv(model: &DistortionModel, width: u32, height: u32, c: DVec2, opts: &ExportOptions) -> Result<Exported> {
+/// OpenCV's rational camera model fitted to ours: what `straighten export --to opencv` writes,
+/// as numbers, for `cv2.undistort(img, camera_matrix, distortion)` and the like.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OpenCvCamera {
+    /// The camera matrix `[[f, 0, cx], [0, f, cy], [0, 0, 1]]`, in pixels (OpenCV puts pixel
+    /// centres at integer coordinates, as we do, so the principal point is our distortion centre).
+    pub camera_matrix: [[f64; 3]; 3],
+    /// Distortion coefficients in OpenCV's order (k1, k2, p1, p2, k3, k4, k5, k6); the
+    /// tangential p1 and p2 are 0.
+    pub distortion: [f64; 8],
+    /// How well they reproduce the model.
+    pub residual: Residual,
+}
+
+/// Fit OpenCV's rational model to `model` for a `width`×`height` image, with the focal length
+/// `focal_px` (default: 1.2 × the larger side, as [`ExportOptions::focal_px`]). Fails when the
+/// model is not invertible over the image, the focal length is not a positive number, or the
+/// fit is singular.
+pub fn opencv_camera(model: &DistortionModel, width: u32, height: u32, focal_px: Option<f64>) -> Result<OpenCvCamera> {
+    model.check_invertible(width, height)?;
+    if let Some(f) = focal_px {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(Error::param("focal", f, "must be a positive number"));
+        }
+    }
+    fit_opencv(model, width, height, &ExportOptions { focal_px, ..Default::default() })
+}
+
+fn fit_opencv(model: &DistortionModel, width: u32, height: u32, opts: &ExportOptions) -> Result<OpenCvCamera> {
     let f = default_focal(width, height, opts);
+    let c = DVec2::new(model.cx, model.cy);
     let s = samples(model, width, height);
     // Rational model: r_d / r_u = (1 + k1 ρ² + k2 ρ⁴ + k3 ρ⁶) / (1 + k4 ρ² + k5 ρ⁴ + k6 ρ⁶),
     // linearised as r_d (1 + k4 ρ² + …) = r_u (1 + k1 ρ² + …).
@@ -264,9 +293,18 @@ fn opencv(model: &DistortionModel, width: u32, height: u32, c: DVec2, opts: &Exp
         ru * (1.0 + kk[0] * r2 + kk[1] * r2 * r2 + kk[2] * r2 * r2 * r2) / (1.0 + kk[3] * r2 + kk[4] * r2 * r2 + kk[5] * r2 * r2 * r2)
     };
     let res = residual(model, width, height, c, &distort, false);
-    // OpenCV's order: k1, k2, p1, p2, k3, k4, k5, k6.
-    let coeffs = [k[0], k[1], 0.0, 0.0, k[2], k[3], k[4], k[5]];
-    let yaml = opencv_yaml(width, height, f, c, &coeffs, "OpenCV rational model (tangential p1 = p2 = 0)", &res);
+    Ok(OpenCvCamera {
+        camera_matrix: [[f, 0.0, c.x], [0.0, f, c.y], [0.0, 0.0, 1.0]],
+        // OpenCV's order: k1, k2, p1, p2, k3, k4, k5, k6.
+        distortion: [k[0], k[1], 0.0, 0.0, k[2], k[3], k[4], k[5]],
+        residual: res,
+    })
+}
+
+fn opencv(model: &DistortionModel, width: u32, height: u32, c: DVec2, opts: &ExportOptions) -> Result<Exported> {
+    let cam = fit_opencv(model, width, height, opts)?;
+    let (f, res) = (cam.camera_matrix[0][0], cam.residual);
+    let yaml = opencv_yaml(width, height, f, c, &cam.distortion, "OpenCV rational model (tangential p1 = p2 = 0)", &res);
     Ok(Exported {
         files: vec![ExportFile { suffix: "_opencv.yaml".into(), bytes: yaml.into_bytes() }],
         residual: res,

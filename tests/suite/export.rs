@@ -168,3 +168,33 @@ fn stmaps_hold_the_exact_source_coordinates() {
         }
     }
 }
+
+#[test]
+fn opencv_camera_is_the_exported_yaml_as_numbers() {
+    for m in models() {
+        for focal in [None, Some(700.0)] {
+            let cam = straighten::export::opencv_camera(&m, W, H, focal).unwrap();
+            let e = export(&m, W, H, ExportFormat::Opencv, &ExportOptions { focal_px: focal, ..Default::default() }).unwrap();
+            let t = text(&e);
+            let data: Vec<Vec<f64>> = t.lines().filter(|l| l.trim_start().starts_with("data:")).map(numbers).collect();
+            let k: Vec<f64> = cam.camera_matrix.iter().flatten().copied().collect();
+            // The YAML prints K with 10 decimals and the coefficients with 13 significant digits.
+            for (a, b) in k.iter().zip(&data[0]) {
+                assert!((a - b).abs() <= 1e-9, "{k:?} vs {:?}", data[0]);
+            }
+            assert_eq!(data[1].len(), 8);
+            for (a, b) in cam.distortion.iter().zip(&data[1]) {
+                assert!((a - b).abs() <= 1e-11 * a.abs().max(1e-300), "{:?} vs {:?}", cam.distortion, data[1]);
+            }
+            assert_eq!(cam.residual, e.residual);
+            assert_eq!(k[0], focal.unwrap_or(1.2 * f64::from(W)));
+            assert_eq!((k[2], k[5]), (m.cx, m.cy));
+        }
+    }
+    let m = models()[0];
+    for bad in [0.0, -1.0, f64::NAN] {
+        assert!(matches!(straighten::export::opencv_camera(&m, W, H, Some(bad)), Err(straighten::Error::InvalidParameter { name: "focal", .. })));
+    }
+    let wild = DistortionModel { kind: ModelKind::Polynomial, k1: -1e-3, k2: 0.0, cx: 320.0, cy: 240.0 };
+    assert!(matches!(straighten::export::opencv_camera(&wild, W, H, None), Err(straighten::Error::NotInvertible { .. })));
+}
