@@ -1,0 +1,158 @@
+"""Bad inputs raise the documented exceptions (subclasses of straighten.Error), never a crash."""
+
+import math
+
+import numpy as np
+import pytest
+
+import straighten
+from helpers import EXAMPLE
+
+EXCEPTIONS = [
+    "NoAdapter",
+    "DeviceError",
+    "GpuError",
+    "DeviceLost",
+    "TooLarge",
+    "TooSmall",
+    "InvalidParameter",
+    "EstimationFailed",
+    "NoLinesFound",
+    "NotInvertible",
+    "InvalidModel",
+    "DecodeError",
+    "FileError",
+    "InvalidImage",
+]
+
+
+def test_every_exception_is_a_straighten_error():
+    assert issubclass(straighten.Error, Exception)
+    for name in EXCEPTIONS:
+        cls = getattr(straighten, name)
+        assert issubclass(cls, straighten.Error) and cls is not straighten.Error, name
+        assert cls.__module__ == "straighten" and cls.__doc__, name
+    assert issubclass(straighten.NoLinesFound, straighten.EstimationFailed)
+    assert set(EXCEPTIONS) | {"Error", "Corrector", "Estimate", "Model", "read_image", "__version__"} == set(straighten.__all__)
+
+
+@pytest.fixture(scope="module")
+def grey():
+    return straighten.read_image(EXAMPLE)[..., 1].copy()
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda g: g.astype(np.int32), "unsupported dtype int32"),
+        (lambda g: g.astype(np.float64), "unsupported dtype float64"),
+        (lambda g: g > 128, "unsupported dtype bool"),
+        (lambda g: g.astype(">u2"), "unsupported dtype >u2"),
+        (lambda g: g[:, ::2], "not C-contiguous"),
+        (lambda g: np.asfortranarray(g[:100, :120]), "not C-contiguous"),
+        (lambda g: np.zeros((20, 20, 5), np.uint8), "shape"),
+        (lambda g: np.zeros(100, np.uint8), "shape"),
+        (lambda g: np.zeros((0, 10), np.uint8), "empty"),
+        (lambda g: np.full((20, 20), np.nan, np.float32), "NaN"),
+        (lambda g: g.tolist(), "expected a numpy array or a path, got list"),
+        (lambda g: 42, "got int"),
+    ],
+    ids=["int32", "float64", "bool", "big-endian", "strided", "fortran", "5-channels", "1-d", "empty", "nan-pixels", "list", "int"],
+)
+def test_arrays_it_cannot_take(corrector, grey, make, match):
+    bad = make(grey)
+    model = straighten.Model("division", 0.0, 0.0, 5.0, 5.0)
+    with pytest.raises(straighten.InvalidImage, match=match):
+        corrector.estimate(bad)
+    with pytest.raises(straighten.InvalidImage, match=match):
+        corrector.correct(bad, model)
+
+
+def test_a_2x2_image_is_too_small(corrector):
+    with pytest.raises(straighten.TooSmall, match="2x2 is too small"):
+        corrector.estimate(np.zeros((2, 2), np.uint8))
+
+
+def test_an_image_without_lines(corrector):
+    with pytest.raises(straighten.NoLinesFound):
+        corrector.estimate(np.full((64, 64, 3), 128, np.uint8))
+
+
+@pytest.mark.parametrize("name", ["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle"])
+def test_nan_parameters(corrector, grey, name):
+    with pytest.raises(straighten.InvalidParameter, match="NaN"):
+        corrector.estimate(grey, **{name: math.nan})
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"canny_high": 1.5}, "canny-high"),
+        ({"max_angle": 91}, "max-angle"),
+        ({"p_min": 2.0, "p_max": 1.0}, "p-min"),
+        ({"canny_high": "0.8"}, "must be a number"),
+        ({"canny_high": True}, "must be a number"),
+        ({"no_center_opt": "yes"}, "True or False"),
+        ({"vote_weight": "angle"}, "vote_weight"),
+        ({"gaussian_sigma": 1.0}, 'unknown parameter "gaussian_sigma"'),
+        ({"model": "fisheye"}, "model"),
+    ],
+)
+def test_bad_parameters(corrector, grey, kwargs, match):
+    with pytest.raises(straighten.InvalidParameter, match=match):
+        corrector.estimate(grey, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"framing": "crop"}, "framing"),
+        ({"interpolation": "nearest"}, "interpolation"),
+        ({"output_size": (0, 10)}, "output_size"),
+        ({"output_size": (70000, 10)}, "output_size"),
+        ({"output_size": "10x10"}, "output_size"),
+        ({"output_size": (1.5, 2)}, "output_size"),
+    ],
+)
+def test_bad_correction_options(corrector, grey, kwargs, match):
+    model = straighten.Model("division", 0.0, 0.0, 5.0, 5.0)
+    with pytest.raises(straighten.InvalidParameter, match=match):
+        corrector.correct(grey, model, **kwargs)
+
+
+def test_bad_models_for_correct(corrector, grey):
+    with pytest.raises(straighten.InvalidModel, match="straighten.Model"):
+        corrector.correct(grey, {"type": "division"})
+    wild = straighten.Model("polynomial", -1e-4, 0.0, 500.0, 350.0)
+    with pytest.raises(straighten.NotInvertible, match="not invertible over a 1072x712 image"):
+        corrector.correct(grey, wild)
+
+
+def test_missing_and_unreadable_files(corrector, tmp_path):
+    missing = tmp_path / "missing.png"
+    for call in (lambda p: corrector.estimate(p), lambda p: straighten.read_image(p), lambda p: corrector.correct(p, straighten.Model("division", 0, 0, 1, 1))):
+        with pytest.raises(straighten.DecodeError, match=f"{missing}: no such file"):
+            call(missing)
+        with pytest.raises(straighten.DecodeError, match="is a directory"):
+            call(tmp_path)
+    fake = tmp_path / "fake.png"
+    fake.write_bytes(b"hello")
+    with pytest.raises(straighten.DecodeError, match="not a PNG file"):
+        corrector.estimate(fake)
+    truncated = tmp_path / "truncated.png"
+    truncated.write_bytes(EXAMPLE.read_bytes()[:5000])
+    with pytest.raises(straighten.DecodeError, match="truncated PNG"):
+        corrector.estimate(str(truncated))
+    with pytest.raises(straighten.FileError, match="no such file"):
+        straighten.Model.load(missing)
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text("{")
+    with pytest.raises(straighten.InvalidModel, match="bad.json: invalid model"):
+        straighten.Model.load(bad_json)
+
+
+def test_bad_corrector_options():
+    with pytest.raises(straighten.InvalidParameter, match="backend"):
+        straighten.Corrector(backend="opengl")
+    with pytest.raises(straighten.InvalidParameter, match="voter"):
+        straighten.Corrector(voter="fpga")

@@ -1,0 +1,113 @@
+"""Corrector.estimate against `straighten estimate --json` on the example, and the Estimate API."""
+
+import json
+
+import numpy as np
+import pytest
+
+import straighten
+from helpers import EXAMPLE, run_cli, variants, write_png
+
+
+def test_estimate_of_a_path_is_the_cli_json_to_the_last_digit(corrector, example_json):
+    e = corrector.estimate(str(EXAMPLE))
+    # The same library code makes both lines: equal as text, so every number to its last digit.
+    assert e.to_json() == example_json
+    assert e.input == str(EXAMPLE)
+
+
+def test_estimate_of_an_array_and_of_a_pathlike(corrector, example_json):
+    image = straighten.read_image(EXAMPLE)
+    assert image.shape == (712, 1072, 3) and image.dtype == np.uint8
+    assert corrector.estimate(image).to_json(input=str(EXAMPLE)) == example_json
+    assert corrector.estimate(EXAMPLE).to_json() == example_json
+    assert json.loads(corrector.estimate(image).to_json())["input"] == "<array>"
+
+
+def test_the_cli_options_map_onto_the_same_parameters(corrector):
+    options = dict(canny_high=0.85, canny_low=0.6, p_min=0.1, p_max=2.0, max_distance=2.5, max_angle=8.0, no_center_opt=True, vote_weight="distance")
+    flags = ["--model", "polynomial"]
+    for k, v in options.items():
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            flags.append(flag)
+        else:
+            flags += [flag, str(v)]
+    cli = run_cli("estimate", "--json", *flags, EXAMPLE).stdout.strip()
+    e = corrector.estimate(EXAMPLE, model="polynomial", **options)
+    assert e.to_json() == cli
+    assert e.model.type == "polynomial"
+    # The centre was not optimised: it is the image centre.
+    assert (e.model.cx, e.model.cy) == ((1072 - 1) / 2, (712 - 1) / 2)
+
+
+def test_the_estimate_holds_what_the_json_says(corrector, example_json):
+    e = corrector.estimate(EXAMPLE)
+    d = json.loads(example_json)
+    assert e.to_dict() == d
+    assert (e.width, e.height) == (d["width"], d["height"])
+    assert len(e.lines) == d["lines"]
+    assert sum(len(l) for l in e.lines) == e.points == d["points"]
+    assert all(l.shape[1] == 2 and l.dtype == np.float64 for l in e.lines)
+    # The points of the lines are inside the image.
+    pts = np.concatenate(e.lines)
+    assert pts.min() >= 0 and pts[:, 0].max() <= 1071 and pts[:, 1].max() <= 711
+    assert e.error == d["error"] and e.hough_p == d["hough_p"] and e.rounds == d["rounds"]
+    m = e.model
+    for k in ("k1", "k2", "cx", "cy", "p1", "p2"):
+        assert getattr(m, k) == d["model"][k], k
+    assert m.type == d["model"]["type"] == "division"
+    assert (m.width, m.height) == (1072, 712)
+    # The uncertainty, where the library reports one, is the JSON's.
+    assert e.uncertainty == d.get("uncertainty")
+    assert "lines" in repr(e) and "division" in repr(e)
+
+
+def test_model_from_the_cli_files(corrector, example_json, example_model_file, tmp_path):
+    e = corrector.estimate(EXAMPLE)
+    assert straighten.Model.from_json(example_json) == e.model
+    assert straighten.Model.load(example_model_file) == e.model
+    # The <stem>.json that `straighten correct` writes (pretty-printed, with "outputs").
+    run_cli("correct", EXAMPLE, "-o", tmp_path)
+    written = straighten.Model.load(tmp_path / "building.json")
+    assert written == e.model
+    assert json.loads((tmp_path / "building.json").read_text())["model"] == json.loads(e.model.to_json())["model"]
+    # The model's own JSON is a file the CLI reads.
+    (tmp_path / "mine.json").write_text(e.model.to_json())
+    run_cli("apply", "--model", tmp_path / "mine.json", "-o", tmp_path / "applied", EXAMPLE)
+    assert (tmp_path / "applied" / "building_corrected.png").is_file()
+    # A bare model round-trips through its JSON.
+    bare = straighten.Model("polynomial", 1e-7, -2e-13, 500.5, 300.25)
+    assert straighten.Model.from_json(bare.to_json()) == bare
+    assert bare.width is None and bare.p1 is None
+    sized = straighten.Model("division", -1e-7, 0.0, 500.0, 300.0, width=1000, height=600)
+    assert straighten.Model.from_json(sized.to_json()) == sized
+    assert sized.p1 == json.loads(sized.to_json())["model"]["p1"]
+
+
+def test_every_array_type_gives_the_cli_estimate_of_its_png(corrector, tmp_path):
+    """Grey, grey and alpha, RGB and RGBA, at 8 and 16 bits: an array gives the JSON the CLI
+    prints for a PNG of it (the grey levels of a 16-bit image differ from the 8-bit ones in
+    their last bits, so each is compared with its own file)."""
+    arrays = variants()
+    paths = []
+    for name, a in arrays.items():
+        write_png(tmp_path / f"{name}.png", a)
+        paths.append(tmp_path / f"{name}.png")
+    cli = run_cli("estimate", "--json", *paths).stdout.strip().splitlines()
+    assert len(cli) == len(paths)
+    for line, (name, a), path in zip(cli, arrays.items(), paths):
+        assert corrector.estimate(a).to_json(input=str(path)) == line, name
+    # An H x W x 1 array is H x W grey.
+    grey = arrays["grey8"]
+    assert corrector.estimate(grey[:, :, None]).to_json() == corrector.estimate(grey).to_json()
+
+
+def test_float32_images_are_estimated(corrector):
+    a = variants()["rgb16"]
+    ref = corrector.estimate(a).to_dict()
+    for f in ((a / 65535).astype(np.float32), (a[..., 1] / 65535).astype(np.float32)):
+        d = corrector.estimate(f).to_dict()
+        # Grey levels within rounding of the 16-bit image's: a close, not identical, estimate.
+        assert d["lines"] > 30 and abs(d["lines"] - ref["lines"]) <= 0.25 * ref["lines"]
+        assert abs(d["model"]["cx"] - ref["model"]["cx"]) < 15 and abs(d["model"]["cy"] - ref["model"]["cy"]) < 15
