@@ -1,9 +1,9 @@
 """Throughput of a Python loop over a folder next to the CLI's batch on the same images.
 
-    python python/examples/throughput.py [DIR] [--copies 16] [--threads 3] [--cli PATH]
+    python python/examples/throughput.py [DIR] [--copies 16] [--threads 3] [--repeat 3] [--cli PATH]
 
 Without DIR, a temporary folder with --copies copies of examples/building.png is used (the
-batch of benches/README.md). Measured, each once after a warm-up run:
+batch of benches/README.md). Measured after a warm-up, --repeat times, interleaved:
 
 * the CLI, one process over the folder: `straighten estimate --json DIR` and
   `straighten correct -o OUT DIR` (which also encodes and writes each PNG and JSON);
@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -41,6 +42,7 @@ def main():
     ap.add_argument("dir", nargs="?", type=Path)
     ap.add_argument("--copies", type=int, default=16)
     ap.add_argument("--threads", type=int, default=3, help="thread pool size (the CLI's default --jobs is 3)")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs; the median is reported")
     ap.add_argument("--cli", type=Path, default=ROOT / "target" / "release" / "straighten")
     a = ap.parse_args()
 
@@ -61,33 +63,42 @@ def main():
             return subprocess.run([str(a.cli), "-q", *map(str, args)], check=True, capture_output=True, text=True).stdout
 
         cli("estimate", "--json", files[0])  # warm the driver's shader cache
-        t_cli_est, out = timed(lambda: cli("estimate", "--json", folder))
-        t_cli_cor, _ = timed(lambda: cli("correct", "--force", "-o", tmp / "out", folder))
-        cli_json = {json.loads(l)["input"]: l for l in out.splitlines()}
-
         t_init, c = timed(straighten.Corrector)
         c.estimate(files[0])  # warm-up
-        t_loop, ests = timed(lambda: [c.estimate(str(f)) for f in files])
-        with ThreadPoolExecutor(max_workers=a.threads) as pool:
-            t_pool, pooled = timed(lambda: list(pool.map(lambda f: c.estimate(str(f)), files)))
-        t_both, _ = timed(lambda: [c.correct(str(f), c.estimate(str(f))) for f in files])
-
-        for f, e, p in zip(files, ests, pooled):
-            want = cli_json.get(str(f))
-            if want is None or e.to_json() != want or p.to_json() != want:
-                sys.exit(f"{f}: Python's JSON differs from the CLI's")
-
-        print(f"{n} images in {folder}; adapter: {c.adapter}; {os.cpu_count()} CPUs")
-        print(f"{'':44} {'total s':>8} {'images/s':>9}")
-        rows = [
-            ("CLI estimate --json DIR (one process)", t_cli_est),
-            ("Python loop: estimate(path)", t_loop),
-            (f"Python {a.threads} threads: estimate(path)", t_pool),
-            ("CLI correct -o OUT DIR (+ encode, write)", t_cli_cor),
-            ("Python loop: estimate + correct (in memory)", t_both),
+        pool = ThreadPoolExecutor(max_workers=a.threads)
+        names = [
+            "CLI estimate --json DIR (one process)",
+            "Python loop: estimate(path)",
+            f"Python {a.threads} threads: estimate(path)",
+            "CLI correct -o OUT DIR (+ encode, write)",
+            "Python loop: estimate + correct (in memory)",
         ]
-        for name, t in rows:
-            print(f"{name:44} {t:8.2f} {n / t:9.2f}")
+        runs = {name: [] for name in names}
+        for _ in range(a.repeat):
+            # Interleaved, so that a change in the machine's load touches every row alike.
+            t, out = timed(lambda: cli("estimate", "--json", folder))
+            runs[names[0]].append(t)
+            t, ests = timed(lambda: [c.estimate(str(f)) for f in files])
+            runs[names[1]].append(t)
+            t, pooled = timed(lambda: list(pool.map(lambda f: c.estimate(str(f)), files)))
+            runs[names[2]].append(t)
+            t, _ = timed(lambda: cli("correct", "--force", "-o", tmp / "out", folder))
+            runs[names[3]].append(t)
+            t, _ = timed(lambda: [c.correct(str(f), c.estimate(str(f))) for f in files])
+            runs[names[4]].append(t)
+            cli_json = {json.loads(line)["input"]: line for line in out.splitlines()}
+            for f, e, p in zip(files, ests, pooled):
+                want = cli_json.get(str(f))
+                if want is None or e.to_json() != want or p.to_json() != want:
+                    sys.exit(f"{f}: Python's JSON differs from the CLI's")
+        pool.shutdown()
+
+        print(f"{n} images in {folder}; adapter: {c.adapter}; {os.cpu_count()} CPUs; {a.repeat} runs")
+        print(f"{'':44} {'median s':>9} {'images/s':>9}  range s")
+        for name in names:
+            ts = sorted(runs[name])
+            med = statistics.median(ts)
+            print(f"{name:44} {med:9.2f} {n / med:9.2f}  {ts[0]:.2f}-{ts[-1]:.2f}")
         print(f"(Corrector() took {t_init:.2f} s, once; the CLI's times include its start-up)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -88,7 +88,13 @@ impl Corrector {
         self.inner.context().is_cpu()
     }
 
-    /// Estimate the distortion model of an image (a numpy array or a path).
+    /// Estimate the distortion model of an image.
+    ///
+    /// `image`: a numpy array (H x W grey, H x W x 2 grey and alpha, H x W x 3 RGB or H x W x 4
+    /// RGBA; uint8, uint16 or float32 in [0, 1]; C-contiguous) or a path. `model`: "division" or
+    /// "polynomial". `params`: the CLI's estimation options with their defaults, canny_high=0.8,
+    /// canny_low=0.7, p_min=0.0, p_max=3.0, max_distance=3.0, max_angle=10.0,
+    /// no_center_opt=False, vote_weight="distance-and-angle".
     #[pyo3(signature = (image, model="division", **params))]
     fn estimate(&self, py: Python<'_>, image: &Bound<'_, PyAny>, model: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Estimate> {
         let p = estimate_params(model, params)?;
@@ -105,7 +111,10 @@ impl Corrector {
         Ok(Estimate { inner: e, input })
     }
 
-    /// Correct an image with a model; the result has the input's dtype and channels.
+    /// Correct an image with a model (a Model or an Estimate), as `straighten apply`: the result
+    /// has the input's dtype, channels and shape (float32 is resampled at 16 bits). `framing`:
+    /// "authors", "same", "fit" or "fill"; `output_size`: (width, height), default the input's;
+    /// `interpolation`: "bilinear", "bicubic" or "lanczos3".
     #[pyo3(signature = (image, model, framing="authors", output_size=None, interpolation="bilinear"))]
     fn correct<'py>(
         &self,

@@ -20,13 +20,6 @@ import straighten
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "building.png"
 
-if not os.environ.get("XDG_RUNTIME_DIR") or not os.path.isdir(os.environ["XDG_RUNTIME_DIR"]):
-    # Mesa's software drivers complain on stderr without a runtime directory: give them one in
-    # the build tree, reused by every run (as the Rust suite does).
-    _runtime = ROOT / "target" / "pytest-xdg-runtime"
-    _runtime.mkdir(mode=0o700, parents=True, exist_ok=True)
-    os.environ["XDG_RUNTIME_DIR"] = str(_runtime)
-
 
 def cli_path() -> Path:
     p = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "straighten"))

@@ -1,9 +1,11 @@
 """Corrector.estimate against `straighten estimate --json` on the example, and the Estimate API."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
-import pytest
 
 import straighten
 from helpers import EXAMPLE, run_cli, variants, write_png
@@ -111,3 +113,13 @@ def test_float32_images_are_estimated(corrector):
         # Grey levels within rounding of the 16-bit image's: a close, not identical, estimate.
         assert d["lines"] > 30 and abs(d["lines"] - ref["lines"]) <= 0.25 * ref["lines"]
         assert abs(d["model"]["cx"] - ref["model"]["cx"]) < 15 and abs(d["model"]["cy"] - ref["model"]["cy"]) < 15
+
+
+def test_mesa_gets_a_runtime_directory(corrector):
+    """Without XDG_RUNTIME_DIR, Mesa's software drivers print an error line; the package gives
+    them a private directory, as the CLI does, and removes it at exit."""
+    env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
+    code = "import os, straighten; d = os.environ['XDG_RUNTIME_DIR']; straighten.Corrector(); print(d)"
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert "XDG_RUNTIME_DIR" not in r.stderr, r.stderr
+    assert not os.path.exists(r.stdout.strip())

@@ -14,9 +14,31 @@ are those of the ``straighten`` command line::
 
 A ``Corrector`` is thread-safe: the interpreter lock is released while it works, so threads can
 run images in parallel on one instance. Every error is a subclass of ``straighten.Error``.
+Importing the package sets XDG_RUNTIME_DIR to a private directory when it is unset or invalid,
+as the CLI does, so that Mesa's software drivers do not complain.
 """
 
-from ._straighten import (
+import atexit as _atexit
+import os as _os
+import shutil as _shutil
+import tempfile as _tempfile
+
+
+def _quiet_mesa_runtime_dir():
+    """Mesa's software drivers print "error: XDG_RUNTIME_DIR is invalid or not set" when the
+    variable is missing (typical on servers and in containers). It is harmless; as the CLI does,
+    give them a private directory for the life of the process."""
+    d = _os.environ.get("XDG_RUNTIME_DIR")
+    if d and _os.path.isdir(d):
+        return
+    tmp = _tempfile.mkdtemp(prefix="straighten-runtime-")
+    _os.environ["XDG_RUNTIME_DIR"] = tmp
+    _atexit.register(_shutil.rmtree, tmp, True)
+
+
+_quiet_mesa_runtime_dir()
+
+from ._straighten import (  # noqa: E402 (after the environment is set for the drivers)
     Corrector,
     DecodeError,
     DeviceError,
