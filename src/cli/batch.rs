@@ -40,7 +40,7 @@ impl Exports {
         }
         Ok(Exports {
             formats: o.export.iter().map(|f| f.format()).collect(),
-            options: straighten::export::ExportOptions { focal_px: o.focal, focal_mm: o.focal_mm, correct },
+            options: straighten::export::ExportOptions { focal_px: o.focal, focal_mm: o.focal_mm, correct, ..Default::default() },
         })
     }
 
@@ -55,15 +55,19 @@ impl Exports {
         let mut staged = Vec::new();
         let mut names = Vec::new();
         let mut notes = Vec::new();
+        let options = straighten::export::ExportOptions { image: super::output::image_of(&p.input), ..self.options.clone() };
         for &f in &self.formats {
-            let e = straighten::export::export(model, w, h, f, &self.options).map_err(|e| e.to_string())?;
+            let e = straighten::export::export(model, w, h, f, &options).map_err(|e| e.to_string())?;
             for file in &e.files {
                 let path = p.dir.join(format!("{}{}", p.stem, file.suffix));
                 refuse_overwriting_input(&path, &p.input)?;
                 staged.push(stage(&path, &file.bytes)?);
                 names.push(path.display().to_string());
+                notes.push(file.note.clone());
+                if let Some(w) = &file.warning {
+                    eprintln!("straighten: warning: {}: {w}", path.display());
+                }
             }
-            notes.push(e.summary);
         }
         Ok((staged, names, notes))
     }

@@ -186,3 +186,21 @@ pub fn commit(files: Vec<Staged>, force: bool) -> Result<Vec<PathBuf>, String> {
     }
     Ok(done)
 }
+
+/// The photo a model belongs to, as an absolute path for a Hugin project to name: `input` itself
+/// when it is an image, or the `"input"` a model file records (relative to the working
+/// directory, as it was written, or else to the model file's directory). `None` when it cannot
+/// be found.
+pub fn image_of(input: &Path) -> Option<String> {
+    let is_json = input.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let image = if is_json {
+        let text = std::fs::read_to_string(input).ok()?;
+        let value: serde_json::Value = serde_json::from_str(&text).ok()?;
+        let named = PathBuf::from(value.get("input")?.as_str()?);
+        let beside = input.parent().map(|d| d.join(named.file_name().unwrap_or_default()));
+        [Some(named), beside].into_iter().flatten().find(|p| p.is_file())?
+    } else {
+        input.to_path_buf()
+    };
+    std::fs::canonicalize(image).ok().map(|p| p.display().to_string())
+}

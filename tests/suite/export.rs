@@ -35,6 +35,23 @@ fn measured(model: &DistortionModel, centre: DVec2, back: impl Fn(f64) -> f64) -
     max
 }
 
+/// Undistort a grid with `inv` (distorted radius to undistorted radius about `centre`) against
+/// ours: the inverse residual, in pixels of the undistorted frame.
+fn measured_inverse(model: &DistortionModel, centre: DVec2, inv: impl Fn(f64) -> f64) -> f64 {
+    let mut max = 0.0f64;
+    for j in 0..=40 {
+        for i in 0..=60 {
+            let pd = DVec2::new(f64::from(W - 1) * f64::from(i) / 60.0, f64::from(H - 1) * f64::from(j) / 40.0);
+            let (x, y) = model.undistort(pd.x, pd.y);
+            let v = pd - centre;
+            let r = v.length();
+            let p = if r == 0.0 { centre } else { centre + v * (inv(r) / r) };
+            max = max.max((p - DVec2::new(x, y)).length());
+        }
+    }
+    max
+}
+
 fn models() -> Vec<DistortionModel> {
     vec![
         DistortionModel::from_normalized(ModelKind::Division, 0.3, 0.05, 331.0, 232.0, W, H),
@@ -69,18 +86,29 @@ fn colmap_is_exact_for_one_parameter_division_models() {
 fn pinhole_fits_report_their_true_residual() {
     for m in models() {
         let c = DVec2::new(m.cx, m.cy);
-        // COLMAP RADIAL: r_d = r_u (1 + k1 ρ² + k2 ρ⁴), ρ = r_u / f.
+        // COLMAP: the best of SIMPLE_DIVISION (k fitted) and FULL_OPENCV (the rational fit).
         let e = export(&m, W, H, ExportFormat::Colmap, &ExportOptions::default()).unwrap();
-        let line = text(&e).lines().find(|l| l.starts_with("1 RADIAL")).unwrap().to_string();
+        let line = text(&e).lines().find(|l| l.starts_with("1 ")).unwrap().to_string();
         let v = numbers(&line);
-        let (f, k1, k2) = (v[3], v[6], v[7]);
-        assert!((v[4] - 0.5 - m.cx).abs() < 1e-6 && (v[5] - 0.5 - m.cy).abs() < 1e-6);
-        let got = measured(&m, c, |r| {
-            let p = (r / f).powi(2);
-            r * (1.0 + k1 * p + k2 * p * p)
-        });
-        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{m:?}: {got} vs {:?}", e.residual);
-        assert!(got < 1.0, "RADIAL fits a mild model: {got}");
+        let px = if line.starts_with("1 FULL_OPENCV") { v[5] } else { v[4] };
+        assert!((px - 0.5 - m.cx).abs() < 1e-6, "{line}");
+        let got = if line.starts_with("1 SIMPLE_DIVISION") {
+            let (f, k) = (v[3], v[6]);
+            measured(&m, c, |r| {
+                let rn = r / f;
+                f * (1.0 - (1.0 - 4.0 * k * rn * rn).sqrt()) / (2.0 * k * rn)
+            })
+        } else {
+            assert!(line.starts_with("1 FULL_OPENCV"), "{line}");
+            let (f, d) = (v[3], &v[7..]);
+            assert_eq!((d.len(), d[2], d[3]), (8, 0.0, 0.0), "{line}");
+            measured(&m, c, |r| {
+                let p = (r / f).powi(2);
+                r * (1.0 + d[0] * p + d[1] * p * p + d[4] * p * p * p) / (1.0 + d[5] * p + d[6] * p * p + d[7] * p * p * p)
+            })
+        };
+        assert!(got <= e.residual.max_px + 1e-3 * (1.0 + got), "{m:?}: {got} vs {:?}", e.residual);
+        assert!(got < 0.05, "a mild model fits closely: {got}");
 
         // OpenCV rational: data = k1 k2 p1 p2 k3 k4 k5 k6.
         let e = export(&m, W, H, ExportFormat::Opencv, &ExportOptions::default()).unwrap();
@@ -94,8 +122,22 @@ fn pinhole_fits_report_their_true_residual() {
             let p = (r / fx).powi(2);
             r * (1.0 + d[0] * p + d[1] * p * p + d[4] * p * p * p) / (1.0 + d[5] * p + d[6] * p * p + d[7] * p * p * p)
         });
-        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
+        assert!(got <= e.residual.max_px + 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
         assert!(got < 0.05, "the rational model fits closely: {got}");
+        // The inverse as cv2.undistortPoints computes it with the stated iteration count.
+        let n: u32 = t.lines().find_map(|l| l.strip_prefix("undistort_points_iterations: ")).unwrap().parse().unwrap();
+        assert!(t.contains(&format!("criteria=(cv2.TERM_CRITERIA_COUNT, {n}, 0)")), "{t}");
+        let inv = measured_inverse(&m, DVec2::new(cx, cy), |rd| {
+            let x0 = rd / fx;
+            let mut x = x0;
+            for _ in 0..n {
+                let p = x * x;
+                x = x0 * (1.0 + d[5] * p + d[6] * p * p + d[7] * p * p * p) / (1.0 + d[0] * p + d[1] * p * p + d[4] * p * p * p);
+            }
+            x * fx
+        });
+        assert!((inv - e.residual.inverse_max_px).abs() < 1e-3 * (1.0 + inv), "{inv} vs {:?}", e.residual);
+        assert!(inv < 0.05, "{inv}");
 
         // OpenCV fisheye for f = 500 px: θ_d = θ (1 + k1 θ² + … + k4 θ⁸), θ = atan(r_u / f).
         let e = export(&m, W, H, ExportFormat::OpencvFisheye, &ExportOptions { focal_px: Some(500.0), ..Default::default() }).unwrap();
@@ -106,40 +148,45 @@ fn pinhole_fits_report_their_true_residual() {
             let t2 = th * th;
             500.0 * th * (1.0 + d[0] * t2 + d[1] * t2 * t2 + d[2] * t2.powi(3) + d[3] * t2.powi(4))
         });
-        assert!((got - e.residual.max_px).abs() < 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
+        assert!(got <= e.residual.max_px + 1e-3 * (1.0 + got), "{got} vs {:?}", e.residual);
     }
 }
 
 #[test]
 fn panotools_fits_report_their_true_residual() {
-    let n = f64::from(W.min(H)) / 2.0;
     let ic = DVec2::new(f64::from(W - 1) / 2.0, f64::from(H - 1) / 2.0);
+    // PanoTools keeps the radius n fixed: its corrected frame is ours scaled by the s the file
+    // states. r = 1 at n: half the shorter side (PanoTools), Lensfun's diagonal-based one.
+    let pt = |a: f64, b: f64, c: f64, n: f64, s: f64| {
+        move |r: f64| {
+            let r = s * r;
+            let p = r / n;
+            r * (a * p.powi(3) + b * p * p + c * p + 1.0 - a - b - c)
+        }
+    };
+    let scale = |t: &str| t.split("scaled by ").nth(1).and_then(|r| r.split(|c: char| c != '.' && !c.is_ascii_digit()).next()).unwrap().parse::<f64>().unwrap();
     for m in models() {
-        // PanoTools keeps the radius n fixed: its corrected frame is ours scaled by n / r̂(n).
-        let s = n / m.radial(n);
-        let pt = |a: f64, b: f64, c: f64| {
-            move |r: f64| {
-                let r = s * r;
-                let p = r / n;
-                r * (a * p.powi(3) + b * p * p + c * p + 1.0 - a - b - c)
-            }
-        };
-        // Hugin: a, b, c about the centre shifted by (d, e).
+        // Hugin: a, b, c about the centre shifted by (d, e), on the project's image line.
         let e = export(&m, W, H, ExportFormat::Hugin, &ExportOptions::default()).unwrap();
+        assert_eq!(e.files[0].suffix, ".pto");
         let t = text(&e);
-        let v = numbers(t.lines().last().unwrap());
-        let (a, b, c, d, ee) = (v[0], v[1], v[2], v[3], v[4]);
-        let got = measured(&m, ic + DVec2::new(d, ee), pt(a, b, c));
+        let i_line = t.lines().find(|l| l.starts_with("i ")).expect("an image line");
+        let key = |k: char| i_line.split_whitespace().find_map(|tok| tok.strip_prefix(k).and_then(|v| v.parse::<f64>().ok())).unwrap();
+        let (a, b, c, d, ee) = (key('a'), key('b'), key('c'), key('d'), key('e'));
+        assert_eq!((key('w'), key('h')), (f64::from(W), f64::from(H)));
+        assert!(t.lines().any(|l| l.starts_with("p f0 w640 h480 ")), "a rectilinear output of the input's size: {t}");
+        let got = measured(&m, ic + DVec2::new(d, ee), pt(a, b, c, f64::from(H) / 2.0, scale(&t)));
         assert!((got - e.residual.max_px).abs() < 1e-2 * (1.0 + got), "{got} vs {:?}", e.residual);
         assert!(got < 1.0, "{got}");
-        // Lensfun ptlens: the same polynomial about the image centre.
+        // Lensfun ptlens: the same polynomial about the image centre, its own normalisation.
         let e = export(&m, W, H, ExportFormat::Lensfun, &ExportOptions { focal_mm: Some(8.0), ..Default::default() }).unwrap();
         let t = text(&e);
-        assert!(t.contains("<lensdatabase") && t.contains("focal=\"8\"") && t.contains("<aspect-ratio>4:3</aspect-ratio>"), "{t}");
+        assert!(t.contains("<lensdatabase version=\"1\">") && t.contains("focal=\"8\"") && t.contains("<aspect-ratio>4:3</aspect-ratio>"), "{t}");
         let line = t.lines().find(|l| l.contains("model=\"ptlens\"")).unwrap();
         let v = numbers(line);
         let (a, b, c) = (v[1], v[2], v[3]);
-        let got = measured(&m, ic, pt(a, b, c));
+        let n = 0.5 * f64::from(W - 1).hypot(f64::from(H - 1)) / (4.0f64 / 3.0).hypot(1.0);
+        let got = measured(&m, ic, pt(a, b, c, n, scale(&t)));
         assert!((got - e.residual.max_px).abs() < 1e-2 * (1.0 + got), "{got} vs {:?}", e.residual);
     }
 }
@@ -166,5 +213,78 @@ fn stmaps_hold_the_exact_source_coordinates() {
         if let Some(back) = plan.source(q) {
             assert!((back - DVec2::new(f64::from(x), f64::from(y))).length() < 0.05, "({x}, {y}) -> {q} -> {back}");
         }
+    }
+}
+
+/// The example's model (README, `examples/building.png`): strong barrel, corners stretched
+/// ninefold.
+fn example() -> (DistortionModel, u32, u32) {
+    (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483 }, 1072, 712)
+}
+
+#[test]
+fn colmap_uses_its_best_model_for_a_two_parameter_model() {
+    // It was a RADIAL fit, 1391 px off on the example; FULL_OPENCV holds it to a few pixels.
+    let (m, w, h) = example();
+    let e = export(&m, w, h, ExportFormat::Colmap, &ExportOptions::default()).unwrap();
+    let t = text(&e);
+    assert!(t.lines().any(|l| l.starts_with("1 FULL_OPENCV ") || l.starts_with("1 SIMPLE_DIVISION ")), "{t}");
+    assert!(e.residual.max_px < 5.0, "{:?}", e.residual);
+    assert!(t.contains("inverse (cam_from_img"), "{t}");
+}
+
+#[test]
+fn opencv_states_both_directions_and_the_criteria_to_pass() {
+    let (m, w, h) = example();
+    let e = export(&m, w, h, ExportFormat::Opencv, &ExportOptions::default()).unwrap();
+    let t = text(&e);
+    let n: u32 = t.lines().find_map(|l| l.strip_prefix("undistort_points_iterations: ")).unwrap().parse().unwrap();
+    // The default 5 iterations are far off on this model: the export asks for more.
+    assert!(n > 5, "{t}");
+    assert!(t.contains("with the default criteria (5 iterations)") && t.contains(&format!("criteria=(cv2.TERM_CRITERIA_COUNT, {n}, 0)")), "{t}");
+    assert!(e.residual.inverse_max_px.is_finite() && e.files[0].note.contains("inverse max"), "{:?}", e.files[0].note);
+    // Either within tolerance or said loudly.
+    assert_eq!(e.files[0].warning.is_some(), !e.residual.within_tolerance());
+}
+
+#[test]
+fn fisheye_refuses_what_opencv_cannot_invert() {
+    // A 2000x1500 photo with --focal 700: the corner is at θ_d = 1250 / 700 > π/2, which
+    // cv2.fisheye clamps.
+    let m = DistortionModel::from_normalized(ModelKind::Division, 0.3, 0.05, 1000.0, 750.0, 2000, 1500);
+    let err = export(&m, 2000, 1500, ExportFormat::OpencvFisheye, &ExportOptions { focal_px: Some(700.0), ..Default::default() }).unwrap_err().to_string();
+    assert!(err.contains("cannot hold") && err.contains("π/2"), "{err}");
+    // The example at the default focal: whatever is written inverts everywhere, or is refused.
+    let (m, w, h) = example();
+    match export(&m, w, h, ExportFormat::OpencvFisheye, &ExportOptions::default()) {
+        Ok(e) => assert!(e.residual.inverse_max_px.is_finite(), "{:?}", e.residual),
+        Err(e) => assert!(e.to_string().contains("cannot hold"), "{e}"),
+    }
+}
+
+#[test]
+fn each_exported_file_is_printed_with_its_own_note() {
+    // `export --to stmap --to colmap` printed every label one file down: STMaps are two files.
+    let d = tempfile::Builder::new().prefix("straighten-export-").tempdir().unwrap();
+    let (m, w, h) = example();
+    let json = serde_json::json!({"width": w, "height": h, "model": {"type": "division", "k1": m.k1, "k2": m.k2, "cx": m.cx, "cy": m.cy}});
+    std::fs::write(d.path().join("m.json"), json.to_string()).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_straighten"))
+        .current_dir(d.path())
+        .args(["export", "--to", "stmap", "--to", "colmap", "--to", "lensfun", "m.json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 4, "{out}");
+    for (line, (file, label)) in lines.iter().zip([
+        ("m_stmap_undistort.exr", "STMap undistort"),
+        ("m_stmap_redistort.exr", "STMap redistort"),
+        ("m_cameras.txt", "COLMAP"),
+        ("m_lensfun.xml", "Lensfun"),
+    ]) {
+        let (name, note) = line.split_once(": ").unwrap();
+        assert!(name.ends_with(file) && note.starts_with(label), "{line:?} should pair {file} with {label}");
     }
 }
