@@ -1,6 +1,7 @@
 //! Reading images robustly: every failure says what is wrong in words ("truncated PNG",
-//! "not a JPEG file", "empty file"), the EXIF orientation is applied, and the ICC profile and
-//! EXIF block are kept for the output.
+//! "not a JPEG file", "empty file"), the orientation (EXIF, or a TIFF's own Orientation tag) is
+//! applied, and the ICC profile, the EXIF block and the camera's make and model are kept for the
+//! output.
 
 use std::path::Path;
 
@@ -16,6 +17,10 @@ pub struct Metadata {
     pub icc: Option<Vec<u8>>,
     /// EXIF block, with its orientation reset to "no transform" (the pixels are upright).
     pub exif: Option<Vec<u8>>,
+    /// The camera's maker (TIFF/EXIF tag Make, 271), from the EXIF block or a TIFF's own tags.
+    pub make: Option<String>,
+    /// The camera's model (tag Model, 272).
+    pub model: Option<String>,
 }
 
 /// A decoded image.
@@ -82,10 +87,55 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     }
     let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
     let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
-    let orientation = exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e)).unwrap_or(image::metadata::Orientation::NoTransforms);
+    let orientation = match exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e)) {
+        Some(o) => o,
+        // A TIFF holds its orientation as a tag of its own image directory, not in an EXIF block.
+        None if format == image::ImageFormat::Tiff => image::ImageDecoder::orientation(&mut decoder).unwrap_or(image::metadata::Orientation::NoTransforms),
+        None => image::metadata::Orientation::NoTransforms,
+    };
+    // Make and Model: in the first directory of the EXIF block, or of the TIFF file itself.
+    let tags = if format == image::ImageFormat::Tiff { Some(bytes) } else { exif.as_deref() };
+    let make = tags.and_then(|t| tiff_ascii_tag(t, 271));
+    let model = tags.and_then(|t| tiff_ascii_tag(t, 272));
     let mut img = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(image_reason(&name, &e)))?;
     img.apply_orientation(orientation);
-    Ok(Decoded { image: img, metadata: Metadata { icc, exif } })
+    Ok(Decoded { image: img, metadata: Metadata { icc, exif, make, model } })
+}
+
+/// An ASCII tag of the first image directory of a TIFF structure (a TIFF file or an EXIF
+/// block), trimmed of its terminating NULs and spaces. `None` when absent or malformed.
+pub fn tiff_ascii_tag(tiff: &[u8], tag: u16) -> Option<String> {
+    let little = match tiff.get(0..4)? {
+        [b'I', b'I', 42, 0] => true,
+        [b'M', b'M', 0, 42] => false,
+        _ => return None,
+    };
+    let u16_at = |at: usize| -> Option<u16> {
+        let b: [u8; 2] = tiff.get(at..at + 2)?.try_into().ok()?;
+        Some(if little { u16::from_le_bytes(b) } else { u16::from_be_bytes(b) })
+    };
+    let u32_at = |at: usize| -> Option<u32> {
+        let b: [u8; 4] = tiff.get(at..at + 4)?.try_into().ok()?;
+        Some(if little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+    };
+    let ifd = u32_at(4)? as usize;
+    let entries = u16_at(ifd)? as usize;
+    for e in 0..entries {
+        let at = ifd.checked_add(2 + 12 * e)?;
+        if u16_at(at)? != tag {
+            continue;
+        }
+        // Type 2 (ASCII), count bytes, inline when at most 4.
+        if u16_at(at + 2)? != 2 {
+            return None;
+        }
+        let count = u32_at(at + 4)? as usize;
+        let start = if count <= 4 { at + 8 } else { u32_at(at + 8)? as usize };
+        let raw = tiff.get(start..start.checked_add(count)?)?;
+        let text = String::from_utf8_lossy(raw).trim_end_matches(['\0', ' ']).to_string();
+        return (!text.is_empty()).then_some(text);
+    }
+    None
 }
 
 /// A JPEG ends its last scan (SOS, FF DA) with an end-of-image marker (FF D9); a file cut short

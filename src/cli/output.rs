@@ -102,7 +102,8 @@ fn storable(img: &DynamicImage, format: ImageFormat) -> DynamicImage {
 }
 
 /// Encode an image in `format` (JPEG at `quality`), with the ICC profile and EXIF block where
-/// the format holds them (PNG, JPEG, WebP: both; TIFF: the profile).
+/// the format holds them (PNG, JPEG, WebP: both; TIFF: the profile, Make, Model and
+/// Orientation, compressed losslessly, see [`encode_tiff`]).
 pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &straighten::io::Metadata) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
     let img = storable(img, format);
@@ -130,8 +131,53 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
         ImageFormat::Png => with_meta!(image::codecs::png::PngEncoder::new(&mut bytes), true, true),
         ImageFormat::Jpeg => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
-        ImageFormat::Tiff => with_meta!(image::codecs::tiff::TiffEncoder::new(std::io::Cursor::new(&mut bytes)), true, false),
+        ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,
         other => img.write_to(&mut std::io::Cursor::new(&mut bytes), other).map_err(fail)?,
+    }
+    Ok(bytes)
+}
+
+/// A TIFF, Deflate-compressed with the horizontal predictor (lossless), with the ICC profile, the
+/// camera's Make and Model and Orientation 1 (the pixels are upright: the input's orientation was
+/// applied). Grey with alpha is stored as RGBA (the TIFF writer has no grey-alpha type).
+pub fn encode_tiff(img: &DynamicImage, meta: &straighten::io::Metadata) -> Result<Vec<u8>, String> {
+    use tiff::encoder::{colortype, compression::DeflateLevel, Compression, Predictor, TiffEncoder};
+    use tiff::tags::Tag;
+    use DynamicImage as D;
+    let fail = |e: tiff::TiffError| format!("cannot encode the corrected image as TIFF: {e}");
+    let mut bytes = Vec::new();
+    let mut enc = TiffEncoder::new(std::io::Cursor::new(&mut bytes))
+        .map_err(fail)?
+        .with_compression(Compression::Deflate(DeflateLevel::Balanced))
+        .with_predictor(Predictor::Horizontal);
+    macro_rules! write {
+        ($ct:ty, $buf:expr) => {{
+            let buf = $buf;
+            let mut image = enc.new_image::<$ct>(img.width(), img.height()).map_err(fail)?;
+            let dir = image.encoder();
+            if let Some(p) = &meta.icc {
+                dir.write_tag(Tag::IccProfile, p.as_slice()).map_err(fail)?;
+            }
+            if let Some(m) = &meta.make {
+                dir.write_tag(Tag::Make, m.as_str()).map_err(fail)?;
+            }
+            if let Some(m) = &meta.model {
+                dir.write_tag(Tag::Model, m.as_str()).map_err(fail)?;
+            }
+            dir.write_tag(Tag::Orientation, 1u16).map_err(fail)?;
+            image.write_data(&buf).map_err(fail)?;
+        }};
+    }
+    match img {
+        D::ImageLuma8(b) => write!(colortype::Gray8, b.as_raw().clone()),
+        D::ImageLuma16(b) => write!(colortype::Gray16, b.as_raw().clone()),
+        D::ImageRgb8(b) => write!(colortype::RGB8, b.as_raw().clone()),
+        D::ImageRgb16(b) => write!(colortype::RGB16, b.as_raw().clone()),
+        D::ImageRgba8(b) => write!(colortype::RGBA8, b.as_raw().clone()),
+        D::ImageRgba16(b) => write!(colortype::RGBA16, b.as_raw().clone()),
+        D::ImageLumaA8(_) => write!(colortype::RGBA8, img.to_rgba8().into_raw()),
+        D::ImageLumaA16(_) | D::ImageRgba32F(_) => write!(colortype::RGBA16, img.to_rgba16().into_raw()),
+        _ => write!(colortype::RGB16, img.to_rgb16().into_raw()),
     }
     Ok(bytes)
 }
