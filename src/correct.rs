@@ -39,9 +39,13 @@ impl RemapPlan {
             return Err(Error::param("output-size", format!("{ow}x{oh}"), "must be at least 1x1"));
         }
         let centre = DVec2::new(model.cx, model.cy);
-        // The centre keeps its relative position in the frame; a different output size only
-        // changes the sampling density.
-        let zoom = (f64::from(ow) / f64::from(width)).min(f64::from(oh) / f64::from(height));
+        // Another output size: the view of the input's size is scaled to cover the output and
+        // cropped to it (the larger of the two ratios), so `authors` and `same` show nothing
+        // that the same-size output does not (no empty bands from a change of aspect ratio);
+        // `fit` and `fill` are then solved on the output frame itself.
+        // Pixel centres: the first and last ones of the covering side match the input's.
+        let span = |n: u32| f64::from(n.max(2) - 1);
+        let zoom = (span(ow) / span(width)).max(span(oh) / span(height));
         let out_centre = DVec2::new(
             f64::from(ow.max(1) - 1) / 2.0 + (centre.x - f64::from(width.max(1) - 1) / 2.0) * zoom,
             f64::from(oh.max(1) - 1) / 2.0 + (centre.y - f64::from(height.max(1) - 1) / 2.0) * zoom,

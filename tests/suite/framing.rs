@@ -1,0 +1,93 @@
+//! The framing rule for every framing and output aspect ratio: `--output-size` with another
+//! aspect ratio scales the input-size view to cover the output and crops it, so `authors` and
+//! `same` never show empty bands that the same-size output does not have; `fill` has no empty
+//! pixel and `fit` shows every input pixel at any size.
+
+use glam::DVec2;
+use straighten::model::{DistortionModel, ModelKind};
+use straighten::{CorrectParams, Framing, RemapPlan};
+
+/// The share of output pixels with no source inside the input.
+fn empty_share(model: &DistortionModel, w: u32, h: u32, framing: Framing, out: (u32, u32)) -> f64 {
+    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing, output_size: Some(out), ..Default::default() }).unwrap();
+    let (iw, ih) = (f64::from(w - 1), f64::from(h - 1));
+    let mut empty = 0usize;
+    for y in 0..out.1 {
+        for x in 0..out.0 {
+            // The rule puts a frame edge exactly on the input's edge: allow the inverse table's
+            // interpolation error there (8e-6 px on the example).
+            let e = 1e-4;
+            let inside = plan.source(DVec2::new(f64::from(x), f64::from(y))).is_some_and(|s| s.x >= -e && s.y >= -e && s.x <= iw + e && s.y <= ih + e);
+            empty += usize::from(!inside);
+        }
+    }
+    empty as f64 / f64::from(out.0 * out.1)
+}
+
+/// Is every input pixel (its boundary) inside the output?
+fn shows_every_input_pixel(model: &DistortionModel, w: u32, h: u32, out: (u32, u32)) -> bool {
+    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing: Framing::Fit, output_size: Some(out), ..Default::default() }).unwrap();
+    let (iw, ih) = (f64::from(w - 1), f64::from(h - 1));
+    let (ow, oh) = (f64::from(out.0 - 1), f64::from(out.1 - 1));
+    (0..=200).all(|i| {
+        let f = f64::from(i) / 200.0;
+        [DVec2::new(f * iw, 0.0), DVec2::new(f * iw, ih), DVec2::new(0.0, f * ih), DVec2::new(iw, f * ih)].iter().all(|p| {
+            let (x, y) = model.undistort(p.x, p.y);
+            let o = plan.out_centre + (DVec2::new(x, y) - plan.centre) / plan.scale;
+            o.x >= -1e-6 && o.y >= -1e-6 && o.x <= ow + 1e-6 && o.y <= oh + 1e-6
+        })
+    })
+}
+
+fn models() -> Vec<(DistortionModel, u32, u32)> {
+    vec![
+        // The example's model (README).
+        (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483 }, 1072, 712),
+        (DistortionModel::from_normalized(ModelKind::Division, 0.4, 0.06, 330.0, 230.0, 640, 480), 640, 480),
+        (DistortionModel::from_normalized(ModelKind::Polynomial, 0.3, 0.05, 310.0, 250.0, 640, 480), 640, 480),
+    ]
+}
+
+/// The rectangle of the undistorted frame an output shows: (min, max) corners.
+fn view(model: &DistortionModel, w: u32, h: u32, framing: Framing, out: (u32, u32)) -> (DVec2, DVec2) {
+    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing, output_size: Some(out), ..Default::default() }).unwrap();
+    let t = |u: DVec2| plan.centre + (u - plan.out_centre) * plan.scale;
+    (t(DVec2::ZERO), t(DVec2::new(f64::from(out.0 - 1), f64::from(out.1 - 1))))
+}
+
+#[test]
+fn another_aspect_ratio_adds_no_empty_bands() {
+    for (m, w, h) in models() {
+        for framing in [Framing::Authors, Framing::Same] {
+            // What an output shows depends only on the part of the undistorted frame it covers:
+            // another size must show a part of what the input's size shows (a crop), never more.
+            let (lo, hi) = view(&m, w, h, framing, (w, h));
+            // 800x600 on the example left 3.1 % empty under `authors`.
+            for out in [(800, 600), (600, 800), (w * 2, h / 2), (w / 2, h), (w, h), (w * 3, h * 3)] {
+                let (a, b) = view(&m, w, h, framing, out);
+                let tol = 1e-9 * f64::from(w + h);
+                assert!(
+                    a.x >= lo.x - tol && a.y >= lo.y - tol && b.x <= hi.x + tol && b.y <= hi.y + tol,
+                    "{m:?} {framing:?} {out:?}: shows {a}..{b}, beyond {lo}..{hi}"
+                );
+                // And it covers the input's view on one side at least (a crop, not a zoom in).
+                assert!((a.x - lo.x).abs() < 1e-6 * f64::from(w) || (a.y - lo.y).abs() < 1e-6 * f64::from(h), "{m:?} {framing:?} {out:?}");
+                if empty_share(&m, w, h, framing, (w, h)) == 0.0 {
+                    assert_eq!(empty_share(&m, w, h, framing, out), 0.0, "{m:?} {framing:?} {out:?}");
+                }
+            }
+        }
+        for out in [(800, 600), (600, 800), (w * 2, h / 2)] {
+            assert_eq!(empty_share(&m, w, h, Framing::Fill, out), 0.0, "{m:?} fill {out:?}");
+            assert!(shows_every_input_pixel(&m, w, h, out), "{m:?} fit {out:?}");
+        }
+    }
+}
+
+#[test]
+fn the_example_under_authors_framing_has_no_empty_pixel_at_any_aspect() {
+    let (m, w, h) = models()[0];
+    for out in [(1072, 712), (800, 600), (600, 800), (1920, 1080), (300, 300)] {
+        assert_eq!(empty_share(&m, w, h, Framing::Authors, out), 0.0, "{out:?}");
+    }
+}
