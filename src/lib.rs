@@ -47,6 +47,11 @@ pub mod pipeline;
 pub mod solver;
 pub mod summary;
 
+/// The `image` crate this library takes and returns images of (the same version, re-exported).
+pub use image;
+/// The `wgpu` crate of [`Corrector::from_device`] and [`Corrector::correct_texture`].
+pub use wgpu;
+
 pub use correct::RemapPlan;
 pub use error::{Error, Result};
 pub use gpu::{BackendChoice, GpuContext};
