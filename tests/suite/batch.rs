@@ -244,7 +244,7 @@ fn colour_profiles_are_carried_over_and_models_exported() {
     // The export command on the saved model.
     let (code, out, err) = run(p, &["export", "a.json", "--to", "colmap", "--to", "hugin", "-o", "x"]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("a_cameras.txt: COLMAP") && out.contains("a_hugin.txt: Hugin"), "{out}");
+    assert!(out.contains("a_cameras.txt: COLMAP") && out.contains("a.pto: Hugin"), "{out}");
     assert!(p.join("x/a_cameras.txt").exists());
     assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).0, 1, "no clobbering");
 }
