@@ -14,9 +14,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fixed = corrector.correct(&img, &est.model, &CorrectParams::default())?; // same size and depth
     fixed.save("corrected.png")?;
 
-    // For video: plan once, then correct every frame with the plan.
+    // For video: plan once, then correct every frame (here the same one twice) with the plan.
     let plan = RemapPlan::new(&est.model, img.width(), img.height(), &CorrectParams::default())?;
-    for frame in [&img] {
+    let frames = vec![img.clone(), img.clone()];
+    for frame in &frames {
         let _fixed = corrector.correct_with_plan(frame, &plan)?;
     }
     println!("{:?}: {} lines, error {:.3}", est.model, est.lines.len(), est.error);

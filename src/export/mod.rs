@@ -105,7 +105,7 @@ impl Residual {
 fn px(v: f64) -> String {
     if !v.is_finite() {
         "inf".into()
-    } else if v != 0.0 && (v < 1e-3 || v >= 1e5) {
+    } else if v != 0.0 && !(1e-3..1e5).contains(&v) {
         format!("{v:.2e}")
     } else {
         format!("{v:.3}")

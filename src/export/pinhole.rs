@@ -214,7 +214,7 @@ pub(super) fn colmap(model: &DistortionModel, width: u32, height: u32, opts: &Ex
     Ok(Exported::single("_cameras.txt", body.into_bytes(), res, summary))
 }
 
-fn opencv_yaml(width: u32, height: u32, f: f64, c: DVec2, coeffs: &[f64], comment: &str, extra: &str, res: &Residual) -> String {
+fn opencv_yaml((width, height): (u32, u32), f: f64, c: DVec2, coeffs: &[f64], comment: &str, extra: &str, res: &Residual) -> String {
     let data: Vec<String> = coeffs.iter().map(|v| format!("{v:.12e}")).collect();
     format!(
         "%YAML:1.0\n---\n{comment}image_width: {width}\nimage_height: {height}\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ {f:.10}, 0., {:.10}, 0., {f:.10}, {:.10}, 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: {}\n   dt: d\n   data: [ {} ]\n{extra}residual_max_px: {:.6}\nresidual_rms_px: {:.6}\ninverse_residual_max_px: {:.6}\ninverse_residual_rms_px: {:.6}\n",
@@ -253,7 +253,7 @@ pub(super) fn opencv(model: &DistortionModel, width: u32, height: u32, opts: &Ex
     let k = r.k;
     let coeffs = [k[0], k[1], 0.0, 0.0, k[2], k[3], k[4], k[5]];
     let extra = format!("undistort_points_iterations: {n}\n");
-    let yaml = opencv_yaml(width, height, r.f, c, &coeffs, &comment, &extra, &res);
+    let yaml = opencv_yaml((width, height), r.f, c, &coeffs, &comment, &extra, &res);
     let summary = format!("OpenCV rational fit: {}; undistortPoints needs criteria (COUNT, {n}, 0)", res.describe());
     Ok(Exported::single("_opencv.yaml", yaml.into_bytes(), res, summary))
 }
@@ -373,7 +373,7 @@ fn fisheye_at(model: &DistortionModel, width: u32, height: u32, f: f64, how: &st
         px(default_inverse.max)
     );
     let extra = format!("undistort_points_iterations: {iters}\n");
-    let yaml = opencv_yaml(width, height, f, c, &k, &comment, &extra, &res);
+    let yaml = opencv_yaml((width, height), f, c, &k, &comment, &extra, &res);
     let summary = format!("OpenCV fisheye fit (f = {f:.1} px): {}", res.describe());
     Ok(Exported::single("_opencv_fisheye.yaml", yaml.into_bytes(), res, summary))
 }

@@ -113,7 +113,7 @@ fn pinhole_fits_report_their_true_residual() {
         // OpenCV rational: data = k1 k2 p1 p2 k3 k4 k5 k6.
         let e = export(&m, W, H, ExportFormat::Opencv, &ExportOptions::default()).unwrap();
         let t = text(&e);
-        let cam = numbers(t.lines().filter(|l| l.trim_start().starts_with("data:")).next().unwrap());
+        let cam = numbers(t.lines().find(|l| l.trim_start().starts_with("data:")).unwrap());
         let d = numbers(t.lines().filter(|l| l.trim_start().starts_with("data:")).nth(1).unwrap());
         let (fx, cx, cy) = (cam[0], cam[2], cam[5]);
         assert_eq!(d.len(), 8);
