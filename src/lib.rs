@@ -52,6 +52,11 @@ pub mod solver;
 pub mod summary;
 pub mod uncertainty;
 
+/// The `image` crate this library takes and returns images of (the same version, re-exported).
+pub use image;
+/// The `wgpu` crate of [`Corrector::from_device`] and [`Corrector::correct_texture`].
+pub use wgpu;
+
 pub use correct::RemapPlan;
 pub use edges::GreyImage;
 pub use error::{Error, Result};

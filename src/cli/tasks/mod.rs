@@ -75,7 +75,10 @@ impl Exports {
                 }
             }
         }
-        Ok(Exports { formats: spec.formats.clone(), options: ExportOptions { focal_px: spec.focal_px, focal_mm: spec.focal_mm, correct } })
+        Ok(Exports {
+            formats: spec.formats.clone(),
+            options: ExportOptions { focal_px: spec.focal_px, focal_mm: spec.focal_mm, correct, ..Default::default() },
+        })
     }
 
     /// No export asked for.
@@ -83,19 +86,26 @@ impl Exports {
         self.formats.is_empty()
     }
 
-    /// The model in every format, as files named after `p`, and each format's note.
+    /// The model in every format, as files named after `p`, and each file's note (a warning, when
+    /// the format holds the model only roughly, also goes to stderr).
     pub fn files(&self, model: &DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<OutFile>, Vec<String>), Cause> {
         let mut files = Vec::new();
         let mut notes = Vec::new();
         if !self.formats.is_empty() {
             check_table(model, w, h)?;
         }
+        // The Hugin project names the photo.
+        let options = ExportOptions { image: crate::cli::output::image_of(&p.input), ..self.options.clone() };
         for &f in &self.formats {
-            let e = straighten::export::export(model, w, h, f, &self.options)?;
+            let e = straighten::export::export(model, w, h, f, &options)?;
             for file in e.files {
-                files.push(OutFile { path: p.with_suffix(&file.suffix), content: Content::Bytes(file.bytes) });
+                let path = p.with_suffix(&file.suffix);
+                if let Some(w) = &file.warning {
+                    eprintln!("straighten: warning: {}: {w}", path.display());
+                }
+                notes.push(file.note);
+                files.push(OutFile { path, content: Content::Bytes(file.bytes) });
             }
-            notes.push(e.summary);
         }
         Ok((files, notes))
     }
