@@ -3,9 +3,10 @@
 //! writes a grotesque correction. The tests, in order: every coefficient finite; the distortion
 //! centre inside the image; the uncertainty ([`crate::uncertainty`]) defined, and its centre and
 //! edge figures within `max_uncertainty_px`, by default 2 % of the image diagonal for the centre
-//! and 20 % for the edge. The edge's default is wider because strong corrections are uncertain
+//! and 30 % for the edge. The edge's default is wider because strong corrections are uncertain
 //! at the corners without being wrong: `examples/building.png`, whose corners move ninefold, has
-//! an edge uncertainty of 13 % of its diagonal and a centre within 1 px of the authors'. On the
+//! an edge uncertainty of 12 % of its diagonal (25 % at half its size) and a centre within 1 px of
+//! the authors'. On the
 //! accuracy benchmark (`docs/accuracy.md`) these defaults refuse every sparse scene whose estimate
 //! is grotesque.
 
@@ -17,7 +18,7 @@ use crate::uncertainty::Uncertainty;
 /// The default bound on the centre's uncertainty, as a fraction of the image diagonal.
 pub const DEFAULT_MAX_CENTRE_UNCERTAINTY: f64 = 0.02;
 /// The default bound on the edge's uncertainty, as a fraction of the image diagonal.
-pub const DEFAULT_MAX_EDGE_UNCERTAINTY: f64 = 0.2;
+pub const DEFAULT_MAX_EDGE_UNCERTAINTY: f64 = 0.3;
 
 /// The bounds (centre, edge) on the uncertainties for a `width`×`height` image, in pixels.
 pub fn max_uncertainty_px(params: &EstimateParams, width: u32, height: u32) -> (f64, f64) {

@@ -216,7 +216,7 @@ struct EstimationArgs {
     #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
     vote_weight: VoteWeightArg,
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
-    /// (default: 2 % of the image diagonal for the centre, 20 % for the edge; `inf` disables it).
+    /// (default: 2 % of the image diagonal for the centre, 30 % for the edge; `inf` disables it).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
     max_uncertainty: Option<f64>,
 }

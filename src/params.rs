@@ -242,7 +242,7 @@ pub struct EstimateParams {
     pub solver: SolverParams,
     /// The gate on the result ([`crate::gate`]): an estimate whose centre or edge uncertainty
     /// ([`crate::uncertainty`]) exceeds this many pixels is refused as unreliable. `None`: 2 % of
-    /// the image diagonal for the centre, 20 % for the edge; infinity disables the bound (the
+    /// the image diagonal for the centre, 30 % for the edge; infinity disables the bound (the
     /// other tests of the gate remain).
     pub max_uncertainty_px: Option<f64>,
 }

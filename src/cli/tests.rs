@@ -87,7 +87,9 @@ fn a_lost_device_is_replaced_and_the_batch_goes_on() {
         let devices = LosingDevices { gpu, lose_at: 1, calls: Arc::new(AtomicUsize::new(0)) };
         let (log, printed) = Log::captured();
         let task = CorrectTask {
-            params: EstimateParams::default(),
+            // The gate is not what this test is about: the half-size example is uncertain at
+            // its corners (25 % of the diagonal), near the default bound.
+            params: EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() },
             correct: CorrectParams::default(),
             diagnostics: false,
             exports: no_exports(),

@@ -14,7 +14,7 @@ use straighten::{CorrectParams, EstimateParams, RemapPlan};
 const BIN: &str = env!("CARGO_BIN_EXE_straighten");
 
 fn run(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(BIN).current_dir(dir).args(args).output().unwrap();
+    let o = Command::new(BIN).current_dir(dir).args(crate::common::ungated(args)).output().unwrap();
     let (out, err) = (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
     assert!(!err.contains("panicked"), "{err}");
     (o.status.code().unwrap_or(-1), out, err)
@@ -83,7 +83,7 @@ fn folders_lists_shards_and_resuming() {
     assert_eq!(out.lines().count(), 2);
     let o = Command::new(BIN)
         .current_dir(p)
-        .args(["estimate", "--json", "--files-from", "-"])
+        .args(crate::common::ungated(&["estimate", "--json", "--files-from", "-"]))
         .stdin(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -161,9 +161,11 @@ fn a_joint_estimate_shares_one_model_between_images() {
         let (rms, _) = straightness(s, &t, &j.model, 320, 240);
         assert!(rms < 0.5, "joint model straightens every view: {rms}");
     }
-    // A joint estimate of one image is the plain estimate.
-    let single = c.estimate(&imgs[0], &EstimateParams::default()).unwrap();
-    let alone = c.estimate_joint(&refs[..1], &EstimateParams::default()).unwrap();
+    // A joint estimate of one image is the plain estimate (with the gate off: one 320x240 view
+    // alone leaves the centre too uncertain for the default gate, which three views satisfy).
+    let ungated = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() };
+    let single = c.estimate(&imgs[0], &ungated).unwrap();
+    let alone = c.estimate_joint(&refs[..1], &ungated).unwrap();
     assert_eq!(single.model, alone.model);
     // Different sizes are refused.
     let small = DynamicImage::ImageLuma8(image::GrayImage::new(100, 80));
@@ -308,7 +310,7 @@ fn shard_auto_takes_the_index_of_the_job_scheduler() {
     let vars = ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_STEP", "SLURM_ARRAY_TASK_COUNT", "JOB_COMPLETION_INDEX"];
     let with_env = |shard: &str, env: &[(&str, String)]| {
         let mut c = Command::new(BIN);
-        c.current_dir(p).args(["estimate", "--json", "in", "--shard", shard]);
+        c.current_dir(p).args(crate::common::ungated(&["estimate", "--json", "in", "--shard", shard]));
         for v in vars {
             c.env_remove(v);
         }

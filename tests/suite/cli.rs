@@ -19,7 +19,7 @@ struct Run {
 
 fn run_in(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Run {
     let mut cmd = Command::new(BIN);
-    cmd.current_dir(dir).args(args);
+    cmd.current_dir(dir).args(crate::common::ungated(args));
     for (k, v) in env {
         cmd.env(k, v);
     }

@@ -245,3 +245,15 @@ pub fn straightness(scene: &dyn Scene, truth: &DistortionModel, estimate: &Disto
     }
     ((sum / count.max(1) as f64).sqrt(), lines)
 }
+
+/// `args` with the gate of the estimate disabled (`--max-uncertainty inf`) for `correct` and
+/// `estimate`: the tests that use it are about the batch machinery, and their small synthetic
+/// photos have centres the default gate finds too uncertain (the gate itself is tested in
+/// `trust`).
+pub fn ungated<S: AsRef<str>>(args: &[S]) -> Vec<String> {
+    let mut v: Vec<String> = args.iter().map(|a| a.as_ref().to_string()).collect();
+    if matches!(v.first().map(String::as_str), Some("correct" | "estimate")) && !v.iter().any(|a| a == "--max-uncertainty") {
+        v.splice(1..1, ["--max-uncertainty".to_string(), "inf".to_string()]);
+    }
+    v
+}

@@ -44,7 +44,7 @@ fn a_batch_killed_at_any_moment_resumes_to_the_uninterrupted_outputs() {
         let _ = std::fs::remove_dir_all(p.join("out"));
         // Kill moments spread over the whole run, from device set-up to the last rename.
         let at = took.mul_f64(k as f64 / moments as f64 * 1.1);
-        let mut child = Command::new(BIN).current_dir(p).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        let mut child = Command::new(BIN).current_dir(p).args(crate::common::ungated(&args)).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
         std::thread::sleep(at);
         let _ = child.kill();
         let status = child.wait().unwrap();

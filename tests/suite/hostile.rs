@@ -23,7 +23,14 @@ pub struct Run {
 
 /// Run in `dir`; killed (and `code` None) after `limit`.
 pub fn run_for(dir: &Path, args: &[&str], limit: Duration) -> Run {
-    let mut child = Command::new(BIN).current_dir(dir).args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = Command::new(BIN)
+        .current_dir(dir)
+        .args(crate::common::ungated(args))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
     let o = std::thread::spawn(move || {
         let mut s = Vec::new();
@@ -209,7 +216,7 @@ fn a_model_that_would_need_a_gigantic_table_is_refused() {
 /// Spawn with stdout closed before anything is printed (the read end of its pipe is dropped at
 /// once; the program needs a device before it prints).
 fn with_closed_stdout(dir: &Path, args: &[&str]) -> (Option<i32>, String) {
-    let mut child = Command::new(BIN).current_dir(dir).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = Command::new(BIN).current_dir(dir).args(crate::common::ungated(args)).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     drop(child.stdout.take());
     let o = child.wait_with_output().unwrap();
     (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
@@ -338,7 +345,7 @@ fn a_signal_cleans_up_and_prints_the_summary() {
     }
     for (signal, code) in [("-INT", 130), ("-TERM", 143)] {
         let _ = std::fs::remove_dir_all(p.join("o"));
-        let child = Command::new(BIN).current_dir(p).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        let child = Command::new(BIN).current_dir(p).args(crate::common::ungated(&args)).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
         wait_for(&p.join("o"), |t| t.iter().any(|f| f.ends_with(".json")));
         assert!(Command::new("kill").arg(signal).arg(child.id().to_string()).status().unwrap().success());
         let o = child.wait_with_output().unwrap();
@@ -416,7 +423,14 @@ fn existing_exports_say_what_to_do() {
 
 /// Run to the end, reading the child's high-water mark of resident memory (kB) as it runs.
 pub fn run_measured(dir: &Path, args: &[&str]) -> (Option<i32>, String, u64) {
-    let mut child = Command::new(BIN).current_dir(dir).args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = Command::new(BIN)
+        .current_dir(dir)
+        .args(crate::common::ungated(args))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let mut err = child.stderr.take().unwrap();
     let e = std::thread::spawn(move || {
         let mut s = Vec::new();

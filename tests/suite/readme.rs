@@ -47,7 +47,7 @@ fn dedent(body: &str) -> Vec<String> {
 fn every_block_says_its_language() {
     for (info, body) in blocks() {
         assert!(!info.is_empty(), "a README code block without a language (```text, ```sh, ```rust, ```json):\n{body}");
-        assert!(["rust", "sh", "json", "text"].contains(&info.as_str()), "unknown block language {info:?}");
+        assert!(["rust", "sh", "json", "text", "python"].contains(&info.as_str()), "unknown block language {info:?}");
     }
 }
 
