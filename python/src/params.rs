@@ -12,7 +12,8 @@ use crate::errors;
 use crate::model::parse_kind;
 
 /// The estimation options of `straighten estimate` / `correct`, as keyword arguments.
-pub const ESTIMATE_OPTIONS: &[&str] = &["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "no_center_opt", "vote_weight"];
+pub const ESTIMATE_OPTIONS: &[&str] =
+    &["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "no_centre_opt", "no_center_opt", "vote_weight", "max_uncertainty"];
 
 fn number(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
     if v.is_instance_of::<pyo3::types::PyBool>() {
@@ -34,12 +35,15 @@ pub fn estimate_params(model: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyRes
             "canny_low" => p.edges.canny_low = number(&name, &v)?,
             "p_min" => p.hough.p_min = number(&name, &v)?,
             "p_max" => p.hough.p_max = number(&name, &v)?,
-            "max_distance" => p.hough.max_distance_in_pixels = number(&name, &v)?,
-            "max_angle" => p.hough.max_angle_in_degrees = number(&name, &v)?,
-            "no_center_opt" => {
-                let b: bool = v.extract().map_err(|_| errors::param(format!("invalid parameter no_center_opt = {v}: must be True or False")))?;
-                p.solver.optimize_center = !b;
+            "max_distance" => p.hough.max_distance_px = number(&name, &v)?,
+            "max_angle" => p.hough.max_angle_deg = number(&name, &v)?,
+            "no_centre_opt" | "no_center_opt" => {
+                let b: bool = v.extract().map_err(|_| errors::param(format!("invalid parameter {name} = {v}: must be True or False")))?;
+                if b {
+                    p.solver.centre = straighten::CentreStrategy::Fixed;
+                }
             }
+            "max_uncertainty" => p.max_uncertainty_px = Some(number(&name, &v)?),
             "vote_weight" => {
                 let s: String = v.extract().map_err(|_| errors::param(format!("invalid parameter vote_weight = {v}: must be a string")))?;
                 p.hough.vote_weight = match s.replace('_', "-").as_str() {

@@ -208,7 +208,9 @@ class Corrector:
         p_max: float = 3.0,
         max_distance: float = 3.0,
         max_angle: float = 10.0,
+        no_centre_opt: bool = False,
         no_center_opt: bool = False,
+        max_uncertainty: float | None = None,
         vote_weight: Literal["distance-and-angle", "distance"] = "distance-and-angle",
     ) -> Estimate:
         """Estimate the distortion model of an image; the keywords are the CLI's estimation
