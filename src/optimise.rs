@@ -60,9 +60,18 @@ pub fn iterative_optimisation(
     let mut most_points = num_points;
     let mut best_points = num_points;
     let mut next_points = num_points;
+    // The count two rounds back (for the growth over two rounds below).
+    let mut earlier_points = num_points;
     let mut fails = 0;
     let mut rounds = 0;
-    while (next_points as f64 > num_points as f64 * (1.0 + s.growth_tolerance) || fails < s.max_fails) && rounds < s.max_rounds {
+    let grew = |now: usize, then: usize| now as f64 > then as f64 * (1.0 + s.growth_tolerance);
+    // Alg. 5 goes on while the count grew by more than TOL in the last round, or fewer than
+    // three rounds failed. The count of one round is noisy (a line is captured or not), so one
+    // stalled round in a steady climb ended the paper's loop far from the optimum (a 2 MP
+    // facade whose centre lies 99 px off the middle climbs by about 1 % a round for 20 rounds,
+    // and the paper's rule stopped it at round 14 with p1 1.28 for 1.50). We also go on while
+    // the count grew by more than TOL over the last two rounds. Not in the paper.
+    while (grew(next_points, num_points) || (s.two_round_growth && grew(next_points, earlier_points)) || fails < s.max_fails) && rounds < s.max_rounds {
         rounds += 1;
         let energy_before = solver::energy(&flat(&lines), &previous_model);
         let m: Minimisation = minimise(&previous_model, &flat(&lines), width, height, s.centre, s);
@@ -92,6 +101,7 @@ pub fn iterative_optimisation(
         if local <= next_points {
             fails += 1;
         }
+        earlier_points = num_points;
         num_points = next_points;
         next_points = local;
         lines = found;

@@ -206,6 +206,10 @@ pub struct SolverParams {
     pub growth_tolerance: f64,
     /// Hough/optimisation rounds without growth before stopping (Alg. 5: 3).
     pub max_fails: u32,
+    /// Whether Alg. 5 also goes on while the count grew by more than TOL over the last two
+    /// rounds (one stalled round in a steady climb does not end it). Not in the paper; default
+    /// on.
+    pub two_round_growth: bool,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -221,6 +225,7 @@ impl Default for SolverParams {
             tolerance: 1e-4,
             growth_tolerance: 1e-2,
             max_fails: 3,
+            two_round_growth: true,
             max_rounds: 50,
         }
     }

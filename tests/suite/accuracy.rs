@@ -215,3 +215,28 @@ fn grotesque_small_scenes_are_refused_by_the_gate() {
         assert!(reason.starts_with("unreliable estimate: "), "{name}: {reason}");
     }
 }
+
+/// Alg. 5's growth over two rounds (`SolverParams::two_round_growth`, docs/accuracy.md): on a
+/// 2 MP facade whose centre lies 99 px off the middle, the count climbs by about 1 % a round and
+/// stalls once at round 14. The paper's rule stops there, confident and wrong (p1 1.28 for 1.50,
+/// the centre 33 px off, field max 226 px); going on while the count grew over two rounds
+/// reaches the truth.
+#[test]
+fn a_slow_climb_is_followed_to_the_optimum() {
+    let Some(c) = gpu() else { return };
+    let r = bench::render(&spec("facade-div-2000"));
+    let diag = r.truth.diagonal();
+    let mut paper = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
+    paper.solver.two_round_growth = false;
+    let stopped = bench::run(c, &r, ModelKind::Division, &paper);
+    eprintln!("paper's rule: {}", bench::report::line(&stopped));
+    let s = stopped.score.expect("scored with the gate off");
+    assert!(s.field_max > 0.02 * diag, "the paper's rule alone already reaches it: field max {} px", s.field_max);
+    let followed = bench::run(c, &r, ModelKind::Division, &EstimateParams::default());
+    eprintln!("two-round growth: {}", bench::report::line(&followed));
+    let s = followed.score.unwrap_or_else(|| panic!("refused: {:?}", followed.refused));
+    assert!(s.centre_error <= 0.005 * diag, "centre {} px off", s.centre_error);
+    assert!(s.field_max <= 0.01 * diag && s.field_rms <= 2.5, "field RMS {} max {} px", s.field_rms, s.field_max);
+    assert!(s.straightness <= 0.1, "straightness {}", s.straightness);
+    assert!(!followed.grotesque);
+}
