@@ -85,6 +85,7 @@ impl RemapPlan {
         let oc = self.out_centre;
         let mut s: f64 = 0.0;
         for b in boundary(w, h, 512) {
+            let b = into_domain(model, b);
             let (x, y) = model.undistort(b.x, b.y);
             let d = DVec2::new(x, y) - c;
             let room_x = if d.x > 0.0 { ow - oc.x } else { oc.x };
@@ -102,7 +103,8 @@ impl RemapPlan {
     /// Largest scale at which every output pixel has a source inside the input.
     fn fill_scale(&self, model: &DistortionModel) -> f64 {
         let (w, h) = (f64::from(self.in_size.0.max(1) - 1), f64::from(self.in_size.1.max(1) - 1));
-        let inside = |p: DVec2| p.x >= -1e-9 && p.y >= -1e-9 && p.x <= w + 1e-9 && p.y <= h + 1e-9;
+        let in_circle = |p: DVec2| model.circle.is_none_or(|c| (p - DVec2::new(c.x, c.y)).length() <= c.r + 1e-9);
+        let inside = |p: DVec2| p.x >= -1e-9 && p.y >= -1e-9 && p.x <= w + 1e-9 && p.y <= h + 1e-9 && in_circle(p);
         let boundary = self.frame_boundary(512);
         let ok = |s: f64| {
             boundary.iter().all(|&u| {
@@ -129,6 +131,24 @@ impl RemapPlan {
     }
 }
 
+/// `p` pulled towards the centre of the model's image circle onto the circle when it lies
+/// outside it (a point of the frame in a fisheye's black surround); `p` itself otherwise.
+fn into_domain(model: &DistortionModel, p: DVec2) -> DVec2 {
+    match model.circle {
+        Some(c) => {
+            let centre = DVec2::new(c.x, c.y);
+            let d = p - centre;
+            let r = d.length();
+            if r > c.r {
+                centre + d * (c.r / r)
+            } else {
+                p
+            }
+        }
+        None => p,
+    }
+}
+
 fn boundary(w: f64, h: f64, n: usize) -> Vec<DVec2> {
     let mut v = Vec::with_capacity(4 * (n + 1));
     for i in 0..=n {
@@ -143,6 +163,8 @@ fn boundary(w: f64, h: f64, n: usize) -> Vec<DVec2> {
 
 /// The authors' framing: the scale that keeps the middle of the top or bottom edge (division
 /// model) or of the left or right edge (polynomial model) on the frame, the one that moves less.
+/// For a model defined over an image circle, a point outside the circle (in the black surround)
+/// is first pulled onto it, towards its centre.
 pub fn authors_scale(model: &DistortionModel, width: u32, height: u32) -> f64 {
     let c = DVec2::new(model.cx, model.cy);
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
@@ -152,6 +174,7 @@ pub fn authors_scale(model: &DistortionModel, width: u32, height: u32) -> f64 {
     };
     ends.iter()
         .filter_map(|&e| {
+            let e = into_domain(model, e);
             let r = (e - c).length();
             if r <= 0.0 {
                 return None;

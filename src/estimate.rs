@@ -169,7 +169,12 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         ));
     }
     let kind = params.model;
-    let (cx, cy) = image_centre(width, height);
+    // A circular fisheye (every image has an image circle, [`crate::frame`]): the model is
+    // defined over the first image's circle (its r₁, its invertibility), and its centre starts
+    // at the circle's centre, where a fisheye's optical axis meets the sensor. Otherwise the
+    // image centre, as the paper.
+    let circle = if sets.iter().all(|e| e.area.circle().is_some()) { first_set.area.circle() } else { None };
+    let (cx, cy) = circle.map_or_else(|| image_centre(width, height), |c| (c.x, c.y));
     let mut report =
         EstimateReport { canny_points: sets.iter().map(|e| e.canny_count).sum(), edge_points: sets.iter().map(|e| e.points.len()).sum(), ..Default::default() };
     if report.edge_points == 0 {
@@ -178,7 +183,7 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
 
     // Stage 2: the improved Hough transform over every distortion slice.
     let t = Instant::now();
-    let identity = DistortionModel::identity(kind, cx, cy);
+    let identity = DistortionModel::identity(kind, cx, cy).within(circle);
     let slices = params.hough.slices();
     let vote = |slices: &[f64]| -> Result<(Vec<hough::HoughVotes>, Vec<f64>)> {
         let call = HoughCall { initial: identity, kind, slices, params: &params.hough, width, height };

@@ -13,6 +13,7 @@
 use std::collections::VecDeque;
 
 use crate::edges::{EdgePoint, GreyImage};
+use crate::model::ImageCircle;
 use crate::solver::solve;
 
 /// Grey levels (0–255) within which a pixel belongs to the surround.
@@ -55,6 +56,14 @@ pub enum ImageArea {
 }
 
 impl ImageArea {
+    /// The image circle, when the area is one: the domain of the model estimated on it.
+    pub fn circle(&self) -> Option<ImageCircle> {
+        match *self {
+            ImageArea::Circle { cx, cy, radius } => Some(ImageCircle { x: cx, y: cy, r: radius }),
+            _ => None,
+        }
+    }
+
     /// Whether `(x, y)` is outside the area or within `margin` pixels of its rim.
     pub fn near_rim(&self, x: f64, y: f64, margin: f64) -> bool {
         match *self {
@@ -116,13 +125,18 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
         return ImageArea::Whole;
     }
 
+    // The picture: the largest 4-connected part of what is not surround. Noise in the surround
+    // (a sensor's, or JPEG's) leaves specks outside the tolerance, which are not the picture and
+    // whose edges are not its rim.
+    let picture = largest_component(&mask, w, h);
+
     // The inner boundary: surround pixels next to the picture, off the frame's own border.
     let mut boundary: Vec<(f64, f64)> = Vec::new();
     let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
-            if !mask[i] {
+            if picture[i] {
                 bx0 = bx0.min(x);
                 by0 = by0.min(y);
                 bx1 = bx1.max(x);
@@ -132,7 +146,7 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
             if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
                 continue;
             }
-            if !mask[i - 1] || !mask[i + 1] || !mask[i - w] || !mask[i + w] {
+            if picture[i - 1] || picture[i + 1] || picture[i - w] || picture[i + w] {
                 boundary.push((x as f64, y as f64));
             }
         }
@@ -144,6 +158,38 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
         return c;
     }
     fit_rectangle(&boundary, (bx0, by0, bx1, by1))
+}
+
+/// The largest 4-connected set of pixels outside `surround` (the first found among equals), as
+/// a mask.
+fn largest_component(surround: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut label = vec![0u32; w * h];
+    let (mut best, mut best_size, mut next) = (0u32, 0usize, 0u32);
+    let mut queue: VecDeque<usize> = VecDeque::new();
+    for start in 0..w * h {
+        if surround[start] || label[start] != 0 {
+            continue;
+        }
+        next += 1;
+        label[start] = next;
+        queue.push_back(start);
+        let mut size = 0usize;
+        while let Some(i) = queue.pop_front() {
+            size += 1;
+            let (x, y) = (i % w, i / w);
+            let neighbours = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
+            for j in neighbours.into_iter().flatten() {
+                if !surround[j] && label[j] == 0 {
+                    label[j] = next;
+                    queue.push_back(j);
+                }
+            }
+        }
+        if size > best_size {
+            (best, best_size) = (next, size);
+        }
+    }
+    label.iter().map(|&l| l != 0 && l == best).collect()
 }
 
 /// An algebraic (Kåsa) circle through the boundary points, refitted on its inliers (the flood

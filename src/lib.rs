@@ -62,7 +62,7 @@ pub use edges::GreyImage;
 pub use error::{Error, Result};
 pub use estimate::{Estimate, EstimateReport, JointEstimate, Timings};
 pub use gpu::{BackendChoice, GpuContext};
-pub use model::{DistortionModel, ModelKind};
+pub use model::{DistortionModel, ImageCircle, ModelKind};
 pub use params::{CentreStrategy, CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
 pub use pipeline::{Corrector, VoterChoice};
 pub use uncertainty::Uncertainty;

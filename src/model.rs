@@ -40,6 +40,19 @@ impl std::fmt::Display for ModelKind {
     }
 }
 
+/// The image circle of a circular fisheye, in pixels of the input image: the part of the frame
+/// that holds the picture ([`crate::frame`] finds it). A model that carries one is defined over
+/// the circle only (its r₁, its invertibility, its correction), not over the black corners.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImageCircle {
+    /// Centre, x.
+    pub x: f64,
+    /// Centre, y.
+    pub y: f64,
+    /// Radius, pixels.
+    pub r: f64,
+}
+
 /// A two-parameter radial distortion model with its centre, in pixels of the input image.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DistortionModel {
@@ -54,6 +67,21 @@ pub struct DistortionModel {
     pub cx: f64,
     /// Distortion centre, y (row).
     pub cy: f64,
+    /// The image circle the model is defined over, for a circular fisheye; `None` (the whole
+    /// frame) otherwise. Not in the paper, whose "image domain" is the whole frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub circle: Option<ImageCircle>,
+}
+
+/// The paper's r₁, "the distance from the center of distortion to the furthest point in the
+/// image domain": the furthest corner of the frame ([`max_corner_distance`]) or, when the picture
+/// is an image circle, the furthest point of that circle if it is nearer.
+pub fn domain_radius(cx: f64, cy: f64, width: u32, height: u32, circle: Option<ImageCircle>) -> f64 {
+    let corner = max_corner_distance(cx, cy, width, height);
+    match circle {
+        Some(c) => corner.min((cx - c.x).hypot(cy - c.y) + c.r),
+        None => corner,
+    }
 }
 
 /// Distance from `(cx, cy)` to the furthest corner of a `width`×`height` image: the paper's r₁
@@ -90,7 +118,7 @@ fn quadratic_positive_on(a: f64, b: f64, c: f64, u_max: f64) -> bool {
 impl DistortionModel {
     /// The identity model of the given kind, centred at `(cx, cy)`.
     pub fn identity(kind: ModelKind, cx: f64, cy: f64) -> Self {
-        DistortionModel { kind, k1: 0.0, k2: 0.0, cx, cy }
+        DistortionModel { kind, k1: 0.0, k2: 0.0, cx, cy, circle: None }
     }
 
     /// True when both coefficients are zero.
@@ -149,16 +177,29 @@ impl DistortionModel {
         }
     }
 
-    /// r₁ for this model's centre and the given image size.
+    /// r₁ for this model's centre and the given image size: the distance to the furthest point
+    /// of the image domain ([`domain_radius`]: the furthest corner, or of the image circle).
     pub fn r_max(&self, width: u32, height: u32) -> f64 {
-        max_corner_distance(self.cx, self.cy, width, height)
+        domain_radius(self.cx, self.cy, width, height, self.circle)
+    }
+
+    /// The same model, defined over `circle` (`None`: the whole frame).
+    pub fn within(self, circle: Option<ImageCircle>) -> Self {
+        DistortionModel { circle, ..self }
     }
 
     /// Build a model from the normalised parameters (p1, p2) of eq. (13) (polynomial) or
     /// eq. (15) (division). r₁ is the distance from the centre to the furthest image corner and
     /// r₂ = r₁/2. For division, p1 and p2 must be greater than −1.
     pub fn from_normalized(kind: ModelKind, p1: f64, p2: f64, cx: f64, cy: f64, width: u32, height: u32) -> Self {
-        let r2 = max_corner_distance(cx, cy, width, height) / 2.0;
+        Self::from_normalized_within(kind, p1, p2, cx, cy, width, height, None)
+    }
+
+    /// [`from_normalized`](Self::from_normalized) for a model defined over `circle`: r₁ is the
+    /// [`domain_radius`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_normalized_within(kind: ModelKind, p1: f64, p2: f64, cx: f64, cy: f64, width: u32, height: u32, circle: Option<ImageCircle>) -> Self {
+        let r2 = domain_radius(cx, cy, width, height, circle) / 2.0;
         let r2s = r2 * r2;
         let (k1, k2) = match kind {
             ModelKind::Polynomial => {
@@ -172,7 +213,7 @@ impl DistortionModel {
                 ((-a1 + 16.0 * a2) / (-12.0 * r2s), (-4.0 * a2 + a1) / (-12.0 * r2s * r2s))
             }
         };
-        DistortionModel { kind, k1, k2, cx, cy }
+        DistortionModel { kind, k1, k2, cx, cy, circle }
     }
 
     /// The normalised parameters (p1, p2) of eq. (12) (polynomial) or eq. (14) (division) for
@@ -202,7 +243,7 @@ impl DistortionModel {
             ModelKind::Division => -p / (r1s * (1.0 + p)),
             ModelKind::Polynomial => p / r1s,
         };
-        DistortionModel { kind, k1, k2: 0.0, cx, cy }
+        DistortionModel { kind, k1, k2: 0.0, cx, cy, circle: None }
     }
 
     /// Algorithm 6: is the model one-to-one over the image? The test is exact: with u = r² on

@@ -234,7 +234,7 @@ impl Corrector {
     /// let frame = texture(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
     /// let fixed = texture(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC);
     ///
-    /// let model = DistortionModel { kind: ModelKind::Division, k1: -2e-4, k2: 0.0, cx: 31.5, cy: 23.5 };
+    /// let model = DistortionModel { kind: ModelKind::Division, k1: -2e-4, k2: 0.0, cx: 31.5, cy: 23.5, circle: None };
     /// let plan = RemapPlan::new(&model, w, h, &CorrectParams::default())?;
     /// let mut encoder = device.create_command_encoder(&Default::default());
     /// corrector.correct_texture(

@@ -7,7 +7,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::lines::{LineEquation, LinePoints};
-use crate::model::{DistortionModel, ModelKind};
+use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::params::SolverParams;
 
 /// Eq. (5): the sum over lines of the squared distances from the corrected points to the
@@ -66,11 +66,13 @@ pub(crate) fn to_vars(model: &DistortionModel, w: u32, h: u32) -> [f64; 4] {
     [p1, p2, model.cx, model.cy]
 }
 
-pub(crate) fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32) -> Option<DistortionModel> {
+/// The model of the unknowns `d` = (p1, p2, xc, yc), defined over `circle` as the model it
+/// came from.
+pub(crate) fn from_vars(kind: ModelKind, d: &[f64; 4], w: u32, h: u32, circle: Option<ImageCircle>) -> Option<DistortionModel> {
     if kind == ModelKind::Division && (d[0] <= -1.0 || d[1] <= -1.0) {
         return None;
     }
-    let m = DistortionModel::from_normalized(kind, d[0], d[1], d[2], d[3], w, h);
+    let m = DistortionModel::from_normalized_within(kind, d[0], d[1], d[2], d[3], w, h, circle);
     (m.k1.is_finite() && m.k2.is_finite()).then_some(m)
 }
 
@@ -146,7 +148,7 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
     for i in 0..4 {
         last_step[i] = tol * (d[i].abs() + 2.0);
     }
-    let eval = |v: &[f64; 4]| -> f64 { from_vars(kind, v, width, height).map_or(f64::INFINITY, |m| energy(lines, &m)) };
+    let eval = |v: &[f64; 4]| -> f64 { from_vars(kind, v, width, height, model.circle).map_or(f64::INFINITY, |m| energy(lines, &m)) };
     let mut iterations = 0;
     let mut accepted = 0;
     let converged = |s: &[f64; 4], d: &[f64; 4]| active.iter().all(|&i| s[i].abs() <= tol * (d[i].abs() + 1.0));
@@ -197,7 +199,7 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
         for i in 0..4 {
             next[i] += full[i];
         }
-        let candidate = from_vars(kind, &next, width, height);
+        let candidate = from_vars(kind, &next, width, height, model.circle);
         let e1 = candidate.map_or(f64::INFINITY, |m| energy(lines, &m));
         match candidate {
             Some(m) if e1 < e0 && m.is_invertible(width, height) => {

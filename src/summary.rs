@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::estimate::Estimate;
-use crate::model::{DistortionModel, ModelKind};
+use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::uncertainty::Uncertainty;
 
 /// A model with its normalised parameters (eq. 12–15) for the image it belongs to.
@@ -21,22 +21,27 @@ pub struct ModelSummary {
     pub cx: f64,
     /// Distortion centre y.
     pub cy: f64,
-    /// Normalised parameter at the furthest corner.
+    /// Normalised parameter at the furthest point of the image domain (the furthest corner, or
+    /// of the image circle).
     pub p1: f64,
     /// Normalised parameter at half that distance.
     pub p2: f64,
+    /// The image circle the model is defined over (a circular fisheye); absent for the whole
+    /// frame.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub circle: Option<ImageCircle>,
 }
 
 impl ModelSummary {
     /// Summarise `model` for a `width`×`height` image.
     pub fn new(model: &DistortionModel, width: u32, height: u32) -> Self {
         let (p1, p2) = model.normalized(width, height);
-        ModelSummary { kind: model.kind, k1: model.k1, k2: model.k2, cx: model.cx, cy: model.cy, p1, p2 }
+        ModelSummary { kind: model.kind, k1: model.k1, k2: model.k2, cx: model.cx, cy: model.cy, p1, p2, circle: model.circle }
     }
 
     /// The model itself.
     pub fn model(&self) -> DistortionModel {
-        DistortionModel { kind: self.kind, k1: self.k1, k2: self.k2, cx: self.cx, cy: self.cy }
+        DistortionModel { kind: self.kind, k1: self.k1, k2: self.k2, cx: self.cx, cy: self.cy, circle: self.circle }
     }
 }
 
@@ -117,10 +122,13 @@ struct ModelOnly {
     k2: f64,
     cx: f64,
     cy: f64,
+    #[serde(default)]
+    circle: Option<ImageCircle>,
 }
 
 /// Parse a model file: either the JSON of an estimate (with a `"model"` object, and `"width"`
-/// and `"height"`) or a bare model object `{"type", "k1", "k2", "cx", "cy"}`. p1 and p2, if
+/// and `"height"`) or a bare model object `{"type", "k1", "k2", "cx", "cy"}`, with the image
+/// circle `"circle": {"x", "y", "r"}` of a circular fisheye if the model has one. p1 and p2, if
 /// present, are ignored (k1 and k2 define the model).
 pub fn parse_model(text: &str) -> Result<ModelFile> {
     let bad = |reason: String| Error::InvalidModel { reason };
@@ -143,7 +151,12 @@ pub fn parse_model(text: &str) -> Result<ModelFile> {
             return Err(bad(format!("{name} is not a finite number")));
         }
     }
-    Ok(ModelFile { model: DistortionModel { kind: m.kind, k1: m.k1, k2: m.k2, cx: m.cx, cy: m.cy }, size })
+    if let Some(c) = m.circle {
+        if !(c.x.is_finite() && c.y.is_finite() && c.r.is_finite() && c.r > 0.0) {
+            return Err(bad(format!("circle ({}, {}), radius {}: expected finite numbers and a positive radius", c.x, c.y, c.r)));
+        }
+    }
+    Ok(ModelFile { model: DistortionModel { kind: m.kind, k1: m.k1, k2: m.k2, cx: m.cx, cy: m.cy, circle: m.circle }, size })
 }
 
 #[cfg(test)]

@@ -107,7 +107,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     let at = |k: usize, s: f64| -> Option<DistortionModel> {
         let mut d = d0;
         d[k] += s;
-        solver::from_vars(kind, &d, width, height)
+        solver::from_vars(kind, &d, width, height, model.circle)
     };
 
     // Residuals at the optimum, with each line's normal as the reference orientation.

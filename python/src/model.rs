@@ -6,6 +6,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLikeDyn, PyUntypedArr
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+use straighten::model::ImageCircle;
 use straighten::summary::{parse_model, ModelSummary};
 use straighten::{DistortionModel, ModelKind};
 
@@ -118,10 +119,11 @@ impl Model {
 
 #[pymethods]
 impl Model {
-    /// Model(type, k1, k2, cx, cy, width=None, height=None)
+    /// Model(type, k1, k2, cx, cy, width=None, height=None, circle=None)
     #[new]
-    #[pyo3(signature = (r#type, k1, k2, cx, cy, width=None, height=None))]
-    fn new(r#type: &str, k1: f64, k2: f64, cx: f64, cy: f64, width: Option<u32>, height: Option<u32>) -> PyResult<Self> {
+    #[pyo3(signature = (r#type, k1, k2, cx, cy, width=None, height=None, circle=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(r#type: &str, k1: f64, k2: f64, cx: f64, cy: f64, width: Option<u32>, height: Option<u32>, circle: Option<(f64, f64, f64)>) -> PyResult<Self> {
         let kind =
             parse_kind(r#type).map_err(|_| errors::InvalidModel::new_err(format!("invalid model type {type:?}: must be \"division\" or \"polynomial\"")))?;
         for (name, v) in [("k1", k1), ("k2", k2), ("cx", cx), ("cy", cy)] {
@@ -134,7 +136,16 @@ impl Model {
             (None, None) => None,
             _ => return Err(errors::InvalidModel::new_err("invalid model: give both width and height (positive), or neither")),
         };
-        Ok(Model { model: DistortionModel { kind, k1, k2, cx, cy }, size })
+        let circle = match circle {
+            Some((x, y, r)) if x.is_finite() && y.is_finite() && r.is_finite() && r > 0.0 => Some(ImageCircle { x, y, r }),
+            Some((x, y, r)) => {
+                return Err(errors::InvalidModel::new_err(format!(
+                    "invalid model: circle ({x}, {y}), radius {r}: expected finite numbers and a positive radius"
+                )))
+            }
+            None => None,
+        };
+        Ok(Model { model: DistortionModel { kind, k1, k2, cx, cy, circle }, size })
     }
 
     /// Read a model from JSON text: a line of `straighten estimate --json`, a `<stem>.json` file
@@ -186,6 +197,12 @@ impl Model {
     fn cy(&self) -> f64 {
         self.model.cy
     }
+    /// The image circle (x, y, r) the model is defined over (a circular fisheye), or None for
+    /// the whole frame.
+    #[getter]
+    fn circle(&self) -> Option<(f64, f64, f64)> {
+        self.model.circle.map(|c| (c.x, c.y, c.r))
+    }
     /// Width of the image the model is for, or None.
     #[getter]
     fn width(&self) -> Option<u32> {
@@ -196,7 +213,8 @@ impl Model {
     fn height(&self) -> Option<u32> {
         self.size.map(|s| s.1)
     }
-    /// Normalised parameter at the furthest corner (eq. 12/14), or None without the image size.
+    /// Normalised parameter at the furthest point of the image domain (the furthest corner, or
+    /// of the image circle; eq. 12/14), or None without the image size.
     #[getter]
     fn p1(&self) -> Option<f64> {
         self.size.map(|(w, h)| self.model.normalized(w, h).0)

@@ -95,10 +95,23 @@ impl Acc {
     }
 }
 
-/// A 61 × 41 grid over the image's pixel centres.
-fn grid(width: u32, height: u32) -> impl Iterator<Item = DVec2> {
+/// A 61 × 41 grid over the image's pixel centres, inside the model's image circle if it has
+/// one (the black surround of a circular fisheye is not part of the picture, and the model is
+/// not defined there).
+fn grid(model: &DistortionModel, width: u32, height: u32) -> impl Iterator<Item = DVec2> {
+    let circle = model.circle;
+    frame_grid(width, height).filter(move |p| in_circle(circle, *p))
+}
+
+/// A 61 × 41 grid over a `width`×`height` frame's pixel centres.
+fn frame_grid(width: u32, height: u32) -> impl Iterator<Item = DVec2> {
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
     (0..=40).flat_map(move |j| (0..=60).map(move |i| DVec2::new(w * f64::from(i) / 60.0, h * f64::from(j) / 40.0)))
+}
+
+/// Whether `p` lies in `circle` (always, without one).
+fn in_circle(circle: Option<crate::model::ImageCircle>, p: DVec2) -> bool {
+    circle.is_none_or(|c| (p - DVec2::new(c.x, c.y)).length() <= c.r)
 }
 
 /// Apply a radial map about `centre` to `p`.
@@ -118,7 +131,7 @@ fn radially(p: DVec2, centre: DVec2, f: impl Fn(f64) -> Option<f64>) -> Option<D
 /// whose source, by our model, lies in the input.
 pub(super) fn forward(model: &DistortionModel, width: u32, height: u32, centre: DVec2, distort: &Radial) -> Stats {
     let mut acc = Acc::default();
-    for pd in grid(width, height) {
+    for pd in grid(model, width, height) {
         let (ux, uy) = model.undistort(pd.x, pd.y);
         let back = radially(DVec2::new(ux, uy), centre, |r| Some(distort(r)));
         acc.push(back.map_or(f64::INFINITY, |b| (b - pd).length()));
@@ -127,9 +140,9 @@ pub(super) fn forward(model: &DistortionModel, width: u32, height: u32, centre: 
     let r1 = model.r_max(width, height);
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
     // Image remaps evaluate the map at whole output pixels.
-    for u in grid(width, height).map(|u| u.round()) {
+    for u in frame_grid(width, height).map(|u| u.round()) {
         let Some(src) = radially(u, c, |r| model.inverse_radial(r, r, 0.0, r1)) else { continue };
-        if !(src.x >= 0.0 && src.y >= 0.0 && src.x <= w && src.y <= h) {
+        if !(src.x >= 0.0 && src.y >= 0.0 && src.x <= w && src.y <= h && in_circle(model.circle, src)) {
             continue;
         }
         let back = radially(u, centre, |r| Some(distort(r)));
@@ -156,7 +169,7 @@ pub(super) fn inverse_many(
     undistort: &dyn Fn(f64) -> Vec<Option<f64>>,
 ) -> Vec<Stats> {
     let mut acc: Vec<Acc> = (0..n).map(|_| Acc::default()).collect();
-    for pd in grid(width, height) {
+    for pd in grid(model, width, height) {
         let (ux, uy) = model.undistort(pd.x, pd.y);
         let ours = DVec2::new(ux, uy);
         let v = pd - centre;
@@ -172,7 +185,7 @@ pub(super) fn inverse_many(
 
 /// The largest undistorted radius about `centre` over the image, by our model.
 pub(super) fn max_undistorted_radius(model: &DistortionModel, width: u32, height: u32, centre: DVec2) -> f64 {
-    grid(width, height)
+    grid(model, width, height)
         .map(|p| {
             let (x, y) = model.undistort(p.x, p.y);
             (DVec2::new(x, y) - centre).length()

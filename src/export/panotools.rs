@@ -30,7 +30,10 @@ fn lensfun_norm(width: u32, height: u32) -> f64 {
 /// what an inverse sees). The pick minimises the RMS error of the forward map over the image
 /// (what `nona` and Lensfun's correction evaluate), about `centre`. Returns (a, b, c, s).
 fn fit_ptlens(model: &DistortionModel, width: u32, height: u32, centre: DVec2, samples: &[(f64, f64)], n: f64) -> Option<([f64; 3], f64)> {
-    let s0 = n / model.radial(n);
+    // The scale at n, or at the edge of the model's domain when n lies beyond it (a fisheye's
+    // image circle smaller than the frame: past its rim the model is not defined).
+    let at = n.min(model.r_max(width, height));
+    let s0 = at / model.radial(at);
     if !(s0.is_finite() && s0 > 0.0) {
         return None;
     }

@@ -32,7 +32,7 @@ use glam::DVec2;
 use crate::edges::EdgePoint;
 use crate::error::Result;
 use crate::lines::{self, CapturePoint, LineEquation, LinePoints};
-use crate::model::{max_corner_distance, DistortionModel, ModelKind};
+use crate::model::{DistortionModel, ModelKind};
 use crate::params::HoughParams;
 
 /// Something that votes distortion slices and returns their candidate cells: the GPU
@@ -194,7 +194,7 @@ pub fn hough(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) 
 pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) -> Result<HoughVotes> {
     let HoughCall { initial, kind, slices, params, width, height } = *call;
     let centre = DVec2::new(initial.cx, initial.cy);
-    let r1 = max_corner_distance(initial.cx, initial.cy, width, height);
+    let r1 = initial.r_max(width, height);
     let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
     let grid = HoughGrid::new(params, diagonal);
 
@@ -215,7 +215,8 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
 
     // Slices whose model folds the image (not one-to-one, Alg. 6) are not candidates: their
     // corrected points are meaningless. They keep v_i = 0.
-    let slice_models: Vec<DistortionModel> = slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1)).collect();
+    let slice_models: Vec<DistortionModel> =
+        slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1).within(initial.circle)).collect();
     let usable: Vec<bool> = slice_models.iter().map(|m| m.is_invertible(width, height)).collect();
     if !usable.iter().any(|&u| u) {
         return Err(crate::error::Error::failed(format!(

@@ -77,6 +77,10 @@ pub struct Spec {
     /// Circular fisheye: the image circle's radius as a fraction of half the shorter side,
     /// centred on the distortion centre.
     pub circle: Option<f64>,
+    /// The true model is defined over the image circle only (p1 at its rim), as a real
+    /// fisheye's: its division model folds the black corners (its pole lies between the circle
+    /// and the corners), so no model over the whole frame can match it.
+    pub model_in_circle: bool,
 }
 
 /// A scene ready to render and score.
@@ -97,9 +101,13 @@ impl Spec {
     pub fn truth(&self) -> DistortionModel {
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         let (cx, cy) = ((w - 1.0) / 2.0 + self.offset[0] * w, (h - 1.0) / 2.0 + self.offset[1] * w);
-        let r1 = straighten::model::max_corner_distance(cx, cy, self.width, self.height);
-        let (_, p2_one) = DistortionModel::one_parameter(self.kind, self.p1, cx, cy, r1).normalized(self.width, self.height);
-        DistortionModel::from_normalized(self.kind, self.p1, p2_one * (1.0 + self.bend), cx, cy, self.width, self.height)
+        let domain = match self.circle {
+            Some(f) if self.model_in_circle => Some(straighten::ImageCircle { x: cx, y: cy, r: f * w.min(h) / 2.0 }),
+            _ => None,
+        };
+        let r1 = straighten::model::domain_radius(cx, cy, self.width, self.height, domain);
+        let (_, p2_one) = DistortionModel::one_parameter(self.kind, self.p1, cx, cy, r1).within(domain).normalized(self.width, self.height);
+        DistortionModel::from_normalized_within(self.kind, self.p1, p2_one * (1.0 + self.bend), cx, cy, self.width, self.height, domain)
     }
 
     /// Build the undistorted scene and the rendering parameters.
@@ -137,9 +145,19 @@ pub fn undistorted_bounds(truth: &DistortionModel, width: u32, height: u32) -> [
     let (w, h) = (f64::from(width - 1), f64::from(height - 1));
     let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
     let n = 256;
+    // A model defined over an image circle only: the border of its domain is the circle's.
+    let into_domain = |p: (f64, f64)| match truth.circle {
+        Some(c) => {
+            let (dx, dy) = (p.0 - c.x, p.1 - c.y);
+            let f = (c.r / dx.hypot(dy)).min(1.0);
+            (c.x + dx * f, c.y + dy * f)
+        }
+        None => p,
+    };
     for i in 0..=n {
         let t = i as f64 / n as f64;
         for p in [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)] {
+            let p = into_domain(p);
             let (x, y) = truth.undistort(p.0, p.1);
             b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
         }
@@ -350,11 +368,16 @@ const fn off(x: f64, y: f64) -> [f64; 2] {
 
 #[allow(clippy::too_many_arguments)]
 const fn spec(name: &'static str, category: Category, size: (u32, u32), kind: ModelKind, p1: f64, bend: f64, offset: [f64; 2], content: Content) -> Spec {
-    Spec { name, category, width: size.0, height: size.1, kind, p1, bend, offset, content, circle: None }
+    Spec { name, category, width: size.0, height: size.1, kind, p1, bend, offset, content, circle: None, model_in_circle: false }
 }
 
 const fn fisheye(s: Spec, circle: f64) -> Spec {
     Spec { circle: Some(circle), ..s }
+}
+
+/// A fisheye whose true model is defined over its image circle only (p1 at the rim).
+const fn fisheye_in_circle(s: Spec, circle: f64) -> Spec {
+    Spec { circle: Some(circle), model_in_circle: true, ..s }
 }
 
 /// Every scene of the benchmark.
@@ -414,6 +437,8 @@ pub fn all() -> Vec<Spec> {
         fisheye(spec("fisheye-div-grid-960", Fisheye, (960, 720), D, 2.5, 0.0, off(0.0, 0.01), gr(10.0, 0.0)), 1.2),
         fisheye(spec("fisheye-poly-800", Fisheye, (800, 800), P, 1.2, 0.0, off(0.02, 0.0), fa(false, 3)), 0.95),
         fisheye(spec("fisheye-div-facade-1280", Fisheye, (1280, 1024), D, 3.5, 0.0, off(-0.02, 0.02), fa(false, 4)), 0.95),
+        fisheye_in_circle(spec("fisheye-circle-div-1440", Fisheye, (1440, 1376), D, 2.0, 0.0, off(0.005, 0.01), cb(9.0, 0.0)), 0.78),
+        fisheye_in_circle(spec("fisheye-circle-div-grid-1024", Fisheye, (1024, 768), D, 1.5, 0.05, off(-0.01, 0.0), gr(9.0, 5.0)), 0.9),
         spec("pincushion-div-640", Pincushion, S, D, -0.15, 0.0, off(0.01, 0.01), cb(14.0, 0.0)),
         spec("pincushion-poly-640", Pincushion, S, P, -0.15, 0.0, off(-0.01, 0.02), gr(10.0, 0.0)),
         spec("pincushion-div-strong-800", Pincushion, (800, 600), D, -0.3, 0.0, off(0.02, 0.0), gr(10.0, 10.0)),

@@ -124,7 +124,9 @@ pub fn run(corrector: &Corrector, r: &Rendered, kind: ModelKind, params: &Estima
     let (refused, estimate, score) = match result {
         Ok(e) => {
             let figures = EstimateFigures {
-                model: ModelFigures::new(&e.model, spec.width, spec.height),
+                // p1, p2 where the truth's are (the estimate may be defined over a circle the
+                // truth is not, or the other way round): comparable figures.
+                model: ModelFigures::new(&e.model.within(truth.model.circle), spec.width, spec.height),
                 lines: e.lines.len(),
                 points: e.point_count(),
                 error: e.error,

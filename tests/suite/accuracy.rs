@@ -16,10 +16,11 @@ fn spec(name: &str) -> Spec {
     catalogue::all().into_iter().find(|s| s.name == name).unwrap_or_else(|| panic!("no scene {name}"))
 }
 
-/// Scenes that today's estimator gets right, asserted below. The last two were grotesque
-/// before the steps of issue 9 (the tolerance rule of Alg. 5 and the pincushion search,
-/// docs/accuracy.md).
-const EASY: [&str; 8] = [
+/// Scenes that today's estimator gets right, asserted below. The two before the last were
+/// grotesque before the steps of issue 9 (the tolerance rule of Alg. 5 and the pincushion
+/// search, docs/accuracy.md); the last, a circular fisheye whose true model folds the black
+/// corners, needs the model to be defined over the image circle.
+const EASY: [&str; 9] = [
     "checker-div-mild-640",
     "checker-poly-mild-640",
     "grid-div-mild-640",
@@ -28,6 +29,7 @@ const EASY: [&str; 8] = [
     "pincushion-div-640",
     "checker-div-strong-640",
     "pincushion-poly-640",
+    "fisheye-circle-div-1440",
 ];
 
 /// Small scenes whose estimate is grotesque (docs/accuracy.md has the figures): the gate must

@@ -61,7 +61,7 @@ fn models() -> Vec<DistortionModel> {
 
 #[test]
 fn colmap_is_exact_for_one_parameter_division_models() {
-    let m = DistortionModel { kind: ModelKind::Division, k1: -6e-7, k2: 0.0, cx: 327.25, cy: 236.5 };
+    let m = DistortionModel { kind: ModelKind::Division, k1: -6e-7, k2: 0.0, cx: 327.25, cy: 236.5, circle: None };
     let e = export(&m, W, H, ExportFormat::Colmap, &ExportOptions { focal_px: Some(700.0), ..Default::default() }).unwrap();
     let t = text(&e);
     let line = t.lines().find(|l| l.starts_with("1 SIMPLE_DIVISION")).expect("a SIMPLE_DIVISION line");
@@ -242,14 +242,14 @@ fn opencv_camera_is_the_exported_yaml_as_numbers() {
     for bad in [0.0, -1.0, f64::NAN] {
         assert!(matches!(straighten::export::opencv_camera(&m, W, H, Some(bad)), Err(straighten::Error::InvalidParameter { name: "focal", .. })));
     }
-    let wild = DistortionModel { kind: ModelKind::Polynomial, k1: -1e-3, k2: 0.0, cx: 320.0, cy: 240.0 };
+    let wild = DistortionModel { kind: ModelKind::Polynomial, k1: -1e-3, k2: 0.0, cx: 320.0, cy: 240.0, circle: None };
     assert!(matches!(straighten::export::opencv_camera(&wild, W, H, None), Err(straighten::Error::NotInvertible { .. })));
 }
 
 /// The example's model (README, `examples/building.png`): strong barrel, corners stretched
 /// ninefold.
 fn example() -> (DistortionModel, u32, u32) {
-    (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483 }, 1072, 712)
+    (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483, circle: None }, 1072, 712)
 }
 
 #[test]

@@ -42,7 +42,7 @@ fn shows_every_input_pixel(model: &DistortionModel, w: u32, h: u32, out: (u32, u
 fn models() -> Vec<(DistortionModel, u32, u32)> {
     vec![
         // The example's model (README).
-        (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483 }, 1072, 712),
+        (DistortionModel { kind: ModelKind::Division, k1: -1.5004e-6, k2: -1.3122e-12, cx: 523.578, cy: 349.483, circle: None }, 1072, 712),
         (DistortionModel::from_normalized(ModelKind::Division, 0.4, 0.06, 330.0, 230.0, 640, 480), 640, 480),
         (DistortionModel::from_normalized(ModelKind::Polynomial, 0.3, 0.05, 310.0, 250.0, 640, 480), 640, 480),
     ]
@@ -89,5 +89,40 @@ fn the_example_under_authors_framing_has_no_empty_pixel_at_any_aspect() {
     let (m, w, h) = models()[0];
     for out in [(1072, 712), (800, 600), (600, 800), (1920, 1080), (300, 300)] {
         assert_eq!(empty_share(&m, w, h, Framing::Authors, out), 0.0, "{out:?}");
+    }
+}
+
+/// A circular fisheye's model, defined over its image circle (it folds the black corners):
+/// `fill` has no output pixel whose source lies outside the circle, `fit` shows the whole
+/// circle, and `authors` and `same` are planned (the points they keep on the frame are taken on
+/// the circle, not in the surround).
+#[test]
+fn a_model_over_an_image_circle_is_framed_by_the_circle() {
+    let (w, h) = (640u32, 600u32);
+    let circle = straighten::ImageCircle { x: 322.0, y: 297.0, r: 260.0 };
+    let m = DistortionModel::from_normalized_within(ModelKind::Division, 2.0, 0.2, 325.0, 300.0, w, h, Some(circle));
+    assert!(m.is_invertible(w, h) && !m.within(None).is_invertible(w, h), "the model folds the frame but not the circle: {m:?}");
+    let centre = DVec2::new(circle.x, circle.y);
+    for framing in [Framing::Authors, Framing::Same, Framing::Fit, Framing::Fill] {
+        let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, ..Default::default() }).unwrap_or_else(|e| panic!("{framing:?}: {e}"));
+        assert!(plan.scale.is_finite() && plan.scale > 0.0, "{framing:?}: scale {}", plan.scale);
+        let sources: Vec<Option<DVec2>> =
+            (0..h).step_by(3).flat_map(|y| (0..w).step_by(3).map(move |x| DVec2::new(f64::from(x), f64::from(y)))).map(|u| plan.source(u)).collect();
+        let in_circle = |s: &Option<DVec2>| s.is_some_and(|s| (s - centre).length() <= circle.r + 1e-3);
+        match framing {
+            Framing::Fill => assert!(sources.iter().all(in_circle), "fill: an output pixel without a source in the circle"),
+            Framing::Fit => {
+                // Every point of the rim is on the output.
+                let (ow, oh) = (f64::from(w - 1), f64::from(h - 1));
+                for k in 0..360 {
+                    let a = f64::from(k).to_radians();
+                    let p = centre + circle.r * DVec2::new(a.cos(), a.sin());
+                    let (x, y) = m.undistort(p.x, p.y);
+                    let o = plan.out_centre + (DVec2::new(x, y) - plan.centre) / plan.scale;
+                    assert!(o.x >= -1e-6 && o.y >= -1e-6 && o.x <= ow + 1e-6 && o.y <= oh + 1e-6, "fit: rim point {k}° at {o}");
+                }
+            }
+            _ => assert!(sources.iter().any(in_circle), "{framing:?} shows nothing of the picture"),
+        }
     }
 }

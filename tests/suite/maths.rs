@@ -31,13 +31,13 @@ fn normalised_parameters_round_trip() {
 fn normalisation_matches_its_definition() {
     // p1 is the relative correction at the furthest corner, p2 at half that distance (eq. 12, 14).
     let (w, h) = (1072, 712);
-    let m = DistortionModel { kind: ModelKind::Division, k1: -1.5e-6, k2: -1.2e-12, cx: 523.3, cy: 349.2 };
+    let m = DistortionModel { kind: ModelKind::Division, k1: -1.5e-6, k2: -1.2e-12, cx: 523.3, cy: 349.2, circle: None };
     let r1 = max_corner_distance(m.cx, m.cy, w, h);
     assert!((r1 - (1071.0f64 - 523.3).hypot(711.0 - 349.2)).abs() < 1e-9);
     let (p1, p2) = m.normalized(w, h);
     assert!((p1 - (m.radial(r1) / r1 - 1.0)).abs() < 1e-12);
     assert!((p2 - (m.radial(r1 / 2.0) / (r1 / 2.0) - 1.0)).abs() < 1e-12);
-    let poly = DistortionModel { kind: ModelKind::Polynomial, k1: 8e-7, k2: 8.8e-12, cx: 527.7, cy: 347.8 };
+    let poly = DistortionModel { kind: ModelKind::Polynomial, k1: 8e-7, k2: 8.8e-12, cx: 527.7, cy: 347.8, circle: None };
     let (p1, p2) = poly.normalized(w, h);
     let r1 = poly.r_max(w, h);
     assert!((p1 - (poly.radial(r1) / r1 - 1.0)).abs() < 1e-12);
@@ -93,7 +93,7 @@ fn invertibility_agrees_with_brute_force() {
         let r1 = max_corner_distance(cx, cy, w, h);
         let k1 = rng.range(-3.0, 3.0) / (r1 * r1);
         let k2 = rng.range(-3.0, 3.0) / (r1 * r1 * r1 * r1);
-        let m = DistortionModel { kind, k1, k2, cx, cy };
+        let m = DistortionModel { kind, k1, k2, cx, cy, circle: None };
         let Some(truth) = brute_force_invertible(&m, r1) else { continue };
         assert_eq!(m.is_invertible(w, h), truth, "{m:?}");
         seen[truth as usize] += 1;
@@ -181,5 +181,55 @@ fn newton_recovers_a_model_from_exact_lines() {
         let m = solver::minimise(&start, &lines, w, h, solver::Unknowns::Distortion, &SolverParams::default());
         assert_eq!((m.model.cx, m.model.cy), (start.cx, start.cy));
         assert!(m.energy < e0);
+    }
+}
+
+/// The image domain of a circular fisheye (not in the paper, whose domain is the frame): r₁ is
+/// the distance to the furthest point of the circle when it is nearer than the furthest corner,
+/// p1 is the relative correction there, and invertibility is asked over the circle only.
+#[test]
+fn a_model_over_an_image_circle_normalises_and_inverts_there() {
+    use straighten::model::domain_radius;
+    use straighten::ImageCircle;
+    let (w, h) = (1440u32, 1376u32);
+    let circle = ImageCircle { x: 725.0, y: 702.0, r: 533.0 };
+    // Closed form: |c − c_circle| + r, or the corner when that is nearer.
+    assert!((domain_radius(727.0, 700.0, w, h, Some(circle)) - (8f64.sqrt() + 533.0)).abs() < 1e-12);
+    assert_eq!(domain_radius(727.0, 700.0, w, h, None), straighten::model::max_corner_distance(727.0, 700.0, w, h));
+    let huge = ImageCircle { r: 5000.0, ..circle };
+    assert_eq!(domain_radius(727.0, 700.0, w, h, Some(huge)), straighten::model::max_corner_distance(727.0, 700.0, w, h));
+    for (p1, p2) in [(2.0, 0.16), (0.5, 0.1), (1.2, 0.3)] {
+        let m = DistortionModel::from_normalized_within(ModelKind::Division, p1, p2, 727.0, 700.0, w, h, Some(circle));
+        let (q1, q2) = m.normalized(w, h);
+        assert!((q1 - p1).abs() < 1e-9 && (q2 - p2).abs() < 1e-9, "({p1}, {p2}) -> ({q1}, {q2})");
+        // p1 is L(r₁) − 1 at the circle's furthest point (eq. 14 with r₁ there).
+        let r1 = m.r_max(w, h);
+        assert!((1.0 / m.poly(r1 * r1) - 1.0 - p1).abs() < 1e-9);
+    }
+    // p1 = 2 at the rim: the pole lies between the circle and the corners.
+    let m = DistortionModel::from_normalized_within(ModelKind::Division, 2.0, 0.16, 727.0, 700.0, w, h, Some(circle));
+    assert!(m.is_invertible(w, h), "over the circle");
+    assert!(!m.within(None).is_invertible(w, h), "not over the frame");
+    assert_eq!(brute_force_invertible(&m, m.r_max(w, h)), Some(true));
+    assert_eq!(brute_force_invertible(&m, m.within(None).r_max(w, h)), Some(false));
+}
+
+/// The model file keeps the circle (JSON of an estimate and a bare model), and a bad circle is
+/// refused.
+#[test]
+fn model_files_keep_the_image_circle() {
+    use straighten::summary::{parse_model, ModelSummary};
+    let circle = straighten::ImageCircle { x: 725.0, y: 702.0, r: 533.0 };
+    let m = DistortionModel::from_normalized_within(ModelKind::Division, 2.0, 0.16, 727.0, 700.0, 1440, 1376, Some(circle));
+    let json = serde_json::json!({"width": 1440, "height": 1376, "model": ModelSummary::new(&m, 1440, 1376)}).to_string();
+    let summary = serde_json::to_string(&ModelSummary::new(&m, 1440, 1376)).unwrap();
+    assert!(summary.ends_with(r#","circle":{"x":725.0,"y":702.0,"r":533.0}}"#), "{summary}");
+    assert_eq!(parse_model(&json).unwrap().model, m);
+    assert_eq!(parse_model(&serde_json::to_string(&m).unwrap()).unwrap().model, m);
+    // Without one, the JSON is as before (no "circle" key).
+    assert!(!serde_json::to_string(&m.within(None)).unwrap().contains("circle"));
+    for bad in [r#""circle":{"x":1,"y":2,"r":0}"#, r#""circle":{"x":1,"y":2,"r":-5}"#, r#""circle":{"x":1,"y":2}"#, r#""circle":"round""#] {
+        let text = format!(r#"{{"type":"division","k1":-1e-6,"k2":0,"cx":10,"cy":20,{bad}}}"#);
+        assert!(parse_model(&text).is_err(), "{text} was accepted");
     }
 }

@@ -18,7 +18,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_straighten");
 
 fn minimisation(cx: f64, cy: f64, k1: f64) -> Minimisation {
     Minimisation {
-        model: DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy },
+        model: DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None },
         energy: 1.0,
         iterations: 3,
         accepted: 2,
@@ -192,24 +192,57 @@ fn the_rim_of_a_circular_fisheye_is_found_and_its_edges_dropped() {
     assert_eq!(points, vec![pt(330, 297), pt(590, 297)]);
 }
 
+/// A noisy black surround (sensor or JPEG noise: specks brighter than the tolerance) still gives
+/// its circle: the specks are not the picture, and their edges are not its rim.
 #[test]
-fn checker_board_png_is_straightened_or_refused_with_a_reason() {
+fn a_noisy_surround_still_gives_its_circle() {
+    let mut img = fisheye_frame(640, 600, 330.3, 296.8, 270.0);
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut specks = 0;
+    for (i, v) in img.data.iter_mut().enumerate() {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let (x, y) = ((i % 640) as f64, (i / 640) as f64);
+        // One surround pixel in twelve, 10–25 grey levels: above the surround's tolerance.
+        if (x - 330.3).hypot(y - 296.8) > 272.0 && (state >> 33) % 12 == 0 {
+            *v = 10.0 + ((state >> 40) % 16) as f32;
+            specks += 1;
+        }
+    }
+    assert!(specks > 10_000, "{specks} specks");
+    let found = frame::find_image_area(&img);
+    let ImageArea::Circle { cx, cy, radius } = found else { panic!("no circle found: {found:?}") };
+    assert!((cx - 330.3).abs() < 1.0 && (cy - 296.8).abs() < 1.0 && (radius - 270.0).abs() < 1.5, "circle ({cx}, {cy}) r {radius}");
+}
+
+/// `checker_board.png` (a circular fisheye, black outside its image circle) is straightened:
+/// the model is defined over the image circle (p1 at its rim, one-to-one inside it though it
+/// folds the black corners), its centre is the circle's to a few pixels, and the gate accepts
+/// it. (OpenCV's `findChessboardCornersSB` on the corrected image: docs/accuracy.md.)
+#[test]
+fn checker_board_png_is_straightened() {
     let Some(c) = gpu() else { return };
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/checker_board.png");
     let Ok(img) = image::open(path) else {
         eprintln!("{path} is not here: skipped");
         return;
     };
-    assert!(matches!(frame::find_image_area(&GreyImage::from_image(&img)), ImageArea::Circle { .. }), "its image circle is found");
-    match c.estimate(&img, &EstimateParams::default()) {
-        Err(straighten::Error::Unreliable { test, figure, reason }) => {
-            eprintln!("refused: {reason}");
-            assert!(test.contains("uncertainty") && figure.is_finite());
-        }
-        Err(e) => panic!("failed otherwise: {e}"),
-        Ok(e) => {
-            // Accepted: then it must be plausible (its centre near the image circle's).
-            assert!((e.model.cx - 725.0).hypot(e.model.cy - 702.0) < 0.05 * 1440.0, "{:?}", e.model);
-        }
+    let ImageArea::Circle { cx, cy, radius } = frame::find_image_area(&GreyImage::from_image(&img)) else { panic!("its image circle is not found") };
+    let e = c.estimate(&img, &EstimateParams::default()).unwrap_or_else(|e| panic!("not straightened: {e}"));
+    let (w, h) = (img.width(), img.height());
+    let (p1, _) = e.normalized();
+    eprintln!("{} lines, {} points, {:?}, p1 {p1:.3}, error {:.3}, {:?}", e.lines.len(), e.point_count(), e.model, e.error, e.uncertainty);
+    let circle = e.model.circle.expect("the model is defined over the image circle");
+    assert_eq!((circle.x, circle.y, circle.r), (cx, cy, radius));
+    assert!((e.model.cx - cx).hypot(e.model.cy - cy) < 10.0, "centre ({}, {}) against the circle's ({cx}, {cy})", e.model.cx, e.model.cy);
+    assert!(e.model.is_invertible(w, h) && !e.model.within(None).is_invertible(w, h), "one-to-one over the circle, not over the frame: {:?}", e.model);
+    assert!((1.0..3.0).contains(&p1), "p1 {p1} at the rim");
+    assert!(e.lines.len() >= 20 && e.error < 3.0, "{} lines, error {}", e.lines.len(), e.error);
+    let u = e.uncertainty.expect("an uncertainty");
+    assert!(u.centre_px < 10.0 && u.edge_px < 40.0, "{u:?}");
+    // The correction is planned over the circle under every framing.
+    for framing in [straighten::Framing::Authors, straighten::Framing::Same, straighten::Framing::Fit, straighten::Framing::Fill] {
+        let plan = straighten::RemapPlan::new(&e.model, w, h, &straighten::CorrectParams { framing, ..Default::default() })
+            .unwrap_or_else(|e| panic!("{framing:?}: {e}"));
+        assert!(plan.scale.is_finite() && plan.scale > 0.0, "{framing:?}: scale {}", plan.scale);
     }
 }

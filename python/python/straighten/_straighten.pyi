@@ -82,8 +82,11 @@ class Model:
         cy: float,
         width: Optional[int] = None,
         height: Optional[int] = None,
+        circle: Optional[Tuple[float, float, float]] = None,
     ) -> None:
-        """Raises InvalidModel for an unknown type, a non-finite number or half a size."""
+        """Raises InvalidModel for an unknown type, a non-finite number, half a size or a bad
+        circle. `circle` (x, y, r): the image circle of a circular fisheye, over which alone the
+        model is defined (its p1, its invertibility, its correction)."""
     @staticmethod
     def from_json(text: str) -> "Model":
         """Read a model from JSON text: a line of `straighten estimate --json`, a <stem>.json
@@ -104,6 +107,9 @@ class Model:
     @property
     def k2(self) -> float:
         """Coefficient of r^4 (pixels^-4)."""
+    @property
+    def circle(self) -> Optional[Tuple[float, float, float]]:
+        """The image circle (x, y, r) the model is defined over, or None (the whole frame)."""
     @property
     def cx(self) -> float:
         """Distortion centre, x (column)."""
