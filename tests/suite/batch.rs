@@ -1,48 +1,17 @@
 //! What users of lens tools expect from a batch tool: folders, lists, shards, resuming, one model
 //! for many frames, joint estimates, framing, filters, metadata, exports.
 
-use std::path::Path;
 use std::process::Command;
 
 use image::DynamicImage;
 
-use crate::common::{gpu, render, straightness, Facade};
-use straighten::model::{DistortionModel, ModelKind};
+use crate::common::{command, gpu, output_of, photo, photo_truth, render, run, straightness, tree, Facade, Run, BIN};
+use straighten::model::DistortionModel;
 use straighten::params::{Framing, Interpolation};
 use straighten::{CorrectParams, EstimateParams, RemapPlan};
 
-const BIN: &str = env!("CARGO_BIN_EXE_straighten");
-
-fn run(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(BIN).current_dir(dir).args(crate::common::ungated(args)).output().unwrap();
-    let (out, err) = (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
-    assert!(!err.contains("panicked"), "{err}");
-    (o.status.code().unwrap_or(-1), out, err)
-}
-
 fn truth() -> DistortionModel {
-    DistortionModel::from_normalized(ModelKind::Division, 0.6, 0.08, 165.0, 118.0, 320, 240)
-}
-
-fn photo(seed: u64) -> DynamicImage {
-    render(&Facade::new(320.0, 240.0, seed), &truth(), 320, 240, seed)
-}
-
-fn tree(dir: &Path) -> Vec<String> {
-    let mut v = Vec::new();
-    fn walk(base: &Path, d: &Path, v: &mut Vec<String>) {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(base, &p, v);
-            } else {
-                v.push(p.strip_prefix(base).unwrap().display().to_string());
-            }
-        }
-    }
-    walk(dir, dir, &mut v);
-    v.sort();
-    v
+    photo_truth()
 }
 
 #[test]
@@ -59,27 +28,27 @@ fn folders_lists_shards_and_resuming() {
     photo(3).save(p.join("in/day2/a.png")).unwrap();
     std::fs::write(p.join("in/notes.txt"), "not an image").unwrap();
     // Recursive into -o: the folders are mirrored, so the two a.png do not collide.
-    let (code, _, err) = run(p, &["correct", "-r", "in", "-o", "out"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stderr: err, .. } = run(p, &["correct", "-r", "in", "-o", "out"]);
+    assert_eq!(code, Some(0), "{err}");
     assert_eq!(tree(&p.join("out")), ["day1/a.json", "day1/a_corrected.png", "day1/b.json", "day1/b_corrected.png", "day2/a.json", "day2/a_corrected.png"]);
     // Without -r, a folder of folders has no images.
-    let (code, _, err) = run(p, &["correct", "in"]);
-    assert_eq!(code, 1);
+    let Run { code, stderr: err, .. } = run(p, &["correct", "in"]);
+    assert_eq!(code, Some(1));
     assert!(err.contains("no images found in this directory (use --recursive"), "{err}");
     // Two files with the same name into one folder: the second gets a suffix.
-    let (code, _, err) = run(p, &["correct", "in/day1/a.png", "in/day2/a.png", "-o", "flat"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stderr: err, .. } = run(p, &["correct", "in/day1/a.png", "in/day2/a.png", "-o", "flat"]);
+    assert_eq!(code, Some(0), "{err}");
     assert_eq!(tree(&p.join("flat")), ["a-2.json", "a-2_corrected.png", "a.json", "a_corrected.png"]);
     // --skip-existing resumes: only what is missing is done.
     std::fs::remove_file(p.join("out/day1/b_corrected.png")).unwrap();
     std::fs::remove_file(p.join("out/day1/b.json")).unwrap();
-    let (code, _, err) = run(p, &["correct", "-r", "in", "-o", "out", "--skip-existing"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stderr: err, .. } = run(p, &["correct", "-r", "in", "-o", "out", "--skip-existing"]);
+    assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("1 corrected, 2 skipped, 0 failed"), "{err}");
     // --files-from, from a file and from standard input.
     std::fs::write(p.join("list.txt"), "in/day1/a.png\n\nin/day2/a.png\n").unwrap();
-    let (code, out, _) = run(p, &["estimate", "--json", "--files-from", "list.txt"]);
-    assert_eq!(code, 0);
+    let Run { code, stdout: out, .. } = run(p, &["estimate", "--json", "--files-from", "list.txt"]);
+    assert_eq!(code, Some(0));
     assert_eq!(out.lines().count(), 2);
     let o = Command::new(BIN)
         .current_dir(p)
@@ -99,15 +68,15 @@ fn folders_lists_shards_and_resuming() {
     // --shard K/N: the shards are disjoint and together hold every input, in order.
     let mut seen = Vec::new();
     for k in 1..=2 {
-        let (code, out, _) = run(p, &["estimate", "--json", "-r", "in", "--shard", &format!("{k}/2")]);
-        assert_eq!(code, 0);
+        let Run { code, stdout: out, .. } = run(p, &["estimate", "--json", "-r", "in", "--shard", &format!("{k}/2")]);
+        assert_eq!(code, Some(0));
         for l in out.lines() {
             seen.push(serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap().to_string());
         }
     }
     seen.sort();
     assert_eq!(seen, ["in/day1/a.png", "in/day1/b.png", "in/day2/a.png"]);
-    assert_eq!(run(p, &["estimate", "in", "--shard", "3/2"]).0, 2);
+    assert_eq!(run(p, &["estimate", "in", "--shard", "3/2"]).code, Some(2));
 }
 
 #[test]
@@ -121,11 +90,11 @@ fn one_model_applied_to_a_sequence() {
     for i in 0..5 {
         photo(10 + i).save(p.join(format!("frames/f{i:03}.png"))).unwrap();
     }
-    let (code, out, err) = run(p, &["estimate", "--json", "frames/f000.png"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(p, &["estimate", "--json", "frames/f000.png"]);
+    assert_eq!(code, Some(0), "{err}");
     std::fs::write(p.join("model.json"), out.trim()).unwrap();
-    let (code, out, err) = run(p, &["apply", "--model", "model.json", "frames", "-o", "fixed", "--json"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(p, &["apply", "--model", "model.json", "frames", "-o", "fixed", "--json"]);
+    assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("5 corrected, 0 failed"), "{err}");
     assert_eq!(out.lines().count(), 5);
     assert_eq!(tree(&p.join("fixed")).len(), 5);
@@ -135,8 +104,8 @@ fn one_model_applied_to_a_sequence() {
     assert!(rms < 0.5, "{rms}");
     // A frame of another size is refused with the reason.
     image::DynamicImage::ImageLuma8(image::GrayImage::new(100, 80)).save(p.join("frames/small.png")).unwrap();
-    let (code, _, err) = run(p, &["apply", "--model", "model.json", "frames/small.png", "-o", "fixed"]);
-    assert_eq!(code, 1);
+    let Run { code, stderr: err, .. } = run(p, &["apply", "--model", "model.json", "frames/small.png", "-o", "fixed"]);
+    assert_eq!(code, Some(1));
     assert!(err.contains("was estimated on a 320x240 image, this one is 100x80"), "{err}");
 }
 
@@ -175,8 +144,8 @@ fn a_joint_estimate_shares_one_model_between_images() {
     for (i, img) in imgs.iter().enumerate() {
         img.save(d.path().join(format!("v{i}.png"))).unwrap();
     }
-    let (code, out, err) = run(d.path(), &["estimate", "--joint", "--json", "v0.png", "v1.png", "v2.png", "--export", "colmap"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(d.path(), &["estimate", "--joint", "--json", "v0.png", "v1.png", "v2.png", "--export", "colmap"]);
+    assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v["images"].as_array().unwrap().len(), 3);
     assert_eq!(v["model"]["k1"].as_f64().unwrap(), j.model.k1);
@@ -234,8 +203,8 @@ fn colour_profiles_are_carried_over_and_models_exported() {
         let g = photo(70).to_rgb8();
         enc.write_image(g.as_raw(), 320, 240, image::ExtendedColorType::Rgb8).unwrap();
     }
-    let (code, _, err) = run(p, &["correct", "a.png", "--export", "opencv", "--export", "stmap"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stderr: err, .. } = run(p, &["correct", "a.png", "--export", "opencv", "--export", "stmap"]);
+    assert_eq!(code, Some(0), "{err}");
     let mut dec = image::ImageReader::open(p.join("a_corrected.png")).unwrap().into_decoder().unwrap();
     assert_eq!(image::ImageDecoder::icc_profile(&mut dec).unwrap(), Some(icc), "ICC profile kept");
     for f in ["a_opencv.yaml", "a_stmap_undistort.exr", "a_stmap_redistort.exr"] {
@@ -244,11 +213,11 @@ fn colour_profiles_are_carried_over_and_models_exported() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p.join("a.json")).unwrap()).unwrap();
     assert_eq!(json["outputs"].as_array().unwrap().len(), 5);
     // The export command on the saved model.
-    let (code, out, err) = run(p, &["export", "a.json", "--to", "colmap", "--to", "hugin", "-o", "x"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(p, &["export", "a.json", "--to", "colmap", "--to", "hugin", "-o", "x"]);
+    assert_eq!(code, Some(0), "{err}");
     assert!(out.contains("a_cameras.txt: COLMAP") && out.contains("a.pto: Hugin"), "{out}");
     assert!(p.join("x/a_cameras.txt").exists());
-    assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).0, 1, "no clobbering");
+    assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).code, Some(1), "no clobbering");
 }
 
 /// The positions of `keys` in a JSON line, to check their order.
@@ -265,27 +234,27 @@ fn skipped_lines_quiet_exports_stage_times_and_one_key_order() {
     let p = d.path();
     photo(80).save(p.join("a.png")).unwrap();
     photo(81).save(p.join("b.png")).unwrap();
-    let (code, _, err) = run(p, &["correct", "a.png", "-o", "o"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stderr: err, .. } = run(p, &["correct", "a.png", "-o", "o"]);
+    assert_eq!(code, Some(0), "{err}");
     // --skip-existing --json: a line for the skipped input too.
-    let (code, out, err) = run(p, &["correct", "a.png", "-o", "o", "--skip-existing", "--json"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(p, &["correct", "a.png", "-o", "o", "--skip-existing", "--json"]);
+    assert_eq!(code, Some(0), "{err}");
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v, serde_json::json!({"input": "a.png", "skipped": true, "reason": "o/a.json exists"}));
     // -q silences the export command's lines.
-    let (code, out, err) = run(p, &["-q", "export", "o/a.json", "--to", "colmap", "-o", "x"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } = run(p, &["-q", "export", "o/a.json", "--to", "colmap", "-o", "x"]);
+    assert_eq!(code, Some(0), "{err}");
     assert_eq!(out, "", "quiet");
     assert!(p.join("x/a_cameras.txt").exists());
     // -vv prints every stage's time.
-    let (_, _, err) = run(p, &["-vv", "estimate", "a.png"]);
+    let Run { stderr: err, .. } = run(p, &["-vv", "estimate", "a.png"]);
     assert!(err.contains("first hough") && err.contains("decode"), "{err}");
     // One key order: estimate's, for apply and --joint too.
-    let (_, est, _) = run(p, &["estimate", "--json", "a.png"]);
-    let (code, app, err) = run(p, &["apply", "--json", "--model", "o/a.json", "b.png", "-o", "ap"]);
-    assert_eq!(code, 0, "{err}");
-    let (code, joint, err) = run(p, &["estimate", "--joint", "--json", "a.png", "b.png"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { stdout: est, .. } = run(p, &["estimate", "--json", "a.png"]);
+    let Run { code, stdout: app, stderr: err } = run(p, &["apply", "--json", "--model", "o/a.json", "b.png", "-o", "ap"]);
+    assert_eq!(code, Some(0), "{err}");
+    let Run { code, stdout: joint, stderr: err } = run(p, &["estimate", "--joint", "--json", "a.png", "b.png"]);
+    assert_eq!(code, Some(0), "{err}");
     for (what, line) in [("estimate", &est), ("apply", &app), ("joint", &joint)] {
         let top: &[&str] = if what == "joint" { &["inputs", "width", "height", "model"] } else { &["input", "width", "height", "model"] };
         let at = key_order(line, top);
@@ -309,16 +278,15 @@ fn shard_auto_takes_the_index_of_the_job_scheduler() {
     }
     let vars = ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_STEP", "SLURM_ARRAY_TASK_COUNT", "JOB_COMPLETION_INDEX"];
     let with_env = |shard: &str, env: &[(&str, String)]| {
-        let mut c = Command::new(BIN);
-        c.current_dir(p).args(crate::common::ungated(&["estimate", "--json", "in", "--shard", shard]));
+        let mut c = command(p, &["estimate", "--json", "in", "--shard", shard]);
         for v in vars {
             c.env_remove(v);
         }
         for (k, v) in env {
             c.env(k, v);
         }
-        let o = c.output().unwrap();
-        (o.status.code(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+        let r = output_of(c, std::time::Duration::from_secs(300));
+        (r.code, r.stdout, r.stderr)
     };
     let inputs =
         |out: &str| out.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap().to_string()).collect::<Vec<_>>();
@@ -363,14 +331,15 @@ fn stmaps_take_the_framing_and_size_everywhere() {
         let i = image::open(p.join(f)).unwrap();
         (i.width(), i.height())
     };
-    let (code, out, err) = run(p, &["estimate", "a.png", "--json", "--export", "stmap", "--framing", "fill", "--output-size", "200x100", "-o", "e"]);
-    assert_eq!(code, 0, "{err}");
+    let Run { code, stdout: out, stderr: err } =
+        run(p, &["estimate", "a.png", "--json", "--export", "stmap", "--framing", "fill", "--output-size", "200x100", "-o", "e"]);
+    assert_eq!(code, Some(0), "{err}");
     std::fs::write(p.join("m.json"), out.trim()).unwrap();
     assert_eq!(dims("e/a_stmap_undistort.exr"), (200, 100));
     assert_eq!(dims("e/a_stmap_redistort.exr"), (320, 240));
     for (framing, dir) in [("fit", "fit"), ("authors", "authors")] {
-        let (code, _, err) = run(p, &["export", "m.json", "--to", "stmap", "--framing", framing, "--output-size", "640x480", "-o", dir]);
-        assert_eq!(code, 0, "{err}");
+        let Run { code, stderr: err, .. } = run(p, &["export", "m.json", "--to", "stmap", "--framing", framing, "--output-size", "640x480", "-o", dir]);
+        assert_eq!(code, Some(0), "{err}");
         assert_eq!(dims(&format!("{dir}/m_stmap_undistort.exr")), (640, 480));
     }
     let map = |dir: &str| image::open(p.join(dir).join("m_stmap_undistort.exr")).unwrap().to_rgb32f();

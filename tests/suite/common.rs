@@ -1,9 +1,14 @@
-//! Shared helpers: the GPU, seeded random numbers, and synthetic scenes rendered through a known
-//! distortion.
+//! Shared helpers: the GPU, seeded random numbers, synthetic scenes rendered through a known
+//! distortion, and the command line run as a process.
 
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::OnceLock;
+use std::time::{Duration, Instant};
 
 use image::{DynamicImage, GrayImage, Luma};
+use straighten::model::ModelKind;
 use straighten::{Corrector, DistortionModel};
 
 /// The corrector shared by the tests of this process, or `None` (test skipped) when there is no
@@ -255,5 +260,100 @@ pub fn ungated<S: AsRef<str>>(args: &[S]) -> Vec<String> {
     if matches!(v.first().map(String::as_str), Some("correct" | "estimate")) && !v.iter().any(|a| a == "--max-uncertainty") {
         v.splice(1..1, ["--max-uncertainty".to_string(), "inf".to_string()]);
     }
+    v
+}
+
+/// The command line under test.
+pub const BIN: &str = env!("CARGO_BIN_EXE_straighten");
+
+/// What a process printed, and its exit status (`None`: killed by a signal, or by [`run_for`]'s
+/// limit).
+pub struct Run {
+    pub code: Option<i32>,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+/// The command line with `args` (through [`ungated`]) in `dir`, standard input closed; more
+/// environment can be set before it is given to [`output_of`].
+pub fn command(dir: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(BIN);
+    c.current_dir(dir).args(ungated(args));
+    c
+}
+
+/// Run `cmd` to its end, reading both streams as it runs; killed (and `code` None) after `limit`.
+/// A panic message on stderr fails the test: no input may make the program panic.
+pub fn output_of(mut cmd: Command, limit: Duration) -> Run {
+    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+    let o = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        let _ = out.read_to_end(&mut s);
+        s
+    });
+    let e = std::thread::spawn(move || {
+        let mut s = Vec::new();
+        let _ = err.read_to_end(&mut s);
+        s
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let r = Run {
+        code: status.and_then(|s| s.code()),
+        stdout: String::from_utf8_lossy(&o.join().unwrap()).into_owned(),
+        stderr: String::from_utf8_lossy(&e.join().unwrap()).into_owned(),
+    };
+    assert!(!r.stderr.contains("panicked"), "no panic: {}", r.stderr);
+    r
+}
+
+/// Run the command line in `dir`; killed (and `code` None) after `limit`.
+pub fn run_for(dir: &Path, args: &[&str], limit: Duration) -> Run {
+    output_of(command(dir, args), limit)
+}
+
+/// Run the command line in `dir`, killed if it hangs (5 minutes: far beyond any test's batch,
+/// even on a loaded machine).
+pub fn run(dir: &Path, args: &[&str]) -> Run {
+    run_for(dir, args, Duration::from_secs(300))
+}
+
+/// The distortion of [`photo`]: a strong barrel, its centre off the image centre.
+pub fn photo_truth() -> DistortionModel {
+    DistortionModel::from_normalized(ModelKind::Division, 0.6, 0.08, 165.0, 118.0, 320, 240)
+}
+
+/// A small distorted facade (320×240), the kind of photo that has a model.
+pub fn photo(seed: u64) -> DynamicImage {
+    render(&Facade::new(320.0, 240.0, seed), &photo_truth(), 320, 240, seed)
+}
+
+/// Every file under `dir`, relative to it, sorted.
+pub fn tree(dir: &Path) -> Vec<String> {
+    let mut v = Vec::new();
+    fn walk(base: &Path, d: &Path, v: &mut Vec<String>) {
+        let Ok(entries) = std::fs::read_dir(d) else { return };
+        for e in entries {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, v);
+            } else {
+                v.push(p.strip_prefix(base).unwrap().display().to_string());
+            }
+        }
+    }
+    walk(dir, dir, &mut v);
+    v.sort();
     v
 }

@@ -6,10 +6,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-use crate::common::gpu;
-use crate::hostile::{photo, run, run_measured, tree};
-
-const BIN: &str = env!("CARGO_BIN_EXE_straighten");
+use crate::common::{gpu, photo, run, tree, BIN};
+use crate::hostile::run_measured;
 
 fn bytes_of(dir: &Path) -> Vec<(String, Vec<u8>)> {
     tree(dir).into_iter().map(|f| (f.clone(), std::fs::read(dir.join(&f)).unwrap())).collect()
