@@ -178,10 +178,11 @@ struct InputArgs {
     /// Read more input paths from this file, one per line ("-" for standard input).
     #[arg(long, value_name = "LIST")]
     files_from: Option<PathBuf>,
-    /// Process only the K-th of N deterministic slices of the input list (K in 1..=N), to spread a
-    /// batch over N machines. `auto` takes K and N from a Slurm job array (SLURM_ARRAY_TASK_ID,
-    /// _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a Kubernetes Indexed
-    /// Job's 0-based JOB_COMPLETION_INDEX.
+    /// Process only the K-th of N deterministic slices of the input list, to spread a batch over
+    /// N machines. K is 1..=N or 0..N-1: it is taken modulo N (0/N is N/N), so both `seq N` and
+    /// `seq 0 N-1` give every slice once. `auto` takes K and N from a Slurm job array
+    /// (SLURM_ARRAY_TASK_ID, _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a
+    /// Kubernetes Indexed Job's 0-based JOB_COMPLETION_INDEX.
     #[arg(long, value_name = "K/N|auto|auto/N")]
     shard: Option<ShardArg>,
 }

@@ -12,7 +12,7 @@ use super::error::{Cause, Failure, Usage};
 /// `--shard K/N`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
-    /// 1-based index of this shard.
+    /// 1-based index of this shard, in 1..=N.
     pub k: usize,
     /// Number of shards.
     pub n: usize,
@@ -20,14 +20,16 @@ pub struct Shard {
 
 impl FromStr for Shard {
     type Err = String;
+    /// K in 0..=N, taken modulo N: `0/N` is `N/N`, so that both a 1-based count (`seq N`) and a
+    /// 0-based one (`seq 0 N-1`, a scheduler's index) name every slice once.
     fn from_str(s: &str) -> Result<Self, String> {
         let (k, n) = s.split_once('/').ok_or_else(|| format!("expected K/N, got {s:?}"))?;
         let k: usize = k.trim().parse().map_err(|_| format!("K in {s:?} is not a number"))?;
         let n: usize = n.trim().parse().map_err(|_| format!("N in {s:?} is not a number"))?;
-        if n == 0 || k == 0 || k > n {
-            return Err(format!("need 1 <= K <= N, got {k}/{n}"));
+        if n == 0 || k > n {
+            return Err(format!("need N >= 1 and 0 <= K <= N (0/N is N/N), got {k}/{n}"));
         }
-        Ok(Shard { k, n })
+        Ok(Shard { k: if k == 0 { n } else { k }, n })
     }
 }
 

@@ -345,3 +345,41 @@ fn stmaps_take_the_framing_and_size_everywhere() {
     let map = |dir: &str| image::open(p.join(dir).join("m_stmap_undistort.exr")).unwrap().to_rgb32f();
     assert_ne!(map("fit"), map("authors"), "the framing changes the map");
 }
+
+/// The inputs named by the JSON lines of a run.
+fn json_inputs(out: &str) -> Vec<String> {
+    out.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap().to_string()).collect()
+}
+
+#[test]
+fn shard_k_is_taken_modulo_n_so_both_countings_give_every_input_once() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    std::fs::create_dir(p.join("in")).unwrap();
+    // Blank images: no lines, each fails at once, and its JSON line names it.
+    let names: Vec<String> = (0..5).map(|i| format!("in/b{i}.png")).collect();
+    for n in &names {
+        DynamicImage::ImageLuma8(image::GrayImage::new(48, 32)).save(p.join(n)).unwrap();
+    }
+    let shard = |s: &str| {
+        let r = run(p, &["estimate", "--json", "in", "--shard", s]);
+        assert_eq!(r.code, Some(1), "--shard {s}: {}", r.stderr);
+        json_inputs(&r.stdout)
+    };
+    // 0/N is N/N: `seq 0 N-1` and `seq N` both enumerate every slice once.
+    assert_eq!(shard("0/3"), shard("3/3"));
+    for ks in [0..=2, 1..=3] {
+        let mut seen: Vec<String> = ks.clone().flat_map(|k| shard(&format!("{k}/3"))).collect();
+        seen.sort();
+        assert_eq!(seen, names, "--shard K/3 for K in {ks:?}");
+    }
+    // K beyond N and N = 0 are usage errors.
+    for bad in ["4/3", "0/0", "1/0"] {
+        let r = run(p, &["estimate", "in", "--shard", bad]);
+        assert_eq!(r.code, Some(2), "--shard {bad}: {}", r.stderr);
+        assert!(r.stderr.contains("--shard"), "{}", r.stderr);
+    }
+}
