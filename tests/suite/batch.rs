@@ -383,3 +383,55 @@ fn shard_k_is_taken_modulo_n_so_both_countings_give_every_input_once() {
         assert!(r.stderr.contains("--shard"), "{}", r.stderr);
     }
 }
+
+fn bytes_of(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    tree(dir).into_iter().map(|f| (f.clone(), std::fs::read(dir.join(&f)).unwrap())).collect()
+}
+
+/// The README's recipe for one machine, for real: GNU parallel runs the shards of one folder at
+/// once, counted as `seq N` gives (1..N) or as a 0-based index (0..N-1); every image is
+/// corrected exactly once, and the outputs are an unsharded run's, byte for byte.
+#[test]
+fn gnu_parallel_runs_the_shards_of_one_folder_each_image_once() {
+    if gpu().is_none() {
+        return;
+    }
+    let found = Command::new("parallel").arg("--version").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
+    if !found.is_ok_and(|s| s.success()) {
+        assert!(std::env::var_os("CI").is_none(), "GNU parallel is not installed (apt-get install parallel): CI must run the README's recipe with it");
+        eprintln!("skipped: GNU parallel is not installed (apt-get install parallel)");
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    // One folder per run, each with the same in/ and writing out/, so that the models' JSON
+    // (which names the input and the outputs) can be compared byte for byte.
+    let names: Vec<String> = (0..8).map(|i| format!("in/p{i}.png")).collect();
+    let runs = ["whole", "1-based", "0-based"];
+    for r in runs {
+        std::fs::create_dir_all(d.path().join(r).join("in")).unwrap();
+        for (i, n) in names.iter().enumerate() {
+            photo(120 + i as u64).save(d.path().join(r).join(n)).unwrap();
+        }
+    }
+    let whole = d.path().join("whole");
+    let r = run(&whole, &["correct", "-r", "in", "-o", "out"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let want = bytes_of(&whole.join("out"));
+    assert_eq!(want.len(), 16, "{:?}", want.iter().map(|w| &w.0).collect::<Vec<_>>());
+    for (what, ks) in [("1-based", ["1", "2", "3", "4"]), ("0-based", ["0", "1", "2", "3"])] {
+        let p = d.path().join(what);
+        let mut c = Command::new("parallel");
+        let args = crate::common::ungated(&["correct", "-r", "in", "-o", "out", "--skip-existing", "--json", "--shard", "{}/4"]);
+        c.current_dir(&p).arg(BIN).args(args).arg(":::").args(ks);
+        let r = output_of(c, std::time::Duration::from_secs(600));
+        assert_eq!(r.code, Some(0), "{what}: {}", r.stderr);
+        // One JSON line per image over all the shards: each corrected once, none skipped.
+        let lines: Vec<serde_json::Value> = r.stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert!(lines.iter().all(|l| l.get("skipped").is_none() && l.get("failed").is_none()), "{what}: {}", r.stdout);
+        let mut done = json_inputs(&r.stdout);
+        done.sort();
+        assert_eq!(done, names, "{what}");
+        // The unsharded run's files, byte for byte: none twice (no `-2`), no temporary left.
+        assert!(bytes_of(&p.join("out")) == want, "{what}: {:?}", tree(&p.join("out")));
+    }
+}
