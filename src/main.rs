@@ -483,7 +483,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         Command::Correct(a) => {
             let params = validated(&a.estimation)?;
             let correct = a.output.correct_params();
-            let exports = Exports::new(&a.exports.spec(), correct)?;
+            let exports = Exports::new(&a.exports.spec(), correct, log)?;
             let o = &a.output;
             let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
             // Resuming replaces what an interrupted run left of an input without its marker.
@@ -507,7 +507,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Estimate(a) => {
             let params = validated(&a.estimation)?;
-            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params())?;
+            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params(), log)?;
             let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
             let task = EstimateTask { params, exports, force: a.force, timings };
             run_batch(&task, batch, devices, jobs, log)

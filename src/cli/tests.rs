@@ -57,7 +57,7 @@ fn batch(paths: &[PathBuf], json: bool, verb: &'static str) -> Batch {
 }
 
 fn no_exports() -> Exports {
-    Exports::new(&ExportSpec::default(), CorrectParams::default()).unwrap()
+    Exports::new(&ExportSpec::default(), CorrectParams::default(), &Log::captured().0).unwrap()
 }
 
 /// The example photo at half size, saved `n` times in `dir`.

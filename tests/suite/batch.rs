@@ -435,3 +435,43 @@ fn gnu_parallel_runs_the_shards_of_one_folder_each_image_once() {
         assert!(bytes_of(&p.join("out")) == want, "{what}: {:?}", tree(&p.join("out")));
     }
 }
+
+#[test]
+fn quiet_silences_the_export_warnings_but_not_the_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    // A strong barrel that Lensfun's and Hugin's polynomials hold only roughly: each export warns.
+    let model = r#"{"width":1072,"height":712,"model":{"type":"division","k1":-1e-6,"k2":0,"cx":535.5,"cy":355.5}}"#;
+    std::fs::write(p.join("m.json"), model).unwrap();
+    let export = |dir: &str, quiet: bool| {
+        let args = ["export", "m.json", "--to", "lensfun", "--to", "hugin", "-o", dir, "-q"];
+        run(p, &args[..args.len() - usize::from(!quiet)])
+    };
+    let loud = export("loud", false);
+    assert_eq!(loud.code, Some(0), "{}", loud.stderr);
+    assert!(loud.stderr.contains("warning: loud/m_lensfun.xml") && loud.stderr.contains("warning: loud/m.pto"), "{}", loud.stderr);
+    let quiet = export("quiet", true);
+    assert_eq!(quiet.code, Some(0), "{}", quiet.stderr);
+    assert_eq!((quiet.stdout.as_str(), quiet.stderr.as_str()), ("", ""), "-q prints nothing");
+    assert!(p.join("quiet/m_lensfun.xml").exists() && p.join("quiet/m.pto").exists());
+    // Errors still print.
+    let again = export("quiet", true);
+    assert_eq!(again.code, Some(1));
+    assert!(again.stderr.contains("quiet/m_lensfun.xml exists"), "{}", again.stderr);
+    // The same through a batch command's --export.
+    if gpu().is_none() {
+        return;
+    }
+    photo(86).save(p.join("a.png")).unwrap();
+    let estimate = |dir: &str, quiet: bool| {
+        let args = ["estimate", "a.png", "--export", "lensfun", "--export", "hugin", "-o", dir, "-q"];
+        run(p, &args[..args.len() - usize::from(!quiet)])
+    };
+    let loud = estimate("e-loud", false);
+    assert_eq!(loud.code, Some(0), "{}", loud.stderr);
+    assert!(loud.stderr.contains("warning: e-loud/a_lensfun.xml"), "{}", loud.stderr);
+    let quiet = estimate("e-quiet", true);
+    assert_eq!(quiet.code, Some(0), "{}", quiet.stderr);
+    assert_eq!(quiet.stderr, "", "-q: no warning");
+    assert!(p.join("e-quiet/a_lensfun.xml").exists());
+}

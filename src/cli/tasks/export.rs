@@ -32,7 +32,7 @@ impl ExportTask<'_> {
     /// Run and return the exit status.
     pub fn run(&self, log: &Log) -> ExitCode {
         // A panic is a bug; it is reported as one, like a failed input of a batch.
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run()));
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run(log)));
         match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
             Ok(lines) => {
                 // The files written and their residuals: information, silenced by -q.
@@ -48,12 +48,12 @@ impl ExportTask<'_> {
         }
     }
 
-    fn try_run(&self) -> Result<Vec<String>, CliError> {
+    fn try_run(&self, log: &Log) -> Result<Vec<String>, CliError> {
         let path = self.model.to_path_buf();
         let text = std::fs::read_to_string(&path).map_err(|e| Usage::ModelUnreadable { path: path.clone(), reason: straighten::io::io_reason(&e) })?;
         let m = parse_model(&text).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
         let Some((w, h)) = m.size else { return Err(Usage::NoSize { path }.into()) };
-        let exports = Exports::new(self.exports, self.correct)?;
+        let exports = Exports::new(self.exports, self.correct, log)?;
         let dir: PathBuf = self.output_dir.map_or_else(|| parent_or_dot(&path), Path::to_path_buf);
         let stem = path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
         let p = Planned { input: path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };

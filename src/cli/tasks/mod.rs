@@ -52,15 +52,16 @@ pub struct ExportSpec {
     pub focal_mm: Option<f64>,
 }
 
-/// Validated exports.
+/// Validated exports, and where their warnings go.
 pub struct Exports {
     formats: Vec<ExportFormat>,
     options: ExportOptions,
+    log: Log,
 }
 
 impl Exports {
-    /// Check the focal lengths.
-    pub fn new(spec: &ExportSpec, correct: CorrectParams) -> Result<Self, Usage> {
+    /// Check the focal lengths; the warnings go to `log` (silenced by `-q`).
+    pub fn new(spec: &ExportSpec, correct: CorrectParams, log: &Log) -> Result<Self, Usage> {
         for (name, v, max) in [("focal", spec.focal_px, MAX_FOCAL_PX), ("focal-mm", spec.focal_mm, MAX_FOCAL_MM)] {
             if let Some(value) = v {
                 if !(value.is_finite() && value > 0.0) {
@@ -78,6 +79,7 @@ impl Exports {
         Ok(Exports {
             formats: spec.formats.clone(),
             options: ExportOptions { focal_px: spec.focal_px, focal_mm: spec.focal_mm, correct, ..Default::default() },
+            log: log.clone(),
         })
     }
 
@@ -87,7 +89,7 @@ impl Exports {
     }
 
     /// The model in every format, as files named after `p`, and each file's note (a warning, when
-    /// the format holds the model only roughly, also goes to stderr).
+    /// the format holds the model only roughly, is also logged: on stderr unless `-q`).
     pub fn files(&self, model: &DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<OutFile>, Vec<String>), Cause> {
         let mut files = Vec::new();
         let mut notes = Vec::new();
@@ -101,7 +103,7 @@ impl Exports {
             for file in e.files {
                 let path = p.with_suffix(&file.suffix);
                 if let Some(w) = &file.warning {
-                    eprintln!("straighten: warning: {}: {w}", path.display());
+                    self.log.info(&format!("warning: {}: {w}", path.display()));
                 }
                 notes.push(file.note);
                 files.push(OutFile { path, content: Content::Bytes(file.bytes) });
