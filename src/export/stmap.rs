@@ -32,11 +32,7 @@ pub(super) fn stmap(model: &DistortionModel, width: u32, height: u32, opts: &Exp
         let [a, b] = st(out, ow, oh);
         *px = image::Rgb([a, b, 0.0]);
     }
-    let enc = |img: &image::Rgb32FImage| -> Result<Vec<u8>> {
-        let mut v = Vec::new();
-        image::DynamicImage::ImageRgb32F(img.clone()).write_to(&mut std::io::Cursor::new(&mut v), image::ImageFormat::OpenExr)?;
-        Ok(v)
-    };
+    let enc = |img: &image::Rgb32FImage| encode_exr(img);
     let framing = format!("{:?}", opts.correct.framing).to_lowercase();
     let file = |suffix: &str, bytes: Vec<u8>, what: String| ExportFile { suffix: suffix.into(), bytes, note: what, warning: None };
     Ok(Exported {
@@ -55,4 +51,24 @@ pub(super) fn stmap(model: &DistortionModel, width: u32, height: u32, opts: &Exp
         residual: Residual { max_px: 0.0, rms_px: 0.0, inverse_max_px: 0.0, inverse_rms_px: 0.0, exact: true },
         summary: "STMaps (undistort, redistort), exact".into(),
     })
+}
+
+/// A 32-bit float RGB EXR of `img`, the same bytes for the same pixels: RLE-compressed 64×64
+/// tiles (what image's encoder writes, read by every EXR reader), compressed on several threads
+/// but written in increasing order (image's encoder leaves the order unspecified, and the file
+/// then holds the tiles in the order the threads finished them).
+fn encode_exr(img: &image::Rgb32FImage) -> Result<Vec<u8>> {
+    use exr::prelude::{Blocks, Compression, Encoding, Image, LineOrder, SpecificChannels, Vec2, WritableImage};
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let encoding = Encoding { compression: Compression::RLE, blocks: Blocks::Tiles(Vec2(64, 64)), line_order: LineOrder::Increasing };
+    let channels = SpecificChannels::rgb(|p: Vec2<usize>| {
+        let px = img.get_pixel(p.x() as u32, p.y() as u32);
+        (px[0], px[1], px[2])
+    });
+    let mut v = Vec::new();
+    Image::from_encoded_channels((w, h), encoding, channels)
+        .write()
+        .to_buffered(std::io::Cursor::new(&mut v))
+        .map_err(|e| image::ImageError::Encoding(image::error::EncodingError::new(image::ImageFormat::OpenExr.into(), e)))?;
+    Ok(v)
 }

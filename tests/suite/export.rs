@@ -318,3 +318,18 @@ fn each_exported_file_is_printed_with_its_own_note() {
         assert!(name.ends_with(file) && note.starts_with(label), "{line:?} should pair {file} with {label}");
     }
 }
+
+#[test]
+fn stmaps_are_the_same_bytes_every_time() {
+    // The EXR's tiles are compressed on several threads; the file must not depend on which
+    // finished first (a batch rerun, a cache, a checksum compare the bytes). 640x480 is 80 tiles.
+    let m = models()[0];
+    let opts = ExportOptions::default();
+    let first = export(&m, W, H, ExportFormat::Stmap, &opts).unwrap();
+    for _ in 0..6 {
+        let again = export(&m, W, H, ExportFormat::Stmap, &opts).unwrap();
+        for (a, b) in first.files.iter().zip(&again.files) {
+            assert!(a.bytes == b.bytes, "{}: the bytes differ between two writes of the same map", a.suffix);
+        }
+    }
+}
