@@ -4,7 +4,8 @@
 //! on other threads behind it; outcomes are reported in input order. A panic on any of these
 //! threads fails one input, never the batch. On a stop request (a signal, a closed stdout) no new
 //! input is started and those in flight are finished. The work of each command is an
-//! [`ImageTask`]; the scheduler knows nothing of what it computes.
+//! [`ImageTask`]; the scheduler knows nothing of what it computes. Reading and writing are
+//! [`Stages`] ([`Files`] in the binary), so that tests can put doubles in their place.
 
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
@@ -78,7 +79,38 @@ pub struct WriteJob {
 /// Encode, stage and commit every file of a job, none over an input of the batch; the paths
 /// written. A panic (a bug in an encoder) is this job's failure.
 pub fn write(job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
-    std::panic::catch_unwind(AssertUnwindSafe(|| write_files(job, inputs))).unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
+    guarded_write(&Files, job, inputs)
+}
+
+/// `stages.write`, a panic being this job's failure.
+fn guarded_write(stages: &dyn Stages, job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
+    std::panic::catch_unwind(AssertUnwindSafe(|| stages.write(job, inputs))).unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
+}
+
+/// `stages.decode`, a panic (a bug in a decoder) being this input's failure.
+fn guarded_decode(stages: &dyn Stages, path: &Path) -> Result<Decoded, Cause> {
+    std::panic::catch_unwind(AssertUnwindSafe(|| stages.decode(path))).unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
+}
+
+/// The stages before and after the device: reading an input (on the decoder threads) and
+/// writing an input's outputs (on the writer threads). The scheduler catches their panics.
+pub trait Stages: Sync {
+    /// Read and decode one input.
+    fn decode(&self, path: &Path) -> Result<Decoded, Cause>;
+    /// Encode, stage and commit every file of a job, none over an input of the batch.
+    fn write(&self, job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause>;
+}
+
+/// The stages of the binary: files on disk.
+pub struct Files;
+
+impl Stages for Files {
+    fn decode(&self, path: &Path) -> Result<Decoded, Cause> {
+        decode_input(path)
+    }
+    fn write(&self, job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
+        write_files(job, inputs)
+    }
 }
 
 fn write_files(job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
@@ -172,18 +204,24 @@ type Decodes = Receiver<(usize, Result<(Decoded, Duration), Cause>)>;
 /// The scheduler, holding the device.
 pub struct Scheduler<'a> {
     devices: &'a dyn Devices,
+    stages: &'a dyn Stages,
     slot: Mutex<Slot>,
     jobs: usize,
     log: &'a Log,
 }
 
 impl<'a> Scheduler<'a> {
-    /// Open the first device.
+    /// Open the first device; read and write files.
     pub fn open(devices: &'a dyn Devices, jobs: usize, log: &'a Log) -> Result<Self, straighten::Error> {
+        Self::open_with(devices, &Files, jobs, log)
+    }
+
+    /// Open the first device; read and write through `stages`.
+    pub fn open_with(devices: &'a dyn Devices, stages: &'a dyn Stages, jobs: usize, log: &'a Log) -> Result<Self, straighten::Error> {
         let t = Instant::now();
         let engine = devices.open()?;
         log.verbose(&format!("adapter: {} (ready in {} ms)", engine.describe(), t.elapsed().as_millis()));
-        Ok(Scheduler { devices, slot: Mutex::new(Slot { engine: Some(engine), generation: 0 }), jobs: jobs.max(1), log })
+        Ok(Scheduler { devices, stages, slot: Mutex::new(Slot { engine: Some(engine), generation: 0 }), jobs: jobs.max(1), log })
     }
 
     /// Run `work` on the device. A panic fails this piece of work only; a lost device is
@@ -223,7 +261,8 @@ impl<'a> Scheduler<'a> {
 
     /// Decoder threads over `paths[todo[k]]`, in order of `todo`, a few images ahead; they stop
     /// on a stop request.
-    fn decoders<'s>(scope: &'s std::thread::Scope<'s, '_>, paths: &'s [&'s Path], todo: &'s [usize]) -> Decodes {
+    fn decoders<'s>(&'s self, scope: &'s std::thread::Scope<'s, '_>, paths: &'s [&'s Path], todo: &'s [usize]) -> Decodes {
+        let stages = self.stages;
         let decoders = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
         let (tx, rx) = sync_channel(decoders);
         let next = Arc::new(AtomicUsize::new(0));
@@ -236,9 +275,7 @@ impl<'a> Scheduler<'a> {
                     break;
                 }
                 let t = Instant::now();
-                let r = std::panic::catch_unwind(|| decode_input(paths[i]))
-                    .unwrap_or_else(|p| Err(Cause::Internal { what: panic_message(p.as_ref()) }))
-                    .map(|img| (img, t.elapsed()));
+                let r = guarded_decode(stages, paths[i]).map(|img| (img, t.elapsed()));
                 if tx.send((i, r)).is_err() {
                     break;
                 }
@@ -252,7 +289,7 @@ impl<'a> Scheduler<'a> {
         let todo: Vec<usize> = (0..paths.len()).collect();
         let mut out: Vec<Option<Result<Decoded, Cause>>> = (0..paths.len()).map(|_| None).collect();
         std::thread::scope(|s| {
-            for (i, r) in Self::decoders(s, paths, &todo) {
+            for (i, r) in self.decoders(s, paths, &todo) {
                 out[i] = Some(r.map(|(d, _)| d));
             }
         });
@@ -264,15 +301,15 @@ impl<'a> Scheduler<'a> {
     pub fn each(&self, task: &dyn ImageTask, planned: &[Planned], todo: &[usize], inputs: &Protected, mut collector: Collector) -> Collector {
         let writers = 2;
         let paths: Vec<&Path> = planned.iter().map(|p| p.input.as_path()).collect();
-        let log = self.log;
+        let (log, stages) = (self.log, self.stages);
         std::thread::scope(|s| {
-            let dec_rx = Mutex::new(Self::decoders(s, &paths, todo));
+            let dec_rx = Mutex::new(self.decoders(s, &paths, todo));
             let (out_tx, out_rx) = channel::<(usize, String, Outcome)>();
             let (wr_tx, wr_rx) = sync_channel::<(usize, String, WriteJob)>(writers);
             let wr_rx = Arc::new(Mutex::new(wr_rx));
             for _ in 0..writers {
                 let (rx, tx) = (wr_rx.clone(), out_tx.clone());
-                s.spawn(move || writer(rx, tx, inputs, log.timings));
+                s.spawn(move || writer(rx, tx, stages, inputs, log.timings));
             }
             let collect = s.spawn(move || {
                 for (i, name, o) in out_rx {
@@ -330,7 +367,7 @@ impl<'a> Scheduler<'a> {
 
 type WriteQueue = Arc<Mutex<Receiver<(usize, String, WriteJob)>>>;
 
-fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, inputs: &Protected, timings: bool) {
+fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, stages: &dyn Stages, inputs: &Protected, timings: bool) {
     loop {
         let next = {
             let Ok(guard) = rx.lock() else { return };
@@ -338,7 +375,7 @@ fn writer(rx: WriteQueue, tx: Sender<(usize, String, Outcome)>, inputs: &Protect
         };
         let Ok((index, name, job)) = next else { return };
         let t = Instant::now();
-        let outcome = match write(&job, inputs) {
+        let outcome = match guarded_write(stages, &job, inputs) {
             Ok(_) => Outcome::Done {
                 message: job.message,
                 json: job.json,

@@ -1,5 +1,6 @@
-//! The scheduler run in-process with doubles of the device: a lost device is replaced and the
-//! batch goes on; a panic or a failure fails only its image; outcomes come in input order.
+//! The scheduler run in-process with doubles of the device and of its decoder and writer
+//! stages: a lost device is replaced and the batch goes on; a panic on any thread or a failure
+//! fails only its image; outcomes come in input order.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
@@ -12,11 +13,14 @@ use straighten::{BackendChoice, CorrectParams, Error, Estimate, EstimateParams, 
 
 use super::engine::double::LosingDevices;
 use super::engine::{Devices, Engine, Gpu};
+use super::error::Cause;
 use super::inputs::Input;
 use super::names::plan;
 use super::report::Log;
-use super::tasks::images::{CorrectTask, EstimateTask};
-use super::tasks::{run_batch, Batch, ExportSpec, Exports};
+use super::scheduler::{Files, Stages, WriteJob};
+use super::tasks::images::{ApplyTask, CorrectTask, EstimateTask};
+use super::tasks::{run_batch, run_batch_with, Batch, ExportSpec, Exports};
+use super::write::{stage, Protected};
 
 fn gpu() -> Option<Gpu> {
     // Mesa's software drivers complain on stderr without a runtime directory.
@@ -161,4 +165,109 @@ fn a_panic_fails_only_its_image_and_outcomes_keep_input_order() {
     assert!(lines[1]["reason"].as_str().unwrap().contains("internal error (please report): double: boom"), "{:?}", lines[1]);
     assert_eq!(lines[2]["reason"], "double: no lines");
     assert!(p.err.contains("0 estimated, 4 failed"), "{}", p.err);
+}
+
+/// A device whose correction gives the image back as it is.
+struct Identity;
+
+impl Engine for Identity {
+    fn estimate(&self, _: &DynamicImage, _: &EstimateParams) -> Result<Estimate, Error> {
+        Err(Error::EstimationFailed { reason: "double: no lines".into() })
+    }
+    fn estimate_joint(&self, _: &[&DynamicImage], _: &EstimateParams) -> Result<JointEstimate, Error> {
+        Err(Error::EstimationFailed { reason: "double: no lines".into() })
+    }
+    fn correct(&self, image: &DynamicImage, _: &RemapPlan) -> Result<(DynamicImage, Option<Duration>), Error> {
+        Ok((image.clone(), None))
+    }
+    fn describe(&self) -> String {
+        "identity double".into()
+    }
+}
+
+struct IdentityDevices;
+
+impl Devices for IdentityDevices {
+    fn open(&self) -> Result<Arc<dyn Engine>, Error> {
+        Ok(Arc::new(Identity))
+    }
+}
+
+/// The binary's stages, except that decoding `decoder_panics_on` panics, and writing the outputs
+/// of an input whose files include `writer_panics_on` panics once they are staged (temporary
+/// files on disk).
+struct PanickyStages {
+    decoder_panics_on: PathBuf,
+    writer_panics_on: PathBuf,
+}
+
+impl Stages for PanickyStages {
+    fn decode(&self, path: &Path) -> Result<straighten::io::Decoded, Cause> {
+        if path == self.decoder_panics_on {
+            panic!("double: decoder boom");
+        }
+        Files.decode(path)
+    }
+    fn write(&self, job: &WriteJob, inputs: &Protected) -> Result<Vec<PathBuf>, Cause> {
+        if job.files.iter().any(|f| f.path == self.writer_panics_on) {
+            let staged: Vec<_> = job.files.iter().map(|f| stage(&f.path, b"half written")).collect::<Result<_, _>>()?;
+            assert!(!staged.is_empty());
+            panic!("double: writer boom");
+        }
+        Files.write(job, inputs)
+    }
+}
+
+#[test]
+fn a_panic_on_a_decoder_or_a_writer_thread_fails_only_its_image() {
+    let d = tempfile::tempdir().unwrap();
+    let paths: Vec<PathBuf> = (0..6)
+        .map(|i| {
+            let p = d.path().join(format!("i{i}.png"));
+            DynamicImage::ImageLuma8(image::GrayImage::from_fn(40, 30, |x, y| image::Luma([(x * 5 + y * 3 + i as u32) as u8]))).save(&p).unwrap();
+            p
+        })
+        .collect();
+    let stages = PanickyStages { decoder_panics_on: paths[1].clone(), writer_panics_on: d.path().join("i4_corrected.png") };
+    for jobs in [1, 3] {
+        for i in 0..6 {
+            let _ = std::fs::remove_file(d.path().join(format!("i{i}_corrected.png")));
+        }
+        let (log, printed) = Log::captured();
+        let model = straighten::DistortionModel::identity(straighten::ModelKind::Division, 19.5, 14.5);
+        let task = ApplyTask {
+            model: straighten::summary::ModelFile { model, size: None },
+            model_path: d.path().join("m.json"),
+            correct: CorrectParams::default(),
+            force: false,
+            quality: 95,
+            timings: false,
+            plans: std::sync::Mutex::new(std::collections::HashMap::new()),
+        };
+        let start = std::time::Instant::now();
+        let code = run_batch_with(&task, batch(&paths, true, "corrected"), &IdentityDevices, &stages, jobs, &log);
+        assert!(start.elapsed().as_secs() < 60, "never hangs");
+        let p = printed.lock().unwrap().clone();
+        assert_eq!(format!("{code:?}"), format!("{:?}", std::process::ExitCode::from(1)), "{}", p.err);
+        // One line per input, in input order; the two panics are failures with their reason.
+        let lines: Vec<serde_json::Value> = p.out.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let shown: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+        assert_eq!(lines.iter().map(|l| l["input"].as_str().unwrap().to_string()).collect::<Vec<_>>(), shown, "{}", p.err);
+        for (i, l) in lines.iter().enumerate() {
+            match i {
+                1 => assert_eq!(l["reason"], "internal error (please report): double: decoder boom", "{l}"),
+                4 => assert_eq!(l["reason"], "internal error (please report): double: writer boom", "{l}"),
+                _ => assert!(l["failed"].is_null() && l["outputs"].is_array(), "{l}"),
+            }
+        }
+        assert!(p.err.contains("i1.png: internal error (please report): double: decoder boom"), "{}", p.err);
+        assert!(p.err.contains("i4.png: internal error (please report): double: writer boom"), "{}", p.err);
+        assert!(p.err.contains("4 corrected, 2 failed"), "{}", p.err);
+        // The other images are written, the panicking ones not, and no temporary file is left.
+        let mut left: Vec<String> = std::fs::read_dir(d.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        let mut want: Vec<String> = (0..6).map(|i| format!("i{i}.png")).chain([0, 2, 3, 5].map(|i| format!("i{i}_corrected.png"))).collect();
+        want.sort();
+        assert_eq!(left, want, "jobs {jobs}");
+    }
 }

@@ -18,7 +18,7 @@ use super::engine::Devices;
 use super::error::{Cause, Failure, Usage};
 use super::names::Planned;
 use super::report::{Collector, Log, Outcome};
-use super::scheduler::{Content, ImageTask, OutFile, Scheduler};
+use super::scheduler::{Content, Files, ImageTask, OutFile, Scheduler, Stages};
 use super::stop;
 use super::write::{remove_stale_temporaries, Protected};
 
@@ -133,8 +133,13 @@ pub struct Batch {
     pub verb: &'static str,
 }
 
-/// Run `task` over a batch and return the exit status.
+/// Run `task` over a batch, reading and writing files, and return the exit status.
 pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs: usize, log: &Log) -> ExitCode {
+    run_batch_with(task, batch, devices, &Files, jobs, log)
+}
+
+/// [`run_batch`], reading and writing through `stages`.
+pub fn run_batch_with(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, stages: &dyn Stages, jobs: usize, log: &Log) -> ExitCode {
     let total = batch.planned.len();
     let all = total + batch.duplicates.len() + batch.list_errors.len();
     let mut collector = Collector::new(log, batch.json, all);
@@ -153,7 +158,7 @@ pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs
         }
     }
     if !todo.is_empty() {
-        match Scheduler::open(devices, jobs, log) {
+        match Scheduler::open_with(devices, stages, jobs, log) {
             Ok(s) => collector = s.each(task, &batch.planned, &todo, &batch.inputs, collector),
             Err(e) => {
                 log.error(&e.to_string());
