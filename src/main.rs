@@ -178,10 +178,11 @@ struct InputArgs {
     /// Read more input paths from this file, one per line ("-" for standard input).
     #[arg(long, value_name = "LIST")]
     files_from: Option<PathBuf>,
-    /// Process only the K-th of N deterministic slices of the input list (K in 1..=N), to spread a
-    /// batch over N machines. `auto` takes K and N from a Slurm job array (SLURM_ARRAY_TASK_ID,
-    /// _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a Kubernetes Indexed
-    /// Job's 0-based JOB_COMPLETION_INDEX.
+    /// Process only the K-th of N deterministic slices of the input list, to spread a batch over
+    /// N machines. K is 1..=N or 0..N-1: it is taken modulo N (0/N is N/N), so both `seq N` and
+    /// `seq 0 N-1` give every slice once. `auto` takes K and N from a Slurm job array
+    /// (SLURM_ARRAY_TASK_ID, _MIN, _STEP, _COUNT); `auto/N` takes K from SLURM_ARRAY_TASK_ID or a
+    /// Kubernetes Indexed Job's 0-based JOB_COMPLETION_INDEX.
     #[arg(long, value_name = "K/N|auto|auto/N")]
     shard: Option<ShardArg>,
 }
@@ -482,7 +483,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         Command::Correct(a) => {
             let params = validated(&a.estimation)?;
             let correct = a.output.correct_params();
-            let exports = Exports::new(&a.exports.spec(), correct)?;
+            let exports = Exports::new(&a.exports.spec(), correct, log)?;
             let o = &a.output;
             let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
             // Resuming replaces what an interrupted run left of an input without its marker.
@@ -506,7 +507,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Estimate(a) => {
             let params = validated(&a.estimation)?;
-            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params())?;
+            let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params(), log)?;
             let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
             let task = EstimateTask { params, exports, force: a.force, timings };
             run_batch(&task, batch, devices, jobs, log)

@@ -18,7 +18,7 @@ use super::engine::Devices;
 use super::error::{Cause, Failure, Usage};
 use super::names::Planned;
 use super::report::{Collector, Log, Outcome};
-use super::scheduler::{Content, ImageTask, OutFile, Scheduler};
+use super::scheduler::{Content, Files, ImageTask, OutFile, Scheduler, Stages};
 use super::stop;
 use super::write::{remove_stale_temporaries, Protected};
 
@@ -52,15 +52,16 @@ pub struct ExportSpec {
     pub focal_mm: Option<f64>,
 }
 
-/// Validated exports.
+/// Validated exports, and where their warnings go.
 pub struct Exports {
     formats: Vec<ExportFormat>,
     options: ExportOptions,
+    log: Log,
 }
 
 impl Exports {
-    /// Check the focal lengths.
-    pub fn new(spec: &ExportSpec, correct: CorrectParams) -> Result<Self, Usage> {
+    /// Check the focal lengths; the warnings go to `log` (silenced by `-q`).
+    pub fn new(spec: &ExportSpec, correct: CorrectParams, log: &Log) -> Result<Self, Usage> {
         for (name, v, max) in [("focal", spec.focal_px, MAX_FOCAL_PX), ("focal-mm", spec.focal_mm, MAX_FOCAL_MM)] {
             if let Some(value) = v {
                 if !(value.is_finite() && value > 0.0) {
@@ -78,6 +79,7 @@ impl Exports {
         Ok(Exports {
             formats: spec.formats.clone(),
             options: ExportOptions { focal_px: spec.focal_px, focal_mm: spec.focal_mm, correct, ..Default::default() },
+            log: log.clone(),
         })
     }
 
@@ -87,7 +89,7 @@ impl Exports {
     }
 
     /// The model in every format, as files named after `p`, and each file's note (a warning, when
-    /// the format holds the model only roughly, also goes to stderr).
+    /// the format holds the model only roughly, is also logged: on stderr unless `-q`).
     pub fn files(&self, model: &DistortionModel, w: u32, h: u32, p: &Planned) -> Result<(Vec<OutFile>, Vec<String>), Cause> {
         let mut files = Vec::new();
         let mut notes = Vec::new();
@@ -101,7 +103,7 @@ impl Exports {
             for file in e.files {
                 let path = p.with_suffix(&file.suffix);
                 if let Some(w) = &file.warning {
-                    eprintln!("straighten: warning: {}: {w}", path.display());
+                    self.log.info(&format!("warning: {}: {w}", path.display()));
                 }
                 notes.push(file.note);
                 files.push(OutFile { path, content: Content::Bytes(file.bytes) });
@@ -131,8 +133,13 @@ pub struct Batch {
     pub verb: &'static str,
 }
 
-/// Run `task` over a batch and return the exit status.
+/// Run `task` over a batch, reading and writing files, and return the exit status.
 pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs: usize, log: &Log) -> ExitCode {
+    run_batch_with(task, batch, devices, &Files, jobs, log)
+}
+
+/// [`run_batch`], reading and writing through `stages`.
+pub fn run_batch_with(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, stages: &dyn Stages, jobs: usize, log: &Log) -> ExitCode {
     let total = batch.planned.len();
     let all = total + batch.duplicates.len() + batch.list_errors.len();
     let mut collector = Collector::new(log, batch.json, all);
@@ -151,7 +158,7 @@ pub fn run_batch(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices, jobs
         }
     }
     if !todo.is_empty() {
-        match Scheduler::open(devices, jobs, log) {
+        match Scheduler::open_with(devices, stages, jobs, log) {
             Ok(s) => collector = s.each(task, &batch.planned, &todo, &batch.inputs, collector),
             Err(e) => {
                 log.error(&e.to_string());
