@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 import straighten
 from helpers import EXAMPLE, run_cli, variants, write_png
@@ -123,3 +124,34 @@ def test_mesa_gets_a_runtime_directory(corrector):
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert "XDG_RUNTIME_DIR" not in r.stderr, r.stderr
     assert not os.path.exists(r.stdout.strip())
+
+
+def test_a_fisheye_model_keeps_its_image_circle(tmp_path):
+    """A model defined over an image circle (a circular fisheye's): the circle round-trips
+    through the JSON, p1 is taken at the circle's rim, and the model is one-to-one over the
+    circle though it folds the frame; the CLI applies such a file."""
+    circle = (322.0, 297.0, 260.0)
+    # p1 = 2 at the rim: k1 = -p / (r1^2 (1 + p)), r1 = |c - c_circle| + r.
+    r1 = ((325.0 - 322.0) ** 2 + (300.0 - 297.0) ** 2) ** 0.5 + 260.0
+    k1 = -2.0 / (r1 * r1 * 3.0)
+    m = straighten.Model("division", k1, 0.0, 325.0, 300.0, width=640, height=600, circle=circle)
+    assert m.circle == circle
+    assert abs(m.p1 - 2.0) < 1e-9
+    assert m.is_invertible()
+    frame = straighten.Model("division", k1, 0.0, 325.0, 300.0, width=640, height=600)
+    assert frame.circle is None and not frame.is_invertible()
+    d = json.loads(m.to_json())
+    assert d["model"]["circle"] == {"x": 322.0, "y": 297.0, "r": 260.0}
+    assert straighten.Model.from_json(m.to_json()) == m
+    assert "circle" not in json.loads(frame.to_json())["model"]
+    with pytest.raises(straighten.InvalidModel):
+        straighten.Model("division", k1, 0.0, 325.0, 300.0, circle=(1.0, 2.0, 0.0))
+    # The CLI corrects an image with it (over the whole frame it would refuse the model).
+    img = np.zeros((600, 640), dtype=np.uint8)
+    img[::20, :] = 255
+    write_png(tmp_path / "fish.png", img)
+    (tmp_path / "m.json").write_text(m.to_json())
+    run_cli("apply", "--model", tmp_path / "m.json", "-o", tmp_path / "out", tmp_path / "fish.png")
+    assert (tmp_path / "out" / "fish_corrected.png").is_file()
+    (tmp_path / "f.json").write_text(frame.to_json())
+    assert run_cli("apply", "--model", tmp_path / "f.json", "-o", tmp_path / "out2", tmp_path / "fish.png", check=False).returncode != 0

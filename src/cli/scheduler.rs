@@ -360,7 +360,14 @@ impl<'a> Scheduler<'a> {
             });
             drop(wr_tx);
             drop(out_tx);
-            collect.join().unwrap_or_else(|_| Collector::new(log, false, 0))
+            // The thread that reports the results panicked (a bug): which images it reported is
+            // unknown, so the batch counts every one as failed rather than exit 0.
+            collect.join().unwrap_or_else(|_| {
+                log.error("internal error (please report): the thread that reports the results stopped; this batch's results are unknown");
+                let mut lost = Collector::new(log, false, 0);
+                lost.failed = todo.len().max(1);
+                lost
+            })
         })
     }
 }
