@@ -183,6 +183,12 @@ pub(super) fn inverse_many(
     acc.iter().map(Acc::stats).collect()
 }
 
+/// The distances from `centre` of the grid's points (inside the picture): the distorted radii
+/// [`inverse`] evaluates a tool's inverse at.
+pub(super) fn radii(model: &DistortionModel, width: u32, height: u32, centre: DVec2) -> Vec<f64> {
+    grid(model, width, height).map(|p| (p - centre).length()).collect()
+}
+
 /// The largest undistorted radius about `centre` over the image, by our model.
 pub(super) fn max_undistorted_radius(model: &DistortionModel, width: u32, height: u32, centre: DVec2) -> f64 {
     grid(model, width, height)

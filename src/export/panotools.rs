@@ -75,6 +75,34 @@ fn ptlens(abc: [f64; 3], n: f64, scale: f64) -> impl Fn(f64) -> f64 {
     }
 }
 
+/// Lensfun's reverse (undistorting) ptlens map, as Lensfun 0.3 computes it: Newton's method on
+/// ρ(aρ³ + bρ² + cρ + 1 − a − b − c) = ρ_d in its units (ρ = r'/n), started at ρ = ρ_d, stopped
+/// when the residual is below 10⁻⁵, and given up after six steps, when the point is left where
+/// it is (as it is for a negative root). Takes the distorted radius in pixels; gives our
+/// undistorted radius (r' over the scale s) and whether the iteration converged.
+fn lensfun_newton(abc: [f64; 3], n: f64, scale: f64) -> impl Fn(f64) -> (f64, bool) {
+    const NEWTON_EPS: f64 = 1e-5;
+    let [a, b, c] = abc.map(|v| f64::from(v as f32));
+    let d = 1.0 - a - b - c;
+    move |rd_px: f64| {
+        let rd = rd_px / n;
+        let mut ru = rd;
+        let mut step = 0;
+        let converged = loop {
+            let f = ru * (a * ru * ru * ru + b * ru * ru + c * ru + d) - rd;
+            if (-NEWTON_EPS..NEWTON_EPS).contains(&f) {
+                break ru >= 0.0;
+            }
+            if step > 5 {
+                break false;
+            }
+            ru -= f / (4.0 * a * ru * ru * ru + 3.0 * b * ru * ru + 2.0 * c * ru + d);
+            step += 1;
+        };
+        (if converged { ru } else { rd } * n / scale, converged)
+    }
+}
+
 /// Both directions of a radial map about `centre`, the inverse iterated to convergence (as
 /// Lensfun's and Hugin's Newton iterations do where the map is increasing).
 fn both_ways(model: &DistortionModel, width: u32, height: u32, centre: DVec2, distort: &dyn Fn(f64) -> f64) -> (Stats, Stats, bool) {
@@ -99,19 +127,24 @@ pub(super) fn lensfun(model: &DistortionModel, width: u32, height: u32, opts: &E
     let ic = DVec2::new(f64::from(width.max(1) - 1) / 2.0, f64::from(height.max(1) - 1) / 2.0);
     let (abc, scale) = fit_ptlens(model, width, height, ic, &s, n).ok_or_else(|| fit_failed("ptlens"))?;
     let k = fit::fit_even_polynomial(&s, n, 2).ok_or_else(|| fit_failed("poly5"))?;
-    let (fw, inv, monotonic) = both_ways(model, width, height, ic, &ptlens(abc, n, scale));
+    let (fw, _, monotonic) = both_ways(model, width, height, ic, &ptlens(abc, n, scale));
+    // The reverse as Lensfun computes it (six Newton steps at most), not to convergence: on a
+    // strong curve (a fisheye's) its Newton does not converge over part of the image.
+    let newton = lensfun_newton(abc, n, scale);
+    let inv = fit::inverse(model, width, height, ic, &|rd| Some(newton(rd).0));
+    let converges = fit::radii(model, width, height, ic).into_iter().all(|rd| newton(rd).1);
     let res = Residual::new(fw, inv, false);
     let p5 = fit::forward(model, width, height, ic, &fit::even_polynomial(k.clone(), n));
     let focal = opts.focal_mm.unwrap_or(0.0);
     let g = gcd(width, height);
-    let fold = if monotonic {
-        ""
-    } else {
-        "\n         WARNING: the fitted polynomial is not increasing over the image: Lensfun's reverse (distorting) Newton fails there."
+    let fold = match (monotonic, converges) {
+        (true, true) => "",
+        (false, _) => "\n         WARNING: the fitted polynomial is not increasing over the image: Lensfun's reverse (distorting) Newton fails there.",
+        (true, false) => "\n         WARNING: Lensfun's reverse Newton (six steps) does not converge over part of the image: its reverse map is wrong there (the inverse above is what it gives).",
     };
     // Database version 1: what released Lensfun (0.3.x) reads; later versions read it too.
     let xml = format!(
-        "<lensdatabase version=\"1\">\n    <!-- straighten: ptlens, least-squares fit of the {} model over the image (r = 1 at Lensfun's {n:.3} px,\n         centre at the image centre; the estimated centre is ({:.1}, {:.1}); ptlens's corrected frame is straighten's scaled by {scale:.6}).\n         forward (lfModifier correcting an image, ApplySubpixelGeometryDistortion): max {} px, RMS {} px;\n         inverse (lfModifier with reverse = true, iterated to convergence): max {} px, RMS {} px; poly5 forward: max {} px.{fold}\n         Pass: a camera or crop factor of 1, focal {focal} mm, a {width}x{height} image (lensfunpy: Database(paths=[this file]), Modifier(lens, 1, {width}, {height})). -->\n    <lens>\n        <maker>Unknown</maker>\n        <model>straighten estimate</model>\n        <mount>Generic</mount>\n        <cropfactor>1</cropfactor>\n        <aspect-ratio>{}:{}</aspect-ratio>\n        <calibration>\n            <distortion model=\"ptlens\" focal=\"{focal}\" a=\"{:.8}\" b=\"{:.8}\" c=\"{:.8}\" />\n            <!-- <distortion model=\"poly5\" focal=\"{focal}\" k1=\"{:.8}\" k2=\"{:.8}\" /> -->\n        </calibration>\n    </lens>\n</lensdatabase>\n",
+        "<lensdatabase version=\"1\">\n    <!-- straighten: ptlens, least-squares fit of the {} model over the image (r = 1 at Lensfun's {n:.3} px,\n         centre at the image centre; the estimated centre is ({:.1}, {:.1}); ptlens's corrected frame is straighten's scaled by {scale:.6}).\n         forward (lfModifier correcting an image, ApplySubpixelGeometryDistortion): max {} px, RMS {} px;\n         inverse (lfModifier with reverse = true: Lensfun's Newton, at most six steps from r_u = r_d): max {} px, RMS {} px; poly5 forward: max {} px.{fold}\n         Pass: a camera or crop factor of 1, focal {focal} mm, a {width}x{height} image (lensfunpy: Database(paths=[this file]), Modifier(lens, 1, {width}, {height})). -->\n    <lens>\n        <maker>Unknown</maker>\n        <model>straighten estimate</model>\n        <mount>Generic</mount>\n        <cropfactor>1</cropfactor>\n        <aspect-ratio>{}:{}</aspect-ratio>\n        <calibration>\n            <distortion model=\"ptlens\" focal=\"{focal}\" a=\"{:.8}\" b=\"{:.8}\" c=\"{:.8}\" />\n            <!-- <distortion model=\"poly5\" focal=\"{focal}\" k1=\"{:.8}\" k2=\"{:.8}\" /> -->\n        </calibration>\n    </lens>\n</lensdatabase>\n",
         model.kind,
         model.cx,
         model.cy,

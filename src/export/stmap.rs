@@ -24,9 +24,14 @@ pub(super) fn stmap(model: &DistortionModel, width: u32, height: u32, opts: &Exp
         };
     }
     // Redistort: for each pixel of the original (distorted) frame, where it is in the corrected
-    // image.
+    // image; -1 outside the model's image circle (a fisheye's black surround), where the model
+    // is not defined.
     let mut redistort = image::Rgb32FImage::new(width, height);
     for (x, y, px) in redistort.enumerate_pixels_mut() {
+        if model.circle.is_some_and(|c| (f64::from(x) - c.x).hypot(f64::from(y) - c.y) > c.r) {
+            *px = image::Rgb([-1.0, -1.0, 0.0]);
+            continue;
+        }
         let (ux, uy) = model.undistort(f64::from(x), f64::from(y));
         let out = plan.out_centre + (DVec2::new(ux, uy) - plan.centre) / plan.scale;
         let [a, b] = st(out, ow, oh);
@@ -45,7 +50,10 @@ pub(super) fn stmap(model: &DistortionModel, width: u32, height: u32, opts: &Exp
             file(
                 "_stmap_redistort.exr",
                 enc(&redistort)?,
-                format!("STMap redistort ({width}x{height}), exact: where every input pixel lands in the {ow}x{oh} corrected image"),
+                format!(
+                    "STMap redistort ({width}x{height}), exact: where every input pixel lands in the {ow}x{oh} corrected image{}",
+                    if model.circle.is_some() { ", -1 outside the image circle" } else { "" }
+                ),
             ),
         ],
         residual: Residual { max_px: 0.0, rms_px: 0.0, inverse_max_px: 0.0, inverse_rms_px: 0.0, exact: true },

@@ -22,6 +22,9 @@ SYNTHETIC = {
     "polynomial": Model.from_normalized("polynomial", 0.25, 0.05, 310.0, 245.0, 640, 480),
     # The example's polynomial estimate (README's reference figures): strong.
     "polynomial_strong": Model.from_normalized("polynomial", 1.848, 0.194, 531.3, 348.6, 1072, 712),
+    # A circular fisheye like checker_board.png: the model is defined over its image circle (p1 at
+    # the rim) and folds the black corners.
+    "fisheye_circle": Model.from_normalized("division", 2.0, 0.16, 727.0, 700.0, 1440, 1376, circle=(725.0, 702.0, 533.0)),
 }
 MODELS = ["building"] + list(SYNTHETIC)
 

@@ -3,8 +3,11 @@
 division:   undistorted = c + (x - c) / (1 + k1 r^2 + k2 r^4)
 polynomial: undistorted = c + (x - c) (1 + k1 r^2 + k2 r^4)
 
-r in pixels of the input, pixel (column i, row j) at (i, j). Nothing here comes from straighten's
-code: the suite compares the other tools against this.
+r in pixels of the input, pixel (column i, row j) at (i, j). A model with a "circle" (a circular
+fisheye's image circle, x, y, r) is defined inside it only: r1 is the distance to the furthest
+point of the circle (or corner, if nearer), and points outside the circle are not part of the
+picture. Nothing here comes from straighten's code: the suite compares the other tools against
+this.
 """
 
 import json
@@ -14,31 +17,50 @@ import numpy as np
 
 
 class Model:
-    def __init__(self, width, height, kind, k1, k2, cx, cy):
+    def __init__(self, width, height, kind, k1, k2, cx, cy, circle=None):
         self.width, self.height = int(width), int(height)
         self.kind, self.k1, self.k2, self.cx, self.cy = kind, float(k1), float(k2), float(cx), float(cy)
+        self.circle = tuple(float(v) for v in circle) if circle is not None else None
 
     @classmethod
     def load(cls, path):
         d = json.loads(open(path).read())
         m = d["model"]
-        return cls(d["width"], d["height"], m["type"], m["k1"], m["k2"], m["cx"], m["cy"])
+        c = m.get("circle")
+        circle = (c["x"], c["y"], c["r"]) if c else None
+        return cls(d["width"], d["height"], m["type"], m["k1"], m["k2"], m["cx"], m["cy"], circle)
 
     @classmethod
-    def from_normalized(cls, kind, p1, p2, cx, cy, width, height):
-        """The normalised parameters of the paper's eq. (13) / (15), as the README describes p1, p2."""
-        r2 = corner_distance(cx, cy, width, height) / 2.0
+    def from_normalized(cls, kind, p1, p2, cx, cy, width, height, circle=None):
+        """The normalised parameters of the paper's eq. (13) / (15), as the README describes p1, p2
+        (at the furthest point of the image circle, for a model that has one)."""
+        r2 = domain_radius(cx, cy, width, height, circle) / 2.0
         s = r2 * r2
         if kind == "polynomial":
             k1, k2 = (p1 - 16 * p2) / (-12 * s), (4 * p2 - p1) / (-12 * s * s)
         else:
             a1, a2 = p1 / (1 + p1), p2 / (1 + p2)
             k1, k2 = (-a1 + 16 * a2) / (-12 * s), (-4 * a2 + a1) / (-12 * s * s)
-        return cls(width, height, kind, k1, k2, cx, cy)
+        return cls(width, height, kind, k1, k2, cx, cy, circle)
 
     def json(self):
-        return {"width": self.width, "height": self.height,
-                "model": {"type": self.kind, "k1": self.k1, "k2": self.k2, "cx": self.cx, "cy": self.cy}}
+        m = {"type": self.kind, "k1": self.k1, "k2": self.k2, "cx": self.cx, "cy": self.cy}
+        if self.circle is not None:
+            m["circle"] = dict(zip("xyr", self.circle))
+        return {"width": self.width, "height": self.height, "model": m}
+
+    def inside(self, pts):
+        """Which distorted points (N, 2) lie in the picture: in the image circle, if any."""
+        pts = np.asarray(pts, dtype=np.float64)
+        if self.circle is None:
+            return np.ones(len(pts), dtype=bool)
+        x, y, r = self.circle
+        return np.hypot(pts[:, 0] - x, pts[:, 1] - y) <= r
+
+    def grid(self):
+        """The grid the exports' stated residuals use, inside the picture."""
+        g = grid(self.width, self.height)
+        return g[self.inside(g)]
 
     @property
     def c(self):
@@ -58,7 +80,7 @@ class Model:
         return self.c + v * self.factor((v * v).sum(axis=1))[:, None]
 
     def r_max(self):
-        return corner_distance(self.cx, self.cy, self.width, self.height)
+        return domain_radius(self.cx, self.cy, self.width, self.height, self.circle)
 
     def distort(self, pts):
         """Undistorted pixels (N, 2) to distorted ones (the inverse, by bisection on [0, r1]);
@@ -84,6 +106,11 @@ class Model:
         s = []
         for e in ends:
             e = np.array([e])
+            if self.circle is not None and not self.inside(e)[0]:
+                # Outside the image circle: pulled onto it, towards its centre (README).
+                x, y, r = self.circle
+                d = e[0] - [x, y]
+                e = np.array([[x, y] + d * (r / np.linalg.norm(d))])
             r = np.linalg.norm(e[0] - self.c)
             if r > 0:
                 s.append(np.linalg.norm(self.undistort(e)[0] - self.c) / r)
@@ -93,6 +120,14 @@ class Model:
 def corner_distance(cx, cy, width, height):
     w, h = width - 1, height - 1
     return math.hypot(max(abs(cx), abs(w - cx)), max(abs(cy), abs(h - cy)))
+
+
+def domain_radius(cx, cy, width, height, circle):
+    corner = corner_distance(cx, cy, width, height)
+    if circle is None:
+        return corner
+    x, y, r = circle
+    return min(corner, math.hypot(cx - x, cy - y) + r)
 
 
 def grid(width, height, nx=61, ny=41):

@@ -25,7 +25,7 @@ def test_colmap_both_ways(model_file, tmp_path):
     if m.kind == "division" and m.k2 == 0:
         assert name == "SIMPLE_DIVISION" and "exact" in e.files[path]
     f, cx, cy = cam.focal_length_x, cam.principal_point_x - 0.5, cam.principal_point_y - 0.5
-    pd = grid(m.width, m.height)
+    pd = m.grid()
     pu = m.undistort(pd)
     # Forward: our undistorted points, as camera rays, projected by COLMAP.
     rays = np.stack([(pu[:, 0] - cx) / f, (pu[:, 1] - cy) / f, np.ones(len(pu))], axis=1)

@@ -61,11 +61,16 @@ def test_nona_renders_the_project_to_the_stated_residual(model_file, tmp_path):
     q = np.stack(np.mgrid[0:h:3, 0:w:3][::-1], axis=-1).reshape(-1, 2).astype(np.float64)
     u = q - shift
     ours = np.stack([bilinear(sx, u), bilinear(sy, u)], axis=1)
+    # Only where the four STMap samples around u all have a source (no blend with the -1 of an
+    # empty pixel: a fisheye's corrected circle has a long such edge).
+    whole = bilinear((s >= 0).astype(np.float64), u) > 1 - 1e-9
     qi = q.astype(int)
     theirs = np.stack([src_x[qi[:, 1], qi[:, 0]], src_y[qi[:, 1], qi[:, 0]]], axis=1)
     # Where both have a source well inside the input (away from the ramp's clamped border).
     ok = (alpha[qi[:, 1], qi[:, 0]] > 0.99) & (ours[:, 0] > 1) & (ours[:, 1] > 1) & (ours[:, 0] < w - 2) & (ours[:, 1] < h - 2)
     ok &= (u[:, 0] >= 1) & (u[:, 1] >= 1) & (u[:, 0] <= w - 2) & (u[:, 1] <= h - 2)
+    # And inside the picture (a fisheye's image circle), where the fit and its residual are.
+    ok &= m.inside(ours) & whole
     assert ok.mean() > 0.3, ok.mean()
     d = np.linalg.norm(ours[ok] - theirs[ok], axis=1)
     print(f"{model_file.name}: nona vs straighten: max {d.max():.4g} px, RMS {np.sqrt((d * d).mean()):.4g} px (stated forward max {st['forward_max']}), {ok.sum()} pixels")

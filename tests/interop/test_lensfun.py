@@ -33,7 +33,7 @@ def test_lensfun_loads_and_holds_the_stated_residual(model_file, tmp_path):
     s = float(re.search(r"scaled by (\S+)\)", text).group(1))
     m = e.model
     ic = np.array([(m.width - 1) / 2, (m.height - 1) / 2])
-    pd = grid(m.width, m.height)
+    pd = m.grid()
     pu = m.undistort(pd)
     # Forward: Lensfun's correction takes each corrected pixel to its source.
     fwd = apply(modifier(xml, m.width, m.height, False), ic + s * (pu - ic))
@@ -48,8 +48,10 @@ def test_lensfun_loads_and_holds_the_stated_residual(model_file, tmp_path):
     imax, irms, bad = err(und, pu)
     print(f"{model_file.name}: Lensfun forward {fmax:.4g} px, reverse max {imax:.4g} px RMS {irms:.4g} px (stated {st['inverse_max']:.4g}), {bad} failed")
     assert bad == 0
-    if "not increasing" in text:
-        # The file says so: Lensfun's reverse Newton cannot invert a folding curve.
+    if "not increasing" in text or "does not converge" in text:
+        # The file says so: Lensfun's reverse Newton cannot invert a folding curve, nor, in its
+        # six steps, a strong one (a fisheye's).
         assert "WARNING" in text and "Lensfun's reverse" in text
+        assert imax > 1.0, f"{model_file.name}: the file warns, yet Lensfun's reverse holds to {imax:.4g} px"
         return
     within(imax, st["inverse_max"] + slack / s, f"{model_file.name} Lensfun reverse")

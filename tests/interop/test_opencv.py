@@ -38,6 +38,7 @@ def frame_sources(m, size):
     q = grid(w, h)
     src = m.distort(q)
     ok = np.isfinite(src).all(axis=1) & (src[:, 0] >= 0) & (src[:, 1] >= 0) & (src[:, 0] <= w - 1) & (src[:, 1] <= h - 1)
+    ok &= m.inside(np.nan_to_num(src, nan=-1e9))
     return q[ok].astype(np.float64), src[ok]
 
 
@@ -53,7 +54,7 @@ def test_opencv_pinhole_both_ways(model_file, tmp_path):
 
     # Forward: the undistorted positions of the grid, projected, come back to the grid; and
     # initUndistortRectifyMap's map (newCameraMatrix = K) matches our source of each pixel.
-    pd = grid(m.width, m.height)
+    pd = m.grid()
     fmax1, _, bad = err(project(K, D, m.undistort(pd)), pd)
     assert bad == 0
     q, src = frame_sources(m, size)
@@ -90,7 +91,7 @@ def test_opencv_fisheye_both_ways_or_refused(model_file, tmp_path):
     st = e.stated("_opencv_fisheye.yaml")
     K, D, n, size = load(path)
     f, cx, cy = K[0, 0], K[0, 2], K[1, 2]
-    pd = grid(m.width, m.height)
+    pd = m.grid()
     pu = m.undistort(pd)
     norm = ((pu - [cx, cy]) / f).reshape(-1, 1, 2)
     back = cv2.fisheye.distortPoints(norm, K, D).reshape(-1, 2)
