@@ -103,8 +103,7 @@ impl RemapPlan {
     /// Largest scale at which every output pixel has a source inside the input.
     fn fill_scale(&self, model: &DistortionModel) -> f64 {
         let (w, h) = (f64::from(self.in_size.0.max(1) - 1), f64::from(self.in_size.1.max(1) - 1));
-        let in_circle = |p: DVec2| model.circle.is_none_or(|c| (p - DVec2::new(c.x, c.y)).length() <= c.r + 1e-9);
-        let inside = |p: DVec2| p.x >= -1e-9 && p.y >= -1e-9 && p.x <= w + 1e-9 && p.y <= h + 1e-9 && in_circle(p);
+        let inside = |p: DVec2| p.x >= -1e-9 && p.y >= -1e-9 && p.x <= w + 1e-9 && p.y <= h + 1e-9 && model.in_domain(p.x, p.y, 1e-9);
         let boundary = self.frame_boundary(512);
         let ok = |s: f64| {
             boundary.iter().all(|&u| {

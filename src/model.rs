@@ -188,6 +188,12 @@ impl DistortionModel {
         DistortionModel { circle, ..self }
     }
 
+    /// Whether the distorted point `(x, y)` is in the model's domain: inside its image circle
+    /// (within `margin` pixels beyond the rim), or anywhere without one.
+    pub fn in_domain(&self, x: f64, y: f64, margin: f64) -> bool {
+        self.circle.is_none_or(|c| (x - c.x).hypot(y - c.y) <= c.r + margin)
+    }
+
     /// Build a model from the normalised parameters (p1, p2) of eq. (13) (polynomial) or
     /// eq. (15) (division). r₁ is the distance from the centre to the furthest image corner and
     /// r₂ = r₁/2. For division, p1 and p2 must be greater than −1.

@@ -99,19 +99,14 @@ impl Acc {
 /// one (the black surround of a circular fisheye is not part of the picture, and the model is
 /// not defined there).
 fn grid(model: &DistortionModel, width: u32, height: u32) -> impl Iterator<Item = DVec2> {
-    let circle = model.circle;
-    frame_grid(width, height).filter(move |p| in_circle(circle, *p))
+    let m = *model;
+    frame_grid(width, height).filter(move |p| m.in_domain(p.x, p.y, 0.0))
 }
 
 /// A 61 × 41 grid over a `width`×`height` frame's pixel centres.
 fn frame_grid(width: u32, height: u32) -> impl Iterator<Item = DVec2> {
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
     (0..=40).flat_map(move |j| (0..=60).map(move |i| DVec2::new(w * f64::from(i) / 60.0, h * f64::from(j) / 40.0)))
-}
-
-/// Whether `p` lies in `circle` (always, without one).
-fn in_circle(circle: Option<crate::model::ImageCircle>, p: DVec2) -> bool {
-    circle.is_none_or(|c| (p - DVec2::new(c.x, c.y)).length() <= c.r)
 }
 
 /// Apply a radial map about `centre` to `p`.
@@ -142,7 +137,7 @@ pub(super) fn forward(model: &DistortionModel, width: u32, height: u32, centre: 
     // Image remaps evaluate the map at whole output pixels.
     for u in frame_grid(width, height).map(|u| u.round()) {
         let Some(src) = radially(u, c, |r| model.inverse_radial(r, r, 0.0, r1)) else { continue };
-        if !(src.x >= 0.0 && src.y >= 0.0 && src.x <= w && src.y <= h && in_circle(model.circle, src)) {
+        if !(src.x >= 0.0 && src.y >= 0.0 && src.x <= w && src.y <= h && model.in_domain(src.x, src.y, 0.0)) {
             continue;
         }
         let back = radially(u, centre, |r| Some(distort(r)));

@@ -28,7 +28,7 @@ pub(super) fn stmap(model: &DistortionModel, width: u32, height: u32, opts: &Exp
     // is not defined.
     let mut redistort = image::Rgb32FImage::new(width, height);
     for (x, y, px) in redistort.enumerate_pixels_mut() {
-        if model.circle.is_some_and(|c| (f64::from(x) - c.x).hypot(f64::from(y) - c.y) > c.r) {
+        if !model.in_domain(f64::from(x), f64::from(y), 0.0) {
             *px = image::Rgb([-1.0, -1.0, 0.0]);
             continue;
         }
