@@ -1,0 +1,151 @@
+"""CI check of the real-camera benchmark: straighten on three views of each camera, scored against
+truth.json, and the scorer's own self-test.
+
+    STRAIGHTEN_BIN=target/release/straighten /tmp/realcam-venv/bin/python -m pytest tests/realcam -q
+
+The views are ones straighten gets right today; each must stay under its camera's bound on the
+board-area field RMS (px), about twice today's worst of the three. The gate is disabled
+(`--max-uncertainty inf`): this checks accuracy, and the default gate refuses every opencv_left
+view today.
+"""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import score
+import truth
+from field import ROOT, ModelMap
+
+BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "straighten"))
+# camera: (views, bound on board_rms px). Today (/tmp/straighten-base): opencv_left 0.22, 0.42,
+# 0.49 px; wide1280 1.74, 1.70, 1.88 px; fisheye640 1.93, 1.93, 1.04 px.
+SUBSET = {
+    "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 1.0),
+    "wide1280": (["012.jpg", "017.jpg", "018.jpg"], 4.0),
+    "fisheye640": (
+        ["04E6768321D0_07-27-2015_10-59-57.jpg", "04E6768321D0_07-27-2015_11-10-18.jpg", "04E6768321D0_07-27-2015_11-11-47.jpg"],
+        4.0,
+    ),
+}
+FLOOR_PX = 0.05  # the best division model scores at most this
+IDENTITY_PX = 2.0  # no correction scores at least this (today 2.8, 11.8, 18.0 px)
+
+
+@pytest.fixture(scope="module")
+def cams():
+    return score.load_truth()
+
+
+@pytest.fixture(scope="module")
+def estimates(tmp_path_factory):
+    """{(camera, view): the JSON line straighten prints for the view}."""
+    assert BIN.exists(), f"{BIN} missing: cargo build --release first (or set STRAIGHTEN_BIN)"
+    entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
+    out = {}
+    for name, (views, _) in SUBSET.items():
+        paths = [ROOT / entries[name]["folder"] / v for v in views]
+        p = subprocess.run(
+            [str(BIN), "estimate", "--json", "-q", "--max-uncertainty", "inf", *map(str, paths)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert p.returncode in (0, 1), p.stderr
+        by_input = {Path(o["input"]).resolve(): o for o in map(json.loads, p.stdout.splitlines())}
+        out.update({(name, v.name): by_input.get(v.resolve()) for v in paths})
+    return out
+
+
+@pytest.mark.parametrize("camera,view", [(c, v) for c, (views, _) in SUBSET.items() for v in views])
+def test_view(cams, estimates, camera, view):
+    obj = estimates[(camera, view)]
+    assert obj is not None, "no output for the view"
+    assert not obj.get("failed"), obj.get("reason")
+    rec = score.score_model(cams[camera], obj, [view])
+    bound = SUBSET[camera][1]
+    assert rec["board_rms"] < bound, f"board-area field RMS {rec['board_rms']:.3f} px (bound {bound} px)"
+
+
+@pytest.mark.parametrize("camera", list(SUBSET))
+def test_scorer_floor(cams, camera):
+    """The division model fitted to the truth (its own least squares, scale and shift free)
+    scores near zero, and the scorer's closed-form alignment finds the fit's own residual."""
+    cam = cams[camera]
+    model, fit_rms, fit_max = truth.fit_division(cam)
+    rec = score.score_model(cam, model, list(cam.views))
+    assert rec["board_rms"] <= FLOOR_PX
+    assert rec["board_rms"] == pytest.approx(fit_rms, rel=1e-6, abs=1e-9)
+    assert rec["board_max"] == pytest.approx(fit_max, rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("camera", list(SUBSET))
+def test_scorer_identity(cams, camera):
+    """No correction scores large, and a refused file is counted as refused."""
+    cam = cams[camera]
+    rec = score.score_model(cam, ModelMap.identity(cam.truth.centre), list(cam.views))
+    assert rec["board_rms"] >= IDENTITY_PX
+    assert rec["strength_est"] == 0.0
+
+
+def test_refused_file(tmp_path, cams):
+    view = next(iter(cams["opencv_left"].views))
+    (tmp_path / f"{Path(view).stem}.json").write_text(json.dumps({"failed": True, "reason": "no lines found"}))
+    records, joint = score.score_dir({"opencv_left": cams["opencv_left"]}, tmp_path)
+    statuses = [r["status"] for r in records]
+    assert statuses[0] == "refused" and records[0]["reason"] == "no lines found"
+    assert set(statuses[1:]) == {"missing"} and joint == []
+    assert score.summarise(records)["refused"] == 1
+
+
+def estimate(camera, view, *extra):
+    """The JSON line straighten prints for one view of `camera` (default gate unless `extra`)."""
+    entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
+    path = ROOT / entries[camera]["folder"] / view
+    assert path.exists(), f"{path} missing (the calibration sets are in ../shared/data/calib)"
+    p = subprocess.run([str(BIN), "estimate", "--json", "-q", *extra, str(path)], capture_output=True, text=True, check=False)
+    assert p.returncode in (0, 1), p.stderr
+    return json.loads(p.stdout.splitlines()[0])
+
+
+def test_a_one_pixel_black_frame_keeps_the_edges(cams):
+    """left06.jpg (every opencv_left view has a one-pixel black frame): was "no edges found"
+    (a circle of radius 8231 px fitted to the frame's dark band); now estimated, near the truth
+    (0.93 px today)."""
+    obj = estimate("opencv_left", "left06.jpg")
+    assert not obj.get("failed"), obj.get("reason")
+    assert score.score_model(cams["opencv_left"], obj, ["left06.jpg"])["board_rms"] < 2.0
+
+
+def test_the_centre_does_not_diverge(cams):
+    """left11.jpg: its centre ran off to (334.5, 9942.8), outside the image (refused even with the
+    gate off); now inside, and the field 1.8 px from the truth."""
+    obj = estimate("opencv_left", "left11.jpg")
+    assert not obj.get("failed"), obj.get("reason")
+    m = obj["model"]
+    assert 0 <= m["cx"] <= 639 and 0 <= m["cy"] <= 479, m
+    assert score.score_model(cams["opencv_left"], obj, ["left11.jpg"])["board_rms"] < 3.0
+
+
+def test_the_optimisation_does_not_stay_at_the_first_slice():
+    """wide1280/002.jpg and 013.jpg: no round of Alg. 5 found more points than the first Hough
+    call, and both returned its one-parameter slice model (k2 = 0, the image centre), bit for
+    bit; now the minimisation of E over that call's lines."""
+    a, b = (estimate("wide1280", v, "--max-uncertainty", "inf")["model"] for v in ("002.jpg", "013.jpg"))
+    assert a != b
+    for m in (a, b):
+        assert m["k2"] != 0 and (m["cx"], m["cy"]) != (639.5, 479.5), m
+
+
+@pytest.mark.parametrize("view", ["left02.jpg", "left03.jpg", "left14.jpg"])
+def test_the_default_gate_accepts_a_weak_distortion_with_an_uncertain_centre(cams, view):
+    """opencv_left: centres uncertain by 17-280 px (over the 2 %-of-diagonal bound) that move the
+    correction by less than 8 px; the gate refused all 13 views, whose ungated median is 1.05 px.
+    It now refuses a centre only when its uncertainty also moves the correction."""
+    obj = estimate("opencv_left", view)
+    assert not obj.get("failed"), obj.get("reason")
+    assert obj["uncertainty"]["centre_px"] > 0.02 * (640**2 + 480**2) ** 0.5
+    assert score.score_model(cams["opencv_left"], obj, [view])["board_rms"] < 1.0
