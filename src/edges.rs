@@ -18,6 +18,23 @@ pub struct EdgePoint {
     pub ty: f32,
     /// Edge orientation stability measure EOSM(p) of §2.1 (0 before cleaning).
     pub eosm: f32,
+    /// Sub-pixel offset of the edge from the pixel centre, x (0 when sub-pixel positions are off:
+    /// [`EdgeParams::subpixel`]). Not in the paper.
+    pub dx: f32,
+    /// Sub-pixel offset, y.
+    pub dy: f32,
+}
+
+impl EdgePoint {
+    /// A point at the centre of pixel (`x`, `y`) with unit tangent (`tx`, `ty`).
+    pub fn at(x: u32, y: u32, tx: f32, ty: f32) -> Self {
+        EdgePoint { x, y, tx, ty, eosm: 0.0, dx: 0.0, dy: 0.0 }
+    }
+
+    /// Where the edge is: the pixel centre plus the sub-pixel offset.
+    pub fn position(&self) -> glam::DVec2 {
+        glam::DVec2::new(f64::from(self.x) + f64::from(self.dx), f64::from(self.y) + f64::from(self.dy))
+    }
 }
 
 /// The edge points of an image, in raster order.
@@ -139,12 +156,35 @@ pub fn percentile(values: &[f32], q: f64) -> f32 {
     *x
 }
 
+/// The sub-pixel position of the edge at pixel `k`, a local maximum of the gradient norm across
+/// the edge (not in the paper, whose edge points are pixel centres): the vertex of the parabola
+/// through the norms at `k` and its two neighbours along the axis nearer the gradient direction
+/// (Devernay's correction of Canny, which is unbiased to a few hundredths of a pixel on straight
+/// edges; the axis rather than the diagonal, as Devernay found more accurate), as an offset
+/// (dx, dy) from the pixel centre, at most half a pixel. (0, 0) where the parabola is flat.
+pub fn subpixel_offset(norm: &[f32], width: usize, k: usize, gx: f32, gy: f32) -> (f32, f32) {
+    let horizontal = gx.abs() >= gy.abs();
+    let step = if horizontal { 1 } else { width };
+    let (a, b, c) = (norm[k - step], norm[k], norm[k + step]);
+    let curvature = a - 2.0 * b + c;
+    if !(curvature < 0.0) {
+        return (0.0, 0.0);
+    }
+    let eta = (0.5 * (a - c) / curvature).clamp(-0.5, 0.5);
+    if horizontal {
+        (eta, 0.0)
+    } else {
+        (0.0, eta)
+    }
+}
+
 const STRONG: u8 = 2;
 const WEAK: u8 = 1;
 
 /// Canny (Alg. 2) from the gradient: percentile thresholds, non-maximum suppression along the
 /// gradient direction quantised to 0°, 45°, 90°, 135°, and hysteresis through 8-connected
-/// neighbours. The outer one-pixel frame is never an edge.
+/// neighbours. The outer one-pixel frame is never an edge. With `params.subpixel`, each point
+/// also gets the sub-pixel position of its edge ([`subpixel_offset`]).
 pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeParams) -> Edges {
     let norm: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
     let mut low = percentile(&norm, params.canny_low);
@@ -214,7 +254,11 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     for (k, &c) in class.iter().enumerate() {
         if c == STRONG {
             let inv = 1.0 / norm[k];
-            edges.points.push(EdgePoint { x: (k % width) as u32, y: (k / width) as u32, tx: -gy[k] * inv, ty: gx[k] * inv, eosm: 0.0 });
+            let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
+            if params.subpixel {
+                (p.dx, p.dy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
+            }
+            edges.points.push(p);
         }
     }
     edges.canny_count = edges.points.len();
@@ -415,5 +459,42 @@ mod tests {
         assert_eq!(percentile(&v, 0.7), 7.0);
         assert_eq!(percentile(&v, 0.0), 0.0);
         assert_eq!(percentile(&v, 0.99), 9.0);
+    }
+
+    /// The sub-pixel offset is the vertex of the parabola through the three norms (closed form),
+    /// along the axis nearer the gradient; and on a blurred step edge at a known sub-pixel
+    /// position, Canny's points land on it to a few hundredths of a pixel.
+    #[test]
+    fn the_subpixel_offset_is_the_parabola_vertex_and_finds_a_step_edge() {
+        // Norms of the parabola n(x) = 10 − (x − 0.3)² at x = −1, 0, 1 (width 3, centre k = 1).
+        let n = |x: f32| 10.0 - (x - 0.3) * (x - 0.3);
+        let norm = [n(-1.0), n(0.0), n(1.0)];
+        let (dx, dy) = subpixel_offset(&norm, 3, 1, 1.0, 0.2);
+        assert!((dx - 0.3).abs() < 1e-5 && dy == 0.0, "({dx}, {dy})");
+        // Vertical gradient: the column through k; a flat profile gives no offset.
+        let column = [n(-1.0), 0.0, 0.0, n(0.0), 0.0, 0.0, n(1.0), 0.0, 0.0];
+        let (dx, dy) = subpixel_offset(&column, 3, 3, 0.1, -1.0);
+        assert!(dx == 0.0 && (dy - 0.3).abs() < 1e-5, "({dx}, {dy})");
+        assert_eq!(subpixel_offset(&[5.0, 5.0, 5.0], 3, 1, 1.0, 0.0), (0.0, 0.0));
+
+        // A vertical step at x = 20.37, area-sampled, then the recursive Gaussian and the gradient.
+        let (w, h) = (48usize, 16usize);
+        let edge = 20.37f32;
+        let data: Vec<f32> = (0..w * h).map(|i| 50.0 + 150.0 * ((i % w) as f32 + 0.5 - edge).clamp(0.0, 1.0)).collect();
+        let params = EdgeParams { subpixel: true, ..Default::default() };
+        let filter = RecursiveGaussian::new(params.gaussian_sigma_px, params.gaussian_iterations());
+        let mut smooth = data;
+        filter.apply(&mut smooth, w, h);
+        let (gx, gy) = gradient(&smooth, w, h);
+        let e = canny(&gx, &gy, w, h, &params);
+        let inner: Vec<&EdgePoint> = e.points.iter().filter(|p| (4..12).contains(&p.y)).collect();
+        assert!(!inner.is_empty());
+        for p in inner {
+            // Pixel i covers [i − ½, i + ½]: the step lies at x = edge.
+            let x = p.position().x;
+            assert!((x - f64::from(edge)).abs() < 0.05, "edge point at x = {x}");
+        }
+        let off = canny(&gx, &gy, w, h, &EdgeParams::default());
+        assert!(off.points.iter().all(|p| p.dx == 0.0 && p.dy == 0.0), "off by default");
     }
 }

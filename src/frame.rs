@@ -154,7 +154,7 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
     if boundary.len() < 32 || bx0 > bx1 {
         return ImageArea::Whole;
     }
-    if let Some(c) = fit_circle(&boundary) {
+    if let Some(c) = fit_circle(&boundary, w, h) {
         return c;
     }
     fit_rectangle(&boundary, (bx0, by0, bx1, by1))
@@ -194,8 +194,13 @@ fn largest_component(surround: &[bool], w: usize, h: usize) -> Vec<bool> {
 
 /// An algebraic (Kåsa) circle through the boundary points, refitted on its inliers (the flood
 /// fill may leak into dark parts of the picture that touch the rim, whose boundary lies inside
-/// the circle), kept if most points are inliers and they fit it well.
-fn fit_circle(points: &[(f64, f64)]) -> Option<ImageArea> {
+/// the circle), kept if most points are inliers, they fit it well, and it is an image circle
+/// of the `w`×`h` frame: its centre inside the frame and its radius below the half-diagonal
+/// (a larger circle leaves no surround outside it). A straight band along one side of the
+/// frame is also fitted well by a circle, one of a radius far larger than the frame: the
+/// one-pixel black frame of OpenCV's calibration views (`opencv_left/left06.jpg`) gave a circle
+/// of radius 8231 px centred 8227 px above the image, outside which every edge point lay.
+fn fit_circle(points: &[(f64, f64)], w: usize, h: usize) -> Option<ImageArea> {
     let mut inliers: Vec<(f64, f64)> = points.to_vec();
     let mut fit = kasa(&inliers)?;
     for _ in 0..4 {
@@ -209,7 +214,9 @@ fn fit_circle(points: &[(f64, f64)]) -> Option<ImageArea> {
     let (cx, cy, radius) = fit;
     let rms = (inliers.iter().map(|&(x, y)| ((x - cx).hypot(y - cy) - radius).powi(2)).sum::<f64>() / inliers.len() as f64).sqrt();
     let share = inliers.len() as f64 / points.len() as f64;
-    (rms <= MAX_FIT_RMS_PX && share >= MIN_RIM_SHARE).then_some(ImageArea::Circle { cx, cy, radius })
+    let (fw, fh) = ((w - 1) as f64, (h - 1) as f64);
+    let in_frame = (0.0..=fw).contains(&cx) && (0.0..=fh).contains(&cy) && radius < 0.5 * fw.hypot(fh);
+    (rms <= MAX_FIT_RMS_PX && share >= MIN_RIM_SHARE && in_frame).then_some(ImageArea::Circle { cx, cy, radius })
 }
 
 /// The least-squares circle x² + y² + D x + E y + F = 0 through `points` (centred for

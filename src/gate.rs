@@ -3,7 +3,11 @@
 //! writes a grotesque correction. The tests, in order: every coefficient finite; the distortion
 //! centre inside the image; the uncertainty ([`crate::uncertainty`]) defined, and its centre and
 //! edge figures within `max_uncertainty_px`, by default 2 % of the image diagonal for the centre
-//! and 30 % for the edge. The edge's default is wider because strong corrections are uncertain
+//! and 30 % for the edge. By default the centre is refused only when its uncertainty also moves
+//! the corrected edge by more than its bound (`Uncertainty::centre_field_px`): the 13 views of
+//! a real 640×480 camera with a weak distortion (`opencv_left/`) have centres uncertain by
+//! 17–280 px that move the correction by less than 8 px, and true field errors of 0.2–2.7 px;
+//! the centre bound alone refused all of them. The edge's default is wider because strong corrections are uncertain
 //! at the corners without being wrong: `examples/building.png`, whose corners move ninefold, has
 //! an edge uncertainty of 12 % of its diagonal (25 % at half its size) and a centre within 1 px of
 //! the authors'. On the
@@ -46,7 +50,18 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, width: 
     let Some(u) = uncertainty else {
         return refuse("uncertainty undefined", f64::NAN, "uncertainty undefined (the lines do not constrain the model)".into());
     };
-    if u.centre_px > centre_bound {
+    // By default a centre is refused as uncertain only if its uncertainty also moves the
+    // correction by more than the bound: a weak distortion hardly depends on its centre. A bound
+    // the caller gives is on the centre itself, as documented for --max-uncertainty.
+    if params.max_uncertainty_px.is_none() {
+        if u.centre_px > centre_bound && u.centre_field_px > centre_bound {
+            return refuse(
+                "centre uncertainty",
+                u.centre_field_px,
+                format!("centre uncertainty {:.1} px moves the correction by {:.1} px (limit {centre_bound:.1} px)", u.centre_px, u.centre_field_px),
+            );
+        }
+    } else if u.centre_px > centre_bound {
         return refuse("centre uncertainty", u.centre_px, format!("centre uncertainty {:.1} px (limit {centre_bound:.1} px)", u.centre_px));
     }
     if u.edge_px > edge_bound {

@@ -213,6 +213,14 @@ struct EstimationArgs {
     /// Keep the distortion centre at the image centre.
     #[arg(long = "no-centre-opt", visible_alias = "no-center-opt")]
     no_centre_opt: bool,
+    /// Locate the edge points to a fraction of a pixel across their edge (default: at pixel
+    /// centres, as the paper).
+    #[arg(long)]
+    subpixel: bool,
+    /// Return the model of the iterative optimisation as the paper does (default: the points
+    /// and lines that model does not straighten are then dropped and E minimised once more).
+    #[arg(long)]
+    no_trim: bool,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
     vote_weight: VoteWeightArg,
@@ -359,6 +367,12 @@ impl EstimationArgs {
         };
         if self.no_centre_opt {
             p.solver.centre = straighten::CentreStrategy::Fixed;
+        }
+        if self.subpixel {
+            p.edges.subpixel = true;
+        }
+        if self.no_trim {
+            p.solver.trim = false;
         }
         p.max_uncertainty_px = self.max_uncertainty;
         p

@@ -64,6 +64,10 @@ pub fn iterative_optimisation(
     let mut earlier_points = num_points;
     let mut fails = 0;
     let mut rounds = 0;
+    // Whether a round's model was kept, and the first minimisation (of the first Hough call's
+    // lines), for the fallback below.
+    let mut kept_a_round = false;
+    let mut first_minimisation: Option<Minimisation> = None;
     let grew = |now: usize, then: usize| now as f64 > then as f64 * (1.0 + s.growth_tolerance);
     // Alg. 5 goes on while the count grew by more than TOL in the last round, or fewer than
     // three rounds failed. The count of one round is noisy (a line is captured or not), so one
@@ -77,6 +81,9 @@ pub fn iterative_optimisation(
         let m: Minimisation = minimise(&previous_model, &flat(&lines), width, height, s.centre, s);
         report.newton_iterations += m.iterations;
         previous_model = m.model;
+        if first_minimisation.is_none() {
+            first_minimisation = Some(m);
+        }
         let t = Instant::now();
         let refinement = HoughCall { initial: previous_model, kind: params.model, slices: &[0.0], params: &params.hough, width, height };
         let found: Vec<Vec<LinePoints>> = sets.iter().map(|e| hough::hough(&e.points, &refinement, voter).map(|r| r.lines)).collect::<Result<_>>()?;
@@ -97,6 +104,7 @@ pub fn iterative_optimisation(
             best_points = local;
             best_model = previous_model;
             final_error = m.energy;
+            kept_a_round = true;
         }
         if local <= next_points {
             fails += 1;
@@ -106,7 +114,122 @@ pub fn iterative_optimisation(
         next_points = local;
         lines = found;
     }
+    // No round found more points than the first Hough call (whose count comes from another
+    // selection of lines, over 31 slices): Alg. 5 returns that call's one-parameter slice model,
+    // k2 = 0 and the centre at the image centre, fitted to nothing. We return the minimisation
+    // of E over that call's lines instead, with those lines: the model those lines ask for. On
+    // `wide1280/002.jpg` and `013.jpg` every round found 1–7 % fewer points than the first call
+    // and both returned the same slice model, bit for bit. Not in the paper.
+    if let (false, Some(m)) = (kept_a_round, first_minimisation) {
+        if m.energy.is_finite() && m.energy < final_error {
+            best_model = m.model;
+            final_error = m.energy;
+        }
+    }
+    if s.trim {
+        if let Some((model, lines, energy)) = trimmed_refinement(&best_model, &best_lines, width, height, s) {
+            return Ok(Optimised { model, lines, rounds, energy });
+        }
+    }
     Ok(Optimised { model: best_model, lines: best_lines, rounds, energy: final_error })
+}
+
+/// Passes of [`trimmed_refinement`]. Three passes were measured too: a little better on the
+/// real cameras (median 2.31 px against 2.42), but the centre of a sparse rendered scene
+/// (sparse-div-1024, p1 2.5) drifted by 1.4 px, its field max 2.7 → 24 px.
+const TRIM_PASSES: usize = 1;
+/// A point further than this many robust standard deviations from its line is trimmed.
+const TRIM_POINT_SIGMAS: f64 = 3.0;
+/// A line whose RMS residual is over this many times the median line's is trimmed.
+const TRIM_LINE_RATIO: f64 = 3.0;
+/// A trimmed line keeps at least this many points (Alg. 17's MIN_POINTS_IN_LINE), or goes.
+const TRIM_MIN_POINTS: usize = 20;
+
+/// A robust end to Alg. 5 (not in the paper): the Hough transform captures every edge point
+/// within 3 px of a line, and takes for lines some curves that are not straight in the world;
+/// both pull E's minimum. Each pass ([`TRIM_PASSES`]) corrects the lines with the current model, drops the points
+/// further than 3 robust σ (1.4826 · the median absolute residual) from their line's
+/// total-least-squares fit and the lines whose RMS residual is over three times the median
+/// line's, and minimises E again over what is left (the centre as `s.centre` says). `None`
+/// when too little is left or a pass fails (the model of Alg. 5 then stands).
+pub fn trimmed_refinement(model: &DistortionModel, lines: &[Vec<LinePoints>], width: u32, height: u32, s: &SolverParams) -> Option<(DistortionModel, Vec<Vec<LinePoints>>, f64)> {
+    let mut model = *model;
+    let mut kept: Vec<Vec<LinePoints>> = lines.to_vec();
+    let mut energy = f64::NAN;
+    for _ in 0..TRIM_PASSES {
+        let trimmed = trim_lines(&kept, &model)?;
+        let flat: Vec<LinePoints> = trimmed.iter().flatten().cloned().collect();
+        if flat.len() < 2 {
+            return None;
+        }
+        let m = minimise(&model, &flat, width, height, s.centre, s);
+        if !m.energy.is_finite() || !m.model.is_invertible(width, height) {
+            return None;
+        }
+        (model, energy) = (m.model, m.energy);
+        kept = trimmed;
+    }
+    Some((model, kept, energy))
+}
+
+/// One trimming of [`trimmed_refinement`]: `lines` corrected with `model`, their outlying points
+/// and curved lines dropped; the points kept are corrected again with `model`.
+fn trim_lines(lines: &[Vec<LinePoints>], model: &DistortionModel) -> Option<Vec<Vec<LinePoints>>> {
+    use crate::lines::LineEquation;
+    use glam::DVec2;
+    // Residuals of every line, as corrected by the model.
+    let fitted: Vec<Vec<(Vec<f64>, f64)>> = lines
+        .iter()
+        .map(|set| {
+            set.iter()
+                .map(|l| {
+                    let pts: Vec<DVec2> = l.original.iter().map(|p| DVec2::from(model.undistort(p.x, p.y))).collect();
+                    match LineEquation::fit(pts.iter().copied()) {
+                        Some((eq, _)) if pts.len() >= 3 => {
+                            let r: Vec<f64> = pts.iter().map(|&p| eq.eval(p)).collect();
+                            let rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt();
+                            (r, rms)
+                        }
+                        _ => (Vec::new(), f64::INFINITY),
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut abs: Vec<f64> = fitted.iter().flatten().flat_map(|(r, _)| r.iter().map(|v| v.abs())).filter(|v| v.is_finite()).collect();
+    let mut rms: Vec<f64> = fitted.iter().flatten().map(|&(_, q)| q).filter(|v| v.is_finite()).collect();
+    if abs.is_empty() || rms.is_empty() {
+        return None;
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let point_bound = TRIM_POINT_SIGMAS * 1.4826 * median(&mut abs);
+    let line_bound = TRIM_LINE_RATIO * median(&mut rms);
+    let out: Vec<Vec<LinePoints>> = lines
+        .iter()
+        .zip(&fitted)
+        .map(|(set, fits)| {
+            set.iter()
+                .zip(fits)
+                .filter(|(_, (_, q))| *q <= line_bound)
+                .filter_map(|(l, (r, _))| {
+                    let keep: Vec<bool> = r.iter().map(|v| v.abs() <= point_bound).collect();
+                    if keep.iter().filter(|&&k| k).count() < TRIM_MIN_POINTS {
+                        return None;
+                    }
+                    let pick = |v: &[DVec2]| -> Vec<DVec2> { v.iter().zip(&keep).filter(|(_, &k)| k).map(|(p, _)| *p).collect() };
+                    let original = pick(&l.original);
+                    let tangents = if l.tangents.len() == keep.len() { pick(&l.tangents) } else { Vec::new() };
+                    let corrected: Vec<DVec2> = original.iter().map(|p| DVec2::from(model.undistort(p.x, p.y))).collect();
+                    let equation = LineEquation::fit(corrected.iter().copied()).map(|(e, _)| e);
+                    Some(LinePoints { equation, original, corrected, tangents })
+                })
+                .collect()
+        })
+        .collect();
+    Some(out)
 }
 
 /// One minimisation of Alg. 5 (Alg. 7), the centre handled as `strategy` says.

@@ -22,11 +22,17 @@ pub struct EdgeParams {
     pub min_low_threshold: f64,
     /// Floor of the high threshold (the authors' code: 4).
     pub min_high_threshold: f64,
+    /// Locate each edge point to a fraction of a pixel across its edge
+    /// ([`crate::edges::subpixel_offset`]). Not in the paper, whose edge points are pixel
+    /// centres. Default off: on the real-camera benchmark (`docs/accuracy.md`) it cut the
+    /// fisheye's median field error from 3.4 to 3.0 px (worst 15.9 to 4.8 px) but raised the two
+    /// other cameras' (1.05 to 1.55 px, 2.93 to 3.49 px).
+    pub subpixel: bool,
 }
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        EdgeParams { gaussian_sigma_px: 2.0, canny_low: 0.7, canny_high: 0.8, min_low_threshold: 2.0, min_high_threshold: 4.0 }
+        EdgeParams { gaussian_sigma_px: 2.0, canny_low: 0.7, canny_high: 0.8, min_low_threshold: 2.0, min_high_threshold: 4.0, subpixel: false }
     }
 }
 
@@ -210,6 +216,13 @@ pub struct SolverParams {
     /// rounds (one stalled round in a steady climb does not end it). Not in the paper; default
     /// on.
     pub two_round_growth: bool,
+    /// After Alg. 5, trim the points and lines that the model does not straighten (points more
+    /// than 3 robust σ from their line, lines whose RMS is over 3 times the median line's: a
+    /// cable, an arc, a corner) and minimise E once more over what is left
+    /// ([`crate::optimise::trimmed_refinement`]). Not in the paper. Default on: on the
+    /// real-camera benchmark it brings the median field error from 2.66 to 2.42 px, on the
+    /// rendered one from 0.251 to 0.148 px (`docs/accuracy.md`).
+    pub trim: bool,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -226,6 +239,7 @@ impl Default for SolverParams {
             growth_tolerance: 1e-2,
             max_fails: 3,
             two_round_growth: true,
+            trim: true,
             max_rounds: 50,
         }
     }

@@ -40,6 +40,14 @@ pub struct Uncertainty {
     /// Standard error of the corrected position of the farthest image corner, after the best
     /// scale and shift of the field, with the field at the input's size.
     pub edge_px: f64,
+    /// The part of `edge_px` that the centre's uncertainty alone causes (the centre block of the
+    /// covariance propagated to the same corrected position; 0 when the centre was fixed): what
+    /// a weakly constrained centre does to the correction. A weak distortion hardly depends on
+    /// its centre, so a centre uncertain by tens of pixels may move the corrected image by less
+    /// than one (`opencv_left/`: centre σ 17–280 px, this figure below 8 px, the true field error
+    /// 0.2–2.7 px). The gate tests this, not `centre_px`. Not in the JSON.
+    #[serde(skip)]
+    pub centre_field_px: f64,
 }
 
 /// The statistical covariance covers the noise of the edge points only, not the bias of their
@@ -190,21 +198,27 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     // from the centre over the grid made equal to the input's).
     let (rin, rout) = grid.iter().zip(&base).fold((0.0, 0.0), |(a, b), (&p, &q)| (a + p.distance(c), b + q.distance(c)));
     let to_input = if rout > 0.0 { rin / rout } else { 1.0 };
-    let spread = |cov: &[Vec<f64>]| -> (f64, f64) {
-        let centre = if n == 4 { (cov[2][2] + cov[3][3]).max(0.0).sqrt() } else { 0.0 };
+    // The field's variance at the edge point from the variables `vars` (indices into `active`).
+    let field_sd = |cov: &[Vec<f64>], vars: &[usize]| -> f64 {
         let mut var = 0.0;
-        for a in 0..n {
-            for b in 0..n {
+        for &a in vars {
+            for &b in vars {
                 var += cov[a][b] * aligned[a].dot(aligned[b]);
             }
         }
-        (centre, to_input * var.max(0.0).sqrt())
+        to_input * var.max(0.0).sqrt()
+    };
+    let all: Vec<usize> = (0..n).collect();
+    let centre_vars: &[usize] = if n == 4 { &[2, 3] } else { &[] };
+    let spread = |cov: &[Vec<f64>]| -> (f64, f64, f64) {
+        let centre = if n == 4 { (cov[2][2] + cov[3][3]).max(0.0).sqrt() } else { 0.0 };
+        (centre, field_sd(cov, &all), field_sd(cov, centre_vars))
     };
     let classical: Vec<Vec<f64>> = inv.iter().map(|row| row.iter().map(|v| v * sigma2).collect()).collect();
-    let (c1, e1) = spread(&classical);
-    let (c2, e2) = spread(&sandwich);
-    let u = Uncertainty { centre_px: INFLATION * c1.max(c2), edge_px: INFLATION * e1.max(e2) };
-    (u.centre_px.is_finite() && u.edge_px.is_finite()).then_some(u)
+    let (c1, e1, f1) = spread(&classical);
+    let (c2, e2, f2) = spread(&sandwich);
+    let u = Uncertainty { centre_px: INFLATION * c1.max(c2), edge_px: INFLATION * e1.max(e2), centre_field_px: INFLATION * f1.max(f2) };
+    (u.centre_px.is_finite() && u.edge_px.is_finite() && u.centre_field_px.is_finite()).then_some(u)
 }
 
 /// The point of the picture farthest from `centre`: the farthest image corner, or for a

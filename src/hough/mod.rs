@@ -202,7 +202,7 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
     let prepared: Vec<PreparedPoint> = edges
         .iter()
         .map(|e| {
-            let p = DVec2::new(f64::from(e.x), f64::from(e.y));
+            let p = e.position();
             let t = DVec2::new(f64::from(e.tx), f64::from(e.ty));
             let (corrected, mut ct) = correct_point(&initial, p, t);
             if ct.y < 0.0 {

@@ -185,11 +185,32 @@ fn the_rim_of_a_circular_fisheye_is_found_and_its_edges_dropped() {
     let photo = GreyImage::from_image(&image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap_or_else(|e| panic!("{e}")));
     assert_eq!(frame::find_image_area(&photo), ImageArea::Whole);
     // The edge points on and outside the rim go, those inside stay.
-    let pt = |x: u32, y: u32| straighten::edges::EdgePoint { x, y, tx: 1.0, ty: 0.0, eosm: 1.0 };
+    let pt = |x: u32, y: u32| straighten::edges::EdgePoint { eosm: 1.0, ..straighten::edges::EdgePoint::at(x, y, 1.0, 0.0) };
     let area = ImageArea::Circle { cx: 330.3, cy: 296.8, radius: 270.0 };
     let mut points = vec![pt(330, 297), pt(330, 30), pt(330, 20), pt(5, 5), pt(590, 297), pt(605, 297)];
     assert_eq!(frame::drop_rim_points(&mut points, &area, 8.0), 4);
     assert_eq!(points, vec![pt(330, 297), pt(590, 297)]);
+}
+
+/// A one-pixel black frame with a dark band along one side (OpenCV's calibration views,
+/// `opencv_left/left06.jpg`): the band's boundary is a straight line, which a circle of a radius
+/// far larger than the frame also fits; that is no image circle, and the picture stays whole
+/// (it was a circle of radius 8231 px centred above the image, outside which every edge point
+/// lay: "no edges found").
+#[test]
+fn a_thin_frame_with_a_dark_band_is_no_image_circle() {
+    let mut img = fisheye_frame(640, 480, 320.0, 240.0, 1e9);
+    for (i, v) in img.data.iter_mut().enumerate() {
+        let (x, y) = (i % 640, i / 640);
+        if x == 0 || y == 0 || x == 639 || y == 479 {
+            *v = 0.0;
+        } else if y <= 3 {
+            *v = 3.0;
+        }
+    }
+    let found = frame::find_image_area(&img);
+    assert!(!matches!(found, ImageArea::Circle { .. }), "{found:?}");
+    assert!(!found.near_rim(320.0, 240.0, 8.0) && !found.near_rim(320.0, 20.0, 8.0), "the picture is kept: {found:?}");
 }
 
 /// A noisy black surround (sensor or JPEG noise: specks brighter than the tolerance) still gives
