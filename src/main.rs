@@ -29,6 +29,10 @@ Exit status:
   0  every input was processed
   1  at least one input failed (the others were processed; see the summary line)
   2  usage error (bad option or parameter value); nothing was processed
+  130, 143  stopped by SIGINT or SIGTERM: the images in flight are finished, no new input is
+     started, no temporary file is left (a second signal ends the process at once);
+     --skip-existing resumes
+  141  standard output was closed (a closed pipe, e.g. `| head -1`): stopped quietly
 
 Inputs whose lines cannot be found are failures: no corrected image is written for them, and
 with --json their line says \"failed\": true with the reason.";
@@ -465,6 +469,9 @@ fn framing(f: FramingArg) -> Framing {
 
 /// The inputs, listed, their outputs planned (over the whole list), and this shard's kept.
 fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, skip_existing: bool, verb: &'static str) -> Result<Batch, Usage> {
+    if let Some(dir) = output_dir.filter(|d| d.exists() && !d.is_dir()) {
+        return Err(Usage::OutputNotADirectory(dir.to_path_buf()));
+    }
     let spec = input.spec()?;
     let listed = expand(&spec)?;
     // No output may replace an input of the whole batch, this shard's or another's.

@@ -160,6 +160,9 @@ pub enum Usage {
     /// No input at all.
     #[error("no input images given (pass files, directories or --files-from LIST)")]
     NoInputs,
+    /// `-o DIR` names something that exists and is not a directory.
+    #[error("-o {}: exists and is not a directory (the outputs go into a directory)", .0.display())]
+    OutputNotADirectory(std::path::PathBuf),
     /// The `--files-from` list could not be read.
     #[error("{}: {source}", .path.display())]
     List {

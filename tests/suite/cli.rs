@@ -403,7 +403,7 @@ fn help_documents_the_exit_status() {
     let d = tempdir();
     let r = run_in(d.path(), &["--help"], &[]);
     assert_eq!(r.code, 0);
-    assert!(r.stdout.contains("Exit status") && r.stdout.contains("usage error"), "{}", r.stdout);
+    assert!(r.stdout.contains("Exit status") && r.stdout.contains("usage error") && r.stdout.contains("130, 143") && r.stdout.contains("141"), "{}", r.stdout);
 }
 
 /// Without XDG_RUNTIME_DIR the CLI gives Mesa a private runtime directory for the run; it must

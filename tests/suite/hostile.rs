@@ -391,3 +391,23 @@ fn a_huge_file_is_refused_without_reading_it() {
     assert!(err.contains("big.png: file too large"), "{err}");
     assert!(peak < 1_000_000, "read whole: {peak} kB");
 }
+
+/// `-o FILE` where FILE is a regular file: a usage error that says so (was "File exists (os
+/// error 17)" per image), before any image is read; the file is left as it was.
+#[test]
+fn an_output_directory_that_is_a_file_is_a_usage_error() {
+    let d = tempdir();
+    let p = d.path();
+    photo(3).save(p.join("a.png")).unwrap();
+    std::fs::write(p.join("out"), b"not a directory").unwrap();
+    for cmd in ["correct", "apply"] {
+        let args: Vec<&str> = if cmd == "apply" { vec!["apply", "--model", "m.json", "a.png", "-o", "out"] } else { vec!["correct", "a.png", "-o", "out"] };
+        if cmd == "apply" {
+            std::fs::write(p.join("m.json"), br#"{"type":"division","k1":-1e-7,"k2":0,"cx":100,"cy":80}"#).unwrap();
+        }
+        let r = run(p, &args);
+        assert_eq!(r.code, Some(2), "{cmd}: {}", r.stderr);
+        assert!(r.stderr.contains("-o out: exists and is not a directory"), "{cmd}: {}", r.stderr);
+        assert_eq!(std::fs::read(p.join("out")).unwrap(), b"not a directory");
+    }
+}

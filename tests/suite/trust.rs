@@ -244,6 +244,9 @@ fn checker_board_png_is_straightened() {
     let Some(c) = gpu() else { return };
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/checker_board.png");
     let Ok(img) = image::open(path) else {
+        // Under CI a missing input fails the test; elsewhere (a checkout without ../shared) it
+        // is skipped, and says so.
+        assert!(std::env::var_os("CI").is_none(), "{path} is not here (CI is set: ../shared must be present)");
         eprintln!("{path} is not here: skipped");
         return;
     };
