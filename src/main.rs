@@ -473,7 +473,7 @@ fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, sk
         return Err(Usage::OutputNotADirectory(dir.to_path_buf()));
     }
     let spec = input.spec()?;
-    let listed = expand(&spec)?;
+    let listed = expand(&spec, output_dir)?;
     // No output may replace an input of the whole batch, this shard's or another's.
     let inputs = Protected::new(listed.inputs.iter().map(|i| i.path.as_path()));
     let planned: Vec<Planned> = keep_shard(plan(&listed.inputs, output_dir), spec.shard);

@@ -136,7 +136,15 @@ fn stem_of(p: &Path) -> String {
     p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
-fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &mut Vec<Failure>) {
+/// What a directory scan lists: images, not our own outputs, recursively or not, never inside
+/// the output directory (`skip`, canonical): `correct -r . -o fixed` run again must not take
+/// `fixed/a_corrected.png` for an input.
+struct Scan<'a> {
+    recursive: bool,
+    skip: Option<&'a Path>,
+}
+
+fn walk(dir: &Path, rel: &Path, scan: &Scan<'_>, out: &mut Vec<Input>, errors: &mut Vec<Failure>) {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) => {
@@ -150,9 +158,10 @@ fn walk(dir: &Path, rel: &Path, recursive: bool, out: &mut Vec<Input>, errors: &
     let stems: HashSet<String> = entries.iter().filter(|(p, d)| !d && is_image(p)).map(|(p, _)| stem_of(p)).collect();
     for (p, is_dir) in entries {
         if is_dir {
-            if recursive {
+            let is_output = scan.skip.is_some_and(|s| p.canonicalize().is_ok_and(|c| c == s));
+            if scan.recursive && !is_output {
                 let name = p.file_name().map(PathBuf::from).unwrap_or_default();
-                walk(&p, &rel.join(name), true, out, errors);
+                walk(&p, &rel.join(name), scan, out, errors);
             }
         } else if is_image(&p) && !p.is_dir() && !is_own_output(&stem_of(&p), &stems) {
             out.push(Input { path: p, relative_dir: rel.to_path_buf() });
@@ -172,8 +181,11 @@ pub struct Listed {
 }
 
 /// Expand files, directories and `--files-from` (not yet sharded: the names of the outputs are
-/// made from the whole list, so that a shard writes the names an unsharded run would).
-pub fn expand(args: &InputSpec) -> Result<Listed, Usage> {
+/// made from the whole list, so that a shard writes the names an unsharded run would). A
+/// recursive scan does not enter `output_dir`.
+pub fn expand(args: &InputSpec, output_dir: Option<&Path>) -> Result<Listed, Usage> {
+    let skip = output_dir.and_then(|d| d.canonicalize().ok());
+    let scan = Scan { recursive: args.recursive, skip: skip.as_deref() };
     let mut listed: Vec<PathBuf> = args.inputs.clone();
     if let Some(list) = &args.files_from {
         let reader: Box<dyn BufRead> = if list.as_os_str() == "-" {
@@ -198,7 +210,7 @@ pub fn expand(args: &InputSpec) -> Result<Listed, Usage> {
     for p in listed {
         if p.is_dir() {
             let before = found.len();
-            walk(&p, Path::new(""), args.recursive, &mut found, &mut failures);
+            walk(&p, Path::new(""), &scan, &mut found, &mut failures);
             if found.len() == before {
                 failures.push(Failure { path: p, cause: Cause::NoImages { recursive: args.recursive } });
             }

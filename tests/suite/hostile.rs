@@ -411,3 +411,22 @@ fn an_output_directory_that_is_a_file_is_a_usage_error() {
         assert_eq!(std::fs::read(p.join("out")).unwrap(), b"not a directory");
     }
 }
+
+/// `correct -r . -o fixed --skip-existing`, run three times in a folder: the output directory,
+/// inside the scanned tree, is not scanned (it made fixed/fixed/fixed/a_corrected_corrected_corrected.png).
+#[test]
+fn an_output_directory_inside_the_scanned_tree_is_not_scanned() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    photo(4).save(p.join("a.png")).unwrap();
+    for _ in 0..3 {
+        let r = run(p, &["correct", "-r", ".", "-o", "fixed", "--skip-existing"]);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+    }
+    let names = tree(p);
+    assert!(names.iter().any(|n| n.ends_with("fixed/a_corrected.png")), "{names:?}");
+    assert!(!names.iter().any(|n| n.contains("fixed/fixed") || n.contains("_corrected_corrected")), "{names:?}");
+}

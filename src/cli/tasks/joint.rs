@@ -89,7 +89,7 @@ impl JointTask<'_> {
     fn try_run(&self, devices: &dyn Devices, log: &Log) -> Result<ExitCode, CliError> {
         self.params.validate().map_err(Usage::Parameter)?;
         let exports = Exports::new(self.exports, self.correct, log)?;
-        let listed = expand(self.input)?;
+        let listed = expand(self.input, self.output_dir)?;
         for e in &listed.failures {
             log.error(&e.to_string());
         }
