@@ -373,6 +373,18 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     edges.points = kept;
 }
 
+/// The factor that brings 16-bit samples to the 0–255 scale: 255 over the largest value of the
+/// bits the data use (at least 8 of the 16: a 16-bit file holding 12-bit data, 0–4095, as raw
+/// converters and machine-vision cameras write, is scaled by 255/4095, not 1/257). The edge
+/// thresholds' floors (`EdgeParams::min_low_threshold`, 2 and 4 grey levels) and the surround's
+/// tolerance are in grey levels of that scale: a 12-bit picture read as a 16-bit one had
+/// gradients 16 times too small for them ("no edges found").
+fn sixteen_bit_scale(samples: impl Iterator<Item = u16>) -> f32 {
+    let max = samples.max().unwrap_or(0);
+    let bits = (16 - max.leading_zeros()).max(8);
+    255.0 / ((1u32 << bits) - 1) as f32
+}
+
 /// Grey level of an RGB pixel as the authors weight it: 0.3 R + 0.59 G + 0.11 B.
 #[inline]
 pub fn grey(r: f32, g: f32, b: f32) -> f32 {
@@ -398,13 +410,23 @@ impl GreyImage {
         let data = match img {
             image::DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| f32::from(v)).collect(),
             image::DynamicImage::ImageLumaA8(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
-            image::DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect(),
-            image::DynamicImage::ImageLumaA16(g) => g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
+            image::DynamicImage::ImageLuma16(g) => {
+                let k = sixteen_bit_scale(g.as_raw().iter().copied());
+                g.as_raw().iter().map(|&v| f32::from(v) * k).collect()
+            }
+            image::DynamicImage::ImageLumaA16(g) => {
+                let k = sixteen_bit_scale(g.as_raw().iter().step_by(2).copied());
+                g.as_raw().chunks_exact(2).map(|p| f32::from(p[0]) * k).collect()
+            }
             image::DynamicImage::ImageRgb8(c) => c.as_raw().chunks_exact(3).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
             image::DynamicImage::ImageRgba8(c) => c.as_raw().chunks_exact(4).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2]))).collect(),
-            image::DynamicImage::ImageRgb16(c) => c.as_raw().chunks_exact(3).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect(),
+            image::DynamicImage::ImageRgb16(c) => {
+                let k = sixteen_bit_scale(c.as_raw().iter().copied());
+                c.as_raw().chunks_exact(3).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) * k).collect()
+            }
             image::DynamicImage::ImageRgba16(c) => {
-                c.as_raw().chunks_exact(4).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) / 257.0).collect()
+                let k = sixteen_bit_scale(c.as_raw().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+                c.as_raw().chunks_exact(4).map(|p| grey(f32::from(p[0]), f32::from(p[1]), f32::from(p[2])) * k).collect()
             }
             other => {
                 let c = other.to_rgb32f();
@@ -496,5 +518,24 @@ mod tests {
         }
         let off = canny(&gx, &gy, w, h, &EdgeParams::default());
         assert!(off.points.iter().all(|p| p.dx == 0.0 && p.dy == 0.0), "off by default");
+    }
+
+    /// 16-bit samples are scaled by the bits the data use: 12-bit data in a 16-bit file give the
+    /// same grey image as the full-range 16-bit one, and a full-range image is unchanged (1/257).
+    #[test]
+    fn sixteen_bit_data_are_scaled_by_the_bits_they_use() {
+        let full: Vec<u16> = (0..64u32).map(|i| (i * 1040) as u16).chain([65535]).collect();
+        let twelve: Vec<u16> = (0..64u32).map(|i| (i * 65) as u16).chain([4095]).collect();
+        let img = |v: &[u16]| image::DynamicImage::ImageLuma16(image::ImageBuffer::from_raw(v.len() as u32, 1, v.to_vec()).expect("one row"));
+        let (a, b) = (GreyImage::from_image(&img(&full)), GreyImage::from_image(&img(&twelve)));
+        assert_eq!(a.data[64], 255.0);
+        assert_eq!(b.data[64], 255.0);
+        for (x, y) in a.data.iter().zip(&b.data) {
+            assert!((x - y).abs() < 0.1, "{x} {y}");
+        }
+        assert!((a.data[1] - 1040.0 / 257.0).abs() < 1e-4);
+        // Data within 8 bits are not stretched beyond the 8-bit scale.
+        let dark = GreyImage::from_image(&img(&[0, 10, 200]));
+        assert!((dark.data[2] - 200.0).abs() < 1e-4);
     }
 }

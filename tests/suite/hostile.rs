@@ -430,3 +430,30 @@ fn an_output_directory_inside_the_scanned_tree_is_not_scanned() {
     assert!(names.iter().any(|n| n.ends_with("fixed/a_corrected.png")), "{names:?}");
     assert!(!names.iter().any(|n| n.contains("fixed/fixed") || n.contains("_corrected_corrected")), "{names:?}");
 }
+
+/// A 16-bit PNG holding 12-bit data (0–4095, as raw converters write) is estimated like the same
+/// picture at full 16-bit range (was "no edges found": the edge thresholds' floors, in grey
+/// levels, assumed the full range).
+#[test]
+fn twelve_bit_data_in_a_sixteen_bit_png_are_estimated() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    let grey = photo(5).to_luma8();
+    let at = |bits: u32| -> DynamicImage {
+        let max = f64::from((1u32 << bits) - 1);
+        DynamicImage::ImageLuma16(image::ImageBuffer::from_fn(grey.width(), grey.height(), |x, y| {
+            image::Luma([(f64::from(grey.get_pixel(x, y)[0]) / 255.0 * max).round() as u16])
+        }))
+    };
+    at(12).save(p.join("twelve.png")).unwrap();
+    at(16).save(p.join("sixteen.png")).unwrap();
+    let r = run(p, &["estimate", "--json", "twelve.png", "sixteen.png"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let lines: Vec<serde_json::Value> = r.stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let (a, b) = (&lines[0], &lines[1]);
+    assert!(a["lines"].as_u64().unwrap_or(0) >= 10, "{a}");
+    assert!((a["model"]["k1"].as_f64().unwrap() / b["model"]["k1"].as_f64().unwrap() - 1.0).abs() < 0.05, "{a} against {b}");
+}
