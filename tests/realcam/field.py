@@ -16,7 +16,7 @@ from scipy.spatial import ConvexHull
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 TRUTH_JSON = HERE / "truth.json"
-# The cameras of this folder, and those another helper may add under data/ (same fields).
+# The default camera lists: the cameras of this folder and those of data/ (same fields).
 CAMERA_LISTS = (HERE / "cameras.json", HERE / "data" / "cameras.json")
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp"}
 GRID_STEP = 4  # px between the points of the comparison grids
@@ -24,15 +24,15 @@ GRID_STEP = 4  # px between the points of the comparison grids
 UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
 
-def load_cameras(lists=CAMERA_LISTS):
-    """Every camera of the camera lists (default: cameras.json and data/cameras.json, when
-    present): name, folder (relative to the repository root, or absolute), pattern [cols, rows]
-    of inner corners, model ("standard" or "fisheye") and, optionally, exclude: {view file name:
-    why it is left out of the calibration}."""
+def load_cameras(lists=None):
+    """Every camera of the camera lists `lists` (default: cameras.json and data/cameras.json,
+    those present): name, folder (relative to the repository root, or absolute), pattern
+    [cols, rows] of inner corners, model ("standard" or "fisheye") and, optionally, exclude:
+    {view file name: why the view is left out of the calibration}."""
+    paths = [p for p in CAMERA_LISTS if p.exists()] if lists is None else [Path(p) for p in lists]
     cameras = []
-    for path in map(Path, lists):
-        if path.exists():
-            cameras += json.loads(path.read_text())
+    for path in paths:
+        cameras += json.loads(path.read_text())
     names = [c["name"] for c in cameras]
     dupes = {n for n in names if names.count(n) > 1}
     if dupes:

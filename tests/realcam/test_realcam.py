@@ -140,11 +140,12 @@ def test_the_optimisation_does_not_stay_at_the_first_slice():
         assert m["k2"] != 0 and (m["cx"], m["cy"]) != (639.5, 479.5), m
 
 
-@pytest.mark.parametrize("view", ["left02.jpg", "left03.jpg", "left14.jpg"])
+@pytest.mark.parametrize("view", ["left02.jpg", "left04.jpg", "left14.jpg"])
 def test_the_default_gate_accepts_a_weak_distortion_with_an_uncertain_centre(cams, view):
     """opencv_left: centres uncertain by 17-280 px (over the 2 %-of-diagonal bound) that move the
     correction by less than 8 px; the gate refused all 13 views, whose ungated median is 1.05 px.
-    It now refuses a centre only when its uncertainty also moves the correction."""
+    It now refuses a centre only when its uncertainty also moves the correction. (left03.jpg was
+    one of these views until its centre became certain to 9.8 px, under the bound.)"""
     obj = estimate("opencv_left", view)
     assert not obj.get("failed"), obj.get("reason")
     assert obj["uncertainty"]["centre_px"] > 0.02 * (640**2 + 480**2) ** 0.5
