@@ -126,6 +126,9 @@ struct ModelOnly {
     circle: Option<ImageCircle>,
 }
 
+/// The largest image side a model file may record, in pixels (the CLI's bound on sizes).
+pub const MAX_SIDE: u32 = 65_535;
+
 /// Parse a model file: either the JSON of an estimate (with a `"model"` object, and `"width"`
 /// and `"height"`) or a bare model object `{"type", "k1", "k2", "cx", "cy"}`, with the image
 /// circle `"circle": {"x", "y", "r"}` of a circular fisheye if the model has one. p1 and p2, if
@@ -139,8 +142,21 @@ pub fn parse_model(text: &str) -> Result<ModelFile> {
     }
     let (model_value, size) = match obj.get("model") {
         Some(m) => {
-            let w = obj.get("width").and_then(|v| v.as_u64()).and_then(|v| u32::try_from(v).ok());
-            let h = obj.get("height").and_then(|v| v.as_u64()).and_then(|v| u32::try_from(v).ok());
+            // The image size, when recorded, must be one: a whole number of pixels from 1 to
+            // MAX_SIDE each (a width of 0, −5, 1.5 or 2³⁷ was dropped silently by `apply` and
+            // exported as `image_width: 0`).
+            let side = |name: &str| -> Result<Option<u32>> {
+                match obj.get(name) {
+                    None => Ok(None),
+                    Some(v) => v.as_u64().filter(|n| (1..=u64::from(MAX_SIDE)).contains(n)).map(|n| Some(n as u32)).ok_or_else(|| {
+                        bad(format!("{name} {v}: expected a whole number of pixels from 1 to {MAX_SIDE}"))
+                    }),
+                }
+            };
+            let (w, h) = (side("width")?, side("height")?);
+            if w.is_some() != h.is_some() {
+                return Err(bad("width and height: expected both or neither".into()));
+            }
             (m.clone(), w.zip(h))
         }
         None => (value.clone(), None),
@@ -162,6 +178,20 @@ pub fn parse_model(text: &str) -> Result<ModelFile> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A recorded image size must be one (issue 20, item 14): 0, a negative, a fraction or more
+    /// than 65535 pixels is an error naming the key, as is a width without a height.
+    #[test]
+    fn a_recorded_size_must_be_a_size() {
+        let file = |w: &str, h: &str| format!(r#"{{"width": {w}, "height": {h}, "model": {{"type": "division", "k1": -1e-7, "k2": 0, "cx": 50, "cy": 25}}}}"#);
+        assert_eq!(parse_model(&file("100", "50")).map(|m| m.size).ok(), Some(Some((100, 50))));
+        for (w, h, key) in [("0", "50", "width 0"), ("-5", "50", "width -5"), ("1.5", "50", "width 1.5"), ("137438953472", "50", "width 137438953472"), ("100", "65536", "height 65536")] {
+            let e = parse_model(&file(w, h)).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(key) && e.contains("from 1 to 65535"), "{w}x{h}: {e}");
+        }
+        let one = r#"{"width": 100, "model": {"type": "division", "k1": -1e-7, "k2": 0, "cx": 50, "cy": 25}}"#;
+        assert!(parse_model(one).is_err());
+    }
 
     #[test]
     fn model_files_parse_both_shapes_and_reject_bad_ones() {

@@ -17,8 +17,14 @@ extern "C" fn on_signal(signal: libc::c_int) {
 }
 
 /// Catch SIGINT and SIGTERM once: the first asks for a clean stop, a second one (the handler is
-/// reset after the first) ends the process at once.
+/// reset after the first) ends the process at once. SIGXFSZ is ignored: a write past the file
+/// size limit (`ulimit -f`) then fails with EFBIG, reported like any write error with its
+/// file, its temporary file removed, instead of killing the process silently (exit 153).
 pub fn install() {
+    // SAFETY: setting a signal's disposition to SIG_IGN has no handler to be unsafe in.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     for signal in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: a zeroed sigaction with a handler that only stores an atomic; SA_RESETHAND
         // restores the default action after the first delivery, SA_RESTART resumes the

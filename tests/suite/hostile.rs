@@ -457,3 +457,42 @@ fn twelve_bit_data_in_a_sixteen_bit_png_are_estimated() {
     assert!(a["lines"].as_u64().unwrap_or(0) >= 10, "{a}");
     assert!((a["model"]["k1"].as_f64().unwrap() / b["model"]["k1"].as_f64().unwrap() - 1.0).abs() < 0.05, "{a} against {b}");
 }
+
+/// A model file whose recorded size is not one (`"width": 0`, −5, 1.5, 2³⁷): `apply` and
+/// `export` refuse it naming the key, exit 2, nothing written (export wrote `image_width: 0`
+/// with exit 0; apply dropped the size check silently).
+#[test]
+fn a_model_file_with_an_impossible_size_is_refused() {
+    let d = tempdir();
+    let p = d.path();
+    photo(6).save(p.join("a.png")).unwrap();
+    for w in ["0", "-5", "1.5", "137438953472"] {
+        let m = format!(r#"{{"width":{w},"height":240,"model":{{"type":"division","k1":-1e-7,"k2":0,"cx":160,"cy":120}}}}"#);
+        std::fs::write(p.join("m.json"), m).unwrap();
+        for args in [&["apply", "--model", "m.json", "a.png", "-o", "out"][..], &["export", "m.json", "--to", "opencv", "-o", "out"][..]] {
+            let r = run(p, args);
+            assert_eq!(r.code, Some(2), "{args:?} width {w}: {}", r.stderr);
+            assert!(r.stderr.contains(&format!("width {w}")), "{args:?}: {}", r.stderr);
+            assert!(!p.join("out").exists() || tree(&p.join("out")).is_empty(), "{:?}", tree(&p.join("out")));
+        }
+    }
+}
+
+/// Under a file size limit (`ulimit -f 100`: 100 KiB) a corrected image that does not fit is a
+/// write error naming its file, exit 1, no temporary file left (was: killed by SIGXFSZ, exit
+/// 153, nothing on stderr, a `.tmp` left).
+#[test]
+fn a_file_size_limit_is_a_write_error() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png"), p.join("a.png")).unwrap();
+    let script = format!("ulimit -f 100; exec '{}' correct a.png -o out --max-uncertainty inf", BIN);
+    let out = Command::new("bash").arg("-c").arg(&script).current_dir(p).stdin(Stdio::null()).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("a_corrected.png") && stderr.contains("File too large"), "{stderr}");
+    assert!(tree(p).iter().all(|n| !n.ends_with(".tmp")), "{:?}", tree(p));
+}
