@@ -400,14 +400,11 @@ fn an_output_directory_that_is_a_file_is_a_usage_error() {
     let p = d.path();
     photo(3).save(p.join("a.png")).unwrap();
     std::fs::write(p.join("out"), b"not a directory").unwrap();
-    for cmd in ["correct", "apply"] {
-        let args: Vec<&str> = if cmd == "apply" { vec!["apply", "--model", "m.json", "a.png", "-o", "out"] } else { vec!["correct", "a.png", "-o", "out"] };
-        if cmd == "apply" {
-            std::fs::write(p.join("m.json"), br#"{"type":"division","k1":-1e-7,"k2":0,"cx":100,"cy":80}"#).unwrap();
-        }
-        let r = run(p, &args);
-        assert_eq!(r.code, Some(2), "{cmd}: {}", r.stderr);
-        assert!(r.stderr.contains("-o out: exists and is not a directory"), "{cmd}: {}", r.stderr);
+    std::fs::write(p.join("m.json"), br#"{"type":"division","k1":-1e-7,"k2":0,"cx":100,"cy":80}"#).unwrap();
+    for args in [&["correct", "a.png", "-o", "out"][..], &["apply", "--model", "m.json", "a.png", "-o", "out"][..]] {
+        let r = run(p, args);
+        assert_eq!(r.code, Some(2), "{args:?}: {}", r.stderr);
+        assert!(r.stderr.contains("-o out: exists and is not a directory"), "{args:?}: {}", r.stderr);
         assert_eq!(std::fs::read(p.join("out")).unwrap(), b"not a directory");
     }
 }
