@@ -51,8 +51,8 @@ fn stages(c: &mut Criterion) {
             e
         })
     });
-    let mut cleaned = raw.clone();
-    edges::clean(&mut cleaned, &p.clean);
+    // Canny, the cleaning and the image area, as `Corrector::detect_edges` makes them.
+    let cleaned = edges::detect_from_gradient(&grey, &grad.gx, &grad.gy, &p, &mut straighten::Timings::default());
     let (cx, cy) = image_centre(w, h);
     let id = DistortionModel::identity(ModelKind::Division, cx, cy);
     let slices = p.hough.slices();

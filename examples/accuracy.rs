@@ -119,7 +119,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             _ => vec![spec.kind],
         };
         for kind in kinds {
-            let r = accuracy::run(&corrector, &rendered, kind, &params);
+            let r = accuracy::run(&|img, p| corrector.estimate(img, p), &rendered, kind, &params);
             println!("{}", report::line(&r));
             records.push(r);
         }

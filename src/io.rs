@@ -36,15 +36,110 @@ fn decode_error(reason: impl Into<String>) -> Error {
     Error::Decode { reason: reason.into() }
 }
 
-/// Read and decode an image file. See [`decode_bytes`].
-pub fn decode_file(path: &Path) -> Result<Decoded> {
+/// What is read of an image file before deciding whether it is an image.
+const HEADER_BYTES: usize = 4096;
+
+/// What a non-regular file is, in words.
+fn kind_of(t: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() || t.is_char_device() {
+        "a device"
+    } else {
+        "not a file"
+    }
+}
+
+/// One line: runs of white space (a decoder's message may hold newlines) become one space.
+pub fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Open `path` for reading if it is a regular file of at most `max` bytes: a FIFO (which would
+/// block), a device (which would never end: `/dev/zero`) or a socket is refused
+/// ([`Error::NotRegular`]) without being opened, and a directory is a [`Error::Decode`] "is a
+/// directory". Returns the file and its size.
+fn open_regular(path: &Path) -> Result<(std::fs::File, u64)> {
     let meta = std::fs::metadata(path).map_err(|e| decode_error(io_reason(&e)))?;
     if meta.is_dir() {
         return Err(decode_error("is a directory"));
     }
-    let bytes = std::fs::read(path).map_err(|e| decode_error(io_reason(&e)))?;
+    if !meta.is_file() {
+        return Err(Error::NotRegular { kind: kind_of(meta.file_type()) });
+    }
+    let file = std::fs::File::open(path).map_err(|e| decode_error(io_reason(&e)))?;
+    Ok((file, meta.len()))
+}
+
+/// Read and decode an image file, with the checks that keep a batch (or a server) moving: only
+/// regular files are opened, the header is read first (a file that is no image is refused
+/// without reading the rest), files over [`crate::limits::MAX_FILE_BYTES`] are refused
+/// ([`Error::FileTooLarge`]), the decoded size is bounded ([`decode_bytes`]), and every reason is
+/// one line (`truncated` when a JPEG ends in its header). The errors name no file: the caller
+/// prefixes its name.
+pub fn decode_file(path: &Path) -> Result<Decoded> {
+    use std::io::Read;
+    let (mut file, len) = open_regular(path)?;
     let ext = path.extension().and_then(|e| e.to_str());
-    decode_bytes(&bytes, ext)
+    let mut head = Vec::with_capacity(HEADER_BYTES);
+    (&mut file).take(HEADER_BYTES as u64).read_to_end(&mut head).map_err(|e| decode_error(io_reason(&e)))?;
+    let tga = ext.is_some_and(|e| image::ImageFormat::from_extension(e) == Some(image::ImageFormat::Tga));
+    if !head.is_empty() && image::guess_format(&head).is_err() && !tga {
+        // Not an image: the decoder's reason for the header alone is the reason for the file.
+        return match decode_bytes(&head, ext) {
+            Err(Error::Decode { reason }) => Err(decode_error(one_line(&reason))),
+            Err(e) => Err(e),
+            Ok(_) => Err(decode_error("not an image this program can read")),
+        };
+    }
+    let max = crate::limits::MAX_FILE_BYTES;
+    if len > max {
+        return Err(Error::FileTooLarge { bytes: len, max });
+    }
+    let mut bytes = head;
+    // The file may grow while it is read: never past the bound.
+    (&mut file).take(max + 1 - bytes.len() as u64).read_to_end(&mut bytes).map_err(|e| decode_error(io_reason(&e)))?;
+    if bytes.len() as u64 > max {
+        return Err(Error::FileTooLarge { bytes: bytes.len() as u64, max });
+    }
+    decode_bytes(&bytes, ext).map_err(|e| match e {
+        Error::Decode { reason } => {
+            let jpeg = bytes.starts_with(&[0xFF, 0xD8]);
+            let has_scan = bytes.windows(2).any(|w| w == [0xFF, 0xDA]);
+            if jpeg && !has_scan && !reason.starts_with("truncated") {
+                decode_error("truncated JPEG (the file ends before the image data)")
+            } else {
+                decode_error(one_line(&reason))
+            }
+        }
+        other => other,
+    })
+}
+
+/// Read a text file (a model file, a list of files) of at most
+/// [`crate::limits::MAX_TEXT_FILE_BYTES`]: only a regular file is opened, as by [`decode_file`];
+/// a read error is an [`Error::Io`] naming the file; the text must be UTF-8.
+pub fn read_text_file(path: &Path) -> Result<String> {
+    use std::io::Read;
+    let io = |source: std::io::Error| Error::Io { path: path.to_path_buf(), source };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    // A directory gets the system's own error from the read below.
+    if !meta.is_file() && !meta.is_dir() {
+        return Err(Error::NotRegular { kind: kind_of(meta.file_type()) });
+    }
+    let max = crate::limits::MAX_TEXT_FILE_BYTES;
+    if meta.len() > max {
+        return Err(Error::FileTooLarge { bytes: meta.len(), max });
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path).map_err(io)?.take(max + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > max {
+        return Err(Error::FileTooLarge { bytes: bytes.len() as u64, max });
+    }
+    String::from_utf8(bytes).map_err(|_| io(std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8")))
 }
 
 /// The largest decoded image accepted, in bytes: 1 GiB, five times a 24-megapixel 16-bit RGBA
@@ -84,6 +179,11 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     if needed > MAX_DECODED_BYTES {
         let (w, h) = image::ImageDecoder::dimensions(&decoder);
         return Err(decode_error(format!("image too large to decode ({w}x{h} {name} would take {needed} bytes; at most {MAX_DECODED_BYTES})")));
+    }
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
+    let pixels = u64::from(w) * u64::from(h);
+    if pixels > crate::limits::MAX_PIXELS {
+        return Err(decode_error(format!("image too large to decode ({w}x{h} {name} has {pixels} pixels; at most {})", crate::limits::MAX_PIXELS)));
     }
     let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
     let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();

@@ -4,7 +4,8 @@
 //! Santana-Cedrés et al., *An Iterative Optimization Algorithm for Lens Distortion Correction
 //! Using Two-Parameter Models*, IPOL 2016 (doi:10.5201/ipol.2016.130).
 //!
-//! The method (Alg. 1 of the paper) has four stages:
+//! The device-free stages are the [`straighten_core`] crate's, re-exported here under the same
+//! paths. The method (Alg. 1 of the paper) has four stages:
 //!
 //! 1. **Edges** ([`edges`], GPU kernels in [`gpu::edges`]): recursive Gaussian, the paper's
 //!    rotation-invariant gradient, Canny with percentile thresholds, and the edge cleaning of
@@ -32,25 +33,13 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod correct;
-pub mod diagnostics;
-pub mod edges;
-pub mod error;
-pub mod estimate;
-pub mod export;
-pub mod frame;
-pub mod gate;
 pub mod gpu;
-pub mod hough;
 pub mod io;
-pub mod lines;
-pub mod model;
-pub mod optimise;
-pub mod params;
 pub mod pipeline;
-pub mod solver;
-pub mod summary;
-pub mod uncertainty;
+
+// The device-free modules are the `straighten-core` crate's, here under the same paths
+// (`straighten::model` is `straighten_core::model`).
+pub use straighten_core::{correct, diagnostics, edges, error, estimate, export, frame, gate, hough, limits, lines, model, optimise, params, solver, summary, uncertainty};
 
 /// The `image` crate this library takes and returns images of (the same version, re-exported).
 pub use image;

@@ -535,7 +535,14 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Apply(a) => {
             let path = a.model.clone();
-            let text = std::fs::read_to_string(&path).map_err(|e| Usage::ModelUnreadable { path: path.clone(), reason: e.to_string() })?;
+            // Bounded, and only a regular file (a FIFO would block, /dev/zero never end).
+            let text = straighten::io::read_text_file(&path).map_err(|e| Usage::ModelUnreadable {
+                path: path.clone(),
+                reason: match e {
+                    straighten::Error::Io { source, .. } => source.to_string(),
+                    other => other.to_string(),
+                },
+            })?;
             let model = parse_model(&text).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
             if let Some((w, h)) = model.size {
                 model.model.check_invertible(w, h).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
@@ -568,8 +575,8 @@ fn main() -> ExitCode {
     cli::stop::install();
     // -vv: every stage's time, as --timings.
     let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
-    let from_env = std::env::var("WGPU_BACKEND").ok().and_then(|v| Backend::from_str(v.trim(), true).ok());
-    let choice = backend(cli.backend.or(from_env).unwrap_or(Backend::Auto));
+    // `auto` (the default) is the library's choice, WGPU_BACKEND included.
+    let choice = backend(cli.backend.unwrap_or(Backend::Auto));
     let voter = match cli.voter {
         Voter::Auto => straighten::VoterChoice::Auto,
         Voter::Gpu => straighten::VoterChoice::Gpu,

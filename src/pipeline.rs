@@ -13,7 +13,6 @@ pub use crate::edges::GreyImage;
 use crate::edges::{self, Edges, RecursiveGaussian};
 use crate::error::{Error, Result};
 pub use crate::estimate::{estimate_from_edges, estimate_joint_from_edges, Estimate, EstimateReport, JointEstimate, Timings};
-use crate::frame;
 use crate::gpu::edges::EdgeKernels;
 use crate::gpu::hough::GpuHough;
 use crate::gpu::remap::RemapKernels;
@@ -25,7 +24,7 @@ use crate::params::{CorrectParams, EstimateParams};
 static CPU_VOTER: hough::CpuVoter = hough::CpuVoter { max_chunk_cells: 0 };
 
 /// Smallest image side the method accepts (the cleaning and the gradient need a few pixels).
-pub const MIN_SIDE: u32 = 8;
+pub use crate::edges::MIN_SIDE;
 
 /// Estimates and corrects lens distortion with one device, created once.
 ///
@@ -142,37 +141,21 @@ impl Corrector {
         &self.remap
     }
 
-    fn check_image(width: u32, height: u32) -> Result<()> {
-        if width < MIN_SIDE || height < MIN_SIDE {
-            return Err(Error::TooSmall { width, height, min: MIN_SIDE });
-        }
-        Ok(())
-    }
-
     /// Stage 1: Canny and cleaning.
     pub fn detect_edges(&self, grey: &GreyImage, params: &EstimateParams, timings: &mut Timings) -> Result<Edges> {
-        Self::check_image(grey.width, grey.height)?;
+        edges::check_size(grey.width, grey.height)?;
         let t = Instant::now();
         let filter = RecursiveGaussian::new(params.edges.gaussian_sigma_px, params.edges.gaussian_iterations());
         let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
         timings.gradient = t.elapsed();
         timings.gradient_gpu = g.gpu_time;
-        let t = Instant::now();
-        let mut e = edges::canny(&g.gx, &g.gy, grey.width as usize, grey.height as usize, &params.edges);
-        timings.canny = t.elapsed();
-        let t = Instant::now();
-        edges::clean(&mut e, &params.clean);
-        if params.clean.rim_margin_px > 0.0 {
-            let area = frame::find_image_area(grey);
-            e.rim_points = frame::drop_rim_points(&mut e.points, &area, params.clean.rim_margin_px);
-            e.area = area;
-        }
-        timings.cleaning = t.elapsed();
-        Ok(e)
+        Ok(edges::detect_from_gradient(grey, &g.gx, &g.gy, params, timings))
     }
 
     /// Estimate the distortion model of an image (stages 1–3).
     pub fn estimate(&self, image: &DynamicImage, params: &EstimateParams) -> Result<Estimate> {
+        // The bounds first: the grey copy is four bytes a pixel.
+        edges::check_size(image.width(), image.height())?;
         self.estimate_grey(&GreyImage::from_image(image), params)
     }
 
@@ -182,7 +165,13 @@ impl Corrector {
     pub fn estimate_joint(&self, images: &[&DynamicImage], params: &EstimateParams) -> Result<JointEstimate> {
         params.validate()?;
         let mut timings = Timings::default();
-        let edges: Vec<Edges> = images.iter().map(|img| self.detect_edges(&GreyImage::from_image(img), params, &mut timings)).collect::<Result<_>>()?;
+        let edges: Vec<Edges> = images
+            .iter()
+            .map(|img| {
+                edges::check_size(img.width(), img.height())?;
+                self.detect_edges(&GreyImage::from_image(img), params, &mut timings)
+            })
+            .collect::<Result<_>>()?;
         let refs: Vec<&Edges> = edges.iter().collect();
         estimate_joint_from_edges(&refs, params, self.voter(), timings)
     }

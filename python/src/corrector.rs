@@ -15,19 +15,8 @@ use crate::params::{correct_params, estimate_params};
 const ARRAY_INPUT: &str = "<array>";
 
 fn backend(name: &str) -> PyResult<BackendChoice> {
-    // As the CLI: "auto" takes WGPU_BACKEND when it is set.
-    let name = match name {
-        "auto" => std::env::var("WGPU_BACKEND").ok().map(|v| v.trim().to_ascii_lowercase()).filter(|v| !v.is_empty()).unwrap_or_else(|| "auto".into()),
-        other => other.to_string(),
-    };
-    match name.as_str() {
-        "auto" => Ok(BackendChoice::Auto),
-        "vulkan" => Ok(BackendChoice::Vulkan),
-        "gl" => Ok(BackendChoice::Gl),
-        "metal" => Ok(BackendChoice::Metal),
-        "dx12" => Ok(BackendChoice::Dx12),
-        other => Err(errors::param(format!("invalid parameter backend = {other:?}: must be \"auto\", \"vulkan\", \"gl\", \"metal\" or \"dx12\""))),
-    }
+    // The library's names; "auto" is the library's choice (WGPU_BACKEND included), as the CLI's.
+    name.parse().map_err(|_| errors::param(format!("invalid parameter backend = {name:?}: must be \"auto\", \"vulkan\", \"gl\", \"metal\" or \"dx12\"")))
 }
 
 fn voter(name: &str) -> PyResult<VoterChoice> {

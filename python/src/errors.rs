@@ -44,7 +44,7 @@ pub fn prefixed(file: Option<&str>, e: straighten::Error) -> PyErr {
         E::DeviceCreation { .. } => DeviceError::new_err(msg),
         E::Gpu { .. } => GpuError::new_err(msg),
         E::DeviceLost { .. } => DeviceLost::new_err(msg),
-        E::TooLarge { .. } => TooLarge::new_err(msg),
+        E::TooLarge { .. } | E::ImageTooLarge { .. } | E::CorrectionTooLarge { .. } => TooLarge::new_err(msg),
         E::TooSmall { .. } => TooSmall::new_err(msg),
         E::InvalidParameter { .. } => InvalidParameter::new_err(msg),
         E::EstimationFailed { reason } if reason == "no lines found" || reason == "no edges found" => NoLinesFound::new_err(msg),
@@ -52,7 +52,7 @@ pub fn prefixed(file: Option<&str>, e: straighten::Error) -> PyErr {
         E::NotInvertible { .. } => NotInvertible::new_err(msg),
         E::InvalidModel { .. } => InvalidModel::new_err(msg),
         E::Decode { .. } | E::Image(_) => DecodeError::new_err(msg),
-        E::Io { .. } => FileError::new_err(msg),
+        E::Io { .. } | E::NotRegular { .. } | E::FileTooLarge { .. } => FileError::new_err(msg),
         _ => Error::new_err(msg),
     }
 }

@@ -104,6 +104,8 @@ fn from_array(arr: &Bound<'_, PyUntypedArray>) -> PyResult<(DynamicImage, Layout
     let (Ok(w32), Ok(h32)) = (u32::try_from(w), u32::try_from(h)) else {
         return Err(errors::image(format!("the array is too large (shape {shape:?})")));
     };
+    // The library's bound, before the array is copied.
+    straighten::limits::check_pixels(w as u64, h as u64).map_err(errors::to_py)?;
     let dt = arr.dtype();
     let dtype_of = if dt.is_equiv_to(&dtype::<u8>(py)) {
         Dtype::U8

@@ -160,7 +160,11 @@ impl Model {
     #[staticmethod]
     fn load(path: std::path::PathBuf) -> PyResult<Self> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(&path).map_err(|e| errors::FileError::new_err(format!("{name}: {}", straighten::io::io_reason(&e))))?;
+        // Bounded, and only a regular file (a FIFO would block, /dev/zero never end).
+        let text = straighten::io::read_text_file(&path).map_err(|e| match e {
+            straighten::Error::Io { source, .. } => errors::FileError::new_err(format!("{name}: {}", straighten::io::io_reason(&source))),
+            other => errors::prefixed(Some(&name), other),
+        })?;
         let m = parse_model(&text).map_err(|e| errors::prefixed(Some(&name), e))?;
         Ok(Model { model: m.model, size: m.size })
     }

@@ -28,26 +28,11 @@ def cli_path() -> Path:
     return p
 
 
-_ADAPTER = None
-
-
-def _package_adapter() -> str:
-    """The adapter the package's default Corrector runs on (once)."""
-    global _ADAPTER
-    if _ADAPTER is None:
-        import straighten
-
-        _ADAPTER = straighten.Corrector().adapter
-    return _ADAPTER
-
-
 def run_cli(*args, check=True):
-    """Run the CLI; returns the completed process (stdout as text)."""
-    # The CLI on the package's backend: with --backend auto on a machine whose only Vulkan
-    # adapter is a CPU device, the CLI takes GL (bounded memory on long batches), whose bilinear
-    # remap rounds a few samples differently from lavapipe's; the package keeps Vulkan there.
-    backend = ["--backend", "vulkan"] if "Vulkan" in _package_adapter() else []
-    r = subprocess.run([str(cli_path()), "-q", *backend, *map(str, args)], capture_output=True, text=True)
+    """Run the CLI; returns the completed process (stdout as text). Its `--backend auto` and the
+    package's `backend="auto"` are one choice (the library's `GpuContext::new`), so both run on
+    the same adapter (tested in test_errors.py)."""
+    r = subprocess.run([str(cli_path()), "-q", *map(str, args)], capture_output=True, text=True)
     if check and r.returncode != 0:
         raise AssertionError(f"straighten {' '.join(map(str, args))} exited {r.returncode}: {r.stderr}")
     return r

@@ -1,6 +1,7 @@
 """Bad inputs raise the documented exceptions (subclasses of straighten.Error), never a crash."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -156,3 +157,55 @@ def test_bad_corrector_options():
         straighten.Corrector(backend="opengl")
     with pytest.raises(straighten.InvalidParameter, match="voter"):
         straighten.Corrector(voter="fpga")
+
+
+def test_a_near_singular_model_is_refused_not_allocated(corrector):
+    """Issue 20, item 1: these aborted the interpreter (a 51 TB allocation) or grew without bound."""
+    image = np.zeros((712, 1072, 3), np.uint8)
+    singular = straighten.Model("division", -2.420484072367633e-06, 0.0, 535.5, 355.5)
+    with pytest.raises(straighten.TooLarge, match="the correction is too large for a 1072x712 image"):
+        corrector.correct(image, singular)
+    with pytest.raises(straighten.TooLarge, match="the correction is too large for a 64x48 image"):
+        corrector.correct(np.zeros((48, 64), np.uint8), straighten.Model("polynomial", 0.0, 1.0, 0.0, 0.0))
+    with pytest.raises(straighten.TooLarge, match="65535x65535 is too large"):
+        corrector.correct(np.zeros((48, 64), np.uint8), straighten.Model("division", -1e-5, 0.0, 32, 24), output_size=(65535, 65535))
+
+
+def test_an_array_over_the_pixel_bound_is_refused_before_it_is_copied(corrector):
+    """Issue 20, item 2: 40000 x 40000 allocated 6.4 GB, then aborted. (numpy's zeros are not
+    touched until read, so the array itself costs nothing here.)"""
+    with pytest.raises(straighten.TooLarge, match="40000x40000 is too large"):
+        corrector.estimate(np.zeros((40000, 40000), np.uint8))
+
+
+def test_devices_and_fifos_are_refused_without_blocking(corrector, tmp_path):
+    """Issue 20, items 2 and 4: /dev/zero grew to 23 GB, a FIFO blocked forever (SIGINT ignored)."""
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)
+    for path, kind in (("/dev/zero", "a device"), (fifo, "a FIFO")):
+        for call in (straighten.read_image, corrector.estimate, straighten.Model.load):
+            with pytest.raises(straighten.FileError, match=rf"not a regular file \({kind}\)"):
+                call(path)
+
+
+def test_the_package_and_the_cli_take_the_same_adapter(corrector, tmp_path):
+    """Issue 19: the CLI's auto took GL on a machine without a GPU and the package's Vulkan, so
+    their pixels differed. One choice now, WGPU_BACKEND included."""
+    import subprocess
+
+    from helpers import cli_path
+
+    def cli_adapter(env):
+        r = subprocess.run([str(cli_path()), "-v", "estimate", str(EXAMPLE)], capture_output=True, text=True, env=env)
+        line = next((l for l in r.stderr.splitlines() if "adapter: " in l), None)
+        assert line is not None, r.stderr
+        return line
+
+    assert corrector.adapter in cli_adapter(dict(os.environ))
+    env = {k: v for k, v in os.environ.items() if k != "WGPU_BACKEND"}
+    for name in ("vulkan", "gl"):
+        try:
+            mine = straighten.Corrector(backend=name).adapter
+        except straighten.NoAdapter:
+            continue
+        assert mine in cli_adapter({**env, "WGPU_BACKEND": name}), name

@@ -72,32 +72,9 @@ fn cache_file(ctx: &straighten::GpuContext) -> Option<PathBuf> {
     Some(base.join("straighten").join(format!("{key}.bin")))
 }
 
-/// Whether every Vulkan/Metal/DX12 adapter is a CPU device (Mesa's lavapipe): there is one and
-/// no GPU.
-fn only_cpu_adapters() -> bool {
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-    desc.backends = wgpu::Backends::PRIMARY;
-    let adapters = pollster::block_on(wgpu::Instance::new(desc).enumerate_adapters(wgpu::Backends::PRIMARY));
-    !adapters.is_empty() && adapters.iter().all(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
-}
-
-/// The device for `backend`. `auto` on a machine whose only Vulkan adapter runs on the CPU
-/// (lavapipe) takes the GL backend on the same CPU (llvmpipe) when it is there: the same results,
-/// and memory that does not grow with every image (lavapipe keeps about 140 KB an image).
-fn context(backend: BackendChoice) -> Result<straighten::GpuContext, Error> {
-    if backend == BackendChoice::Auto && only_cpu_adapters() {
-        if let Ok(gl) = straighten::GpuContext::new(BackendChoice::Gl) {
-            if gl.is_cpu() {
-                return Ok(gl);
-            }
-        }
-    }
-    straighten::GpuContext::new(backend)
-}
-
 /// A corrector on `backend`, its pipelines built through the cache of earlier runs.
 pub fn make_corrector(backend: BackendChoice, voter: VoterChoice) -> Result<Corrector, Error> {
-    let mut ctx = context(backend)?;
+    let mut ctx = straighten::GpuContext::new(backend)?;
     let file = cache_file(&ctx);
     let data = file.as_ref().and_then(|f| std::fs::read(f).ok());
     ctx.use_pipeline_cache(data.as_deref());

@@ -15,37 +15,6 @@ pub enum Cause {
     /// A directory could not be listed.
     #[error("{0}")]
     ListDirectory(std::io::Error),
-    /// An input that is not a regular file (a FIFO would block the batch).
-    #[error("not a regular file ({kind})")]
-    NotRegular {
-        /// What it is.
-        kind: &'static str,
-    },
-    /// An input file larger than the command line reads.
-    #[error("file too large ({bytes} bytes; at most {max})")]
-    FileTooLarge {
-        /// Its size.
-        bytes: u64,
-        /// The bound.
-        max: u64,
-    },
-    /// A model whose inverse table (Alg. 8) over this image would be larger than any useful
-    /// correction: refused before anything is allocated.
-    #[error("the correction is too large for a {}x{} image: the {kind} model (k1 = {k1:e}, k2 = {k2:e}) moves the furthest corner to a radius of {radius:.3e} pixels (at most {max})", .size.0, .size.1)]
-    TableTooLarge {
-        /// Model type.
-        kind: &'static str,
-        /// First coefficient.
-        k1: f64,
-        /// Second coefficient.
-        k2: f64,
-        /// The image size.
-        size: (u32, u32),
-        /// The undistorted radius of the furthest corner.
-        radius: f64,
-        /// The bound.
-        max: f64,
-    },
     /// A directory given as input holds no image.
     #[error("no images found in this directory{}", if *.recursive { "" } else { " (use --recursive for subdirectories)" })]
     NoImages {

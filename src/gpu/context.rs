@@ -22,6 +22,43 @@ pub enum BackendChoice {
     Dx12,
 }
 
+impl std::str::FromStr for BackendChoice {
+    type Err = Error;
+    /// `auto`, `vulkan`, `gl`, `metal` or `dx12` (any case, surrounding white space ignored): the
+    /// CLI's `--backend`, the Python package's `backend=` and `WGPU_BACKEND`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Ok(BackendChoice::Auto),
+            "vulkan" => Ok(BackendChoice::Vulkan),
+            "gl" => Ok(BackendChoice::Gl),
+            "metal" => Ok(BackendChoice::Metal),
+            "dx12" => Ok(BackendChoice::Dx12),
+            _ => Err(Error::param("backend", s, "must be auto, vulkan, gl, metal or dx12")),
+        }
+    }
+}
+
+impl std::fmt::Display for BackendChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            BackendChoice::Auto => "auto",
+            BackendChoice::Vulkan => "vulkan",
+            BackendChoice::Gl => "gl",
+            BackendChoice::Metal => "metal",
+            BackendChoice::Dx12 => "dx12",
+        })
+    }
+}
+
+/// Whether every Vulkan/Metal/DX12 adapter is a CPU device (Mesa's lavapipe): there is one and
+/// no GPU.
+fn only_cpu_adapters() -> bool {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::PRIMARY;
+    let adapters = pollster::block_on(wgpu::Instance::new(desc).enumerate_adapters(wgpu::Backends::PRIMARY));
+    !adapters.is_empty() && adapters.iter().all(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
+}
+
 impl BackendChoice {
     fn backends(self) -> wgpu::Backends {
         match self {
@@ -55,9 +92,24 @@ pub struct GpuContext {
 
 impl GpuContext {
     /// Find an adapter for `choice`, create a device with the adapter's own limits and return
-    /// the context. With [`BackendChoice::Auto`], the GL backend is tried when no Vulkan, Metal
-    /// or DX12 adapter exists.
+    /// the context: the one choice of every front end (the CLI, the Python package,
+    /// [`crate::Corrector::new`]). [`BackendChoice::Auto`] takes `WGPU_BACKEND` when it is set to
+    /// a backend's name; otherwise, on a machine whose only Vulkan adapter runs on the CPU
+    /// (lavapipe), the GL backend on the same CPU (llvmpipe) when it is there (the same results,
+    /// and memory that does not grow with every image: lavapipe keeps about 140 KB an image);
+    /// otherwise Vulkan, Metal or DX12, and the GL backend when none of them has an adapter.
     pub fn new(choice: BackendChoice) -> Result<Self> {
+        let choice = match choice {
+            BackendChoice::Auto => std::env::var("WGPU_BACKEND").ok().and_then(|v| v.parse().ok()).unwrap_or(BackendChoice::Auto),
+            given => given,
+        };
+        if choice == BackendChoice::Auto && only_cpu_adapters() {
+            if let Ok(gl) = pollster::block_on(Self::new_async(BackendChoice::Gl)) {
+                if gl.is_cpu() {
+                    return Ok(gl);
+                }
+            }
+        }
         pollster::block_on(Self::new_async(choice))
     }
 

@@ -380,6 +380,31 @@ const fn fisheye_in_circle(s: Spec, circle: f64) -> Spec {
     Spec { circle: Some(circle), model_in_circle: true, ..s }
 }
 
+/// The scene of that name (a test's typo panics with the name).
+pub fn named(name: &str) -> Spec {
+    all().into_iter().find(|s| s.name == name).unwrap_or_else(|| panic!("no scene {name}"))
+}
+
+/// Scenes that today's estimator gets right, asserted by the CI subsets (on the device and on
+/// the CPU). The two before the last were grotesque before the steps of issue 9 (the tolerance
+/// rule of Alg. 5 and the pincushion search, docs/accuracy.md); the last, a circular fisheye
+/// whose true model folds the black corners, needs the model to be defined over the image circle.
+pub const EASY: [&str; 9] = [
+    "checker-div-mild-640",
+    "checker-poly-mild-640",
+    "grid-div-mild-640",
+    "grid-poly-mild-640",
+    "facade-poly-mild-640",
+    "pincushion-div-640",
+    "checker-div-strong-640",
+    "pincushion-poly-640",
+    "fisheye-circle-div-1440",
+];
+
+/// Small scenes whose estimate is grotesque (docs/accuracy.md has the figures): the gate must
+/// refuse them.
+pub const KNOWN_HARD: [&str; 1] = ["sparse-div-strong-640"];
+
 /// Every scene of the benchmark.
 pub fn all() -> Vec<Spec> {
     use Category::*;

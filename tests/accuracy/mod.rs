@@ -1,8 +1,9 @@
 //! The accuracy benchmark with ground truth (issue 9): rendered scenes whose distortion is
 //! known, estimated with the library's public API, and scored.
 //!
-//! One copy of the code, included by `examples/accuracy.rs` (the whole benchmark) and by the
-//! test suite's `accuracy` module (a fast subset), each with
+//! One copy of the code, included by `examples/accuracy.rs` (the whole benchmark), by the test
+//! suite's `accuracy` module (a fast subset on the device) and by `straighten-core`'s tests (the
+//! scorer's tests and the subset on the CPU estimator), each with
 //! `#[path = ".../tests/accuracy/mod.rs"] mod accuracy;`.
 //!
 //! * [`scene`]: exact shapes in undistorted coordinates, rendered through the true model by
@@ -23,7 +24,7 @@ use std::time::Instant;
 
 use image::DynamicImage;
 use serde::Serialize;
-use straighten::{Corrector, DistortionModel, EstimateParams, ModelKind};
+use straighten::{DistortionModel, Estimate, EstimateParams, ModelKind};
 
 use catalogue::{Built, Spec};
 use score::{Score, Truth};
@@ -108,13 +109,17 @@ pub struct Record {
     pub estimate_s: f64,
 }
 
+/// An estimator of one image: `straighten::Corrector::estimate` (the GPU path) or
+/// `straighten_core::estimate::estimate_cpu` of its grey levels (the CPU path).
+pub type Estimator<'a> = &'a dyn Fn(&DynamicImage, &EstimateParams) -> straighten::Result<Estimate>;
+
 /// Estimate the distortion of a rendered scene with the given family and score it.
-pub fn run(corrector: &Corrector, r: &Rendered, kind: ModelKind, params: &EstimateParams) -> Record {
+pub fn run(estimate: Estimator, r: &Rendered, kind: ModelKind, params: &EstimateParams) -> Record {
     let spec = &r.built.spec;
     let lines = r.built.scene.lines();
     let params = EstimateParams { model: kind, ..*params };
     let t = Instant::now();
-    let result = corrector.estimate(&r.image, &params);
+    let result = estimate(&r.image, &params);
     let estimate_s = t.elapsed().as_secs_f64();
     let truth = &r.truth;
     let (image_cx, image_cy) = straighten::model::image_centre(spec.width, spec.height);
@@ -156,5 +161,28 @@ pub fn run(corrector: &Corrector, r: &Rendered, kind: ModelKind, params: &Estima
         grotesque,
         render_s: r.render_s,
         estimate_s,
+    }
+}
+
+/// The CI subsets' assertion (device and CPU): every scene of [`catalogue::EASY`] estimated by
+/// `estimate` is accepted, with field RMS ≤ 1 px, field max and centre error ≤ 2 % of the
+/// diagonal, and straightness ≤ 0.25 and a quarter of the uncorrected image's.
+pub fn assert_easy_scenes(estimate: Estimator) {
+    for name in catalogue::EASY {
+        let r = render(&catalogue::named(name));
+        let rec = run(estimate, &r, r.built.spec.kind, &EstimateParams::default());
+        eprintln!("{}", report::line(&rec));
+        let s = rec.score.unwrap_or_else(|| panic!("{name}: refused: {:?}", rec.refused));
+        let diag = r.truth.diagonal();
+        assert!(s.field_rms <= 1.0, "{name}: field RMS {} px", s.field_rms);
+        assert!(s.field_max <= 0.02 * diag, "{name}: field max {} px", s.field_max);
+        assert!(s.centre_error <= 0.02 * diag, "{name}: centre {} px off", s.centre_error);
+        assert!(
+            s.straightness <= 0.25 && s.straightness < rec.straightness_before / 4.0,
+            "{name}: straightness {} (before {})",
+            s.straightness,
+            rec.straightness_before
+        );
+        assert!(!rec.grotesque);
     }
 }

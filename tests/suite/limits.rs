@@ -64,3 +64,75 @@ fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
     assert!(matches!(err, Error::TooLarge { limit_name: "max_compute_workgroups_per_dimension", .. }), "{err:?}");
     assert!(err.to_string().contains(&format!("{w}x{h}")), "{err}");
 }
+
+/// CRC-32 (ISO-HDLC, PNG's) of `bytes`.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
+}
+
+/// A PNG whose header claims `w`×`h` grey pixels (8 bits), with an empty image data stream.
+fn png_header_only(w: u32, h: u32) -> Vec<u8> {
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut chunk = |kind: &[u8], data: &[u8]| {
+        out.extend((data.len() as u32).to_be_bytes());
+        let mut body = kind.to_vec();
+        body.extend(data);
+        out.extend(&body);
+        out.extend(crc32(&body).to_be_bytes());
+    };
+    let mut ihdr = Vec::new();
+    ihdr.extend(w.to_be_bytes());
+    ihdr.extend(h.to_be_bytes());
+    ihdr.extend([8, 0, 0, 0, 0]);
+    chunk(b"IHDR", &ihdr);
+    // An empty zlib stream: the decoder reads the header up to here.
+    chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]);
+    chunk(b"IEND", &[]);
+    out
+}
+
+/// Issue 20, item 3: a 994 KB PNG of 32000×32000 zeros (1.02 GB of grey levels, under the
+/// decoded-bytes bound) reached 5 GB before it was refused, and aborted a batch under `ulimit -v`.
+/// The pixel bound refuses it from its header, in the library (the CLI and Python read through it).
+#[test]
+fn a_decompression_bomb_is_refused_from_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let bomb = dir.path().join("bomb.png");
+    std::fs::write(&bomb, png_header_only(32_000, 32_000)).unwrap();
+    let reason = straighten::io::decode_file(&bomb).unwrap_err().to_string();
+    assert!(reason.contains("too large to decode") && reason.contains("1024000000 pixels"), "{reason}");
+    // Within the bound, the same header is read further (and found to hold no data).
+    std::fs::write(&bomb, png_header_only(64, 64)).unwrap();
+    let reason = straighten::io::decode_file(&bomb).unwrap_err().to_string();
+    assert!(!reason.contains("too large"), "{reason}");
+}
+
+/// Issue 20, items 2 and 4: `/dev/zero` grew until the OOM killer came, a FIFO blocked forever;
+/// both as images and as model files. Only regular files are opened.
+#[test]
+fn devices_and_fifos_are_refused_without_being_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.png");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    for (path, kind) in [(std::path::Path::new("/dev/zero"), "a device"), (fifo.as_path(), "a FIFO")] {
+        let e = straighten::io::decode_file(path).unwrap_err();
+        assert!(matches!(e, Error::NotRegular { .. }) && e.to_string() == format!("not a regular file ({kind})"), "{e}");
+        let e = straighten::io::read_text_file(path).unwrap_err();
+        assert!(matches!(e, Error::NotRegular { .. }), "{e}");
+    }
+    // A text file over the bound is refused by its size; a regular one is read.
+    let big = dir.path().join("big.json");
+    let f = std::fs::File::create(&big).unwrap();
+    f.set_len(straighten::limits::MAX_TEXT_FILE_BYTES + 1).unwrap();
+    assert!(matches!(straighten::io::read_text_file(&big), Err(Error::FileTooLarge { .. })));
+    let small = dir.path().join("m.json");
+    std::fs::write(&small, "{}").unwrap();
+    assert_eq!(straighten::io::read_text_file(&small).unwrap(), "{}");
+}

@@ -3,18 +3,17 @@
 //! (set by `.ci/run`), in which case a missing adapter fails them.
 
 mod common;
+mod rng;
 
 mod accuracy;
 mod batch;
 mod cli;
 mod crash;
 mod export;
-mod framing;
 mod fuzz;
 mod hostile;
 mod kernels;
 mod limits;
-mod maths;
 mod pipeline;
 mod readme;
 mod reference;

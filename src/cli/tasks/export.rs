@@ -50,7 +50,14 @@ impl ExportTask<'_> {
 
     fn try_run(&self, log: &Log) -> Result<Vec<String>, CliError> {
         let path = self.model.to_path_buf();
-        let text = std::fs::read_to_string(&path).map_err(|e| Usage::ModelUnreadable { path: path.clone(), reason: straighten::io::io_reason(&e) })?;
+        // Bounded, and only a regular file (a FIFO would block, /dev/zero never end).
+        let text = straighten::io::read_text_file(&path).map_err(|e| Usage::ModelUnreadable {
+            path: path.clone(),
+            reason: match e {
+                straighten::Error::Io { source, .. } => straighten::io::io_reason(&source),
+                other => other.to_string(),
+            },
+        })?;
         let m = parse_model(&text).map_err(|cause| Usage::Model { path: path.clone(), cause })?;
         let Some((w, h)) = m.size else { return Err(Usage::NoSize { path }.into()) };
         let exports = Exports::new(self.exports, self.correct, log)?;

@@ -26,19 +26,10 @@ use super::write::{remove_stale_temporaries, Protected};
 const MAX_FOCAL_PX: f64 = 1e6;
 const MAX_FOCAL_MM: f64 = 1e4;
 
-/// The largest undistorted radius of an image's furthest corner that a correction may reach, in
-/// pixels: the inverse table (Alg. 8) holds one entry a pixel of it, and a framing scales the
-/// output by it. 2^22 (4 million) is 90 times the corner of the largest image accepted.
-pub const MAX_CORRECTED_RADIUS: f64 = (1u64 << 22) as f64;
-
-/// Refuse a model that moves the furthest corner of a `w`×`h` image beyond
-/// [`MAX_CORRECTED_RADIUS`], before any table is allocated for it.
+/// Refuse a model whose correction of this image would be larger than any useful one
+/// ([`straighten::limits::check_correction`]), before any table is allocated for it.
 pub fn check_table(model: &DistortionModel, w: u32, h: u32) -> Result<(), Cause> {
-    let radius = model.radial(model.r_max(w, h));
-    if radius.is_finite() && radius.abs() <= MAX_CORRECTED_RADIUS {
-        return Ok(());
-    }
-    Err(Cause::TableTooLarge { kind: model.kind.name(), k1: model.k1, k2: model.k2, size: (w, h), radius, max: MAX_CORRECTED_RADIUS })
+    straighten::limits::check_correction(model, w, h).map_err(Cause::Library)
 }
 
 /// The exports asked for (`--export`, `export --to`).

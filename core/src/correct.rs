@@ -33,11 +33,13 @@ pub struct RemapPlan {
 impl RemapPlan {
     /// Plan the correction of a `width`×`height` image with `model`.
     pub fn new(model: &DistortionModel, width: u32, height: u32, params: &CorrectParams) -> Result<Self> {
-        let lut = model.inverse_lut(width, height)?;
+        crate::limits::check_pixels(width.into(), height.into())?;
         let (ow, oh) = params.output_size.unwrap_or((width, height));
         if ow == 0 || oh == 0 {
             return Err(Error::param("output-size", format!("{ow}x{oh}"), "must be at least 1x1"));
         }
+        crate::limits::check_pixels(ow.into(), oh.into())?;
+        let lut = model.inverse_lut(width, height)?;
         let centre = DVec2::new(model.cx, model.cy);
         // Another output size: the view of the input's size is scaled to cover the output and
         // cropped to it (the larger of the two ratios), so `authors` and `same` show nothing

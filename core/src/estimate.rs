@@ -243,3 +243,14 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     report.timings = timings;
     Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })
 }
+
+/// Stages 1–3 of Alg. 1 on the CPU alone, no device: [`crate::edges::detect`] (the CPU twins of
+/// the edge kernels), then [`estimate_from_edges`] with the CPU voter. The same stages and
+/// parameters as `straighten::Corrector::estimate`; its figures may differ from the GPU path's in
+/// the last bits of the gradient.
+pub fn estimate_cpu(grey: &crate::edges::GreyImage, params: &EstimateParams) -> Result<Estimate> {
+    params.validate()?;
+    let mut timings = Timings::default();
+    let edges = crate::edges::detect(grey, params, &mut timings)?;
+    estimate_from_edges(&edges, params, &hough::CpuVoter::default(), timings)
+}

@@ -1,8 +1,62 @@
 //! Stage 1 on the CPU: Canny's thresholds, non-maximum suppression and hysteresis (Alg. 2) on the
-//! gradient computed by the GPU, and the edge cleaning of Alg. 3. Also the CPU twins of the two
-//! GPU kernels of this stage (recursive Gaussian and gradient), used by the tests.
+//! gradient (computed by the GPU in `straighten`, or by the CPU twins here), and the edge cleaning
+//! of Alg. 3. The CPU twins of the two GPU kernels of this stage (recursive Gaussian and
+//! gradient) are tested against the kernels; [`detect`] runs the whole stage on the CPU and
+//! [`detect_from_gradient`] everything after the gradient, for every front end.
 
-use crate::params::{CleanParams, EdgeParams};
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::estimate::Timings;
+use crate::params::{CleanParams, EdgeParams, EstimateParams};
+
+/// The smallest side (pixels) of an image that stage 1 takes.
+pub const MIN_SIDE: u32 = 8;
+
+/// Refuse an image with a side under [`MIN_SIDE`] pixels, or with more than
+/// [`crate::limits::MAX_PIXELS`].
+pub fn check_size(width: u32, height: u32) -> Result<()> {
+    if width < MIN_SIDE || height < MIN_SIDE {
+        return Err(Error::TooSmall { width, height, min: MIN_SIDE });
+    }
+    crate::limits::check_pixels(width.into(), height.into())
+}
+
+/// Stage 1 after the gradient (`gx`, `gy` of the smoothed `grey`): Canny (Alg. 2), the
+/// cleaning (Alg. 3) and, when `params.clean.rim_margin_px > 0`, the image area inside a constant
+/// surround with the edge points on its rim dropped ([`crate::frame`]). Adds its times to
+/// `timings.canny` and `timings.cleaning`.
+pub fn detect_from_gradient(grey: &GreyImage, gx: &[f32], gy: &[f32], params: &EstimateParams, timings: &mut Timings) -> Edges {
+    let t = Instant::now();
+    let mut e = canny(gx, gy, grey.width as usize, grey.height as usize, &params.edges);
+    timings.canny = t.elapsed();
+    let t = Instant::now();
+    clean(&mut e, &params.clean);
+    if params.clean.rim_margin_px > 0.0 {
+        let area = crate::frame::find_image_area(grey);
+        e.rim_points = crate::frame::drop_rim_points(&mut e.points, &area, params.clean.rim_margin_px);
+        e.area = area;
+    }
+    timings.cleaning = t.elapsed();
+    e
+}
+
+/// Stage 1 on the CPU: the recursive Gaussian and the gradient (the CPU twins of the kernels),
+/// then [`detect_from_gradient`]. Refuses an image smaller than [`MIN_SIDE`].
+pub fn detect(grey: &GreyImage, params: &EstimateParams, timings: &mut Timings) -> Result<Edges> {
+    check_size(grey.width, grey.height)?;
+    let (w, h) = (grey.width as usize, grey.height as usize);
+    if grey.data.len() != w * h {
+        return Err(Error::param("grey image", grey.data.len(), "holds a number of grey levels other than width x height"));
+    }
+    let t = Instant::now();
+    let filter = RecursiveGaussian::new(params.edges.gaussian_sigma_px, params.edges.gaussian_iterations());
+    let mut smooth = grey.data.clone();
+    filter.apply(&mut smooth, w, h);
+    let (gx, gy) = gradient(&smooth, w, h);
+    timings.gradient = t.elapsed();
+    Ok(detect_from_gradient(grey, &gx, &gy, params, timings))
+}
 
 /// One edge point.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -314,6 +314,7 @@ impl DistortionModel {
     ///
     /// Fails when the model is not invertible over the image.
     pub fn inverse_lut(&self, width: u32, height: u32) -> Result<InverseLut> {
+        crate::limits::check_correction(self, width, height)?;
         self.check_invertible(width, height)?;
         let r1 = self.r_max(width, height);
         let r_hat_max = self.radial(r1);

@@ -36,7 +36,7 @@ use crate::model::{DistortionModel, ModelKind};
 use crate::params::HoughParams;
 
 /// Something that votes distortion slices and returns their candidate cells: the GPU
-/// ([`crate::gpu::hough::GpuHough`]) or the CPU twin ([`CpuVoter`]).
+/// (`straighten::gpu::hough::GpuHough`) or the CPU twin ([`CpuVoter`]).
 pub trait HoughVoter {
     /// Vote every slice (`slices[i]` holds the points of slice i) and return the peaks of each
     /// slice (`[i]`) with `score > min_score`, sorted by (angle, distance).

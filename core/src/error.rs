@@ -61,6 +61,52 @@ pub enum Error {
         /// What this image would need.
         needed: u64,
     },
+    /// The image (or the corrected output) has more pixels than
+    /// [`crate::limits::MAX_PIXELS`]: refused before anything of its size is allocated.
+    #[error("image of {width}x{height} is too large ({pixels} pixels; at most {max})")]
+    ImageTooLarge {
+        /// Width in pixels.
+        width: u64,
+        /// Height in pixels.
+        height: u64,
+        /// Width × height.
+        pixels: u64,
+        /// The bound.
+        max: u64,
+    },
+    /// A model whose inverse table (Alg. 8) over this image would be larger than any useful
+    /// correction ([`crate::limits::check_correction`]): refused before anything is allocated.
+    #[error("the correction is too large for a {width}x{height} image: the {kind} model (k1 = {k1:e}, k2 = {k2:e}) moves the furthest corner to a radius of {radius:.3e} pixels (at most {max})")]
+    CorrectionTooLarge {
+        /// Model type.
+        kind: &'static str,
+        /// First coefficient.
+        k1: f64,
+        /// Second coefficient.
+        k2: f64,
+        /// Image width.
+        width: u32,
+        /// Image height.
+        height: u32,
+        /// The undistorted radius of the furthest corner.
+        radius: f64,
+        /// The bound.
+        max: f64,
+    },
+    /// A file to read is not a regular file (a FIFO would block, a device would never end).
+    #[error("not a regular file ({kind})")]
+    NotRegular {
+        /// What it is: "a FIFO", "a socket", "a device", "not a file".
+        kind: &'static str,
+    },
+    /// A file to read is larger than the bound for its kind ([`crate::limits`]).
+    #[error("file too large ({bytes} bytes; at most {max})")]
+    FileTooLarge {
+        /// Its size.
+        bytes: u64,
+        /// The bound.
+        max: u64,
+    },
     /// The image is too small to hold any line.
     #[error("image of {width}x{height} is too small (at least {min}x{min} pixels are needed)")]
     TooSmall {
@@ -141,12 +187,12 @@ pub enum Error {
 
 impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
-    pub(crate) fn param(name: &'static str, value: impl ToString, reason: &'static str) -> Self {
+    pub fn param(name: &'static str, value: impl ToString, reason: &'static str) -> Self {
         Error::InvalidParameter { name, value: value.to_string(), reason }
     }
 
     /// Shorthand for [`Error::EstimationFailed`].
-    pub(crate) fn failed(reason: impl Into<String>) -> Self {
+    pub fn failed(reason: impl Into<String>) -> Self {
         Error::EstimationFailed { reason: reason.into() }
     }
 }
