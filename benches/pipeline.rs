@@ -99,7 +99,7 @@ fn stages(c: &mut Criterion) {
         })
     });
     for voter in [VoterChoice::Auto, VoterChoice::Gpu] {
-        let c2 = Corrector::new().unwrap().with_voter(voter);
+        let c2 = Corrector::new().and_then(|c| c.with_voter(voter)).unwrap();
         g.bench_function(BenchmarkId::new("estimate", format!("{voter:?}").to_lowercase()), |b| b.iter(|| c2.estimate(&img, &p).unwrap()));
     }
     g.bench_function("correct", |b| b.iter(|| corrector.correct(&img, &est.model, &CorrectParams::default()).unwrap()));

@@ -9,11 +9,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Mutex;
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand};
 
-use straighten::params::{Framing, Interpolation, VoteWeight};
+use straighten::export::ExportFormat;
+use straighten::params::{Framing, HoughParams, Interpolation, VoteWeight};
 use straighten::summary::parse_model;
-use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind};
+use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind, VoterChoice};
 
 use cli::engine::{Devices, Gpu};
 use cli::error::{CliError, Usage};
@@ -53,25 +54,18 @@ struct Cli {
     /// Which wgpu backend to use (auto tries Vulkan/Metal/DX12, then GL). Default: auto, or
     /// WGPU_BACKEND (vulkan, gl, metal, dx12) when set.
     #[arg(long, value_enum, global = true)]
-    backend: Option<Backend>,
+    backend: Option<BackendChoice>,
     /// Print the wall time of each stage of each image on stderr.
     #[arg(long, global = true)]
     timings: bool,
     /// Where the Hough transform votes: auto (GPU kernels on a GPU, the native CPU voter on a
     /// CPU adapter such as lavapipe), gpu or cpu. All give the same result.
-    #[arg(long, value_enum, default_value_t = Voter::Auto, global = true)]
-    voter: Voter,
+    #[arg(long, value_enum, default_value_t = VoterChoice::default(), global = true)]
+    voter: VoterChoice,
     /// Images processed at the same time (default 3; large images wait for room: at most about
     /// 26 megapixels are in flight).
     #[arg(short, long, global = true, value_parser = clap::value_parser!(u16).range(1..=64))]
     jobs: Option<u16>,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum Voter {
-    Auto,
-    Gpu,
-    Cpu,
 }
 
 #[derive(Subcommand, Debug)]
@@ -96,37 +90,13 @@ enum Command {
 struct ExportOpts {
     /// Also export the model for these tools (repeatable).
     #[arg(long = "export", value_enum, value_name = "FORMAT")]
-    export: Vec<ExportFormatArg>,
+    export: Vec<ExportFormat>,
     /// Focal length in pixels for the pinhole exports (default: 1.2 x the larger side).
     #[arg(long, value_name = "PX")]
     focal: Option<f64>,
     /// Focal length of the lens in millimetres, for the Lensfun entry.
     #[arg(long, value_name = "MM")]
     focal_mm: Option<f64>,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum ExportFormatArg {
-    Stmap,
-    Colmap,
-    Opencv,
-    OpencvFisheye,
-    Lensfun,
-    Hugin,
-}
-
-impl ExportFormatArg {
-    fn format(self) -> straighten::export::ExportFormat {
-        use straighten::export::ExportFormat as F;
-        match self {
-            ExportFormatArg::Stmap => F::Stmap,
-            ExportFormatArg::Colmap => F::Colmap,
-            ExportFormatArg::Opencv => F::Opencv,
-            ExportFormatArg::OpencvFisheye => F::OpencvFisheye,
-            ExportFormatArg::Lensfun => F::Lensfun,
-            ExportFormatArg::Hugin => F::Hugin,
-        }
-    }
 }
 
 #[derive(Args, Debug)]
@@ -137,7 +107,7 @@ struct ExportArgs {
     model: PathBuf,
     /// Target format (repeatable).
     #[arg(long = "to", value_enum, required = true, value_name = "FORMAT")]
-    to: Vec<ExportFormatArg>,
+    to: Vec<ExportFormat>,
     /// Write the files in this directory instead of next to the model file.
     #[arg(short = 'o', long, value_name = "DIR")]
     output_dir: Option<PathBuf>,
@@ -158,8 +128,8 @@ struct ExportArgs {
 #[derive(Args, Debug, Clone, Copy)]
 struct StmapFrame {
     /// Framing of the corrected image the STMaps refer to.
-    #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
-    framing: FramingArg,
+    #[arg(long, value_enum, default_value_t = CorrectParams::default().framing)]
+    framing: Framing,
     /// Size of the corrected image the STMaps refer to, WxH (default: the input's).
     #[arg(long, value_name = "WxH")]
     output_size: Option<cli::inputs::Size>,
@@ -167,7 +137,7 @@ struct StmapFrame {
 
 impl StmapFrame {
     fn correct_params(self) -> CorrectParams {
-        CorrectParams { framing: framing(self.framing), output_size: self.output_size.map(|s| (s.width, s.height)), ..CorrectParams::default() }
+        CorrectParams { framing: self.framing, output_size: self.output_size.map(|s| (s.width, s.height)), ..CorrectParams::default() }
     }
 }
 
@@ -194,8 +164,8 @@ struct InputArgs {
 #[derive(Args, Debug, Clone)]
 struct EstimationArgs {
     /// Distortion model to estimate.
-    #[arg(long = "model", value_enum, default_value_t = ModelArg::Division)]
-    model: ModelArg,
+    #[arg(long = "model", value_enum, default_value_t = EstimateParams::default().model)]
+    model: ModelKind,
     /// High Canny threshold, a percentile of the gradient norm in (0, 1).
     #[arg(long, default_value_t = 0.8, allow_negative_numbers = true)]
     canny_high: f64,
@@ -226,8 +196,8 @@ struct EstimationArgs {
     #[arg(long)]
     no_trim: bool,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
-    #[arg(long, value_enum, default_value_t = VoteWeightArg::DistanceAndAngle)]
-    vote_weight: VoteWeightArg,
+    #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
+    vote_weight: VoteWeight,
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
     /// (default: 2 % of the image diagonal for the centre, 30 % for the edge; `inf` disables it).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
@@ -246,11 +216,11 @@ struct OutputArgs {
     #[arg(long, conflicts_with = "force")]
     skip_existing: bool,
     /// How the corrected image fills the frame.
-    #[arg(long, value_enum, default_value_t = FramingArg::Authors)]
-    framing: FramingArg,
+    #[arg(long, value_enum, default_value_t = CorrectParams::default().framing)]
+    framing: Framing,
     /// Resampling filter.
-    #[arg(long, value_enum, default_value_t = InterpolationArg::Bilinear)]
-    interpolation: InterpolationArg,
+    #[arg(long, value_enum, default_value_t = CorrectParams::default().interpolation)]
+    interpolation: Interpolation,
     /// Size of the corrected image, WxH (default: the input's).
     #[arg(long, value_name = "WxH")]
     output_size: Option<cli::inputs::Size>,
@@ -316,59 +286,17 @@ struct ApplyArgs {
     json: bool,
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum Backend {
-    Auto,
-    Vulkan,
-    Gl,
-    Metal,
-    Dx12,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum ModelArg {
-    Division,
-    Polynomial,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum VoteWeightArg {
-    DistanceAndAngle,
-    Distance,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum FramingArg {
-    Authors,
-    Same,
-    Fit,
-    Fill,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum InterpolationArg {
-    Bilinear,
-    Bicubic,
-    Lanczos3,
-}
-
 impl EstimationArgs {
     fn params(&self) -> EstimateParams {
         let mut p = EstimateParams::default();
-        p.model = match self.model {
-            ModelArg::Division => ModelKind::Division,
-            ModelArg::Polynomial => ModelKind::Polynomial,
-        };
+        p.model = self.model;
         p.edges.canny_high = self.canny_high;
         p.edges.canny_low = self.canny_low;
         p.hough.p_min = self.p_min;
         p.hough.p_max = self.p_max;
         p.hough.max_distance_px = self.max_distance;
         p.hough.max_angle_deg = self.max_angle;
-        p.hough.vote_weight = match self.vote_weight {
-            VoteWeightArg::DistanceAndAngle => VoteWeight::DistanceAndAngle,
-            VoteWeightArg::Distance => VoteWeight::Distance,
-        };
+        p.hough.vote_weight = self.vote_weight;
         if self.no_centre_opt {
             p.solver.centre = straighten::CentreStrategy::Fixed;
         }
@@ -386,24 +314,10 @@ impl EstimationArgs {
 impl OutputArgs {
     fn correct_params(&self) -> CorrectParams {
         CorrectParams {
-            framing: framing(self.framing),
-            interpolation: match self.interpolation {
-                InterpolationArg::Bilinear => Interpolation::Bilinear,
-                InterpolationArg::Bicubic => Interpolation::Bicubic,
-                InterpolationArg::Lanczos3 => Interpolation::Lanczos3,
-            },
+            framing: self.framing,
+            interpolation: self.interpolation,
             output_size: self.output_size.map(|s| (s.width, s.height)),
         }
-    }
-}
-
-fn backend(b: Backend) -> BackendChoice {
-    match b {
-        Backend::Auto => BackendChoice::Auto,
-        Backend::Vulkan => BackendChoice::Vulkan,
-        Backend::Gl => BackendChoice::Gl,
-        Backend::Metal => BackendChoice::Metal,
-        Backend::Dx12 => BackendChoice::Dx12,
     }
 }
 
@@ -454,16 +368,7 @@ impl InputArgs {
 
 impl ExportOpts {
     fn spec(&self) -> ExportSpec {
-        ExportSpec { formats: self.export.iter().map(|f| f.format()).collect(), focal_px: self.focal, focal_mm: self.focal_mm }
-    }
-}
-
-fn framing(f: FramingArg) -> Framing {
-    match f {
-        FramingArg::Authors => Framing::Authors,
-        FramingArg::Same => Framing::Same,
-        FramingArg::Fit => Framing::Fit,
-        FramingArg::Fill => Framing::Fill,
+        ExportSpec { formats: self.export.clone(), focal_px: self.focal, focal_mm: self.focal_mm }
     }
 }
 
@@ -480,19 +385,9 @@ fn batch(input: &InputArgs, output_dir: Option<&std::path::Path>, json: bool, sk
     Ok(Batch { planned, inputs, list_errors: listed.failures, duplicates: listed.duplicates, json, skip_existing, results_on_stdout: false, verb })
 }
 
-/// The most distortion slices of the Hough transform (the library's bound, checked here before
-/// the count can overflow).
-const MAX_SLICES: f64 = 10_000.0;
-
+/// The estimation parameters of the options, checked by the library (every front end the same).
 fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
     let p = e.params();
-    let h = &p.hough;
-    let slices = (h.p_max - h.p_min) / h.p_step;
-    if h.p_step > 0.0 && h.p_max > h.p_min && (slices.is_nan() || slices > MAX_SLICES) {
-        let name = if h.p_max.abs() >= h.p_min.abs() { "p-max" } else { "p-min" };
-        let value = if name == "p-max" { h.p_max } else { h.p_min };
-        return Err(Usage::Range { name, value: value.to_string(), reason: "gives more than 10000 distortion slices (p-max - p-min at most 10000 x p-step)" });
-    }
     p.validate().map_err(Usage::Parameter)?;
     Ok(p)
 }
@@ -517,7 +412,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             let exports = a.exports.spec();
             let task = JointTask {
                 input: &input,
-                params: a.estimation.params(),
+                params: validated(&a.estimation)?,
                 json: a.json,
                 exports: &exports,
                 correct: a.stmap.correct_params(),
@@ -562,7 +457,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         }
         Command::Export(a) => {
             let correct = a.stmap.correct_params();
-            let exports = ExportSpec { formats: a.to.iter().map(|f| f.format()).collect(), focal_px: a.focal, focal_mm: a.focal_mm };
+            let exports = ExportSpec { formats: a.to.clone(), focal_px: a.focal, focal_mm: a.focal_mm };
             ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct }.run(log)
         }
     })
@@ -576,12 +471,8 @@ fn main() -> ExitCode {
     // -vv: every stage's time, as --timings.
     let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
     // `auto` (the default) is the library's choice, WGPU_BACKEND included.
-    let choice = backend(cli.backend.unwrap_or(Backend::Auto));
-    let voter = match cli.voter {
-        Voter::Auto => straighten::VoterChoice::Auto,
-        Voter::Gpu => straighten::VoterChoice::Gpu,
-        Voter::Cpu => straighten::VoterChoice::Cpu,
-    };
+    let choice = cli.backend.unwrap_or_default();
+    let voter = cli.voter;
     let jobs = cli.jobs.map_or(3, usize::from);
     match run(cli.command, &Gpu { backend: choice, voter }, jobs, &log) {
         Ok(code) => code,

@@ -60,6 +60,8 @@ pub enum VoterChoice {
     Cpu,
 }
 
+straighten_core::option_names!(VoterChoice, "voter", { Auto => "auto", Gpu => "gpu", Cpu => "cpu" });
+
 impl Corrector {
     /// Find an adapter ([`BackendChoice::Auto`]) and build the pipelines.
     pub fn new() -> Result<Self> {
@@ -85,13 +87,15 @@ impl Corrector {
         Ok(c)
     }
 
-    /// Choose where the Hough transform votes (default [`VoterChoice::Auto`]).
-    pub fn with_voter(mut self, voter: VoterChoice) -> Self {
+    /// Choose where the Hough transform votes (default [`VoterChoice::Auto`]). Choosing the GPU
+    /// warms its Hough kernels up; an error doing so (the device lost, a driver that cannot run
+    /// them) is returned, not left for the first image.
+    pub fn with_voter(mut self, voter: VoterChoice) -> Result<Self> {
         self.voter = voter;
         if voter == VoterChoice::Gpu {
-            let _ = self.warm_up(true);
+            self.warm_up(true)?;
         }
-        self
+        Ok(self)
     }
 
     /// Dispatch every kernel once on a tiny input (the Hough kernels only when they will be
@@ -246,7 +250,6 @@ impl Corrector {
         dst: &wgpu::TextureView,
         dst_format: wgpu::TextureFormat,
     ) -> Result<()> {
-        self.remap.check_size(plan.out_size.0, plan.out_size.1)?;
         self.remap.encode(encoder, plan, src, src_format, dst, dst_format)
     }
 

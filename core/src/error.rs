@@ -144,6 +144,11 @@ pub enum Error {
         figure: f64,
         /// The whole reason in words, with the figure and the bound.
         reason: String,
+        /// The refused model itself, for a caller who wants to look at it (or use it at its own
+        /// risk): boxed, so that every other error stays small.
+        model: Box<crate::model::DistortionModel>,
+        /// Its uncertainty, when defined.
+        uncertainty: Option<crate::uncertainty::Uncertainty>,
     },
     /// The distortion model is not one-to-one over the image, so it cannot be inverted.
     #[error("the {kind} model (k1 = {k1:e}, k2 = {k2:e}) is not invertible over a {width}x{height} image")]

@@ -35,7 +35,7 @@ pub fn max_uncertainty_px(params: &EstimateParams, width: u32, height: u32) -> (
 
 /// Refuse `model` (with its `uncertainty`) if it fails a test of the gate.
 pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, width: u32, height: u32, params: &EstimateParams) -> Result<()> {
-    let refuse = |test: &'static str, figure: f64, reason: String| Err(Error::Unreliable { test, figure, reason });
+    let refuse = |test: &'static str, figure: f64, reason: String| Err(Error::Unreliable { test, figure, reason, model: Box::new(*model), uncertainty: uncertainty.copied() });
     if ![model.k1, model.k2, model.cx, model.cy].iter().all(|v| v.is_finite()) {
         return refuse("non-finite model", f64::NAN, format!("non-finite model (k1 = {}, k2 = {}, centre ({}, {}))", model.k1, model.k2, model.cx, model.cy));
     }

@@ -43,6 +43,7 @@ pub mod hough;
 pub mod limits;
 pub mod lines;
 pub mod model;
+pub mod names;
 pub mod optimise;
 pub mod params;
 pub mod solver;

@@ -24,21 +24,7 @@ pub enum ModelKind {
     Polynomial,
 }
 
-impl ModelKind {
-    /// The name used in JSON and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            ModelKind::Division => "division",
-            ModelKind::Polynomial => "polynomial",
-        }
-    }
-}
-
-impl std::fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::option_names!(ModelKind, "model", { Division => "division", Polynomial => "polynomial" });
 
 /// The image circle of a circular fisheye, in pixels of the input image: the part of the frame
 /// that holds the picture ([`crate::frame`] finds it). A model that carries one is defined over

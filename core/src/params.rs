@@ -97,6 +97,8 @@ pub enum VoteWeight {
     DistanceAndAngle,
 }
 
+crate::option_names!(VoteWeight, "vote-weight", { DistanceAndAngle => "distance-and-angle", Distance => "distance" });
+
 /// Stage 2, the improved Hough transform (§2.2, Alg. 4, 9–19, Table 5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -282,6 +284,9 @@ fn check_positive(name: &'static str, v: f64) -> Result<()> {
     }
 }
 
+/// The most distortion slices of one Hough call.
+pub const MAX_SLICES: usize = 10_000;
+
 impl EstimateParams {
     /// Check every parameter; the first bad one is reported with the CLI option name.
     pub fn validate(&self) -> Result<()> {
@@ -327,7 +332,13 @@ impl EstimateParams {
         if h.p_step == 0.0 && h.p_max > h.p_min {
             return Err(Error::param("p-step", h.p_step, "must be positive when p-max > p-min"));
         }
-        if h.slice_count() > 10_000 {
+        // Checked in floating point first: (p-max − p-min) / p-step can exceed any count.
+        let slices = (h.p_max - h.p_min) / h.p_step;
+        if h.p_step > 0.0 && h.p_max > h.p_min && (slices.is_nan() || slices > MAX_SLICES as f64) {
+            let (name, value) = if h.p_max.abs() >= h.p_min.abs() { ("p-max", h.p_max) } else { ("p-min", h.p_min) };
+            return Err(Error::param(name, value, "gives more than 10000 distortion slices (p-max - p-min at most 10000 x p-step)"));
+        }
+        if h.slice_count() > MAX_SLICES {
             return Err(Error::param("p-step", h.p_step, "gives more than 10000 distortion slices"));
         }
         check_positive("angle-resolution", h.angle_resolution_deg)?;
@@ -387,6 +398,8 @@ pub enum Framing {
     Fill,
 }
 
+crate::option_names!(Framing, "framing", { Authors => "authors", Same => "same", Fit => "fit", Fill => "fill" });
+
 /// Resampling filter for the correction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -399,6 +412,8 @@ pub enum Interpolation {
     /// Lanczos, 3 lobes.
     Lanczos3,
 }
+
+crate::option_names!(Interpolation, "interpolation", { Bilinear => "bilinear", Bicubic => "bicubic", Lanczos3 => "lanczos3" });
 
 /// Parameters of the correction (stage 4).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]

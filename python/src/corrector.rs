@@ -15,17 +15,12 @@ use crate::params::{correct_params, estimate_params};
 const ARRAY_INPUT: &str = "<array>";
 
 fn backend(name: &str) -> PyResult<BackendChoice> {
-    // The library's names; "auto" is the library's choice (WGPU_BACKEND included), as the CLI's.
-    name.parse().map_err(|_| errors::param(format!("invalid parameter backend = {name:?}: must be \"auto\", \"vulkan\", \"gl\", \"metal\" or \"dx12\"")))
+    // "auto" is the library's choice (WGPU_BACKEND included), as the CLI's.
+    crate::params::choice("backend", name, BackendChoice::ALL)
 }
 
 fn voter(name: &str) -> PyResult<VoterChoice> {
-    match name {
-        "auto" => Ok(VoterChoice::Auto),
-        "gpu" => Ok(VoterChoice::Gpu),
-        "cpu" => Ok(VoterChoice::Cpu),
-        other => Err(errors::param(format!("invalid parameter voter = {other:?}: must be \"auto\", \"gpu\" or \"cpu\""))),
-    }
+    crate::params::choice("voter", name, VoterChoice::ALL)
 }
 
 /// Estimates and corrects lens distortion on one device (GPU, or lavapipe on the CPU), created
@@ -61,7 +56,7 @@ impl Corrector {
     #[pyo3(signature = (backend="auto", voter="auto"))]
     fn new(py: Python<'_>, backend: &str, voter: &str) -> PyResult<Self> {
         let (choice, voter) = (self::backend(backend)?, self::voter(voter)?);
-        let inner = py.detach(|| errors::guarded(|| straighten::Corrector::with_backend(choice).map(|c| c.with_voter(voter)).map_err(errors::to_py)))?;
+        let inner = py.detach(|| errors::guarded(|| straighten::Corrector::with_backend(choice).and_then(|c| c.with_voter(voter)).map_err(errors::to_py)))?;
         Ok(Corrector { inner })
     }
 

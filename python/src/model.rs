@@ -22,11 +22,7 @@ pub struct Model {
 }
 
 pub fn parse_kind(name: &str) -> PyResult<ModelKind> {
-    match name {
-        "division" => Ok(ModelKind::Division),
-        "polynomial" => Ok(ModelKind::Polynomial),
-        other => Err(errors::param(format!("invalid parameter model = {other:?}: must be \"division\" or \"polynomial\""))),
-    }
+    crate::params::choice("model", name, ModelKind::ALL)
 }
 
 /// Smallest u > 0 with a u² + b u + 1 = 0 (infinity if none).

@@ -15,6 +15,12 @@ use crate::model::parse_kind;
 pub const ESTIMATE_OPTIONS: &[&str] =
     &["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "no_centre_opt", "no_center_opt", "vote_weight", "max_uncertainty"];
 
+/// The library's value of an option from its name (the library's `FromStr`: one spelling for
+/// the CLI, the package and the JSON), with the package's message naming every value.
+pub fn choice<T: std::str::FromStr + std::fmt::Display>(param: &str, name: &str, all: &[T]) -> PyResult<T> {
+    name.parse().map_err(|_| errors::param(format!("invalid parameter {param} = {name:?}: must be {}", straighten::names::quoted_choices(all))))
+}
+
 fn number(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
     if v.is_instance_of::<pyo3::types::PyBool>() {
         return Err(errors::param(format!("invalid parameter {name} = {v}: must be a number")));
@@ -46,11 +52,7 @@ pub fn estimate_params(model: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyRes
             "max_uncertainty" => p.max_uncertainty_px = Some(number(&name, &v)?),
             "vote_weight" => {
                 let s: String = v.extract().map_err(|_| errors::param(format!("invalid parameter vote_weight = {v}: must be a string")))?;
-                p.hough.vote_weight = match s.replace('_', "-").as_str() {
-                    "distance-and-angle" => VoteWeight::DistanceAndAngle,
-                    "distance" => VoteWeight::Distance,
-                    _ => return Err(errors::param(format!("invalid parameter vote_weight = {s:?}: must be \"distance-and-angle\" or \"distance\""))),
-                };
+                p.hough.vote_weight = choice("vote_weight", &s.replace('_', "-"), VoteWeight::ALL)?;
             }
             other => {
                 return Err(errors::param(format!("unknown parameter {other:?}: the estimation options are model, {}", ESTIMATE_OPTIONS.join(", "))));
@@ -62,19 +64,8 @@ pub fn estimate_params(model: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyRes
 
 /// `CorrectParams` from the options of `straighten apply`.
 pub fn correct_params(framing: &str, output_size: Option<&Bound<'_, PyAny>>, interpolation: &str) -> PyResult<CorrectParams> {
-    let framing = match framing {
-        "authors" => Framing::Authors,
-        "same" => Framing::Same,
-        "fit" => Framing::Fit,
-        "fill" => Framing::Fill,
-        other => return Err(errors::param(format!("invalid parameter framing = {other:?}: must be \"authors\", \"same\", \"fit\" or \"fill\""))),
-    };
-    let interpolation = match interpolation {
-        "bilinear" => Interpolation::Bilinear,
-        "bicubic" => Interpolation::Bicubic,
-        "lanczos3" => Interpolation::Lanczos3,
-        other => return Err(errors::param(format!("invalid parameter interpolation = {other:?}: must be \"bilinear\", \"bicubic\" or \"lanczos3\""))),
-    };
+    let framing = choice("framing", framing, Framing::ALL)?;
+    let interpolation = choice("interpolation", interpolation, Interpolation::ALL)?;
     // As the CLI's --output-size WxH: 1x1 to 65535x65535.
     let size = |v: &Bound<'_, PyAny>| -> PyResult<(i64, i64)> {
         match v.extract::<Vec<i64>>() {

@@ -97,6 +97,8 @@ def test_nan_parameters(corrector, grey, name):
         ({"vote_weight": "angle"}, "vote_weight"),
         ({"gaussian_sigma": 1.0}, 'unknown parameter "gaussian_sigma"'),
         ({"model": "fisheye"}, "model"),
+        # Issue 20, item 12: was "EstimationFailed: no distortion slice in p = [0, 0]".
+        ({"p_max": 1e20}, "p-max = 100000000000000000000: gives more than 10000 distortion slices"),
     ],
 )
 def test_bad_parameters(corrector, grey, kwargs, match):

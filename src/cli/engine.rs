@@ -78,7 +78,7 @@ pub fn make_corrector(backend: BackendChoice, voter: VoterChoice) -> Result<Corr
     let file = cache_file(&ctx);
     let data = file.as_ref().and_then(|f| std::fs::read(f).ok());
     ctx.use_pipeline_cache(data.as_deref());
-    let c = Corrector::from_context(ctx)?.with_voter(voter);
+    let c = Corrector::from_context(ctx)?.with_voter(voter)?;
     // Save what the cache holds now (the pipelines are built); a failure only costs time later.
     if let (Some(f), Some(now)) = (file, c.context().pipeline_cache_data()) {
         if data.as_deref() != Some(now.as_slice()) {

@@ -22,33 +22,7 @@ pub enum BackendChoice {
     Dx12,
 }
 
-impl std::str::FromStr for BackendChoice {
-    type Err = Error;
-    /// `auto`, `vulkan`, `gl`, `metal` or `dx12` (any case, surrounding white space ignored): the
-    /// CLI's `--backend`, the Python package's `backend=` and `WGPU_BACKEND`.
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "auto" => Ok(BackendChoice::Auto),
-            "vulkan" => Ok(BackendChoice::Vulkan),
-            "gl" => Ok(BackendChoice::Gl),
-            "metal" => Ok(BackendChoice::Metal),
-            "dx12" => Ok(BackendChoice::Dx12),
-            _ => Err(Error::param("backend", s, "must be auto, vulkan, gl, metal or dx12")),
-        }
-    }
-}
-
-impl std::fmt::Display for BackendChoice {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            BackendChoice::Auto => "auto",
-            BackendChoice::Vulkan => "vulkan",
-            BackendChoice::Gl => "gl",
-            BackendChoice::Metal => "metal",
-            BackendChoice::Dx12 => "dx12",
-        })
-    }
-}
+straighten_core::option_names!(BackendChoice, "backend", { Auto => "auto", Vulkan => "vulkan", Gl => "gl", Metal => "metal", Dx12 => "dx12" });
 
 /// Whether every Vulkan/Metal/DX12 adapter is a CPU device (Mesa's lavapipe): there is one and
 /// no GPU.
@@ -207,7 +181,10 @@ impl GpuContext {
     /// crate runs inside its own error scopes.
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Self {
         let limits = device.limits();
-        GpuContext { device, queue, adapter_info: None, limits, lost: Arc::new(std::sync::Mutex::new(None)), pipeline_cache: None }
+        // The device knows its adapter: whether it is a CPU (lavapipe) decides the voter of
+        // `VoterChoice::Auto` as for a context this crate made.
+        let adapter_info = Some(device.adapter_info());
+        GpuContext { device, queue, adapter_info, limits, lost: Arc::new(std::sync::Mutex::new(None)), pipeline_cache: None }
     }
 
     /// Like [`from_device`](Self::from_device), also recording the adapter's description.

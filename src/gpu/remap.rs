@@ -163,7 +163,8 @@ impl RemapKernels {
     }
 
     /// Record the remap of `src` into `dst` (views of 2-D textures of the given formats; `dst`
-    /// needs `STORAGE_BINDING`) into `encoder`. The host submits it.
+    /// needs `STORAGE_BINDING`) into `encoder`. The host submits it. An output larger than the
+    /// device's texture limit is refused here, as by `Corrector::correct_texture`.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -173,6 +174,7 @@ impl RemapKernels {
         dst: &wgpu::TextureView,
         dst_format: wgpu::TextureFormat,
     ) -> Result<()> {
+        self.check_size(plan.out_size.0, plan.out_size.1)?;
         self.encode_timed(encoder, plan, src, src_format, dst, dst_format, None)
     }
 

@@ -238,6 +238,9 @@ fn every_range_and_count_is_bounded_as_a_usage_error() {
         vec!["estimate", "a.png", "--p-max", "1e20"],
         vec!["estimate", "a.png", "--p-min", "-1e20", "--model", "polynomial"],
         vec!["estimate", "a.png", "--p-max", "1e300"],
+        // The joint estimate checks its parameters as every other command (it skipped them).
+        vec!["estimate", "--joint", "a.png", "a.png", "--p-max", "1e20"],
+        vec!["estimate", "--joint", "a.png", "a.png", "--canny-high", "2"],
         vec!["estimate", "a.png", "--export", "colmap", "--focal", "1e300"],
         vec!["estimate", "a.png", "--shard", "1/99999999999999999999"],
     ] {

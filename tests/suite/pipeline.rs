@@ -77,3 +77,22 @@ fn facade_polynomial_mild() {
 fn facade_polynomial_strong() {
     check(&Facade::new(f64::from(W), f64::from(H), 8), ModelKind::Polynomial, 1.0, 0.2, false, 8);
 }
+
+/// Issue 19: a corrector on the host's device knew nothing of its adapter, so on a host's
+/// lavapipe device `VoterChoice::Auto` took the slow GPU voter. The device's own adapter
+/// description is read now.
+#[test]
+fn a_corrector_on_the_hosts_device_knows_its_adapter() {
+    if crate::common::gpu().is_none() {
+        return;
+    }
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
+    let adapter = pollster::block_on(instance.request_adapter(&Default::default())).expect("an adapter (the suite's corrector found one)");
+    let info = adapter.get_info();
+    let (device, queue) = pollster::block_on(adapter.request_device(&Default::default())).unwrap();
+    let c = straighten::Corrector::from_device(device, queue).unwrap();
+    assert_eq!(c.context().is_cpu(), info.device_type == wgpu::DeviceType::Cpu);
+    assert!(c.context().describe().starts_with(&info.name), "{}", c.context().describe());
+    // Choosing the GPU voter warms its kernels up and reports how that went.
+    assert!(c.with_voter(straighten::VoterChoice::Gpu).is_ok());
+}

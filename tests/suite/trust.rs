@@ -270,3 +270,23 @@ fn checker_board_png_is_straightened() {
         assert!(plan.scale.is_finite() && plan.scale > 0.0, "{framing:?}: scale {}", plan.scale);
     }
 }
+
+/// Issue 19: a refused estimate kept nothing but its reason. The error now carries the model the
+/// gate refused and its uncertainty: the same model as the accepted estimate with the gate off
+/// (the gate judges, it does not change the estimate).
+#[test]
+fn a_refused_estimate_keeps_its_model_and_uncertainty_in_the_error() {
+    let Some(c) = gpu() else { return };
+    let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
+    let accepted = c.estimate(&img, &straighten::EstimateParams::default()).unwrap();
+    let tight = straighten::EstimateParams { max_uncertainty_px: Some(0.5), ..Default::default() };
+    match c.estimate(&img, &tight) {
+        Err(straighten::Error::Unreliable { test, figure, model, uncertainty, .. }) => {
+            assert_eq!(test, "centre uncertainty");
+            assert_eq!(*model, accepted.model);
+            assert_eq!(uncertainty, accepted.uncertainty);
+            assert_eq!(Some(figure), accepted.uncertainty.map(|u| u.centre_px));
+        }
+        other => panic!("expected a refusal, got {:?}", other.map(|e| e.model)),
+    }
+}

@@ -44,6 +44,15 @@ pub enum ExportFormat {
     Hugin,
 }
 
+crate::option_names!(ExportFormat, "to", {
+    Stmap => "stmap",
+    Colmap => "colmap",
+    Opencv => "opencv",
+    OpencvFisheye => "opencv-fisheye",
+    Lensfun => "lensfun",
+    Hugin => "hugin",
+});
+
 /// Options of an export.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct ExportOptions {
