@@ -458,7 +458,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         Command::Export(a) => {
             let correct = a.stmap.correct_params();
             let exports = ExportSpec { formats: a.to.clone(), focal_px: a.focal, focal_mm: a.focal_mm };
-            ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct }.run(log)
+            ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct, interrupted: Default::default() }.run(log)
         }
     })
 }

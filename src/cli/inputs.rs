@@ -3,7 +3,7 @@
 //! no directory link (a link to `.` would loop) and passes over straighten's own outputs.
 
 use std::collections::{HashMap, HashSet};
-use std::io::BufRead;
+use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -180,6 +180,42 @@ pub struct Listed {
     pub duplicates: Vec<(PathBuf, PathBuf)>,
 }
 
+/// The longest line of a `--files-from` list: a path of PATH_MAX bytes.
+const MAX_LIST_LINE: usize = 4096;
+
+/// The paths of a `--files-from` list (`-`: standard input), one a line, as bytes (a name need
+/// not be UTF-8); blank lines skipped. A line longer than [`MAX_LIST_LINE`] bytes (`/dev/zero`)
+/// is an error naming its number, not a line read without end.
+fn read_list(list: &Path) -> Result<Vec<PathBuf>, Usage> {
+    use std::os::unix::ffi::OsStrExt;
+    let err = |source| Usage::List { path: list.to_path_buf(), source };
+    let mut reader: Box<dyn BufRead> = if list.as_os_str() == "-" {
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        Box::new(std::io::BufReader::new(std::fs::File::open(list).map_err(err)?))
+    };
+    let mut paths = Vec::new();
+    let mut line = Vec::new();
+    for number in 1.. {
+        line.clear();
+        let n = (&mut reader).take(MAX_LIST_LINE as u64 + 1).read_until(b'\n', &mut line).map_err(err)?;
+        if n == 0 {
+            break;
+        }
+        if line.len() > MAX_LIST_LINE && line.last() != Some(&b'\n') {
+            let message = format!("line {number} is longer than {MAX_LIST_LINE} bytes (not a list of file names)");
+            return Err(err(std::io::Error::new(std::io::ErrorKind::InvalidData, message)));
+        }
+        while matches!(line.last(), Some(b'\n' | b'\r')) {
+            line.pop();
+        }
+        if !line.iter().all(u8::is_ascii_whitespace) {
+            paths.push(PathBuf::from(std::ffi::OsStr::from_bytes(&line)));
+        }
+    }
+    Ok(paths)
+}
+
 /// Expand files, directories and `--files-from` (not yet sharded: the names of the outputs are
 /// made from the whole list, so that a shard writes the names an unsharded run would). A
 /// recursive scan does not enter `output_dir`.
@@ -188,19 +224,7 @@ pub fn expand(args: &InputSpec, output_dir: Option<&Path>) -> Result<Listed, Usa
     let scan = Scan { recursive: args.recursive, skip: skip.as_deref() };
     let mut listed: Vec<PathBuf> = args.inputs.clone();
     if let Some(list) = &args.files_from {
-        let reader: Box<dyn BufRead> = if list.as_os_str() == "-" {
-            Box::new(std::io::BufReader::new(std::io::stdin()))
-        } else {
-            let f = std::fs::File::open(list).map_err(|source| Usage::List { path: list.clone(), source })?;
-            Box::new(std::io::BufReader::new(f))
-        };
-        for line in reader.lines() {
-            let line = line.map_err(|source| Usage::List { path: list.clone(), source })?;
-            let t = line.trim_end_matches(['\r', '\n']);
-            if !t.trim().is_empty() {
-                listed.push(PathBuf::from(t));
-            }
-        }
+        listed.extend(super::stop::while_listing(|| read_list(list))?);
     }
     if listed.is_empty() {
         return Err(Usage::NoInputs);

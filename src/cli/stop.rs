@@ -3,7 +3,7 @@
 //! temporary files are removed, the summary is printed, and the exit status says why (130, 143;
 //! 141 for a closed pipe, as a process killed by SIGPIPE would give, without a message).
 
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 /// The reason to stop: 0 to go on, else the signal number.
 static STOP: AtomicI32 = AtomicI32::new(0);
@@ -11,9 +11,38 @@ static STOP: AtomicI32 = AtomicI32::new(0);
 /// Standard output was closed.
 pub const CLOSED_PIPE: i32 = libc::SIGPIPE;
 
+/// Set while the list of inputs is read (`--files-from`, possibly a terminal or a FIFO that
+/// blocks): nothing is written yet, so a signal then ends the process at once.
+static LISTING: AtomicBool = AtomicBool::new(false);
+
 extern "C" fn on_signal(signal: libc::c_int) {
+    if LISTING.load(Ordering::SeqCst) {
+        let message: &[u8] = if signal == libc::SIGINT {
+            b"straighten: interrupted (SIGINT) while reading the list of inputs\n"
+        } else {
+            b"straighten: interrupted (SIGTERM) while reading the list of inputs\n"
+        };
+        // SAFETY: write(2) and _exit(2) are async-signal-safe; the buffer is static.
+        unsafe {
+            libc::write(2, message.as_ptr().cast(), message.len());
+            libc::_exit(128 + signal);
+        }
+    }
     // Only an atomic store: async-signal-safe.
     STOP.store(signal, Ordering::SeqCst);
+}
+
+/// Run `f` (reading the list of inputs) so that SIGINT or SIGTERM ends the process at once with
+/// 130 or 143 (a read from a terminal or a FIFO blocks, and is restarted after the handler).
+pub fn while_listing<T>(f: impl FnOnce() -> T) -> T {
+    LISTING.store(true, Ordering::SeqCst);
+    // A signal that came before is acted on now.
+    if let Some(signal) = requested().filter(|&s| s != CLOSED_PIPE) {
+        on_signal(signal);
+    }
+    let r = f();
+    LISTING.store(false, Ordering::SeqCst);
+    r
 }
 
 /// Catch SIGINT and SIGTERM once: the first asks for a clean stop, a second one (the handler is

@@ -496,3 +496,83 @@ fn a_file_size_limit_is_a_write_error() {
     assert!(stderr.contains("a_corrected.png") && stderr.contains("File too large"), "{stderr}");
     assert!(tree(p).iter().all(|n| !n.ends_with(".tmp")), "{:?}", tree(p));
 }
+
+/// Issue 20, item 8: SIGINT or SIGTERM during an export ended with exit 0, and an export killed
+/// with SIGKILL left its `.straighten-*.tmp`, which no later export removed. Now: 130 or 143 and
+/// nothing written; the next export in the folder removes what a dead one left.
+#[test]
+fn an_interrupted_export_writes_nothing_and_a_killed_ones_temporaries_are_removed() {
+    let d = tempdir();
+    let p = d.path();
+    std::fs::write(p.join("m.json"), r#"{"width":1072,"height":712,"model":{"type":"division","k1":-1.5e-6,"k2":0,"cx":536,"cy":356}}"#).unwrap();
+    // Large maps take seconds to make, which leaves time for the signal.
+    let big = ["export", "m.json", "--to", "stmap", "--output-size", "5000x5000", "-q"];
+    let temporaries = |p: &Path| tree(p).into_iter().filter(|f| f.contains(".straighten-")).collect::<Vec<_>>();
+    for (signal, code) in [("-INT", 130), ("-TERM", 143)] {
+        let child = Command::new(BIN).current_dir(p).args(big).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(Command::new("kill").arg(signal).arg(child.id().to_string()).status().unwrap().success());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{signal}: {err}");
+        assert!(err.contains("interrupted ("), "{err}");
+        if err.contains("nothing written") {
+            assert_eq!(tree(p), ["m.json"], "{signal}: nothing but the model");
+        }
+        assert!(temporaries(p).is_empty(), "{:?}", tree(p));
+    }
+    // SIGKILL while the maps are being written: a temporary file stays behind ...
+    let mut child = Command::new(BIN).current_dir(p).args(big).arg("--force").stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let start = Instant::now();
+    while temporaries(p).is_empty() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    if temporaries(p).is_empty() {
+        eprintln!("the export finished before SIGKILL: nothing to clean up this time");
+        return;
+    }
+    // ... and the next export in the folder removes it.
+    let r = run(p, &["export", "m.json", "--to", "colmap", "-q", "--force"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(temporaries(p).is_empty(), "{:?}", tree(p));
+}
+
+/// Issue 20, items 10 and 13: while `--files-from -` waited for its list, SIGTERM was swallowed
+/// (the process ended later with "no input images given", exit 2) and SIGINT had to be sent
+/// twice; a list holding a name that is not UTF-8 failed whole; `/dev/zero` as a list aborted.
+#[test]
+fn reading_the_list_of_inputs_stops_on_a_signal_and_takes_any_name() {
+    for (signal, code) in [("-TERM", 143), ("-INT", 130)] {
+        let d = tempdir();
+        let mut child = Command::new(BIN).current_dir(d.path()).args(["estimate", "--files-from", "-"]).stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(Command::new("kill").arg(signal).arg(child.id().to_string()).status().unwrap().success());
+        let start = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break Some(s);
+            }
+            if start.elapsed() > Duration::from_secs(10) {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        let _ = child.kill();
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(status.and_then(|s| s.code()), Some(code), "{signal}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("while reading the list of inputs"));
+    }
+    // Names that are not UTF-8, in a list: each is its own input (here: missing, so each fails
+    // on its own, exit 1, rather than the whole list being refused, exit 2).
+    let d = tempdir();
+    std::fs::write(d.path().join("list"), b"x\xe9.png\nx\xe8.png\n\n").unwrap();
+    let r = run(d.path(), &["estimate", "--files-from", "list"]);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert_eq!(r.stderr.lines().filter(|l| l.contains("no such file")).count(), 2, "{}", r.stderr);
+    // An endless line is refused with its number, at once.
+    let r = run(d.path(), &["estimate", "--files-from", "/dev/zero"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("line 1 is longer than 4096 bytes"), "{}", r.stderr);
+}

@@ -11,7 +11,8 @@ use super::super::error::{CliError, Failure, Usage};
 use super::super::names::{parent_or_dot, Planned};
 use super::super::report::Log;
 use super::super::scheduler::{write, WriteJob};
-use super::super::write::Protected;
+use super::super::stop;
+use super::super::write::{remove_stale_temporaries, Protected};
 use super::{internal, ExportSpec, Exports};
 
 /// What `export` was asked.
@@ -26,6 +27,8 @@ pub struct ExportTask<'a> {
     pub force: bool,
     /// The framing the STMaps refer to.
     pub correct: CorrectParams,
+    /// What an interruption leaves: set once the files are about to be written.
+    pub interrupted: std::sync::OnceLock<&'static str>,
 }
 
 impl ExportTask<'_> {
@@ -34,6 +37,12 @@ impl ExportTask<'_> {
         // A panic is a bug; it is reported as one, like a failed input of a batch.
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.try_run(log)));
         match r.unwrap_or_else(|p| Err(internal(p.as_ref()))) {
+            // SIGINT or SIGTERM: 130 or 143, as a batch; what was said is in the message.
+            Ok(_) | Err(_) if stop::requested().is_some_and(|s| s != stop::CLOSED_PIPE) => {
+                let signal = stop::requested().unwrap_or(libc::SIGINT);
+                log.error(&format!("interrupted ({}): {}", stop::name(signal), self.interrupted.get().copied().unwrap_or("nothing written")));
+                ExitCode::from(128 + signal as u8)
+            }
             Ok(lines) => {
                 // The files written and their residuals: information, silenced by -q.
                 for l in lines.iter().filter(|_| !log.quiet) {
@@ -67,6 +76,13 @@ impl ExportTask<'_> {
         let fail = |cause| CliError::Failed(Failure { path: path.clone(), cause });
         let (files, notes) = exports.files(&m.model, w, h, &p).map_err(fail)?;
         let names: Vec<String> = files.iter().map(|f| f.path.display().to_string()).collect();
+        // What an export killed with SIGKILL left (only apply and correct cleaned up after one).
+        remove_stale_temporaries([p.dir.as_path()]);
+        // A signal while the files were made: none is written.
+        if stop::requested().is_some() {
+            return Ok(Vec::new());
+        }
+        let _ = self.interrupted.set("the files were written in full");
         write(
             &WriteJob { files, force: self.force, resumable: false, message: String::new(), json: String::new(), timings: None },
             &Protected::new([path.as_path()]),
