@@ -59,6 +59,15 @@ pub struct Captured {
     pub err: String,
 }
 
+/// Whether standard output is a pipe whose reader has gone (poll reports an error on it), found
+/// before anything is written to it.
+fn stdout_closed() -> bool {
+    let mut fd = libc::pollfd { fd: 1, events: libc::POLLOUT, revents: 0 };
+    // SAFETY: one valid pollfd, no wait.
+    let n = unsafe { libc::poll(&mut fd, 1, 0) };
+    n == 1 && fd.revents & libc::POLLERR != 0
+}
+
 /// Verbosity and where messages go.
 #[derive(Clone, Debug)]
 pub struct Log {
@@ -119,10 +128,15 @@ impl Log {
         }
     }
 
-    /// `straighten: line` on standard error.
+    /// `straighten: line` on standard error; nothing once standard output is a closed pipe (a
+    /// pipeline's reader that has gone, as `| head -1`: quiet, as a process killed by SIGPIPE).
     fn err(&self, line: &str) {
         match &self.sink {
             Sink::Std => {
+                if stop::requested() == Some(stop::CLOSED_PIPE) || stdout_closed() {
+                    stop::request(stop::CLOSED_PIPE);
+                    return;
+                }
                 let _ = writeln!(std::io::stderr(), "straighten: {}", escaped(line));
             }
             #[cfg(test)]

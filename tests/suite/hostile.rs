@@ -576,3 +576,29 @@ fn reading_the_list_of_inputs_stops_on_a_signal_and_takes_any_name() {
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("line 1 is longer than 4096 bytes"), "{}", r.stderr);
 }
+
+/// Issue 20, item 19: `estimate -j 1` of ten images into `| head -1` still printed per-image
+/// lines and the summary on stderr, where the README documents a closed pipe as quiet.
+#[test]
+fn a_pipe_closed_after_the_first_line_leaves_stderr_empty() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    let mut args = vec!["estimate".to_string(), "-j".into(), "1".into()];
+    for i in 0..10 {
+        photo(40 + i).save(p.join(format!("p{i}.png"))).unwrap();
+        args.push(format!("p{i}.png"));
+    }
+    let mut child = Command::new(BIN).current_dir(p).args(crate::common::ungated(&args)).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut first = [0u8; 1];
+    let mut out = child.stdout.take().unwrap();
+    // Read the first byte of the first line, then go away (as `head -1` does).
+    out.read_exact(&mut first).unwrap();
+    drop(out);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(141), "{err}");
+    assert!(err.trim().is_empty(), "stderr after the pipe closed: {err}");
+}
