@@ -46,13 +46,7 @@ pub fn iterative_optimisation(
         return Err(crate::error::Error::failed("no lines found"));
     };
     let (width, height) = (first_set.width, first_set.height);
-    // E of a joint estimate is the sum over its images: n images scale E, its gradient and its
-    // Hessian by about n, and the absolute damping γ of Alg. 7 would weigh n times less, so
-    // that two identical copies of one image took another Newton path than the image alone
-    // (p1 7.862 for 7.955 on the example). γ scaled by n makes the iteration of n identical
-    // images that of one, step for step; one image is unchanged (γ × 1).
-    let joint_solver = SolverParams { gamma: params.solver.gamma * sets.len() as f64, ..params.solver };
-    let s = &joint_solver;
+    let s = &params.solver;
     // The one-parameter model of the best slice, k2 = 0, centre at the image centre.
     let mut previous_model = first_result.slice_model;
     let mut best_model = previous_model;

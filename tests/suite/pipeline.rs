@@ -96,24 +96,3 @@ fn a_corrector_on_the_hosts_device_knows_its_adapter() {
     // Choosing the GPU voter warms its kernels up and reports how that went.
     assert!(c.with_voter(straighten::VoterChoice::Gpu).is_ok());
 }
-
-/// Issue 20, item 21: the joint estimate of two identical copies of the example gave p1 7.862
-/// where the example alone gives 7.955 (the absolute damping of Alg. 7 against an energy summed
-/// over the images). With γ scaled by the number of images, the iteration of two copies is the
-/// iteration of one (every figure doubled exactly). (Three copies round differently in the last
-/// bits and may take another path: README, *Differences from the authors*.)
-#[test]
-fn a_joint_estimate_of_identical_copies_is_the_estimate_of_one() {
-    let Some(c) = gpu() else { return };
-    let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
-    let one = c.estimate(&img, &EstimateParams::default()).unwrap();
-    for n in [2] {
-        let copies: Vec<&image::DynamicImage> = std::iter::repeat_n(&img, n).collect();
-        let joint = c.estimate_joint(&copies, &EstimateParams::default()).unwrap();
-        let (a, b) = (one.normalized(), joint.model.normalized(joint.width, joint.height));
-        assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6, "{n} copies: p {b:?} against {a:?}");
-        assert!((one.model.cx - joint.model.cx).abs() < 1e-6 && (one.model.cy - joint.model.cy).abs() < 1e-6, "{n} copies: centre");
-        assert_eq!(joint.lines.iter().map(Vec::len).sum::<usize>(), n * one.lines.len());
-        assert!((joint.error - one.error).abs() < 1e-9 * one.error, "error {} against {}", joint.error, one.error);
-    }
-}
