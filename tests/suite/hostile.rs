@@ -602,3 +602,38 @@ fn a_pipe_closed_after_the_first_line_leaves_stderr_empty() {
     assert_eq!(o.status.code(), Some(141), "{err}");
     assert!(err.trim().is_empty(), "stderr after the pipe closed: {err}");
 }
+
+/// Issue 20, item 6: liveness was `kill(pid, 0)` on the local machine, so a batch in one
+/// container (PID namespace) had its temporary files deleted by another resuming on the same
+/// folder ("cannot write …: No such file or directory"). A writer now holds a lock on its
+/// temporary file, whose name says its PID namespace; another namespace's files are judged by
+/// the lock. Here the writer runs in a new PID namespace (`unshare -pf`) as PID 40000, which no
+/// process has in ours.
+#[test]
+fn a_temporary_file_being_written_in_another_pid_namespace_is_left_alone() {
+    let ok = Command::new("unshare").args(["-pf", "--mount-proc", "true"]).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    if !ok || std::path::Path::new("/proc/40000").exists() {
+        assert!(std::env::var_os("CI").is_none(), "CI runs as root: unshare -pf must work and PID 40000 be free");
+        eprintln!("unshare -pf not available here (or PID 40000 taken): skipped");
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    std::fs::write(p.join("m.json"), r#"{"width":1072,"height":712,"model":{"type":"division","k1":-1.5e-6,"k2":0,"cx":536,"cy":356}}"#).unwrap();
+    let script = format!("echo 39999 > /proc/sys/kernel/ns_last_pid; {BIN} export m.json --to stmap --output-size 6000x6000 -q");
+    let writer = Command::new("unshare").args(["-pf", "--mount-proc", "sh", "-c", &script]).current_dir(p).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let start = Instant::now();
+    let theirs = |p: &Path| tree(p).into_iter().filter(|f| f.starts_with(".straighten-40000")).collect::<Vec<_>>();
+    while theirs(p).is_empty() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let seen = theirs(p);
+    // Another run on the folder, in our namespace, while the other writes.
+    let r = run(p, &["export", "m.json", "--to", "colmap", "-q", "--force"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let o = writer.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "the writer in the other namespace: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(!seen.is_empty(), "the writer's temporary file was never seen: {:?}", tree(p));
+    assert!(p.join("m_stmap_undistort.exr").is_file() && p.join("m_stmap_redistort.exr").is_file(), "{:?}", tree(p));
+    assert!(tree(p).iter().all(|f| !f.ends_with(".tmp")), "{:?}", tree(p));
+}
