@@ -22,7 +22,7 @@ pub enum Cause {
         recursive: bool,
     },
     /// `apply`: the model was estimated on an image of another size.
-    #[error("{} was estimated on a {}x{} image, this one is {}x{}", .model.display(), .model_size.0, .model_size.1, .image_size.0, .image_size.1)]
+    #[error("{} was estimated on a {}x{} image, this one is {}x{}", crate::cli::report::shown_path(&.model), .model_size.0, .model_size.1, .image_size.0, .image_size.1)]
     SizeMismatch {
         /// The model file.
         model: PathBuf,
@@ -38,7 +38,7 @@ pub enum Cause {
         reason: String,
     },
     /// An output directory could not be created.
-    #[error("cannot create {}: {source}", .dir.display())]
+    #[error("cannot create {}: {source}", crate::cli::report::shown_path(&.dir))]
     CreateDir {
         /// The directory.
         dir: PathBuf,
@@ -46,7 +46,7 @@ pub enum Cause {
         source: std::io::Error,
     },
     /// No temporary file could be made in an output directory.
-    #[error("cannot write in {}: {source}", .dir.display())]
+    #[error("cannot write in {}: {source}", crate::cli::report::shown_path(&.dir))]
     TempFile {
         /// The directory.
         dir: PathBuf,
@@ -54,7 +54,7 @@ pub enum Cause {
         source: std::io::Error,
     },
     /// An output could not be written or renamed into place.
-    #[error("cannot write {}: {source}", .path.display())]
+    #[error("cannot write {}: {source}", crate::cli::report::shown_path(&.path))]
     WriteFile {
         /// The output.
         path: PathBuf,
@@ -62,7 +62,7 @@ pub enum Cause {
         source: std::io::Error,
     },
     /// An output exists and `--force` was not given.
-    #[error("{} exists (use --force to overwrite{})", .path.display(), if *.resumable { ", --skip-existing to skip" } else { "" })]
+    #[error("{} exists (use --force to overwrite{})", crate::cli::report::shown_path(&.path), if *.resumable { ", --skip-existing to skip" } else { "" })]
     Exists {
         /// The output.
         path: PathBuf,
@@ -70,7 +70,7 @@ pub enum Cause {
         resumable: bool,
     },
     /// An output would replace the input it is made from.
-    #[error("refusing to overwrite the input with the output {}", .path.display())]
+    #[error("refusing to overwrite the input with the output {}", crate::cli::report::shown_path(&.path))]
     WouldOverwriteInput {
         /// The output.
         path: PathBuf,
@@ -88,7 +88,7 @@ pub enum Cause {
 
 /// One input (or model file) that failed, and why.
 #[derive(Debug, thiserror::Error)]
-#[error("{}: {cause}", .path.display())]
+#[error("{}: {cause}", crate::cli::report::shown_path(&.path))]
 pub struct Failure {
     /// The input.
     pub path: PathBuf,
@@ -130,10 +130,10 @@ pub enum Usage {
     #[error("no input images given (pass files, directories or --files-from LIST)")]
     NoInputs,
     /// `-o DIR` names something that exists and is not a directory.
-    #[error("-o {}: exists and is not a directory (the outputs go into a directory)", .0.display())]
+    #[error("-o {}: exists and is not a directory (the outputs go into a directory)", crate::cli::report::shown_path(&.0))]
     OutputNotADirectory(std::path::PathBuf),
     /// The `--files-from` list could not be read.
-    #[error("{}: {source}", .path.display())]
+    #[error("{}: {source}", crate::cli::report::shown_path(&.path))]
     List {
         /// The list.
         path: PathBuf,
@@ -141,7 +141,7 @@ pub enum Usage {
         source: std::io::Error,
     },
     /// A model file could not be read.
-    #[error("{}: {reason}", .path.display())]
+    #[error("{}: {reason}", crate::cli::report::shown_path(&.path))]
     ModelUnreadable {
         /// The model file.
         path: PathBuf,
@@ -149,7 +149,7 @@ pub enum Usage {
         reason: String,
     },
     /// A model file is not a model, or not one that can be used.
-    #[error("{}: {cause}", .path.display())]
+    #[error("{}: {cause}", crate::cli::report::shown_path(&.path))]
     Model {
         /// The model file.
         path: PathBuf,
@@ -157,7 +157,7 @@ pub enum Usage {
         cause: straighten::Error,
     },
     /// `export`: the model file does not say which image size it is for.
-    #[error("{}: the model file does not record the image size (width, height)", .path.display())]
+    #[error("{}: the model file does not record the image size (width, height)", crate::cli::report::shown_path(&.path))]
     NoSize {
         /// The model file.
         path: PathBuf,

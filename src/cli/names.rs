@@ -2,6 +2,7 @@
 //! diagnostics and the exports), and in which format the corrected image is written.
 
 use std::collections::HashSet;
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 use image::ImageFormat;
@@ -15,8 +16,9 @@ pub struct Planned {
     pub input: PathBuf,
     /// Directory of the outputs.
     pub dir: PathBuf,
-    /// Stem of the output names (the input's stem, made unique).
-    pub stem: String,
+    /// Stem of the output names (the input's stem, made unique; its bytes as they are, UTF-8 or
+    /// not, so that two inputs whose names differ only in bytes that are not UTF-8 keep apart).
+    pub stem: OsString,
     /// Format of the corrected image.
     pub format: ImageFormat,
     /// Extension of the corrected image.
@@ -24,25 +26,31 @@ pub struct Planned {
 }
 
 impl Planned {
+    /// `<dir>/<stem><tail>`.
+    fn named(&self, tail: &str) -> PathBuf {
+        let mut name = self.stem.clone();
+        name.push(tail);
+        self.dir.join(name)
+    }
     /// `<stem>_corrected.<ext>`.
     pub fn corrected(&self) -> PathBuf {
-        self.dir.join(format!("{}_corrected.{}", self.stem, self.ext))
+        self.named(&format!("_corrected.{}", self.ext))
     }
     /// `<stem>.json`.
     pub fn json(&self) -> PathBuf {
-        self.dir.join(format!("{}.json", self.stem))
+        self.named(".json")
     }
     /// `<stem>_edges.png`.
     pub fn edges(&self) -> PathBuf {
-        self.dir.join(format!("{}_edges.png", self.stem))
+        self.named("_edges.png")
     }
     /// `<stem>_lines.png`.
     pub fn lines(&self) -> PathBuf {
-        self.dir.join(format!("{}_lines.png", self.stem))
+        self.named("_lines.png")
     }
     /// `<stem><suffix>`, for an export.
     pub fn with_suffix(&self, suffix: &str) -> PathBuf {
-        self.dir.join(format!("{}{suffix}", self.stem))
+        self.named(suffix)
     }
 }
 
@@ -71,13 +79,14 @@ pub fn plan(inputs: &[Input], output_dir: Option<&Path>) -> Vec<Planned> {
                 Some(d) => d.join(&inp.relative_dir),
                 None => parent_or_dot(&inp.path),
             };
-            let base = inp.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "image".into());
+            let base = inp.path.file_stem().map_or_else(|| OsString::from("image"), |s| s.to_os_string());
             let (format, ext) = output_format(&inp.path);
             let mut stem = base.clone();
             let mut n = 1;
             while !used.insert(dir.join(&stem)) {
                 n += 1;
-                stem = format!("{base}-{n}");
+                stem = base.clone();
+                stem.push(format!("-{n}"));
             }
             Planned { input: inp.path.clone(), dir, stem, format, ext }
         })

@@ -11,6 +11,25 @@ use straighten::summary::FailureSummary;
 use super::error::Cause;
 use super::stop;
 
+/// A path as messages and the JSON show it: as it is where it is UTF-8, each byte that is not
+/// as `\xNN` (Rust's `display` shows them all as U+FFFD, so `x\xe9.png` and `x\xe8.png` looked
+/// the same).
+pub fn shown_path(p: &std::path::Path) -> String {
+    use std::os::unix::ffi::OsStrExt;
+    let bytes = p.as_os_str().as_bytes();
+    if let Ok(s) = std::str::from_utf8(bytes) {
+        return s.to_string();
+    }
+    let mut out = String::with_capacity(bytes.len() + 8);
+    for chunk in bytes.utf8_chunks() {
+        out.push_str(chunk.valid());
+        for b in chunk.invalid() {
+            out.push_str(&format!("\\x{b:02x}"));
+        }
+    }
+    out
+}
+
 /// `s` with its control characters escaped (`\n`, `\t`, `\x1b`, …), so that a file name can
 /// neither break a message over lines nor send escape codes to the terminal.
 pub fn escaped(s: &str) -> std::borrow::Cow<'_, str> {

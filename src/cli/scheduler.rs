@@ -331,7 +331,7 @@ impl<'a> Scheduler<'a> {
                             continue;
                         }
                         let p = &planned[i];
-                        let name = p.input.display().to_string();
+                        let name = crate::cli::report::shown_path(&p.input);
                         let (decoded, decode_time) = match decoded {
                             Ok(x) => x,
                             Err(cause) => {

@@ -637,3 +637,36 @@ fn a_temporary_file_being_written_in_another_pid_namespace_is_left_alone() {
     assert!(p.join("m_stmap_undistort.exr").is_file() && p.join("m_stmap_redistort.exr").is_file(), "{:?}", tree(p));
     assert!(tree(p).iter().all(|f| !f.ends_with(".tmp")), "{:?}", tree(p));
 }
+
+/// Issue 20, item 13: `x\xe9.png` and `x\xe8.png` both printed, and appeared in the JSON `input`,
+/// as `x�.png`, and their outputs were named from that. Now each byte that is not UTF-8 is shown
+/// as `\xNN`, and the outputs keep the input's bytes.
+#[test]
+fn names_that_are_not_utf8_stay_apart() {
+    use std::os::unix::ffi::OsStrExt;
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    let names = [&b"x\xe9.png"[..], &b"x\xe8.png"[..]];
+    for (i, n) in names.iter().enumerate() {
+        photo(60 + i as u64).save(p.join(std::ffi::OsStr::from_bytes(n))).unwrap();
+    }
+    let inputs: Vec<String> = ["x\\xe9.png", "x\\xe8.png"].iter().map(|s| s.to_string()).collect();
+    let out = Command::new(BIN)
+        .current_dir(p)
+        .args(crate::common::ungated(&["correct", "--json", "-o", "out"]))
+        .args(names.iter().map(|n| std::ffi::OsStr::from_bytes(n)))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let shown: Vec<String> = stdout.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["input"].as_str().unwrap_or_default().to_string()).collect();
+    assert_eq!(shown, inputs, "{stdout}");
+    for n in names {
+        let mut stem = n[..n.len() - 4].to_vec();
+        stem.extend_from_slice(b"_corrected.png");
+        assert!(p.join("out").join(std::ffi::OsStr::from_bytes(&stem)).is_file(), "{:?}", std::fs::read_dir(p.join("out")).unwrap().map(|e| e.unwrap().file_name()).collect::<Vec<_>>());
+    }
+}

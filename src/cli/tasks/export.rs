@@ -71,11 +71,11 @@ impl ExportTask<'_> {
         let Some((w, h)) = m.size else { return Err(Usage::NoSize { path }.into()) };
         let exports = Exports::new(self.exports, self.correct, log)?;
         let dir: PathBuf = self.output_dir.map_or_else(|| parent_or_dot(&path), Path::to_path_buf);
-        let stem = path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
+        let stem = path.file_stem().map_or_else(|| "model".into(), |s| s.to_os_string());
         let p = Planned { input: path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
         let fail = |cause| CliError::Failed(Failure { path: path.clone(), cause });
         let (files, notes) = exports.files(&m.model, w, h, &p).map_err(fail)?;
-        let names: Vec<String> = files.iter().map(|f| f.path.display().to_string()).collect();
+        let names: Vec<String> = files.iter().map(|f| crate::cli::report::shown_path(&f.path)).collect();
         // What an export killed with SIGKILL left (only apply and correct cleaned up after one).
         remove_stale_temporaries([p.dir.as_path()]);
         // A signal while the files were made: none is written.

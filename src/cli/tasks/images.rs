@@ -59,7 +59,7 @@ impl ImageTask for CorrectTask {
             files.push(OutFile { path: p.edges(), content: picture(edges, ImageFormat::Png, Metadata::default()) });
             files.push(OutFile { path: p.lines(), content: picture(lines, ImageFormat::Png, Metadata::default()) });
         }
-        let mut message = format!("{} -> {}", describe(&e), p.corrected().display());
+        let mut message = format!("{} -> {}", describe(&e), crate::cli::report::shown_path(&p.corrected()));
         if !self.exports.is_empty() {
             let (exported, notes) = self.exports.files(&e.model, w, h, p)?;
             files.extend(exported);
@@ -108,7 +108,7 @@ impl ImageTask for EstimateTask {
             return Ok(Step::Done(Outcome::Done { message: describe(&e), json: serde_json::to_string(&s).unwrap_or_default(), timings }));
         }
         let (files, notes) = self.exports.files(&e.model, img.width(), img.height(), p)?;
-        s.outputs = files.iter().map(|f| f.path.display().to_string()).collect();
+        s.outputs = files.iter().map(|f| crate::cli::report::shown_path(&f.path)).collect();
         Ok(Step::Write(WriteJob {
             files,
             force: self.force,
@@ -180,14 +180,14 @@ impl ImageTask for ApplyTask {
             width: w,
             height: h,
             model: ModelSummary::new(&self.model.model, w, h),
-            outputs: vec![p.corrected().display().to_string()],
+            outputs: vec![crate::cli::report::shown_path(&p.corrected())],
         };
         let content = Content::Image { image: corrected, format: p.format, quality: self.quality, metadata: decoded.metadata.clone() };
         Ok(Step::Write(WriteJob {
             files: vec![OutFile { path: p.corrected(), content }],
             force: self.force,
             resumable: true,
-            message: format!("-> {}", p.corrected().display()),
+            message: format!("-> {}", crate::cli::report::shown_path(&p.corrected())),
             json: serde_json::to_string(&line).unwrap_or_default(),
             timings: self.timings.then(|| apply_timings_line(decode_time, correct_time, remap_gpu)),
         }))

@@ -110,7 +110,7 @@ impl JointTask<'_> {
         }
         let protected = Protected::new(paths.iter().copied());
         let refs: Vec<&DynamicImage> = images.iter().collect();
-        let names: Vec<String> = inputs.iter().map(|i| i.path.display().to_string()).collect();
+        let names: Vec<String> = inputs.iter().map(|i| crate::cli::report::shown_path(&i.path)).collect();
         let e = match sched.on_device(&|c| c.estimate_joint(&refs, &self.params).map_err(Into::into), &|| ()) {
             Ok(e) => e,
             Err(err) => {
@@ -127,10 +127,17 @@ impl JointTask<'_> {
         if !exports.is_empty() {
             let first = &inputs[0];
             let dir = self.output_dir.map_or_else(|| parent_or_dot(&first.path), Path::to_path_buf);
-            let stem = first.path.file_stem().map_or_else(|| "joint".to_string(), |s| format!("{}_joint", s.to_string_lossy()));
+            let stem = first.path.file_stem().map_or_else(
+                || "joint".into(),
+                |s| {
+                    let mut j = s.to_os_string();
+                    j.push("_joint");
+                    j
+                },
+            );
             let p = Planned { input: first.path.clone(), dir, stem, format: image::ImageFormat::Png, ext: "png".into() };
             let done = exports.files(&e.model, e.width, e.height, &p).and_then(|(files, no)| {
-                outputs = files.iter().map(|f| f.path.display().to_string()).collect();
+                outputs = files.iter().map(|f| crate::cli::report::shown_path(&f.path)).collect();
                 notes = no;
                 write(&WriteJob { files, force: self.force, resumable: false, message: String::new(), json: String::new(), timings: None }, &protected)
             });

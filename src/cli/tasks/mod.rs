@@ -94,7 +94,7 @@ impl Exports {
             for file in e.files {
                 let path = p.with_suffix(&file.suffix);
                 if let Some(w) = &file.warning {
-                    self.log.info(&format!("warning: {}: {w}", path.display()));
+                    self.log.info(&format!("warning: {}: {w}", crate::cli::report::shown_path(&path)));
                 }
                 notes.push(file.note);
                 files.push(OutFile { path, content: Content::Bytes(file.bytes) });
@@ -142,8 +142,8 @@ pub fn run_batch_with(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices,
     for (i, p) in batch.planned.iter().enumerate() {
         match task.marker(p).filter(|m| batch.skip_existing && m.exists()) {
             Some(m) => {
-                let name = p.input.display().to_string();
-                collector.push(i, name.clone(), Outcome::skipped(&name, format!("{} exists", m.display())))
+                let name = crate::cli::report::shown_path(&p.input);
+                collector.push(i, name.clone(), Outcome::skipped(&name, format!("{} exists", crate::cli::report::shown_path(&m))))
             }
             None => todo.push(i),
         }
@@ -158,11 +158,11 @@ pub fn run_batch_with(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices,
         }
     }
     for (k, (path, first)) in batch.duplicates.iter().enumerate() {
-        let name = path.display().to_string();
-        collector.push(total + k, name.clone(), Outcome::skipped(&name, format!("the same file as {}", first.display())));
+        let name = crate::cli::report::shown_path(&path);
+        collector.push(total + k, name.clone(), Outcome::skipped(&name, format!("the same file as {}", crate::cli::report::shown_path(first))));
     }
     for (k, f) in batch.list_errors.iter().enumerate() {
-        let name = f.path.display().to_string();
+        let name = crate::cli::report::shown_path(&f.path);
         collector.push(total + batch.duplicates.len() + k, name.clone(), Outcome::failed(&name, &f.cause));
     }
     let reported = collector.done + collector.skipped + collector.failed + collector.pending();
@@ -236,5 +236,5 @@ pub fn apply_timings_line(decode: Duration, correct: Duration, kernel: Option<Du
 
 /// Paths as printed.
 pub fn shown(paths: &[PathBuf]) -> Vec<String> {
-    paths.iter().map(|p| p.display().to_string()).collect()
+    paths.iter().map(|p| crate::cli::report::shown_path(p)).collect()
 }
