@@ -15,6 +15,12 @@ create_exception!(straighten, TooSmall, Error, "The image is too small to hold a
 create_exception!(straighten, InvalidParameter, Error, "A parameter is unknown, of the wrong type, or out of its range.");
 create_exception!(straighten, EstimationFailed, Error, "The estimate could not be made: too few edges, lines or points.");
 create_exception!(straighten, NoLinesFound, EstimationFailed, "No edges or no lines were found in the image (a subclass of EstimationFailed).");
+create_exception!(
+    straighten,
+    Unreliable,
+    EstimationFailed,
+    "The estimate was made but the gate refused it (a subclass of EstimationFailed): the message names the test and the figure, as the CLI's."
+);
 create_exception!(straighten, NotInvertible, Error, "The model is not one-to-one over the image, so it cannot be inverted.");
 create_exception!(straighten, InvalidModel, Error, "A model (JSON text, file or object) is invalid or does not fit the image.");
 create_exception!(straighten, DecodeError, Error, "An image file could not be read or decoded (including a missing file).");
@@ -49,6 +55,7 @@ pub fn prefixed(file: Option<&str>, e: straighten::Error) -> PyErr {
         E::InvalidParameter { .. } => InvalidParameter::new_err(msg),
         E::EstimationFailed { reason } if reason == "no lines found" || reason == "no edges found" => NoLinesFound::new_err(msg),
         E::EstimationFailed { .. } => EstimationFailed::new_err(msg),
+        E::Unreliable { .. } => Unreliable::new_err(msg),
         E::NotInvertible { .. } => NotInvertible::new_err(msg),
         E::InvalidModel { .. } => InvalidModel::new_err(msg),
         E::Decode { .. } | E::Image(_) => DecodeError::new_err(msg),

@@ -37,6 +37,7 @@ fn straighten_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InvalidParameter", py.get_type::<errors::InvalidParameter>())?;
     m.add("EstimationFailed", py.get_type::<errors::EstimationFailed>())?;
     m.add("NoLinesFound", py.get_type::<errors::NoLinesFound>())?;
+    m.add("Unreliable", py.get_type::<errors::Unreliable>())?;
     m.add("NotInvertible", py.get_type::<errors::NotInvertible>())?;
     m.add("InvalidModel", py.get_type::<errors::InvalidModel>())?;
     m.add("DecodeError", py.get_type::<errors::DecodeError>())?;

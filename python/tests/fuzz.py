@@ -82,6 +82,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--verbose", action="store_true", help="print the errors that have no class of their own")
     a = ap.parse_args()
     r = random.Random(a.seed)
     c = straighten.Corrector()
@@ -111,6 +112,11 @@ def main():
                 c.estimate(path(r, tmp))
         except straighten.Error as e:
             errors[type(e).__name__] = errors.get(type(e).__name__, 0) + 1
+            if "internal error" in str(e):
+                print(f"call {calls} ({what}): a panic inside straighten: {e}", file=sys.stderr)
+                return 1
+            if a.verbose and type(e) is straighten.Error:
+                print(f"call {calls} ({what}): {e}", file=sys.stderr)
         except Exception as e:  # noqa: BLE001 - anything else is a finding
             print(f"call {calls} ({what}): {type(e).__name__}: {e}", file=sys.stderr)
             return 1

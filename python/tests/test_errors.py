@@ -19,6 +19,7 @@ EXCEPTIONS = [
     "InvalidParameter",
     "EstimationFailed",
     "NoLinesFound",
+    "Unreliable",
     "NotInvertible",
     "InvalidModel",
     "DecodeError",
@@ -211,3 +212,12 @@ def test_the_package_and_the_cli_take_the_same_adapter(corrector, tmp_path):
         except straighten.NoAdapter:
             continue
         assert mine in cli_adapter({**env, "WGPU_BACKEND": name}), name
+
+
+def test_a_refused_estimate_is_unreliable(corrector):
+    """The gate's refusal has its own class (it was the bare straighten.Error), a subclass of
+    EstimationFailed, with the CLI's message."""
+    image = straighten.read_image(EXAMPLE)
+    with pytest.raises(straighten.Unreliable, match="unreliable estimate: centre uncertainty") as e:
+        corrector.estimate(image, max_uncertainty=0.5)
+    assert isinstance(e.value, straighten.EstimationFailed)

@@ -57,6 +57,7 @@ from ._straighten import (  # noqa: E402 (after the environment is set for the d
     NotInvertible,
     TooLarge,
     TooSmall,
+    Unreliable,
     __version__,
     read_image,
 )
@@ -80,6 +81,7 @@ __all__ = [
     "NotInvertible",
     "TooLarge",
     "TooSmall",
+    "Unreliable",
     "__version__",
     "read_image",
 ]

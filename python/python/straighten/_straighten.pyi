@@ -41,6 +41,9 @@ class InvalidParameter(Error):
 class EstimationFailed(Error):
     """The estimate could not be made: too few edges, lines or points."""
 
+class Unreliable(EstimationFailed):
+    """The estimate was made but the gate refused it: the message names the test and the figure."""
+
 class NoLinesFound(EstimationFailed):
     """No edges or no lines were found in the image."""
 
