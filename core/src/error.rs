@@ -93,6 +93,15 @@ pub enum Error {
         /// The bound.
         max: f64,
     },
+    /// A buffer whose size an image decides could not be allocated
+    /// ([`crate::limits::try_filled`]).
+    #[error("out of memory: {what} needs {bytes} bytes")]
+    OutOfMemory {
+        /// What the buffer is for.
+        what: &'static str,
+        /// Its size.
+        bytes: u64,
+    },
     /// A file to read is not a regular file (a FIFO would block, a device would never end).
     #[error("not a regular file ({kind})")]
     NotRegular {

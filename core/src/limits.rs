@@ -42,3 +42,13 @@ pub fn check_correction(model: &DistortionModel, width: u32, height: u32) -> Res
     }
     Err(Error::CorrectionTooLarge { kind: model.kind.name(), k1: model.k1, k2: model.k2, width, height, radius, max: MAX_CORRECTED_RADIUS })
 }
+
+/// `n` copies of `value`, or [`Error::OutOfMemory`] where the allocator cannot give them (a
+/// failed allocation would abort the process: under `ulimit -v`, or with other large images in
+/// flight). For the large buffers whose size an image decides.
+pub fn try_filled<T: Clone>(what: &'static str, n: usize, value: T) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| Error::OutOfMemory { what, bytes: (n as u64).saturating_mul(std::mem::size_of::<T>() as u64) })?;
+    v.resize(n, value);
+    Ok(v)
+}

@@ -50,7 +50,7 @@ pub fn prefixed(file: Option<&str>, e: straighten::Error) -> PyErr {
         E::DeviceCreation { .. } => DeviceError::new_err(msg),
         E::Gpu { .. } => GpuError::new_err(msg),
         E::DeviceLost { .. } => DeviceLost::new_err(msg),
-        E::TooLarge { .. } | E::ImageTooLarge { .. } | E::CorrectionTooLarge { .. } => TooLarge::new_err(msg),
+        E::TooLarge { .. } | E::ImageTooLarge { .. } | E::CorrectionTooLarge { .. } | E::OutOfMemory { .. } => TooLarge::new_err(msg),
         E::TooSmall { .. } => TooSmall::new_err(msg),
         E::InvalidParameter { .. } => InvalidParameter::new_err(msg),
         E::EstimationFailed { reason } if reason == "no lines found" || reason == "no edges found" => NoLinesFound::new_err(msg),

@@ -348,7 +348,9 @@ impl GpuContext {
         }
         let out = {
             let view = slice.get_mapped_range().map_err(|e| self.classify(stage, &e.to_string()))?;
-            view[..len as usize].to_vec()
+            let mut out = crate::limits::try_filled(stage, len as usize, 0u8)?;
+            out.copy_from_slice(&view[..len as usize]);
+            out
         };
         buffer.unmap();
         self.check_lost()?;

@@ -342,7 +342,7 @@ impl RemapKernels {
             Ok(())
         })?;
         let bytes = ctx.read("remap readback", &rb, rb_bytes)?;
-        let mut out: Vec<T> = vec![T::default(); (ow * oh * 4) as usize];
+        let mut out: Vec<T> = crate::limits::try_filled("the corrected image", (ow as usize) * (oh as usize) * 4, T::default())?;
         let out_bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
         for y in 0..oh as usize {
             let s = y * padded as usize;

@@ -71,3 +71,14 @@ fn an_image_over_the_pixel_bound_is_not_estimated() {
     let short = GreyImage { width: 64, height: 64, data: vec![0.0; 10] };
     assert!(matches!(edges::detect(&short, &EstimateParams::default(), &mut t), Err(Error::InvalidParameter { .. })));
 }
+
+/// A buffer the allocator cannot give is an error, not an abort (the fuzzer's Python
+/// `correct` of a 16000 x 14000 output under `ulimit -v` aborted in the readback).
+#[test]
+fn an_allocation_that_cannot_be_made_is_an_error() {
+    match limits::try_filled("a test buffer", usize::MAX / 4, 0u32) {
+        Err(Error::OutOfMemory { what: "a test buffer", bytes }) => assert_eq!(bytes, (usize::MAX / 4) as u64 * 4),
+        other => panic!("expected OutOfMemory, got {:?}", other.map(|v| v.len())),
+    }
+    assert_eq!(limits::try_filled("small", 3, 7u8).unwrap(), vec![7, 7, 7]);
+}
