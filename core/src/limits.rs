@@ -7,9 +7,11 @@ use crate::error::{Error, Result};
 use crate::model::DistortionModel;
 
 /// The most pixels of an image that is estimated, corrected or decoded, and of a corrected output:
-/// 2²⁸ (268 megapixels, 16384 × 16384), more than any camera's sensor. Stage 1 needs about
-/// 20 bytes a pixel, so an estimate at this bound takes about 5 GiB.
-pub const MAX_PIXELS: u64 = 1 << 28;
+/// 160 megapixels, above the 151 MP (14204 × 10652) of the largest medium-format backs. Stage 1
+/// needs about 20 bytes a pixel and a float correction 16, so an image at this bound takes about
+/// 3 GiB: 2²⁸ (268 MP) aborted under an 8 GB address-space limit in the image crate's
+/// conversions, which cannot fail softly.
+pub const MAX_PIXELS: u64 = 160_000_000;
 
 /// The largest undistorted radius (pixels) that the inverse table of a correction (Alg. 8) may
 /// reach at the image's furthest corner: 2²² = 4,194,304, a thousand times the diagonal of a

@@ -168,10 +168,20 @@ pub fn to_array<'py>(py: Python<'py>, img: DynamicImage, layout: Option<Layout>)
     let shape = |c: usize, ndim: usize| if ndim == 2 { vec![h, w] } else { vec![h, w, c] };
     if let Some(l) = layout {
         if l.dtype == Dtype::F32 && l.channels <= 2 {
-            // Back from the RGB(A) made for a grey float array: its first (and alpha) channel.
-            let rgba = img.to_rgba32f().into_raw();
-            let v: Vec<f32> =
-                if l.channels == 1 { rgba.chunks_exact(4).map(|p| p[0]).collect() } else { rgba.chunks_exact(4).flat_map(|p| [p[0], p[3]]).collect() };
+            // Back from the RGB(A) made for a grey float array: its first (and alpha) channel,
+            // taken without an intermediate copy, into a buffer whose allocation may fail softly.
+            let (raw, stride, take): (&[f32], usize, &[usize]) = match (&img, l.channels) {
+                (DynamicImage::ImageRgb32F(b), 1) => (b.as_raw(), 3, &[0]),
+                (DynamicImage::ImageRgba32F(b), 1) => (b.as_raw(), 4, &[0]),
+                (DynamicImage::ImageRgba32F(b), _) => (b.as_raw(), 4, &[0, 3]),
+                _ => return to_array(py, DynamicImage::ImageRgba32F(img.to_rgba32f()), Some(l)),
+            };
+            let mut v = straighten::limits::try_filled("the corrected array", w * h * take.len(), 0.0f32).map_err(errors::to_py)?;
+            for (o, p) in v.chunks_exact_mut(take.len()).zip(raw.chunks_exact(stride)) {
+                for (k, &c) in take.iter().enumerate() {
+                    o[k] = p[c];
+                }
+            }
             return array(py, shape(l.channels, l.ndim), v);
         }
         let ndim = l.ndim;

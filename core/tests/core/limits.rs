@@ -54,8 +54,10 @@ fn an_output_over_the_pixel_bound_is_refused() {
     }
     let opts = straighten::export::ExportOptions { correct: huge, ..Default::default() };
     assert!(matches!(straighten::export::export(&m, 640, 480, straighten::export::ExportFormat::Stmap, &opts), Err(Error::ImageTooLarge { .. })));
-    let fine = CorrectParams { output_size: Some((16384, 16384)), ..CorrectParams::default() };
-    assert!(limits::check_pixels(16384, 16384).is_ok() && RemapPlan::new(&m, 640, 480, &fine).is_ok());
+    // The largest medium-format back's frame is taken; one pixel past the bound is not.
+    let fine = CorrectParams { output_size: Some((14204, 10652)), ..CorrectParams::default() };
+    assert!(limits::check_pixels(14204, 10652).is_ok() && RemapPlan::new(&m, 640, 480, &fine).is_ok());
+    assert!(limits::check_pixels(16000, 10000).is_ok() && limits::check_pixels(16000, 10001).is_err());
 }
 
 /// Issue 20, item 2: `estimate(np.zeros((40000, 40000)))` allocated 6.4 GB, then aborted. Stage 1
