@@ -65,36 +65,19 @@ fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
     assert!(err.to_string().contains(&format!("{w}x{h}")), "{err}");
 }
 
-/// CRC-32 (ISO-HDLC, PNG's) of `bytes`.
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = !0u32;
-    for &b in bytes {
-        c ^= u32::from(b);
-        for _ in 0..8 {
-            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-        }
-    }
-    !c
-}
-
-/// A PNG whose header claims `w`×`h` grey pixels (8 bits), with an empty image data stream.
+/// A PNG whose header claims `w`×`h` grey pixels (8 bits), with an empty image data stream
+/// (written with the png crate, which computes the chunks' CRCs).
 fn png_header_only(w: u32, h: u32) -> Vec<u8> {
-    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
-    let mut chunk = |kind: &[u8], data: &[u8]| {
-        out.extend((data.len() as u32).to_be_bytes());
-        let mut body = kind.to_vec();
-        body.extend(data);
-        out.extend(&body);
-        out.extend(crc32(&body).to_be_bytes());
-    };
-    let mut ihdr = Vec::new();
-    ihdr.extend(w.to_be_bytes());
-    ihdr.extend(h.to_be_bytes());
-    ihdr.extend([8, 0, 0, 0, 0]);
-    chunk(b"IHDR", &ihdr);
-    // An empty zlib stream: the decoder reads the header up to here.
-    chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]);
-    chunk(b"IEND", &[]);
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w, h);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().unwrap();
+        // An empty zlib stream: the decoder reads the header up to here.
+        wr.write_chunk(png::chunk::IDAT, &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]).unwrap();
+        // Dropped, the writer ends the file with its IEND chunk.
+    }
     out
 }
 
