@@ -2,15 +2,19 @@
 //! its minimisation reached, E before and after, the points its Hough call found), then the
 //! final model and its uncertainty, with the gate off so that a refused estimate shows too.
 //!
-//! `cargo run --release --example rounds -- IMAGE [--fixed-centre] [--subpixel] [--no-trim]`
+//! `cargo run --release --example rounds -- IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--dump FILE]`
+//!
+//! `--dump FILE` writes the final lines as JSON (`[{"x": [...], "y": [...]}, ...]`, the points
+//! as found in the image), to score them against an independent truth (`tests/realcam`).
 
 use straighten::params::CentreStrategy;
 use straighten::{Corrector, EstimateParams};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let Some(path) = args.iter().find(|a| !a.starts_with("--")) else {
-        return Err("usage: rounds IMAGE [--fixed-centre] [--subpixel] [--no-trim]".into());
+    let dump = args.iter().position(|a| a == "--dump").and_then(|i| args.get(i + 1)).cloned();
+    let Some(path) = args.iter().enumerate().find(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--dump")).map(|(_, a)| a) else {
+        return Err("usage: rounds IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--dump FILE]".into());
     };
     let mut params = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
     if args.iter().any(|a| a == "--fixed-centre") {
@@ -50,6 +54,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     match est.uncertainty {
         Some(u) => println!("uncertainty: centre {:.2} px, edge {:.2} px, the centre's share at the edge {:.2} px", u.centre_px, u.edge_px, u.centre_field_px),
         None => println!("uncertainty: undefined"),
+    }
+    if let Some(file) = dump {
+        let lines: Vec<_> = est
+            .lines
+            .iter()
+            .map(|l| {
+                let x: Vec<f64> = l.original.iter().map(|p| p.x).collect();
+                let y: Vec<f64> = l.original.iter().map(|p| p.y).collect();
+                serde_json::json!({ "x": x, "y": y })
+            })
+            .collect();
+        std::fs::write(&file, serde_json::to_string(&lines)?)?;
+        println!("lines written to {file}");
     }
     Ok(())
 }

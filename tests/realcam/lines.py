@@ -1,0 +1,120 @@
+#!/usr/bin/env python3
+"""Which lines pull an estimate away from the truth: straighten's own lines of each view against
+the view's board rows and columns.
+
+For every view given, `examples/rounds --dump` writes the lines straighten's estimate was fitted
+to (its points as found in the image). This script then fits the same two-parameter division
+model (centre free, E = the sum of squared distances of the corrected points to their
+total-least-squares lines, the paper's energy) to three sets of lines and scores each fit by the
+field error over the boards (field.py, as score.py does):
+
+- board: the view's board rows and columns, through OpenCV's sub-pixel corners (truth.json);
+- scene: straighten's lines with at most half of their points inside the boards' hull (the room
+  around the board: the same objects in every view of a camera);
+- ours: all of straighten's lines (what the estimate minimised).
+
+It also gives the median RMS residual of straighten's lines under the truth map (how straight the
+truth makes them). A scene fit far from the board fit, with the board fit near the truth, says
+that the scene's lines, not the edge points or the solver, carry the error.
+
+    cargo build --release --example rounds
+    /tmp/realcam-venv/bin/python tests/realcam/lines.py --cameras wide1280 -o /tmp/lines
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.path import Path as Polygon
+from scipy.optimize import least_squares
+from scipy.spatial import ConvexHull
+
+from field import ROOT, TRUTH_JSON, Camera
+
+ROUNDS = ROOT / "target" / "release" / "examples" / "rounds"
+
+
+class Division:
+    """A division model, distorted pixel to undistorted pixel (straighten's convention)."""
+
+    def __init__(self, k1, k2, cx, cy):
+        self.k1, self.k2, self.c = k1, k2, np.array([cx, cy])
+
+    def undistort(self, pts):
+        d = np.asarray(pts, dtype=np.float64) - self.c
+        r2 = (d * d).sum(1)
+        return self.c + d / (1 + self.k1 * r2 + self.k2 * r2 * r2)[:, None]
+
+
+def tls_residuals(pts):
+    """Signed distances of `pts` to their total-least-squares line."""
+    c = pts - pts.mean(0)
+    return c @ np.linalg.svd(c, full_matrices=False)[2][1]
+
+
+def fit(lines, start):
+    """The division model minimising E over `lines` (centre free), from `start` (k1, k2, cx, cy)."""
+    scale = np.array([1e-7, 1e-13, 1.0, 1.0])
+
+    def residuals(x):
+        m = Division(*(x * scale))
+        return np.concatenate([tls_residuals(m.undistort(l)) for l in lines])
+
+    return Division(*(least_squares(residuals, np.asarray(start) / scale).x * scale))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--truth", default=str(TRUTH_JSON))
+    parser.add_argument("--cameras", required=True, help="comma-separated cameras of the truth")
+    parser.add_argument("--rounds", default=str(ROUNDS), help="the rounds example binary (default: %(default)s)")
+    parser.add_argument("-o", "--output", required=True, help="directory for the line dumps")
+    args = parser.parse_args()
+    truth = json.loads(Path(args.truth).read_text())["cameras"]
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in args.cameras.split(","):
+        entry = truth[name]
+        cam = Camera.from_truth(name, entry)
+        hull = Polygon(cam.corners[ConvexHull(cam.corners).vertices])
+        floor = entry["division_floor"]["model"]
+        w, h = entry["image_size"]
+        start = (floor["k1"], floor["k2"], (w - 1) / 2, (h - 1) / 2)
+        cols, rows = entry["pattern"]
+        print(f"{name}: truth centre ({cam.truth.centre[0]:.1f}, {cam.truth.centre[1]:.1f})")
+        print(f"{'view':>40}  {'board fit':>26}  {'scene fit':>30}  {'our lines':>30}  truth rms")
+        sums = {"board": [], "scene": [], "ours": []}
+        for view, data in entry["views"].items():
+            if not data:
+                continue
+            dump = out / f"{name}-{Path(view).stem}.json"
+            image = ROOT / entry["folder"] / view
+            p = subprocess.run([args.rounds, str(image), "--dump", str(dump)], capture_output=True, text=True)
+            if p.returncode != 0:
+                print(f"{view:>40}  rounds failed: {p.stderr.strip()}")
+                continue
+            ours = [np.c_[l["x"], l["y"]] for l in json.loads(dump.read_text())]
+            corners = np.asarray(data["corners"], dtype=np.float64).reshape(rows, cols, 2)
+            board = [corners[i] for i in range(rows)] + [corners[:, j] for j in range(cols)]
+            scene = [l for l in ours if hull.contains_points(l).mean() <= 0.5]
+            cells = []
+            for key, lines in (("board", board), ("scene", scene), ("ours", ours)):
+                if len(lines) < 3:
+                    cells.append(f"{'(' + str(len(lines)) + ' lines)':>30}")
+                    continue
+                m = fit(lines, start)
+                err = cam.field_error(m)["board_rms"]
+                sums[key].append(err)
+                cells.append(f"{len(lines):3d} c ({m.c[0]:6.1f},{m.c[1]:6.1f}) {err:6.2f} px")
+            straight = np.median([np.sqrt(np.mean(tls_residuals(cam.truth.undistort(l)) ** 2)) for l in ours])
+            print(f"{view:>40}  {'  '.join(cells)}  {straight:6.2f}")
+        med = {k: (np.median(v) if v else float("nan")) for k, v in sums.items()}
+        print(f"{'median board RMS':>40}  board {med['board']:.2f} px, scene {med['scene']:.2f} px, ours {med['ours']:.2f} px\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
