@@ -120,7 +120,7 @@ pub struct Input {
 }
 
 /// The suffixes of straighten's own outputs that a directory scan could take for inputs.
-const OWN_SUFFIXES: &[&str] = &["_corrected", "_edges", "_lines", "_stmap_undistort", "_stmap_redistort"];
+const OWN_SUFFIXES: &[&str] = &["_corrected", "_edges", "_lines", "_stmap_undistort", "_stmap_redistort", "_ffmpeg_xmap", "_ffmpeg_ymap"];
 
 /// Whether `stem` names one of our outputs of an image whose stem is in `stems` (`a_corrected`
 /// for `a`, `a-2_edges` for the second `a`, `a_joint_stmap_undistort` for a joint estimate).

@@ -5,11 +5,11 @@
 # The Python packages go into a virtual environment under target/ (STRAIGHTEN_INTEROP_VENV).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-if ! command -v nona >/dev/null; then
+if ! command -v nona >/dev/null || ! command -v ffmpeg >/dev/null; then
     if [ "$(id -u)" = 0 ]; then
-        DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends hugin-tools python3-venv
+        DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends hugin-tools ffmpeg python3-venv
     else
-        echo "interop: nona (apt-get install hugin-tools) is needed" >&2
+        echo "interop: nona and ffmpeg (apt-get install hugin-tools ffmpeg) are needed" >&2
         exit 1
     fi
 fi

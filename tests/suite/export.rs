@@ -333,3 +333,77 @@ fn stmaps_are_the_same_bytes_every_time() {
         }
     }
 }
+
+/// A binary 16-bit PGM: (width, height, samples).
+fn pgm16(bytes: &[u8]) -> (u32, u32, Vec<u16>) {
+    let text = String::from_utf8_lossy(&bytes[..bytes.len().min(32)]).into_owned();
+    let mut fields = text.split_ascii_whitespace();
+    assert_eq!(fields.next(), Some("P5"));
+    let w: u32 = fields.next().unwrap().parse().unwrap();
+    let h: u32 = fields.next().unwrap().parse().unwrap();
+    assert_eq!(fields.next(), Some("65535"));
+    let header = format!("P5\n{w} {h}\n65535\n").len();
+    let data = &bytes[header..];
+    assert_eq!(data.len(), 2 * (w * h) as usize);
+    (w, h, data.chunks(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect())
+}
+
+#[test]
+fn ffmpeg_maps_hold_the_nearest_source_and_lenscorrection_its_fit() {
+    let same = CorrectParams { framing: straighten::params::Framing::Same, ..Default::default() };
+    for model in models() {
+        for correct in [CorrectParams::default(), same.clone()] {
+            let opts = ExportOptions { correct: correct.clone(), stem: Some("clip".into()), ..Default::default() };
+            let e = export(&model, W, H, ExportFormat::Ffmpeg, &opts).unwrap();
+            let suffixes: Vec<&str> = e.files.iter().map(|f| f.suffix.as_str()).collect();
+            assert_eq!(suffixes, ["_ffmpeg_xmap.pgm", "_ffmpeg_ymap.pgm", "_ffmpeg.txt"]);
+            let (w, h, xs) = pgm16(&e.files[0].bytes);
+            let (_, _, ys) = pgm16(&e.files[1].bytes);
+            assert_eq!((w, h), (W, H));
+            let plan = RemapPlan::new(&model, W, H, &correct).unwrap();
+            let mut mapped = 0;
+            for y in 0..H {
+                for x in 0..W {
+                    let i = (y * W + x) as usize;
+                    let (mx, my) = (xs[i], ys[i]);
+                    assert_eq!(mx == u16::MAX, my == u16::MAX);
+                    match plan.source(DVec2::new(f64::from(x), f64::from(y))) {
+                        Some(s) if mx != u16::MAX => {
+                            assert!((f64::from(mx) - s.x).abs() <= 0.5 + 1e-9 && (f64::from(my) - s.y).abs() <= 0.5 + 1e-9, "({x}, {y}): {mx}, {my} for {s}");
+                            mapped += 1;
+                        }
+                        // Unmapped: no source, or one that rounds outside the input.
+                        Some(s) => assert!(s.x.round() < 0.0 || s.y.round() < 0.0 || s.x.round() > f64::from(W - 1) || s.y.round() > f64::from(H - 1), "({x}, {y}) unmapped, source {s}"),
+                        None => assert_eq!(mx, u16::MAX),
+                    }
+                }
+            }
+            assert!(mapped > (W * H / 2) as usize);
+            let txt = String::from_utf8(e.files[2].bytes.clone()).unwrap();
+            assert!(txt.contains("-i clip_ffmpeg_xmap.pgm -i clip_ffmpeg_ymap.pgm"), "{txt}");
+            if correct.framing == straighten::params::Framing::Same {
+                // lenscorrection: r_src = r_tgt (1 + k1 ρ² + k2 ρ⁴), ρ = r_tgt / half-diagonal,
+                // centre (cx·W, cy·H), from ffmpeg's documentation; against our model's inverse.
+                let line = txt.lines().find(|l| l.contains("lenscorrection=")).expect("a lenscorrection line");
+                let field = |k: &str| -> f64 { line.split(&format!("{k}=")).nth(1).unwrap().split(|c| c == ':' || c == '\'').next().unwrap().parse().unwrap() };
+                let (cx, cy, k1, k2) = (field("cx") * f64::from(W), field("cy") * f64::from(H), field("k1"), field("k2"));
+                assert!((cx - model.cx).abs() < 1e-6 && (cy - model.cy).abs() < 1e-6);
+                let stated: f64 = txt.split("fitted, max ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+                let norm = f64::from(W).hypot(f64::from(H)) / 2.0;
+                let mut worst = 0.0f64;
+                for y in (0..H).step_by(7) {
+                    for x in (0..W).step_by(7) {
+                        let t = DVec2::new(f64::from(x), f64::from(y)) - DVec2::new(cx, cy);
+                        let rho2 = t.length_squared() / (norm * norm);
+                        let theirs = DVec2::new(cx, cy) + t * (1.0 + k1 * rho2 + k2 * rho2 * rho2);
+                        let ours = plan.source(DVec2::new(f64::from(x), f64::from(y))).unwrap();
+                        worst = worst.max((theirs - ours).length());
+                    }
+                }
+                assert!(worst <= stated + 2e-3 && stated < 0.5, "measured {worst}, stated {stated}");
+            } else {
+                assert!(txt.contains("lenscorrection cannot hold this model") && txt.contains("--framing same"), "{txt}");
+            }
+        }
+    }
+}

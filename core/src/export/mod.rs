@@ -1,5 +1,5 @@
 //! Exchanging the model with other tools: STMaps (Nuke, Natron, Resolve), COLMAP, OpenCV
-//! (pinhole and fisheye), Lensfun and Hugin.
+//! (pinhole and fisheye), Lensfun, Hugin and ffmpeg.
 //!
 //! Our model maps a distorted pixel to its undistorted position (unit scale at the centre).
 //! Those tools map the other way, from undistorted (normalised) coordinates to distorted ones,
@@ -12,6 +12,7 @@
 //! with a [`ExportFile::warning`], and a format that cannot hold the model at all (OpenCV's
 //! fisheye curve folding back, or corners beyond its θ_d = π/2 clamp) is refused with an error.
 
+mod ffmpeg;
 mod fit;
 mod panotools;
 mod pinhole;
@@ -42,6 +43,9 @@ pub enum ExportFormat {
     Lensfun,
     /// A Hugin project (`.pto`): the image, its lens (a, b, c, d, e) and a rectilinear output.
     Hugin,
+    /// 16-bit PGM maps for ffmpeg's `remap` filter and a text file with the command lines (and
+    /// the `lenscorrection` fit where it can hold the model).
+    Ffmpeg,
 }
 
 crate::option_names!(ExportFormat, "to", {
@@ -51,6 +55,7 @@ crate::option_names!(ExportFormat, "to", {
     OpencvFisheye => "opencv-fisheye",
     Lensfun => "lensfun",
     Hugin => "hugin",
+    Ffmpeg => "ffmpeg",
 });
 
 /// Options of an export.
@@ -67,6 +72,9 @@ pub struct ExportOptions {
     /// The image file the model was estimated on, as the Hugin project names it (its `i` line);
     /// without it the project names `image.png` and `nona` needs the image on its command line.
     pub image: Option<String>,
+    /// The stem the files are written under (`<stem><suffix>`), as the ffmpeg command lines name
+    /// the maps; default `image`.
+    pub stem: Option<String>,
 }
 
 /// Beyond this many pixels (either direction, largest error) an export carries a warning.
@@ -170,6 +178,7 @@ pub fn export(model: &DistortionModel, width: u32, height: u32, format: ExportFo
         ExportFormat::OpencvFisheye => pinhole::opencv_fisheye(model, width, height, opts),
         ExportFormat::Lensfun => panotools::lensfun(model, width, height, opts),
         ExportFormat::Hugin => panotools::hugin(model, width, height, opts),
+        ExportFormat::Ffmpeg => ffmpeg::ffmpeg(model, width, height, opts),
     }
 }
 

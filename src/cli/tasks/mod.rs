@@ -88,7 +88,8 @@ impl Exports {
             check_table(model, w, h)?;
         }
         // The Hugin project names the photo.
-        let options = ExportOptions { image: crate::cli::output::image_of(&p.input), ..self.options.clone() };
+        let stem = p.with_suffix("").file_name().map(|n| n.to_string_lossy().into_owned());
+        let options = ExportOptions { image: crate::cli::output::image_of(&p.input), stem, ..self.options.clone() };
         for &f in &self.formats {
             let e = straighten::export::export(model, w, h, f, &options)?;
             for file in e.files {
