@@ -199,7 +199,9 @@ struct EstimationArgs {
     #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
     vote_weight: VoteWeight,
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
-    /// (default: 2 % of the image diagonal for the centre, 30 % for the edge; `inf` disables it).
+    /// (default: refuse a correction whose uncertainty over the picture is over half the
+    /// correction and over 1 % of the diagonal, or a pincushion circular fisheye; `inf` disables
+    /// the gate).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
     max_uncertainty: Option<f64>,
 }

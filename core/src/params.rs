@@ -262,9 +262,11 @@ pub struct EstimateParams {
     /// Iterative optimisation.
     pub solver: SolverParams,
     /// The gate on the result ([`crate::gate`]): an estimate whose centre or edge uncertainty
-    /// ([`crate::uncertainty`]) exceeds this many pixels is refused as unreliable. `None`: 2 % of
-    /// the image diagonal for the centre, 30 % for the edge; infinity disables the bound (the
-    /// other tests of the gate remain).
+    /// ([`crate::uncertainty`]) exceeds this many pixels is refused as unreliable. `None`: the
+    /// default tests instead (a correction whose uncertainty over the picture is over half the
+    /// correction and over 1 % of the diagonal; a circular fisheye corrected as pincushion);
+    /// infinity disables the gate (a non-finite model and a centre outside the image are still
+    /// refused).
     pub max_uncertainty_px: Option<f64>,
 }
 

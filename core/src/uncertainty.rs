@@ -13,7 +13,7 @@
 //!   honest when the points of a line are correlated (the Gaussian of stage 1 smooths over a few
 //!   pixels) or when a line is not really straight (a curved decoy taken for a line).
 //!
-//! Two figures are derived from it, in pixels:
+//! The figures derived from it, in pixels:
 //!
 //! * `centre_px`: √(var xc + var yc), the centre's standard error (0 when the centre is fixed);
 //! * `edge_px`: the standard error of the corrected position of the image corner farthest from
@@ -22,7 +22,10 @@
 //!   (least squares over a grid of image points): what a user sees, since a corrected image is
 //!   always rescaled and reframed. It is in pixels of the input: the corrected field is rescaled
 //!   so that its mean distance from the centre over the image equals the input's (the corrected
-//!   image shown at the input's size).
+//!   image shown at the input's size);
+//! * `field_px`: the same standard error over the whole picture, the RMS over a grid of its
+//!   points, which the gate ([`crate::gate`]) compares with `correction_px`, how far the
+//!   correction moves those points after the same scale and shift (not a standard error).
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -48,6 +51,15 @@ pub struct Uncertainty {
     /// 0.2–2.7 px). The gate tests this, not `centre_px`. Not in the JSON.
     #[serde(skip)]
     pub centre_field_px: f64,
+    /// Standard error of the corrected positions over the whole picture (the RMS over a grid of
+    /// its points), after the best scale and shift, in pixels of the input like `edge_px`.
+    #[serde(default)]
+    pub field_px: f64,
+    /// How far the correction moves the picture: the RMS over the same grid of the distance
+    /// between each point and its corrected position after the best scale and shift, in pixels
+    /// of the input. `field_px` relative to it says how well the lines determine the correction.
+    #[serde(default)]
+    pub correction_px: f64,
 }
 
 /// The statistical covariance covers the noise of the edge points only, not the bias of their
@@ -185,6 +197,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     let field = |m: &DistortionModel, p: DVec2| DVec2::from(m.undistort(p.x, p.y));
     let base: Vec<DVec2> = grid.iter().map(|&p| field(model, p)).collect();
     let mut aligned: Vec<DVec2> = Vec::with_capacity(n);
+    let mut aligned_grid: Vec<Vec<DVec2>> = Vec::with_capacity(n);
     for &k in active {
         let step = STEPS[k];
         let (mp, mm) = (at(k, step)?, at(k, -step)?);
@@ -192,6 +205,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
         let d: Vec<DVec2> = grid.iter().map(|&p| deriv(p)).collect();
         let (s, t) = best_scale_shift(&base, &d)?;
         aligned.push(deriv(corner) - (field(model, corner) * s + t));
+        aligned_grid.push(d.iter().zip(&base).map(|(&dp, &b)| dp - (b * s + t)).collect());
     }
 
     // Pixels of the input: the corrected field rescaled to the input's size (its mean distance
@@ -210,15 +224,36 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     };
     let all: Vec<usize> = (0..n).collect();
     let centre_vars: &[usize] = if n == 4 { &[2, 3] } else { &[] };
-    let spread = |cov: &[Vec<f64>]| -> (f64, f64, f64) {
+    // The RMS over the grid of the field's standard deviation (all variables).
+    let grid_sd = |cov: &[Vec<f64>]| -> f64 {
+        let mut total = 0.0;
+        for i in 0..grid.len() {
+            for a in 0..n {
+                for b in 0..n {
+                    total += cov[a][b] * aligned_grid[a][i].dot(aligned_grid[b][i]);
+                }
+            }
+        }
+        to_input * (total / grid.len() as f64).max(0.0).sqrt()
+    };
+    let spread = |cov: &[Vec<f64>]| -> (f64, f64, f64, f64) {
         let centre = if n == 4 { (cov[2][2] + cov[3][3]).max(0.0).sqrt() } else { 0.0 };
-        (centre, field_sd(cov, &all), field_sd(cov, centre_vars))
+        (centre, field_sd(cov, &all), field_sd(cov, centre_vars), grid_sd(cov))
     };
     let classical: Vec<Vec<f64>> = inv.iter().map(|row| row.iter().map(|v| v * sigma2).collect()).collect();
-    let (c1, e1, f1) = spread(&classical);
-    let (c2, e2, f2) = spread(&sandwich);
-    let u = Uncertainty { centre_px: INFLATION * c1.max(c2), edge_px: INFLATION * e1.max(e2), centre_field_px: INFLATION * f1.max(f2) };
-    (u.centre_px.is_finite() && u.edge_px.is_finite() && u.centre_field_px.is_finite()).then_some(u)
+    let (c1, e1, f1, g1) = spread(&classical);
+    let (c2, e2, f2, g2) = spread(&sandwich);
+    // How far the correction moves the picture, after the best scale and shift (input pixels).
+    let (s0, t0) = best_scale_shift(&base, &grid)?;
+    let correction_px = (grid.iter().zip(&base).map(|(&p, &b)| (p - (b * s0 + t0)).length_squared()).sum::<f64>() / grid.len() as f64).sqrt();
+    let u = Uncertainty {
+        correction_px,
+        centre_px: INFLATION * c1.max(c2),
+        edge_px: INFLATION * e1.max(e2),
+        centre_field_px: INFLATION * f1.max(f2),
+        field_px: INFLATION * g1.max(g2),
+    };
+    (u.centre_px.is_finite() && u.edge_px.is_finite() && u.centre_field_px.is_finite() && u.field_px.is_finite()).then_some(u)
 }
 
 /// The point of the picture farthest from `centre`: the farthest image corner, or for a

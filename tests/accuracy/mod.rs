@@ -79,7 +79,7 @@ pub struct EstimateFigures {
     /// Rounds of the optimisation.
     pub rounds: u32,
     /// The estimator's one-sigma uncertainties (centre, edge), pixels.
-    pub uncertainty: Option<(f64, f64)>,
+    pub uncertainty: Option<(f64, f64, f64, f64)>,
 }
 
 /// Every figure of one estimate of one scene.
@@ -136,7 +136,7 @@ pub fn run(estimate: Estimator, r: &Rendered, kind: ModelKind, params: &Estimate
                 points: e.point_count(),
                 error: e.error,
                 rounds: e.report.rounds,
-                uncertainty: e.uncertainty.map(|u| (u.centre_px, u.edge_px)),
+                uncertainty: e.uncertainty.map(|u| (u.centre_px, u.edge_px, u.field_px, u.correction_px)),
             };
             (None, Some(figures), Some(score::score(lines, truth, &e.model)))
         }

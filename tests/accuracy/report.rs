@@ -144,7 +144,7 @@ pub fn csv(records: &[Record]) -> String {
     let mut s = String::from(
         "name,category,width,height,true_kind,true_p1,true_p2,true_cx,true_cy,centre_offset_px,centre_offset_pct,circle_radius,\
          estimated_kind,refused,est_p1,est_p2,est_cx,est_cy,lines,points,error,rounds,straightness,straightness_before,lines_scored,\
-         centre_error,field_rms,field_max,field_points,field_scale,corner_x,corner_y,corner_error,corner_error_raw,edge_error,grotesque,render_s,estimate_s,corner_error_input,sigma_centre,sigma_edge\n",
+         centre_error,field_rms,field_max,field_points,field_scale,corner_x,corner_y,corner_error,corner_error_raw,edge_error,grotesque,render_s,estimate_s,corner_error_input,sigma_centre,sigma_edge,sigma_field,correction\n",
     );
     for r in records {
         let e = r.estimate.as_ref();
@@ -191,6 +191,8 @@ pub fn csv(records: &[Record]) -> String {
             opt(c.map(|c| c.corner_error_input)),
             opt(e.and_then(|e| e.uncertainty).map(|u| u.0)),
             opt(e.and_then(|e| e.uncertainty).map(|u| u.1)),
+            opt(e.and_then(|e| e.uncertainty).map(|u| u.2)),
+            opt(e.and_then(|e| e.uncertainty).map(|u| u.3)),
         ];
         let row: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
         s.push_str(&row.join(","));

@@ -150,3 +150,37 @@ def test_the_default_gate_accepts_a_weak_distortion_with_an_uncertain_centre(cam
     assert not obj.get("failed"), obj.get("reason")
     assert obj["uncertainty"]["centre_px"] > 0.02 * (640**2 + 480**2) ** 0.5
     assert score.score_model(cams["opencv_left"], obj, [view])["board_rms"] < 1.0
+
+
+FISHEYE_VIEW = "04E6768321D0_07-27-2015_11-11-19.jpg"
+
+
+def test_the_default_gate_keeps_a_right_fisheye_view(cams):
+    """fisheye640/11-11-19: 0.85 px from the truth over the boards, refused by the earlier gate
+    for "edge uncertainty 289.5 px (limit 271.5 px)", the corner of a strong correction being
+    uncertain without being wrong. The gate now judges the whole correction: its uncertainty
+    over the picture (51 px) is a quarter of the correction (about 197 px)."""
+    obj = estimate("fisheye640", FISHEYE_VIEW)
+    assert not obj.get("failed"), obj.get("reason")
+    u = obj["uncertainty"]
+    assert u["edge_px"] > 0.3 * (640**2 + 640**2) ** 0.5 and u["field_px"] < 0.5 * u["correction_px"], u
+    assert score.score_model(cams["fisheye640"], obj, [FISHEYE_VIEW])["board_rms"] < 2.0
+
+
+@pytest.mark.parametrize(
+    "view,test",
+    [("13.jpg", "unreliable estimate: field uncertainty"), ("22.jpg", "unreliable estimate: pincushion correction")],
+)
+def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, view, test):
+    """fisheye_circ_boofcv (a > 180° circular fisheye, which no rectilinear correction can hold to
+    its rim): 13.jpg's correction is undetermined (its uncertainty over the picture 35 times the
+    correction itself), 22.jpg's is pincushion inside a detected image circle; ungated they are
+    280 and 330 px from the truth. Refused: exit 1, the reason in the JSON, no corrected image."""
+    src = ROOT / "tests/realcam/data/fisheye_circ_boofcv" / view
+    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
+    assert p.returncode == 1, p.stdout + p.stderr
+    obj = json.loads(p.stdout.splitlines()[0])
+    assert obj.get("failed") and obj["reason"].startswith(test), obj
+    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
+    ungated = estimate("fisheye_circ_boofcv", view, "--max-uncertainty", "inf")
+    assert score.score_model(cams["fisheye_circ_boofcv"], ungated, [view])["board_rms"] > 100
