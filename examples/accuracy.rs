@@ -34,10 +34,11 @@ struct Args {
     save: Option<PathBuf>,
     list: bool,
     max_uncertainty: Option<f64>,
+    subpixel: Option<bool>,
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { only: None, model: "true".into(), max_pixels: None, csv: None, json: None, save: None, list: false, max_uncertainty: None };
+    let mut a = Args { only: None, model: "true".into(), max_pixels: None, csv: None, json: None, save: None, list: false, max_uncertainty: None, subpixel: None };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
@@ -50,9 +51,11 @@ fn parse() -> Result<Args, String> {
             "--save" => a.save = Some(value()?.into()),
             "--list" => a.list = true,
             "--max-uncertainty" => a.max_uncertainty = Some(value()?.parse().map_err(|e| format!("--max-uncertainty: {e}"))?),
+            "--subpixel" => a.subpixel = Some(true),
+            "--no-subpixel" => a.subpixel = Some(false),
             "-h" | "--help" => {
                 return Err(
-                    "usage: accuracy [--only NAMES] [--model true|division|polynomial|both] [--max-pixels N] [--csv FILE] [--json FILE] [--save DIR] [--list]"
+                    "usage: accuracy [--only NAMES] [--model true|division|polynomial|both] [--max-pixels N] [--csv FILE] [--json FILE] [--save DIR] [--list] [--max-uncertainty PX] [--subpixel | --no-subpixel]"
                         .into(),
                 )
             }
@@ -99,7 +102,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let corrector = Corrector::new()?;
     let adapter = corrector.context().describe();
     println!("adapter: {adapter}; {} scenes", specs.len());
-    let params = EstimateParams { max_uncertainty_px: args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px), ..EstimateParams::default() };
+    let mut params = EstimateParams { max_uncertainty_px: args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px), ..EstimateParams::default() };
+    if let Some(on) = args.subpixel {
+        params.edges.subpixel = on;
+    }
     let start = Instant::now();
     let mut records = Vec::new();
     let mut render_s = 0.0;
