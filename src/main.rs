@@ -231,6 +231,34 @@ struct OutputArgs {
     quality: u8,
 }
 
+/// How a clip's joint estimate samples it.
+#[derive(Args, Debug, Clone)]
+struct SampleArgs {
+    /// Video clips: frames sampled evenly across the clip for its joint estimate.
+    #[arg(long, value_name = "N", default_value_t = 24, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    sample_frames: u16,
+}
+
+/// How a corrected clip is encoded (by the system's ffmpeg).
+#[derive(Args, Debug, Clone)]
+struct EncodeArgs {
+    /// Video clips: ffmpeg's video encoder for the corrected clip.
+    #[arg(long, value_name = "ENCODER", default_value = "libx264")]
+    video_codec: String,
+    /// Video clips: the encoder's constant rate factor.
+    #[arg(long, default_value_t = 18, value_parser = clap::value_parser!(u8).range(0..=63))]
+    crf: u8,
+    /// Video clips: the encoder's preset.
+    #[arg(long, default_value = "medium")]
+    preset: String,
+}
+
+impl EncodeArgs {
+    fn options(&self, sample_frames: usize) -> cli::video::VideoOptions {
+        cli::video::VideoOptions { sample_frames, codec: self.video_codec.clone(), crf: self.crf, preset: self.preset.clone() }
+    }
+}
+
 #[derive(Args, Debug)]
 struct CorrectArgs {
     #[command(flatten)]
@@ -247,6 +275,10 @@ struct CorrectArgs {
     json: bool,
     #[command(flatten)]
     exports: ExportOpts,
+    #[command(flatten)]
+    sample: SampleArgs,
+    #[command(flatten)]
+    encode: EncodeArgs,
 }
 
 #[derive(Args, Debug)]
@@ -272,6 +304,8 @@ struct EstimateArgs {
     force: bool,
     #[command(flatten)]
     stmap: StmapFrame,
+    #[command(flatten)]
+    sample: SampleArgs,
 }
 
 #[derive(Args, Debug)]
@@ -286,6 +320,8 @@ struct ApplyArgs {
     /// Print one JSON object per image on stdout.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    encode: EncodeArgs,
 }
 
 impl EstimationArgs {
@@ -394,6 +430,35 @@ fn validated(e: &EstimationArgs) -> Result<EstimateParams, Usage> {
     Ok(p)
 }
 
+/// The video clips of a batch, taken out of it (they are run one after another, by
+/// `cli::video`, before the images).
+fn split_clips(mut batch: Batch) -> (Batch, Vec<Planned>) {
+    let (clips, images): (Vec<Planned>, Vec<Planned>) = batch.planned.into_iter().partition(|p| cli::video::is_video(&p.input));
+    batch.planned = images;
+    (batch, clips)
+}
+
+/// The exit status of a batch whose clips gave `(done, failed)`: the images' batch when there
+/// are images (or nothing at all, for its own messages), else the clips' alone, with a summary.
+fn with_clips(batch: Batch, (done, failed): (usize, usize), verb: &str, log: &Log, images: impl FnOnce(Batch) -> ExitCode) -> ExitCode {
+    let clips = done + failed;
+    if clips > 0 && (done > 1 || failed > 0 || batch.planned.is_empty()) {
+        log.info(&format!("{done} clip{} {verb}, {failed} failed", if done == 1 { "" } else { "s" }));
+    }
+    if clips > 0 && batch.planned.is_empty() && batch.list_errors.is_empty() {
+        if let Some(signal) = cli::stop::requested() {
+            return ExitCode::from(u8::try_from(128 + signal).unwrap_or(1));
+        }
+        return if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS };
+    }
+    let code = images(batch);
+    if failed > 0 && code == ExitCode::SUCCESS {
+        ExitCode::from(1)
+    } else {
+        code
+    }
+}
+
 /// Run one command.
 fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Result<ExitCode, CliError> {
     let timings = log.timings;
@@ -406,8 +471,11 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
             // Resuming replaces what an interrupted run left of an input without its marker.
             let force = o.force || o.skip_existing;
+            let (batch, clips) = split_clips(batch);
+            let opts = a.encode.options(usize::from(a.sample.sample_frames));
+            let clips = cli::video::run_clips(&clips, &cli::video::ClipJob::Correct, &params, &correct, &opts, a.json, o.force, devices, log);
             let task = CorrectTask { params, correct, diagnostics: a.diagnostics, exports, force, quality: o.quality, timings };
-            run_batch(&task, batch, devices, jobs, log)
+            with_clips(batch, clips, "corrected", log, |b| run_batch(&task, b, devices, jobs, log))
         }
         Command::Estimate(a) if a.joint => {
             let input = a.input.spec()?;
@@ -427,8 +495,11 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             let params = validated(&a.estimation)?;
             let exports = Exports::new(&a.exports.spec(), a.stmap.correct_params(), log)?;
             let batch = Batch { results_on_stdout: true, ..batch(&a.input, a.output_dir.as_deref(), a.json, false, "estimated")? };
+            let (batch, clips) = split_clips(batch);
+            let opts = cli::video::VideoOptions { sample_frames: usize::from(a.sample.sample_frames), ..Default::default() };
+            let clips = cli::video::run_clips(&clips, &cli::video::ClipJob::Estimate, &params, &CorrectParams::default(), &opts, a.json, a.force, devices, log);
             let task = EstimateTask { params, exports, force: a.force, timings };
-            run_batch(&task, batch, devices, jobs, log)
+            with_clips(batch, clips, "estimated", log, |b| run_batch(&task, b, devices, jobs, log))
         }
         Command::Apply(a) => {
             let path = a.model.clone();
@@ -446,6 +517,10 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
             }
             let o = &a.output;
             let batch = batch(&a.input, o.output_dir.as_deref(), a.json, o.skip_existing, "corrected")?;
+            let (batch, clips) = split_clips(batch);
+            let opts = a.encode.options(cli::video::DEFAULT_SAMPLE_FRAMES);
+            let job = cli::video::ClipJob::Apply(&model, &path);
+            let clips = cli::video::run_clips(&clips, &job, &EstimateParams::default(), &o.correct_params(), &opts, a.json, o.force, devices, log);
             let task = ApplyTask {
                 model,
                 model_path: path,
@@ -455,7 +530,7 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
                 timings,
                 plans: Mutex::new(HashMap::new()),
             };
-            run_batch(&task, batch, devices, jobs, log)
+            with_clips(batch, clips, "corrected", log, |b| run_batch(&task, b, devices, jobs, log))
         }
         Command::Export(a) => {
             let correct = a.stmap.correct_params();

@@ -78,6 +78,12 @@ pub enum Cause {
     /// The device was lost and no new one could be made.
     #[error("the GPU device was lost (no new device could be created)")]
     NoDevice,
+    /// A video clip could not be read, encoded or written (ffmpeg's message, or why not).
+    #[error("{reason}")]
+    Video {
+        /// What failed.
+        reason: String,
+    },
     /// A bug: the work on this input panicked. The batch goes on without it.
     #[error("internal error (please report): {what}")]
     Internal {

@@ -105,8 +105,9 @@ pub struct InputSpec {
 pub const IMAGE_EXTENSIONS: &[&str] =
     &["png", "jpg", "jpeg", "tif", "tiff", "webp", "bmp", "gif", "tga", "pnm", "pbm", "pgm", "ppm", "qoi", "exr", "hdr", "ico", "dds", "ff", "avif"];
 
+/// An image, or a video clip (`super::video`), by its extension: what a directory scan takes.
 fn is_image(p: &Path) -> bool {
-    p.extension().and_then(|e| e.to_str()).is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())) || super::video::is_video(p)
 }
 
 /// One input: the file and, for files found in a directory, the path relative to it (kept under

@@ -8,7 +8,8 @@
 //! - `tasks`: what each command does with an input (`correct`, `estimate`, `apply`, `--joint`,
 //!   `export`);
 //! - `output`: encoding; `write`: atomic writes; `report`: what is printed; `error`: the failures;
-//!   `stop`: ending a batch cleanly on a signal or a closed stdout.
+//!   `stop`: ending a batch cleanly on a signal or a closed stdout;
+//! - `video`: clips through the system's ffmpeg (estimate, correct, apply), one after another.
 
 pub mod decode;
 pub mod engine;
@@ -20,6 +21,7 @@ pub mod report;
 pub mod scheduler;
 pub mod stop;
 pub mod tasks;
+pub mod video;
 pub mod write;
 
 #[cfg(test)]

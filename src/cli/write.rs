@@ -20,6 +20,13 @@ pub struct Staged {
     target: PathBuf,
 }
 
+impl Staged {
+    /// The temporary file's path (another process may write it: it stays locked by us).
+    pub fn path(&self) -> &Path {
+        self.temp.path()
+    }
+}
+
 /// Write `bytes` to a temporary file next to `target`.
 pub fn stage(target: &Path, bytes: &[u8]) -> Result<Staged, Cause> {
     let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));

@@ -20,3 +20,4 @@ mod reference;
 mod shaders;
 mod tiff_io;
 mod trust;
+mod video;

@@ -1,0 +1,172 @@
+//! Video clips through the system's ffmpeg (issue 21), as processes: clips made in the test with
+//! ffmpeg from frames rendered with a known distortion, with an audio track; the joint estimate
+//! against the truth, the corrected clip against `apply` on the extracted frames, what is kept
+//! (frames, rate, audio bytes), and the bad inputs (each: its message, exit status, nothing under
+//! the final name). Skipped where ffmpeg is missing, except under CI (`.ci/run` installs it).
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::accuracy::bench;
+use crate::common::{command, gpu, output_of, run, tree, BIN};
+
+/// Whether ffmpeg and ffprobe are there; under CI their absence is a failure.
+fn have_ffmpeg() -> bool {
+    let ok = ["ffmpeg", "ffprobe"].iter().all(|t| Command::new(t).arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success()));
+    assert!(ok || std::env::var_os("CI").is_none(), "ffmpeg and ffprobe are needed under CI (apt-get install ffmpeg)");
+    ok && gpu().is_some()
+}
+
+fn ffmpeg(dir: &Path, args: &[&str]) {
+    let out = Command::new("ffmpeg").current_dir(dir).args(["-v", "error", "-nostdin", "-y"]).args(args).output().unwrap();
+    assert!(out.status.success(), "ffmpeg {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn ffprobe(dir: &Path, file: &str, entries: &str) -> String {
+    let out = Command::new("ffprobe").current_dir(dir).args(["-v", "error", "-count_frames", "-show_entries", entries, "-of", "csv=p=0", file]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// The MD5 of a clip's audio packets, as stored.
+fn audio_md5(dir: &Path, file: &str) -> String {
+    let out = Command::new("ffmpeg").current_dir(dir).args(["-v", "error", "-i", file, "-map", "0:a", "-c", "copy", "-f", "md5", "-"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// A scene of the accuracy benchmark as `n` frames of a 10 frames/s clip with a 440 Hz tone.
+fn clip_of(dir: &Path, scene: &str, n: usize, name: &str) -> bench::Rendered {
+    let spec = bench::catalogue::all().into_iter().find(|s| s.name == scene).unwrap();
+    let r = bench::render(&spec);
+    for i in 0..n {
+        r.image.save(dir.join(format!("frame{i:03}.png"))).unwrap();
+    }
+    ffmpeg(
+        dir,
+        &[
+            "-framerate", "10", "-i", "frame%03d.png", "-f", "lavfi", "-i", "sine=frequency=440:sample_rate=48000", "-shortest", "-c:v", "libx264", "-crf", "10",
+            "-pix_fmt", "yuv420p", "-c:a", "aac", name,
+        ],
+    );
+    for i in 0..n {
+        std::fs::remove_file(dir.join(format!("frame{i:03}.png"))).unwrap();
+    }
+    r
+}
+
+#[test]
+fn a_clip_is_estimated_and_corrected_frame_by_frame_with_its_audio_kept() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let truth = clip_of(d, "checker-div-mild-640", 12, "clip.mp4");
+
+    // The joint estimate of frames sampled across the clip, against the truth.
+    let r = run(d, &["estimate", "clip.mp4", "--json", "--sample-frames", "6"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let v: serde_json::Value = serde_json::from_str(r.stdout.trim()).unwrap();
+    assert_eq!(v["frames"].as_array().map(Vec::len), Some(6), "{v}");
+    assert_eq!(v["frame_count"], 12);
+    let model: straighten::DistortionModel = serde_json::from_value(v["model"].clone()).unwrap();
+    let score = bench::score::score(&truth.built.scene.lines(), &truth.truth, &model);
+    // The benchmark's figure for this scene as a still: field RMS 0.15 px (docs/accuracy.md).
+    assert!(score.field_rms < 0.6 && !score.grotesque(truth.truth.diagonal()), "field RMS {} px", score.field_rms);
+
+    // Corrected: the same frames, rate and audio bytes; written with its model.
+    let r = run(d, &["correct", "clip.mp4", "-o", "out", "--sample-frames", "6"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert_eq!(tree(&d.join("out")), ["clip.json", "clip_corrected.mp4"]);
+    assert_eq!(ffprobe(d, "out/clip_corrected.mp4", "stream=codec_type,r_frame_rate,nb_read_frames"), ffprobe(d, "clip.mp4", "stream=codec_type,r_frame_rate,nb_read_frames"));
+    assert_eq!(audio_md5(d, "out/clip_corrected.mp4"), audio_md5(d, "clip.mp4"));
+
+    // Its frames are `apply` on the extracted frames, encoded with the same settings.
+    std::fs::create_dir(d.join("src")).unwrap();
+    ffmpeg(d, &["-i", "clip.mp4", "src/f%03d.png"]);
+    let r = run(d, &["apply", "--model", "out/clip.json", "src", "-o", "ref", "-q"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    ffmpeg(d, &["-framerate", "10", "-i", "ref/f%03d_corrected.png", "-c:v", "libx264", "-crf", "18", "-preset", "medium", "-pix_fmt", "yuv420p", "ref.mp4"]);
+    let out = Command::new("ffmpeg").current_dir(d).args(["-v", "info", "-i", "out/clip_corrected.mp4", "-i", "ref.mp4", "-lavfi", "psnr", "-f", "null", "-"]).output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    let psnr: f64 = log.split("average:").nth(1).and_then(|s| s.split_whitespace().next()).and_then(|s| s.parse().ok()).unwrap_or_else(|| if log.contains("average:inf") { f64::INFINITY } else { panic!("{log}") });
+    assert!(psnr >= 45.0, "PSNR {psnr} dB\n{log}");
+
+    // A folder may mix clips and images: each gets its outputs, one summary status.
+    std::fs::create_dir(d.join("mixed")).unwrap();
+    std::fs::rename(d.join("clip.mp4"), d.join("mixed/clip.mp4")).unwrap();
+    truth.image.save(d.join("mixed/still.png")).unwrap();
+    let r = run(d, &["correct", "mixed", "-o", "mixed-out", "--sample-frames", "3"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert_eq!(tree(&d.join("mixed-out")), ["clip.json", "clip_corrected.mp4", "still.json", "still_corrected.png"]);
+}
+
+#[test]
+fn bad_clips_are_refused_with_their_reason_and_nothing_written() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("text.mp4"), "not a video\n").unwrap();
+    // Variable frame rate: the second half of the frames twice as long.
+    ffmpeg(d, &["-f", "lavfi", "-i", "testsrc2=size=320x240:rate=10", "-t", "2", "-vf", "setpts='if(lt(N,10),N,2*N-10)/10/TB'", "-fps_mode", "vfr", "-c:v", "libx264", "-pix_fmt", "yuv420p", "vfr.mkv"]);
+    // Cut in the middle of its frames (the index first, so that it still opens).
+    clip_of(d, "checker-div-mild-640", 10, "whole.mp4");
+    ffmpeg(d, &["-i", "whole.mp4", "-c", "copy", "-movflags", "+faststart", "fast.mp4"]);
+    let bytes = std::fs::read(d.join("fast.mp4")).unwrap();
+    std::fs::write(d.join("cut.mp4"), &bytes[..bytes.len() * 2 / 3]).unwrap();
+    // A clip whose frames the gate refuses: curved decoys among a few true lines.
+    clip_of(d, "sparse-div-strong-640", 4, "sparse.mp4");
+    let cases: [(&str, &str); 4] = [
+        ("text.mp4", "not a video ffmpeg can read"),
+        ("vfr.mkv", "variable frame rate"),
+        ("cut.mp4", "ffmpeg failed decoding"),
+        ("sparse.mp4", "unreliable estimate: field uncertainty"),
+    ];
+    for (clip, reason) in cases {
+        // The gate on: `run` would turn it off.
+        let mut cmd = Command::new(BIN);
+        cmd.current_dir(d).args(["correct", clip, "-o", "out", "--json", "--sample-frames", "4"]);
+        let r = output_of(cmd, Duration::from_secs(300));
+        assert_eq!(r.code, Some(1), "{clip}: {}", r.stderr);
+        let v: serde_json::Value = serde_json::from_str(r.stdout.trim()).unwrap_or_else(|e| panic!("{clip}: {e}: {}", r.stdout));
+        assert!(v["failed"] == true && v["reason"].as_str().unwrap_or("").contains(reason), "{clip}: {v}");
+        assert!(r.stderr.contains(&format!("{clip}: ")), "{clip}: {}", r.stderr);
+        assert!(tree(&d.join("out")).is_empty(), "{clip}: {:?}", tree(&d.join("out")));
+    }
+    // No ffmpeg on the PATH: the package is named.
+    let mut cmd = command(d, &["estimate", "whole.mp4"]);
+    cmd.env("PATH", d.join("nowhere"));
+    let r = output_of(cmd, Duration::from_secs(60));
+    assert_eq!(r.code, Some(1));
+    assert!(r.stderr.contains("apt-get install ffmpeg"), "{}", r.stderr);
+}
+
+#[test]
+fn a_clip_stopped_mid_way_leaves_nothing() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    clip_of(d, "checker-div-mild-640", 300, "long.mp4");
+    let out = d.join("out");
+    for (signal, code) in [("-TERM", 143), ("-INT", 130)] {
+        let mut child = command(d, &["correct", "long.mp4", "-o", "out", "--sample-frames", "2"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        // Once the corrected clip is being written (its temporary file exists).
+        let start = Instant::now();
+        while !tree(&out).iter().any(|f| f.ends_with(".tmp")) {
+            assert!(start.elapsed() < Duration::from_secs(120), "no temporary file: {:?}", tree(&out));
+            assert!(child.try_wait().unwrap().is_none(), "finished before the signal");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        assert!(Command::new("kill").arg(signal).arg(child.id().to_string()).status().unwrap().success());
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(code));
+        assert!(tree(&out).is_empty(), "{:?}", tree(&out));
+    }
+}
