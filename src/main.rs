@@ -14,7 +14,7 @@ use clap::{Args, Parser, Subcommand};
 use straighten::export::ExportFormat;
 use straighten::params::{Framing, HoughParams, Interpolation, VoteWeight};
 use straighten::summary::parse_model;
-use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind, VoterChoice};
+use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind, RemapChoice, VoterChoice};
 
 use cli::engine::{Devices, Gpu};
 use cli::error::{CliError, Usage};
@@ -62,6 +62,10 @@ struct Cli {
     /// CPU adapter such as lavapipe), gpu or cpu. All give the same result.
     #[arg(long, value_enum, default_value_t = VoterChoice::default(), global = true)]
     voter: VoterChoice,
+    /// Where the correction runs: auto (the remap kernel on a GPU, the native CPU correction on a
+    /// CPU adapter such as lavapipe), gpu or cpu. Within one grey level of each other.
+    #[arg(long, value_enum, default_value_t = RemapChoice::default(), global = true)]
+    remap: RemapChoice,
     /// Images processed at the same time (default 3; large images wait for room: at most about
     /// 26 megapixels are in flight).
     #[arg(short, long, global = true, value_parser = clap::value_parser!(u16).range(1..=64))]
@@ -549,9 +553,9 @@ fn main() -> ExitCode {
     let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
     // `auto` (the default) is the library's choice, WGPU_BACKEND included.
     let choice = cli.backend.unwrap_or_default();
-    let voter = cli.voter;
+    let (voter, remap) = (cli.voter, cli.remap);
     let jobs = cli.jobs.map_or(3, usize::from);
-    match run(cli.command, &Gpu { backend: choice, voter }, jobs, &log) {
+    match run(cli.command, &Gpu { backend: choice, voter, remap }, jobs, &log) {
         Ok(code) => code,
         Err(e) => {
             log.error(&e.to_string());

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use image::DynamicImage;
 use serde::{Deserialize, Serialize};
 
-use crate::correct::RemapPlan;
+use crate::correct::{remap_native, RemapPlan, SourceMap};
 pub use crate::edges::GreyImage;
 use crate::edges::{self, Edges, RecursiveGaussian};
 use crate::error::{Error, Result};
@@ -43,7 +43,27 @@ pub struct Corrector {
     hough: GpuHough,
     remap: RemapKernels,
     voter: VoterChoice,
+    remap_choice: RemapChoice,
+    /// The native correction's source map of the last plan (a batch or a clip reuses it).
+    source_map: std::sync::Mutex<Option<(RemapPlan, std::sync::Arc<SourceMap>)>>,
 }
+
+/// Where the correction (stage 4) runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RemapChoice {
+    /// The remap kernel on a GPU; on a CPU adapter (lavapipe, llvmpipe), the native CPU
+    /// correction ([`crate::correct::remap_native`]), several times faster there than the
+    /// emulated kernel and its copies, within one grey level of it.
+    #[default]
+    Auto,
+    /// Always the remap kernel (`shaders/remap.wgsl`).
+    Gpu,
+    /// Always the native CPU correction.
+    Cpu,
+}
+
+straighten_core::option_names!(RemapChoice, "remap", { Auto => "auto", Gpu => "gpu", Cpu => "cpu" });
 
 /// Where the Hough transform votes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -82,7 +102,15 @@ impl Corrector {
     /// drivers which compile at the first dispatch (llvmpipe) do it now rather than on the first
     /// image.
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
-        let c = Corrector { edges: EdgeKernels::new(&ctx)?, hough: GpuHough::new(&ctx, 0)?, remap: RemapKernels::new(&ctx)?, voter: VoterChoice::Auto, ctx };
+        let c = Corrector {
+            edges: EdgeKernels::new(&ctx)?,
+            hough: GpuHough::new(&ctx, 0)?,
+            remap: RemapKernels::new(&ctx)?,
+            voter: VoterChoice::Auto,
+            remap_choice: RemapChoice::Auto,
+            source_map: std::sync::Mutex::new(None),
+            ctx,
+        };
         c.warm_up(false)?;
         Ok(c)
     }
@@ -96,6 +124,61 @@ impl Corrector {
             self.warm_up(true)?;
         }
         Ok(self)
+    }
+
+    /// Choose where the correction runs (default [`RemapChoice::Auto`]).
+    pub fn with_remap(mut self, remap: RemapChoice) -> Self {
+        self.remap_choice = remap;
+        self
+    }
+
+    /// Whether [`correct`](Self::correct) runs natively on the CPU.
+    pub fn native_remap(&self) -> bool {
+        match self.remap_choice {
+            RemapChoice::Auto => self.ctx.is_cpu(),
+            RemapChoice::Gpu => false,
+            RemapChoice::Cpu => true,
+        }
+    }
+
+    /// The source map of `plan`, made once for the plans that follow one another.
+    fn source_map(&self, plan: &RemapPlan) -> Result<std::sync::Arc<SourceMap>> {
+        let mut cache = self.source_map.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((p, map)) = cache.as_ref() {
+            if p == plan {
+                return Ok(map.clone());
+            }
+        }
+        let map = std::sync::Arc::new(SourceMap::new(plan)?);
+        *cache = Some((plan.clone(), map.clone()));
+        Ok(map)
+    }
+
+    /// The native CPU correction of `image`, in its own channels and depth (floats at 16 bits,
+    /// as the kernel's path).
+    fn correct_native(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<DynamicImage> {
+        use image::ImageBuffer;
+        let map = self.source_map(plan)?;
+        let (ow, oh) = plan.out_size;
+        let wrong = || Error::InvalidParameter { name: "image data", value: "a buffer".into(), reason: "has the wrong size for the plan" };
+        macro_rules! native {
+            ($buf:expr, $channels:expr, $variant:ident) => {
+                DynamicImage::$variant(ImageBuffer::from_raw(ow, oh, remap_native(plan, &map, $buf.as_raw(), $channels)?).ok_or_else(wrong)?)
+            };
+        }
+        Ok(match image {
+            DynamicImage::ImageLuma8(b) => native!(b, 1, ImageLuma8),
+            DynamicImage::ImageLumaA8(b) => native!(b, 2, ImageLumaA8),
+            DynamicImage::ImageRgb8(b) => native!(b, 3, ImageRgb8),
+            DynamicImage::ImageRgba8(b) => native!(b, 4, ImageRgba8),
+            DynamicImage::ImageLuma16(b) => native!(b, 1, ImageLuma16),
+            DynamicImage::ImageLumaA16(b) => native!(b, 2, ImageLumaA16),
+            DynamicImage::ImageRgb16(b) => native!(b, 3, ImageRgb16),
+            DynamicImage::ImageRgba16(b) => native!(b, 4, ImageRgba16),
+            DynamicImage::ImageRgb32F(_) => DynamicImage::ImageRgb32F(native!(image.to_rgba16(), 4, ImageRgba16).to_rgb32f()),
+            DynamicImage::ImageRgba32F(_) => DynamicImage::ImageRgba32F(native!(image.to_rgba16(), 4, ImageRgba16).to_rgba32f()),
+            other => native!(other.to_rgba8(), 4, ImageRgba8),
+        })
     }
 
     /// Dispatch every kernel once on a tiny input (the Hough kernels only when they will be
@@ -263,6 +346,9 @@ impl Corrector {
     pub fn correct_with_plan_timed(&self, image: &DynamicImage, plan: &RemapPlan) -> Result<(DynamicImage, Option<Duration>)> {
         if (image.width(), image.height()) != plan.in_size {
             return Err(Error::param("image size", format!("{}x{}", image.width(), image.height()), "differs from the size the correction was planned for"));
+        }
+        if self.native_remap() {
+            return self.correct_native(image, plan).map(|i| (i, None));
         }
         let (ow, oh) = plan.out_size;
         let sixteen = matches!(

@@ -235,3 +235,190 @@ pub fn remap_cpu(plan: &RemapPlan, src: &[f32], channels: usize) -> Vec<f32> {
     }
     out
 }
+
+/// The source of every output pixel of a plan, computed once with the remap kernel's arithmetic
+/// (f32, as `shaders/remap.wgsl`): the native CPU correction ([`remap_native`]) reuses it for
+/// every image corrected with the plan, so a batch or a clip pays for it once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SourceMap {
+    /// Output width.
+    pub width: usize,
+    /// Output height.
+    pub height: usize,
+    /// The source (x, y) of each output pixel, row by row; NaN where it has none (outside the
+    /// inverse table or outside the input).
+    pub source: Vec<[f32; 2]>,
+}
+
+impl SourceMap {
+    /// The sources of `plan`'s output pixels (rows in parallel).
+    pub fn new(plan: &RemapPlan) -> Result<Self> {
+        use rayon::prelude::*;
+        let (iw, ih) = (plan.in_size.0, plan.in_size.1);
+        let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
+        let lut: Vec<f32> = plan.lut.to_f32();
+        let c = [plan.centre.x as f32, plan.centre.y as f32];
+        let oc = [plan.out_centre.x as f32, plan.out_centre.y as f32];
+        let s = plan.scale as f32;
+        let (xmax, ymax) = ((iw.max(1) - 1) as f32, (ih.max(1) - 1) as f32);
+        let mut source = crate::limits::try_filled("the correction's source map", ow * oh, [f32::NAN; 2])?;
+        source.par_chunks_mut(ow.max(1)).enumerate().for_each(|(y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let t = [c[0] + (x as f32 - oc[0]) * s, c[1] + (y as f32 - oc[1]) * s];
+                let dv = [t[0] - c[0], t[1] - c[1]];
+                let r = (dv[0] * dv[0] + dv[1] * dv[1]).sqrt();
+                let fi = r.floor();
+                let i = fi as usize;
+                if !(i + 1 < lut.len()) {
+                    continue;
+                }
+                let w = r - fi;
+                let ratio = (1.0 - w) * lut[i] + w * lut[i + 1];
+                let sp = [c[0] + dv[0] * ratio, c[1] + dv[1] * ratio];
+                if sp[0] >= 0.0 && sp[1] >= 0.0 && sp[0] <= xmax && sp[1] <= ymax {
+                    *out = sp;
+                }
+            }
+        });
+        Ok(SourceMap { width: ow, height: oh, source })
+    }
+}
+
+/// A channel value the native correction reads and writes: 8 or 16 bits.
+pub trait Sample: Copy + Default + Send + Sync {
+    /// The largest value.
+    const MAX: f32;
+    /// The value as a float, in its own units.
+    fn to_f32(self) -> f32;
+    /// `v` rounded and clamped to the range.
+    fn from_f32(v: f32) -> Self;
+}
+
+impl Sample for u8 {
+    const MAX: f32 = 255.0;
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    #[inline]
+    fn from_f32(v: f32) -> Self {
+        // Half up (the kernel rounds half to even: the two differ only on exact halves); a
+        // float-to-int cast, no call to libm.
+        (v.clamp(0.0, 255.0) + 0.5) as u8
+    }
+}
+
+impl Sample for u16 {
+    const MAX: f32 = 65535.0;
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    #[inline]
+    fn from_f32(v: f32) -> Self {
+        (v.clamp(0.0, 65535.0) + 0.5) as u16
+    }
+}
+
+/// Catmull-Rom weights (a = −0.5), as the kernel's `cubic`.
+fn cubic_weights(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2]
+}
+
+fn lanczos3(x: f32) -> f32 {
+    if x.abs() >= 3.0 {
+        return 0.0;
+    }
+    let sinc = |x: f32| {
+        if x.abs() < 1e-6 {
+            1.0
+        } else {
+            let px = std::f32::consts::PI * x;
+            px.sin() / px
+        }
+    };
+    sinc(x) * sinc(x / 3.0)
+}
+
+/// The native CPU correction (issue 18) of an interleaved image of `channels` (1–4) channels:
+/// every output pixel sampled at its source in `map` with the plan's filter, the kernel's
+/// formulas in f32 on the raw values, rows in parallel; a pixel without a source is 0 in every
+/// channel, as the kernel's. Within one grey level of the kernel (which works on values scaled to
+/// [0, 1] and may round differently), tested against it on lavapipe.
+pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
+    use rayon::prelude::*;
+    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
+    if !(1..=4).contains(&channels) || data.len() != iw * ih * channels || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
+        return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels, and the map the plan's" });
+    }
+    let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
+    let texel = |x: i32, y: i32, k: usize| -> f32 {
+        let xc = x.clamp(0, iw as i32 - 1) as usize;
+        let yc = y.clamp(0, ih as i32 - 1) as usize;
+        data[(yc * iw + xc) * channels + k].to_f32()
+    };
+    let filter = plan.interpolation;
+    let stride = iw * channels;
+    out.par_chunks_mut((map.width * channels).max(1)).zip(map.source.par_chunks(map.width.max(1))).for_each(|(row, sources)| {
+        for (px, &sp) in row.chunks_exact_mut(channels).zip(sources) {
+            if sp[0].is_nan() {
+                continue;
+            }
+
+            // A source is never negative (`SourceMap`): truncation is the floor.
+            let (x0, y0) = (sp[0] as i32, sp[1] as i32);
+            let t = [sp[0] - x0 as f32, sp[1] - y0 as f32];
+            match filter {
+                Interpolation::Bilinear if (x0 as usize) + 1 < iw && (y0 as usize) + 1 < ih => {
+                    // The whole 2×2 neighbourhood inside: no clamping, every channel at once.
+                    let base = y0 as usize * stride + x0 as usize * channels;
+                    let (top, bottom) = (&data[base..base + 2 * channels], &data[base + stride..base + stride + 2 * channels]);
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
+                        let upper = mix(top[k].to_f32(), top[channels + k].to_f32(), t[0]);
+                        let lower = mix(bottom[k].to_f32(), bottom[channels + k].to_f32(), t[0]);
+                        *v = T::from_f32(mix(upper, lower, t[1]));
+                    }
+                }
+                Interpolation::Bilinear => {
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
+                        let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
+                        *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
+                    }
+                }
+                Interpolation::Bicubic => {
+                    let (wx, wy) = (cubic_weights(t[0]), cubic_weights(t[1]));
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0;
+                        for (j, wyj) in wy.iter().enumerate() {
+                            let mut r = 0.0;
+                            for (i, wxi) in wx.iter().enumerate() {
+                                r += wxi * texel(x0 - 1 + i as i32, y0 - 1 + j as i32, k);
+                            }
+                            acc += wyj * r;
+                        }
+                        *v = T::from_f32(acc);
+                    }
+                }
+                Interpolation::Lanczos3 => {
+                    let wx: [f32; 6] = std::array::from_fn(|i| lanczos3(i as f32 - 2.0 - t[0]));
+                    let wy: [f32; 6] = std::array::from_fn(|j| lanczos3(j as f32 - 2.0 - t[1]));
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let (mut acc, mut wsum) = (0.0, 0.0);
+                        for (j, wyj) in wy.iter().enumerate() {
+                            for (i, wxi) in wx.iter().enumerate() {
+                                let w = wyj * wxi;
+                                acc += w * texel(x0 + i as i32 - 2, y0 + j as i32 - 2, k);
+                                wsum += w;
+                            }
+                        }
+                        *v = T::from_f32(acc / wsum);
+                    }
+                }
+            }
+        }
+    });
+    Ok(out)
+}

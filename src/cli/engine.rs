@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use image::DynamicImage;
 
-use straighten::{BackendChoice, Corrector, Error, Estimate, EstimateParams, JointEstimate, RemapPlan, VoterChoice};
+use straighten::{BackendChoice, Corrector, Error, Estimate, EstimateParams, JointEstimate, RemapChoice, RemapPlan, VoterChoice};
 
 use super::write::{commit, stage};
 
@@ -53,11 +53,13 @@ pub struct Gpu {
     pub backend: BackendChoice,
     /// Where the Hough transform votes.
     pub voter: VoterChoice,
+    /// Where the correction runs.
+    pub remap: RemapChoice,
 }
 
 impl Devices for Gpu {
     fn open(&self) -> Result<Arc<dyn Engine>, Error> {
-        Ok(Arc::new(make_corrector(self.backend, self.voter)?))
+        Ok(Arc::new(make_corrector(self.backend, self.voter)?.with_remap(self.remap)))
     }
 }
 

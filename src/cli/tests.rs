@@ -32,7 +32,7 @@ fn gpu() -> Option<Gpu> {
             std::env::set_var("XDG_RUNTIME_DIR", &dir);
         }
     }
-    let gpu = Gpu { backend: BackendChoice::Auto, voter: VoterChoice::Auto };
+    let gpu = Gpu { backend: BackendChoice::Auto, voter: VoterChoice::Auto, remap: straighten::RemapChoice::Auto };
     match gpu.open() {
         Ok(_) => Some(gpu),
         Err(e) if std::env::var("STRAIGHTEN_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("STRAIGHTEN_REQUIRE_GPU=1 but no adapter: {e}"),

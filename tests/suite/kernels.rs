@@ -265,3 +265,73 @@ fn texture_to_texture_matches_the_readback_path() {
         }
     }
 }
+
+#[test]
+fn native_remap_is_within_one_level_of_the_kernel() {
+    // Issue 18: the native CPU correction (chosen on CPU adapters) against the remap kernel, on
+    // seeded random images, 8 and 16 bits, every filter and framing, another output size, and
+    // 1 to 4 channels (the kernel's RGBA with the same value in each channel).
+    use straighten::correct::{remap_native, SourceMap};
+    let Some(c) = gpu() else { return };
+    let mut rng = Rng::new(33);
+    let (w, h) = (89u32, 57u32);
+    let rgba8: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
+    let rgba16: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
+    let mut unmapped = 0;
+    for (kind, p1, p2) in [(ModelKind::Division, 0.9, 0.15), (ModelKind::Polynomial, -0.2, -0.03)] {
+        let m = DistortionModel::from_normalized(kind, p1, p2, 47.2, 25.9, w, h);
+        for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
+            for (framing, size) in [(Framing::Authors, None), (Framing::Fit, Some((70, 66))), (Framing::Same, None)] {
+                let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: size }).unwrap();
+                let map = SourceMap::new(&plan).unwrap();
+                let what = format!("{kind:?} {interpolation:?} {framing:?}");
+                let k8 = c.remap_kernels().remap_rgba(&plan, &rgba8).unwrap();
+                let n8 = remap_native(&plan, &map, &rgba8, 4).unwrap();
+                let k16 = c.remap_kernels().remap_rgba(&plan, &rgba16).unwrap();
+                let n16 = remap_native(&plan, &map, &rgba16, 4).unwrap();
+                assert_eq!((n8.len(), n16.len()), (k8.len(), k16.len()), "{what}");
+                let mut differ = 0;
+                for (a, b) in k8.iter().zip(&n8) {
+                    assert!(a.abs_diff(*b) <= 1, "{what}: kernel {a}, native {b}");
+                    differ += usize::from(a != b);
+                }
+                assert!(differ * 100 < n8.len(), "{what}: {differ} of {} values differ", n8.len());
+                for (a, b) in k16.iter().zip(&n16) {
+                    assert!(a.abs_diff(*b) <= 1, "{what} 16-bit: kernel {a}, native {b}");
+                }
+                assert!(n8.iter().any(|&v| v != 0), "{what}: pixels mapped");
+                unmapped += map.source.iter().filter(|s| s[0].is_nan()).count();
+                // One channel: the kernel's first channel of a grey image spread to RGBA.
+                let grey: Vec<u8> = rgba8.chunks(4).map(|p| p[0]).collect();
+                let spread: Vec<u8> = grey.iter().flat_map(|&v| [v, v, v, v]).collect();
+                let kg = c.remap_kernels().remap_rgba(&plan, &spread).unwrap();
+                let ng = remap_native(&plan, &map, &grey, 1).unwrap();
+                assert!(kg.chunks(4).zip(&ng).all(|(k, n)| k[0].abs_diff(*n) <= 1), "{what}: one channel");
+            }
+        }
+    }
+    assert!(unmapped > 0, "some framing leaves pixels without a source");
+    // Data that does not fit the plan is an error, not a panic.
+    let plan = RemapPlan::new(&DistortionModel::identity(ModelKind::Division, 40.0, 20.0), w, h, &CorrectParams::default()).unwrap();
+    let map = SourceMap::new(&plan).unwrap();
+    assert!(remap_native(&plan, &map, &rgba8[..100], 4).is_err());
+    assert!(remap_native(&plan, &map, &rgba8, 5).is_err());
+}
+
+#[test]
+fn the_corrector_takes_the_native_correction_on_a_cpu_adapter() {
+    // `RemapChoice::Auto` is native exactly where the adapter is a CPU; the two paths give the
+    // same image to one grey level through `Corrector::correct`, in the image's own type.
+    let Some(c) = gpu() else { return };
+    let img = crate::common::photo(5);
+    let m = crate::common::photo_truth();
+    let params = CorrectParams::default();
+    let native = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Cpu);
+    let kernel = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
+    assert!(native.native_remap() && !kernel.native_remap());
+    assert_eq!(c.native_remap(), c.context().is_cpu());
+    let (a, b) = (native.correct(&img, &m, &params).unwrap(), kernel.correct(&img, &m, &params).unwrap());
+    assert_eq!(a.color(), img.color());
+    assert_eq!(a.color(), b.color());
+    assert!(a.as_bytes().iter().zip(b.as_bytes()).all(|(x, y)| x.abs_diff(*y) <= 1));
+}

@@ -38,8 +38,12 @@ fn an_image_wider_than_the_texture_limit_is_corrected_through_buffers() {
 #[test]
 fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
     // Too large for one storage binding (16-bit RGBA: 8 bytes a pixel) and wider than a
-    // texture: no way through, so a clear refusal before any GPU work.
-    let Some(c) = gpu() else { return };
+    // texture: no way through the kernel, so a clear refusal before any GPU work (the native
+    // correction of a CPU adapter has no such limit: the kernel is asked for here).
+    if gpu().is_none() {
+        return;
+    }
+    let c = &straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
     let limit = c.context().limits.max_texture_dimension_2d;
     let binding = c.context().max_binding();
     let w = limit + 1;
@@ -54,8 +58,12 @@ fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
 
 #[test]
 fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
-    // One workgroup per 16 output columns: past 65535 workgroups a dispatch cannot cover it.
-    let Some(c) = gpu() else { return };
+    // One workgroup per 16 output columns: past 65535 workgroups a dispatch cannot cover it
+    // (the kernel's limit; asked for here, as a CPU adapter takes the native correction).
+    if gpu().is_none() {
+        return;
+    }
+    let c = &straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
     let groups = c.context().limits.max_compute_workgroups_per_dimension;
     let (w, h) = (16 * groups + 1, 8);
     let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
