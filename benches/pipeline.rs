@@ -75,7 +75,12 @@ fn stages(c: &mut Criterion) {
     let est = corrector.estimate(&img, &p).unwrap();
     g.bench_function("lut", |b| b.iter(|| est.model.inverse_lut(w, h).unwrap()));
     let plan = RemapPlan::new(&est.model, w, h, &CorrectParams::default()).unwrap();
-    g.bench_function("remap_gpu", |b| b.iter(|| corrector.correct_with_plan(&img, &plan).unwrap()));
+    // The kernel and the native CPU correction (what a CPU adapter takes by default).
+    let kernel = Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let native = Corrector::new().unwrap().with_remap(straighten::RemapChoice::Cpu);
+    g.bench_function("remap_gpu", |b| b.iter(|| kernel.correct_with_plan(&img, &plan).unwrap()));
+    g.bench_function("remap_native", |b| b.iter(|| native.correct_with_plan(&img, &plan).unwrap()));
+    g.bench_function("remap_native_source_map", |b| b.iter(|| straighten::correct::SourceMap::new(black_box(&plan)).unwrap()));
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
     g.bench_function("decode_png", |b| b.iter(|| straighten::io::decode_bytes(black_box(&bytes), Some("png")).unwrap()));
     g.bench_function("encode_png", |b| {
