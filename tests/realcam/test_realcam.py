@@ -5,8 +5,7 @@ truth.json, and the scorer's own self-test.
 
 The views are ones straighten gets right today; each must stay under its camera's bound on the
 board-area field RMS (px), about twice today's worst of the three. The gate is disabled
-(`--max-uncertainty inf`): this checks accuracy, and the default gate refuses every opencv_left
-view today.
+(`--max-uncertainty inf`): this checks accuracy; the gate's own tests are below.
 """
 
 import json
@@ -144,8 +143,8 @@ def test_the_optimisation_does_not_stay_at_the_first_slice():
 def test_the_default_gate_accepts_a_weak_distortion_with_an_uncertain_centre(cams, view):
     """opencv_left: centres uncertain by 17-280 px (over the 2 %-of-diagonal bound) that move the
     correction by less than 8 px; the gate refused all 13 views, whose ungated median is 1.05 px.
-    It now refuses a centre only when its uncertainty also moves the correction. (left03.jpg was
-    one of these views until its centre became certain to 9.8 px, under the bound.)"""
+    The gate now judges the correction, not the centre (issue 17, item 4). (left03.jpg was one of
+    these views until its centre became certain to 9.8 px, under the bound.)"""
     obj = estimate("opencv_left", view)
     assert not obj.get("failed"), obj.get("reason")
     assert obj["uncertainty"]["centre_px"] > 0.02 * (640**2 + 480**2) ** 0.5
