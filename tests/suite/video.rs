@@ -82,6 +82,14 @@ fn a_clip_is_estimated_and_corrected_frame_by_frame_with_its_audio_kept() {
     assert_eq!(tree(&d.join("out")), ["clip.json", "clip_corrected.mp4"]);
     assert_eq!(ffprobe(d, "out/clip_corrected.mp4", "stream=codec_type,r_frame_rate,nb_read_frames"), ffprobe(d, "clip.mp4", "stream=codec_type,r_frame_rate,nb_read_frames"));
     assert_eq!(audio_md5(d, "out/clip_corrected.mp4"), audio_md5(d, "clip.mp4"));
+    // Every frame's timestamp.
+    let stamps = |f: &str| {
+        let out = Command::new("ffprobe").current_dir(d).args(["-v", "error", "-select_streams", "v:0", "-show_entries", "frame=pts_time", "-of", "csv=p=0", f]).output().unwrap();
+        // One line a frame (a frame with side data also prints an empty line and a comma).
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| l.trim().trim_end_matches(',').to_string()).filter(|l| !l.is_empty()).collect::<Vec<_>>()
+    };
+    assert_eq!(stamps("out/clip_corrected.mp4"), stamps("clip.mp4"));
+    assert_eq!(stamps("clip.mp4").len(), 12);
 
     // Its frames are `apply` on the extracted frames, encoded with the same settings.
     std::fs::create_dir(d.join("src")).unwrap();
@@ -120,11 +128,14 @@ fn bad_clips_are_refused_with_their_reason_and_nothing_written() {
     std::fs::write(d.join("cut.mp4"), &bytes[..bytes.len() * 2 / 3]).unwrap();
     // A clip whose frames the gate refuses: curved decoys among a few true lines.
     clip_of(d, "sparse-div-strong-640", 4, "sparse.mp4");
-    let cases: [(&str, &str); 4] = [
+    // Sound only: no video stream, no frame.
+    ffmpeg(d, &["-f", "lavfi", "-i", "sine", "-t", "1", "-c:a", "aac", "sound.mp4"]);
+    let cases: [(&str, &str); 5] = [
         ("text.mp4", "not a video ffmpeg can read"),
         ("vfr.mkv", "variable frame rate"),
         ("cut.mp4", "ffmpeg failed decoding"),
         ("sparse.mp4", "unreliable estimate: field uncertainty"),
+        ("sound.mp4", "not a video: no video stream"),
     ];
     for (clip, reason) in cases {
         // The gate on: `run` would turn it off.
@@ -169,4 +180,21 @@ fn a_clip_stopped_mid_way_leaves_nothing() {
         assert_eq!(status.code(), Some(code));
         assert!(tree(&out).is_empty(), "{:?}", tree(&out));
     }
+}
+
+#[test]
+fn an_odd_sized_clip_is_padded_to_even_sides_for_4_2_0() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // 321x241 frames (4:4:4 holds odd sides), corrected with a mild model of that size.
+    ffmpeg(d, &["-f", "lavfi", "-i", "testsrc2=size=400x300:rate=10", "-t", "1", "-vf", "format=yuv444p,crop=321:241:0:0", "-c:v", "libx264", "-pix_fmt", "yuv444p", "odd.mkv"]);
+    assert_eq!(ffprobe(d, "odd.mkv", "stream=width,height"), "321,241");
+    let model = serde_json::json!({"input": "odd.mkv", "width": 321, "height": 241, "model": {"type": "division", "k1": -1e-6, "k2": 0.0, "cx": 160.0, "cy": 120.0}});
+    std::fs::write(d.join("m.json"), model.to_string()).unwrap();
+    let r = run(d, &["apply", "--model", "m.json", "odd.mkv", "-o", "out"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert_eq!(ffprobe(d, "out/odd_corrected.mkv", "stream=width,height,pix_fmt,nb_read_frames"), "322,242,yuv420p,10");
 }
