@@ -90,6 +90,21 @@ fn stages(c: &mut Criterion) {
             v
         })
     });
+    // The PNG encoder's compression levels (issue 18: what the batch pays for its outputs), on
+    // the corrected example; each level's size is printed once.
+    let corrected = native.correct_with_plan(&img, &plan).unwrap();
+    for (name, level) in [("fast", image::codecs::png::CompressionType::Fast), ("default", image::codecs::png::CompressionType::Default), ("best", image::codecs::png::CompressionType::Best)] {
+        use image::ImageEncoder;
+        let encode = || {
+            let mut v = Vec::new();
+            image::codecs::png::PngEncoder::new_with_quality(&mut v, level, image::codecs::png::FilterType::Adaptive)
+                .write_image(corrected.as_bytes(), corrected.width(), corrected.height(), corrected.color().into())
+                .unwrap();
+            v
+        };
+        eprintln!("encode_png_{name}: {} bytes", encode().len());
+        g.bench_function(BenchmarkId::new("encode_png_level", name), |b| b.iter(encode));
+    }
     g.finish();
 
     let mut g = c.benchmark_group("whole");
