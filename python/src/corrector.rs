@@ -4,7 +4,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use straighten::summary::EstimateSummary;
-use straighten::{BackendChoice, VoterChoice};
+use straighten::{BackendChoice, RemapChoice, VoterChoice};
 
 use crate::errors;
 use crate::image::{to_array, Source};
@@ -51,12 +51,14 @@ fn model_arg(obj: &Bound<'_, PyAny>) -> PyResult<Model> {
 
 #[pymethods]
 impl Corrector {
-    /// Corrector(backend="auto", voter="auto")
+    /// Corrector(backend="auto", voter="auto", remap="auto")
     #[new]
-    #[pyo3(signature = (backend="auto", voter="auto"))]
-    fn new(py: Python<'_>, backend: &str, voter: &str) -> PyResult<Self> {
+    #[pyo3(signature = (backend="auto", voter="auto", remap="auto"))]
+    fn new(py: Python<'_>, backend: &str, voter: &str, remap: &str) -> PyResult<Self> {
         let (choice, voter) = (self::backend(backend)?, self::voter(voter)?);
-        let inner = py.detach(|| errors::guarded(|| straighten::Corrector::with_backend(choice).and_then(|c| c.with_voter(voter)).map_err(errors::to_py)))?;
+        let remap: RemapChoice = crate::params::choice("remap", remap, RemapChoice::ALL)?;
+        let inner =
+            py.detach(|| errors::guarded(|| straighten::Corrector::with_backend(choice).and_then(|c| c.with_voter(voter)).map(|c| c.with_remap(remap)).map_err(errors::to_py)))?;
         Ok(Corrector { inner })
     }
 
@@ -70,6 +72,13 @@ impl Corrector {
     #[getter]
     fn is_cpu(&self) -> bool {
         self.inner.context().is_cpu()
+    }
+
+    /// True when the correction runs natively on the CPU (`remap="auto"` on a CPU adapter, or
+    /// `remap="cpu"`).
+    #[getter]
+    fn native_remap(&self) -> bool {
+        self.inner.native_remap()
     }
 
     /// Estimate the distortion model of an image.

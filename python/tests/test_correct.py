@@ -90,3 +90,17 @@ def test_a_model_of_another_size_is_refused(corrector, example_model_file):
     bare = straighten.Model(model.type, model.k1, model.k2, 50.0, 40.0)
     out = corrector.correct(np.zeros((80, 100), np.uint8), bare)
     assert out.shape == (80, 100)
+
+
+def test_the_native_and_kernel_corrections_agree_to_one_level(corrector, example_model_file):
+    """remap="cpu" (the default on a CPU adapter) and remap="gpu" (the kernel): the same image to
+    one grey level, in the input's dtype and shape."""
+    model = straighten.Model.load(example_model_file)
+    a = straighten.read_image(EXAMPLE)
+    native, kernel = straighten.Corrector(remap="cpu"), straighten.Corrector(remap="gpu")
+    assert native.native_remap and not kernel.native_remap
+    assert corrector.native_remap == corrector.is_cpu
+    x, y = native.correct(a, model), kernel.correct(a, model)
+    assert x.dtype == y.dtype == a.dtype and x.shape == y.shape == a.shape
+    diff = np.abs(x.astype(np.int32) - y.astype(np.int32))
+    assert diff.max() <= 1 and (diff == 0).mean() > 0.99

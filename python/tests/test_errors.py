@@ -160,6 +160,8 @@ def test_bad_corrector_options():
         straighten.Corrector(backend="opengl")
     with pytest.raises(straighten.InvalidParameter, match="voter"):
         straighten.Corrector(voter="fpga")
+    with pytest.raises(straighten.InvalidParameter, match="remap"):
+        straighten.Corrector(remap="fpga")
 
 
 def test_a_near_singular_model_is_refused_not_allocated(corrector):

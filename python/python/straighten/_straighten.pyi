@@ -196,9 +196,11 @@ class Corrector:
         self,
         backend: Literal["auto", "vulkan", "gl", "metal", "dx12"] = "auto",
         voter: Literal["auto", "gpu", "cpu"] = "auto",
+        remap: Literal["auto", "gpu", "cpu"] = "auto",
     ) -> None:
         """backend "auto" tries Vulkan/Metal/DX12, then GL (WGPU_BACKEND, when set, chooses, as
-        for the CLI); voter is the CLI's --voter. Raises NoAdapter, DeviceError,
+        for the CLI); voter is the CLI's --voter, remap its --remap (where the correction runs:
+        the kernel on a GPU, natively on a CPU adapter). Raises NoAdapter, DeviceError,
         InvalidParameter."""
     @property
     def adapter(self) -> str:
@@ -206,6 +208,10 @@ class Corrector:
     @property
     def is_cpu(self) -> bool:
         """True on a CPU adapter (lavapipe, llvmpipe, WARP)."""
+    @property
+    def native_remap(self) -> bool:
+        """True when the correction runs natively on the CPU (remap "auto" on a CPU adapter, or
+        "cpu")."""
     def estimate(
         self,
         image: ImageLike,
