@@ -127,3 +127,27 @@ fn devices_and_fifos_are_refused_without_being_read() {
     std::fs::write(&small, "{}").unwrap();
     assert_eq!(straighten::io::read_text_file(&small).unwrap(), "{}");
 }
+
+/// Issue 20, item 3: under a 4 GB address-space limit, `correct -j 1 img1.png bomb.png img2.png`
+/// aborted (exit 134, no summary, img2 never done). The bomb is refused from its header, the
+/// batch goes on, and the summary comes.
+#[test]
+fn a_decompression_bomb_in_a_batch_under_an_address_space_limit_is_one_failure() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("bomb.png"), png_header_only(32_000, 32_000)).unwrap();
+    for (i, name) in ["img1.png", "img2.png"].iter().enumerate() {
+        crate::common::photo(i as u64 + 1).save(d.join(name)).unwrap();
+    }
+    let mut cmd = std::process::Command::new("sh");
+    cmd.current_dir(d)
+        .args(["-c", "ulimit -v 4000000 && exec \"$0\" \"$@\"", crate::common::BIN])
+        .args(["correct", "-j", "1", "--max-uncertainty", "inf", "img1.png", "bomb.png", "img2.png", "-o", "out"]);
+    let r = crate::common::output_of(cmd, std::time::Duration::from_secs(300));
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(r.stderr.contains("bomb.png: image too large to decode") && r.stderr.contains("2 corrected, 1 failed"), "{}", r.stderr);
+    assert_eq!(crate::common::tree(&d.join("out")), ["img1.json", "img1_corrected.png", "img2.json", "img2_corrected.png"]);
+}
