@@ -65,13 +65,17 @@ fn texture(ctx: &GpuContext, label: &'static str, width: u32, height: u32, forma
 pub struct RemapKernels {
     ctx: GpuContext,
     pipelines: Mutex<HashMap<(&'static str, wgpu::TextureFormat), wgpu::ComputePipeline>>,
+    /// The uniform and the inverse table of the last plan dispatched, uploaded once for the
+    /// calls that follow with the same plan (a clip's frames, `correct_texture` every frame); the
+    /// bind group, which names the call's own views or buffers, is made per call.
+    plan_buffers: Mutex<Option<(RemapPlan, wgpu::Buffer, wgpu::Buffer)>>,
 }
 
 impl RemapKernels {
     /// Build the pipelines for 8- and 16-bit images in buffers (those for textures are built on
     /// first use).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let k = RemapKernels { ctx: ctx.clone(), pipelines: Mutex::new(HashMap::new()) };
+        let k = RemapKernels { ctx: ctx.clone(), pipelines: Mutex::new(HashMap::new()), plan_buffers: Mutex::new(None) };
         k.buffer_pipeline(1)?;
         k.buffer_pipeline(2)?;
         Ok(k)
@@ -193,6 +197,21 @@ impl RemapKernels {
         self.dispatch(encoder, plan, &pipeline, wgpu::BindingResource::TextureView(src), wgpu::BindingResource::TextureView(dst), timer)
     }
 
+    /// The uniform and the inverse table of `plan`: the cached ones when the plan is the last
+    /// one's, else uploaded now (and cached).
+    fn plan_buffers(&self, plan: &RemapPlan) -> (wgpu::Buffer, wgpu::Buffer) {
+        let mut cache = self.plan_buffers.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((p, params, lut)) = cache.as_ref() {
+            if p == plan {
+                return (params.clone(), lut.clone());
+            }
+        }
+        let params = self.ctx.uniform("remap.params", &Self::params(plan));
+        let lut = self.ctx.storage_with("remap.lut", &plan.lut.to_f32(), wgpu::BufferUsages::empty());
+        *cache = Some((plan.clone(), params.clone(), lut.clone()));
+        (params, lut)
+    }
+
     /// Record one remap pass with `pipeline` from `src` (binding 1) into `dst` (binding 3).
     fn dispatch(
         &self,
@@ -205,8 +224,7 @@ impl RemapKernels {
     ) -> Result<()> {
         let ctx = &self.ctx;
         ctx.scoped("remap", || {
-            let params = ctx.uniform("remap.params", &Self::params(plan));
-            let lut = ctx.storage_with("remap.lut", &plan.lut.to_f32(), wgpu::BufferUsages::empty());
+            let (params, lut) = self.plan_buffers(plan);
             let bg = ctx.bind("remap", pipeline, &[params.as_entire_binding(), src, lut.as_entire_binding(), dst]);
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: timer.map(|t| t.writes()) });
             pass.set_pipeline(pipeline);
