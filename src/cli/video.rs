@@ -418,15 +418,25 @@ fn run_clip(p: &Planned, job: &ClipJob, params: &EstimateParams, correct: &Corre
             let frames = sampled(info.frames, opts.sample_frames);
             log.verbose(&format!("{}: estimating from frames {frames:?}", shown_path(&p.input)));
             let decoder = Decoder::start(&p.input, &info, Some(&frames))?;
-            let mut images = Vec::with_capacity(frames.len());
-            for f in decoder.frames.iter() {
-                if let Err(e) = interrupted() {
-                    // The rest of the decoder is not needed.
+            let images: ClipResult<Vec<DynamicImage>> = decoder
+                .frames
+                .iter()
+                .map(|f| {
+                    interrupted()?;
+                    f.map_err(|e| video_error(format!("reading the decoded frames: {e}")))
+                })
+                .collect();
+            // A stop or a bad frame: the decoder is not needed any more (killed and reaped).
+            let images = match images {
+                Ok(images) => {
+                    decoder.finish()?;
+                    images
+                }
+                Err(e) => {
+                    decoder.kill();
                     return Err(e);
                 }
-                images.push(f.map_err(|e| video_error(format!("reading the decoded frames: {e}")))?);
-            }
-            decoder.finish()?;
+            };
             if images.is_empty() {
                 return Err(video_error("no frame could be decoded"));
             }
