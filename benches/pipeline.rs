@@ -41,6 +41,8 @@ fn stages(c: &mut Criterion) {
     let mut g = c.benchmark_group("stages");
     g.sample_size(20);
     g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
+    // The native CPU path (what a CPU adapter takes by default), bit for bit the CPU twins.
+    g.bench_function("gradient_native", |b| b.iter(|| edges::smooth_gradient(black_box(&grey.data), w as usize, h as usize, &filter)));
     let grad = corrector.edge_kernels().run(corrector.context(), &grey.data, w, h, &filter, false).unwrap();
     g.bench_function("canny", |b| b.iter(|| edges::canny(black_box(&grad.gx), &grad.gy, w as usize, h as usize, &p.edges)));
     let raw = edges::canny(&grad.gx, &grad.gy, w as usize, h as usize, &p.edges);

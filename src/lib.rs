@@ -53,5 +53,5 @@ pub use estimate::{Estimate, EstimateReport, JointEstimate, Timings};
 pub use gpu::{BackendChoice, GpuContext};
 pub use model::{DistortionModel, ImageCircle, ModelKind};
 pub use params::{CentreStrategy, CleanParams, CorrectParams, EdgeParams, EstimateParams, Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
-pub use pipeline::{Corrector, RemapChoice, VoterChoice};
+pub use pipeline::{Corrector, GradientChoice, RemapChoice, VoterChoice};
 pub use uncertainty::Uncertainty;

@@ -14,7 +14,7 @@ use clap::{Args, Parser, Subcommand};
 use straighten::export::ExportFormat;
 use straighten::params::{Framing, HoughParams, Interpolation, VoteWeight};
 use straighten::summary::parse_model;
-use straighten::{BackendChoice, CorrectParams, EstimateParams, ModelKind, RemapChoice, VoterChoice};
+use straighten::{BackendChoice, CorrectParams, EstimateParams, GradientChoice, ModelKind, RemapChoice, VoterChoice};
 
 use cli::engine::{Devices, Gpu};
 use cli::error::{CliError, Usage};
@@ -66,6 +66,10 @@ struct Cli {
     /// CPU adapter such as lavapipe), gpu or cpu. Within one grey level of each other.
     #[arg(long, value_enum, default_value_t = RemapChoice::default(), global = true)]
     remap: RemapChoice,
+    /// Where the Gaussian and the gradient run: auto (the kernels on a GPU, the native CPU path
+    /// on a CPU adapter such as lavapipe), gpu or cpu. Within about 1e-3 grey level of each other.
+    #[arg(long, value_enum, default_value_t = GradientChoice::default(), global = true)]
+    gradient: GradientChoice,
     /// Images processed at the same time (default 3; large images wait for room: at most about
     /// 26 megapixels are in flight).
     #[arg(short, long, global = true, value_parser = clap::value_parser!(u16).range(1..=64))]
@@ -553,9 +557,9 @@ fn main() -> ExitCode {
     let log = Log::new(cli.verbose, cli.quiet, cli.timings || cli.verbose >= 2);
     // `auto` (the default) is the library's choice, WGPU_BACKEND included.
     let choice = cli.backend.unwrap_or_default();
-    let (voter, remap) = (cli.voter, cli.remap);
+    let (voter, remap, gradient) = (cli.voter, cli.remap, cli.gradient);
     let jobs = cli.jobs.map_or(3, usize::from);
-    match run(cli.command, &Gpu { backend: choice, voter, remap }, jobs, &log) {
+    match run(cli.command, &Gpu { backend: choice, voter, remap, gradient }, jobs, &log) {
         Ok(code) => code,
         Err(e) => {
             log.error(&e.to_string());

@@ -44,6 +44,7 @@ pub struct Corrector {
     remap: RemapKernels,
     voter: VoterChoice,
     remap_choice: RemapChoice,
+    gradient_choice: GradientChoice,
     /// The native correction's source map of the last plan (a batch or a clip reuses it).
     source_map: std::sync::Mutex<Option<(RemapPlan, std::sync::Arc<SourceMap>)>>,
 }
@@ -64,6 +65,24 @@ pub enum RemapChoice {
 }
 
 straighten_core::option_names!(RemapChoice, "remap", { Auto => "auto", Gpu => "gpu", Cpu => "cpu" });
+
+/// Where the Gaussian and the gradient (stage 1's first two steps) run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GradientChoice {
+    /// The kernels on a GPU; on a CPU adapter (lavapipe, llvmpipe), the native CPU path
+    /// ([`crate::edges::smooth_gradient`]), several times faster there than the emulated
+    /// kernels and their copies. The two agree to about 1e-3 of a grey level (the kernels may
+    /// fuse a multiply and an add).
+    #[default]
+    Auto,
+    /// Always the kernels (`shaders/gauss.wgsl`, `shaders/gradient.wgsl`).
+    Gpu,
+    /// Always the native CPU path.
+    Cpu,
+}
+
+straighten_core::option_names!(GradientChoice, "gradient", { Auto => "auto", Gpu => "gpu", Cpu => "cpu" });
 
 /// Where the Hough transform votes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -108,6 +127,7 @@ impl Corrector {
             remap: RemapKernels::new(&ctx)?,
             voter: VoterChoice::Auto,
             remap_choice: RemapChoice::Auto,
+            gradient_choice: GradientChoice::Auto,
             source_map: std::sync::Mutex::new(None),
             ctx,
         };
@@ -130,6 +150,22 @@ impl Corrector {
     pub fn with_remap(mut self, remap: RemapChoice) -> Self {
         self.remap_choice = remap;
         self
+    }
+
+    /// Choose where the Gaussian and the gradient run (default [`GradientChoice::Auto`]).
+    pub fn with_gradient(mut self, gradient: GradientChoice) -> Self {
+        self.gradient_choice = gradient;
+        self
+    }
+
+    /// Whether [`detect_edges`](Self::detect_edges) smooths and differentiates natively on the
+    /// CPU.
+    pub fn native_gradient(&self) -> bool {
+        match self.gradient_choice {
+            GradientChoice::Auto => self.ctx.is_cpu(),
+            GradientChoice::Gpu => false,
+            GradientChoice::Cpu => true,
+        }
     }
 
     /// Whether [`correct`](Self::correct) runs natively on the CPU.
@@ -233,10 +269,19 @@ impl Corrector {
         edges::check_size(grey.width, grey.height)?;
         let t = Instant::now();
         let filter = RecursiveGaussian::new(params.edges.gaussian_sigma_px, params.edges.gaussian_iterations());
-        let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
+        let (w, h) = (grey.width as usize, grey.height as usize);
+        if grey.data.len() != w * h {
+            return Err(Error::param("grey image", grey.data.len(), "holds a number of grey levels other than width x height"));
+        }
+        let (gx, gy) = if self.native_gradient() {
+            edges::smooth_gradient(&grey.data, w, h, &filter)
+        } else {
+            let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
+            timings.gradient_gpu = g.gpu_time;
+            (g.gx, g.gy)
+        };
         timings.gradient = t.elapsed();
-        timings.gradient_gpu = g.gpu_time;
-        Ok(edges::detect_from_gradient(grey, &g.gx, &g.gy, params, timings))
+        Ok(edges::detect_from_gradient(grey, &gx, &gy, params, timings))
     }
 
     /// Estimate the distortion model of an image (stages 1–3).

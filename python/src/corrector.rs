@@ -4,7 +4,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use straighten::summary::EstimateSummary;
-use straighten::{BackendChoice, RemapChoice, VoterChoice};
+use straighten::{BackendChoice, GradientChoice, RemapChoice, VoterChoice};
 
 use crate::errors;
 use crate::image::{to_array, Source};
@@ -51,14 +51,21 @@ fn model_arg(obj: &Bound<'_, PyAny>) -> PyResult<Model> {
 
 #[pymethods]
 impl Corrector {
-    /// Corrector(backend="auto", voter="auto", remap="auto")
+    /// Corrector(backend="auto", voter="auto", remap="auto", gradient="auto")
     #[new]
-    #[pyo3(signature = (backend="auto", voter="auto", remap="auto"))]
-    fn new(py: Python<'_>, backend: &str, voter: &str, remap: &str) -> PyResult<Self> {
+    #[pyo3(signature = (backend="auto", voter="auto", remap="auto", gradient="auto"))]
+    fn new(py: Python<'_>, backend: &str, voter: &str, remap: &str, gradient: &str) -> PyResult<Self> {
         let (choice, voter) = (self::backend(backend)?, self::voter(voter)?);
         let remap: RemapChoice = crate::params::choice("remap", remap, RemapChoice::ALL)?;
-        let inner =
-            py.detach(|| errors::guarded(|| straighten::Corrector::with_backend(choice).and_then(|c| c.with_voter(voter)).map(|c| c.with_remap(remap)).map_err(errors::to_py)))?;
+        let gradient: GradientChoice = crate::params::choice("gradient", gradient, GradientChoice::ALL)?;
+        let inner = py.detach(|| {
+            errors::guarded(|| {
+                straighten::Corrector::with_backend(choice)
+                    .and_then(|c| c.with_voter(voter))
+                    .map(|c| c.with_remap(remap).with_gradient(gradient))
+                    .map_err(errors::to_py)
+            })
+        })?;
         Ok(Corrector { inner })
     }
 
@@ -79,6 +86,13 @@ impl Corrector {
     #[getter]
     fn native_remap(&self) -> bool {
         self.inner.native_remap()
+    }
+
+    /// True when the Gaussian and the gradient run natively on the CPU (`gradient="auto"` on a
+    /// CPU adapter, or `gradient="cpu"`).
+    #[getter]
+    fn native_gradient(&self) -> bool {
+        self.inner.native_gradient()
     }
 
     /// Estimate the distortion model of an image.

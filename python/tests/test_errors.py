@@ -162,6 +162,8 @@ def test_bad_corrector_options():
         straighten.Corrector(voter="fpga")
     with pytest.raises(straighten.InvalidParameter, match="remap"):
         straighten.Corrector(remap="fpga")
+    with pytest.raises(straighten.InvalidParameter, match="gradient"):
+        straighten.Corrector(gradient="fpga")
 
 
 def test_a_near_singular_model_is_refused_not_allocated(corrector):

@@ -27,6 +27,20 @@ def test_estimate_of_an_array_and_of_a_pathlike(corrector, example_json):
     assert json.loads(corrector.estimate(image).to_json())["input"] == "<array>"
 
 
+def test_the_native_and_kernel_gradients_give_the_same_estimate(corrector):
+    """gradient="cpu" (the default on a CPU adapter) and gradient="gpu" (the kernels) agree to
+    about 1e-3 grey level, so the same edges and the same model on the example, to a small
+    fraction of a pixel."""
+    native, kernel = straighten.Corrector(gradient="cpu"), straighten.Corrector(gradient="gpu")
+    assert native.native_gradient and not kernel.native_gradient
+    assert corrector.native_gradient == corrector.is_cpu
+    a, b = native.estimate(str(EXAMPLE)), kernel.estimate(str(EXAMPLE))
+    ja, jb = json.loads(a.to_json()), json.loads(b.to_json())
+    assert abs(ja["points"] - jb["points"]) <= 0.01 * jb["points"]
+    ma, mb = ja["model"], jb["model"]
+    assert abs(ma["cx"] - mb["cx"]) < 0.5 and abs(ma["cy"] - mb["cy"]) < 0.5
+
+
 def test_the_cli_options_map_onto_the_same_parameters(corrector):
     options = dict(canny_high=0.85, canny_low=0.6, p_min=0.1, p_max=2.0, max_distance=2.5, max_angle=8.0, no_center_opt=True, vote_weight="distance")
     flags = ["--model", "polynomial"]

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use image::DynamicImage;
 
-use straighten::{BackendChoice, Corrector, Error, Estimate, EstimateParams, JointEstimate, RemapChoice, RemapPlan, VoterChoice};
+use straighten::{BackendChoice, Corrector, Error, Estimate, EstimateParams, GradientChoice, JointEstimate, RemapChoice, RemapPlan, VoterChoice};
 
 use super::write::{commit, stage};
 
@@ -55,11 +55,13 @@ pub struct Gpu {
     pub voter: VoterChoice,
     /// Where the correction runs.
     pub remap: RemapChoice,
+    /// Where the Gaussian and the gradient run.
+    pub gradient: GradientChoice,
 }
 
 impl Devices for Gpu {
     fn open(&self) -> Result<Arc<dyn Engine>, Error> {
-        Ok(Arc::new(make_corrector(self.backend, self.voter)?.with_remap(self.remap)))
+        Ok(Arc::new(make_corrector(self.backend, self.voter)?.with_remap(self.remap).with_gradient(self.gradient)))
     }
 }
 
@@ -144,7 +146,7 @@ pub mod double {
 
     impl Devices for LosingDevices {
         fn open(&self) -> Result<Arc<dyn Engine>, Error> {
-            let inner = make_corrector(self.gpu.backend, self.gpu.voter)?;
+            let inner = make_corrector(self.gpu.backend, self.gpu.voter)?.with_remap(self.gpu.remap).with_gradient(self.gpu.gradient);
             Ok(Arc::new(Losing { inner, lose_at: self.lose_at, calls: self.calls.clone() }))
         }
     }

@@ -32,7 +32,7 @@ fn gpu() -> Option<Gpu> {
             std::env::set_var("XDG_RUNTIME_DIR", &dir);
         }
     }
-    let gpu = Gpu { backend: BackendChoice::Auto, voter: VoterChoice::Auto, remap: straighten::RemapChoice::Auto };
+    let gpu = Gpu { backend: BackendChoice::Auto, voter: VoterChoice::Auto, remap: straighten::RemapChoice::Auto, gradient: straighten::GradientChoice::Auto };
     match gpu.open() {
         Ok(_) => Some(gpu),
         Err(e) if std::env::var("STRAIGHTEN_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("STRAIGHTEN_REQUIRE_GPU=1 but no adapter: {e}"),
@@ -87,7 +87,9 @@ fn a_lost_device_is_replaced_and_the_batch_goes_on() {
             let _ = std::fs::remove_file(d.path().join(format!("f{i}_corrected.png")));
             let _ = std::fs::remove_file(d.path().join(format!("f{i}.json")));
         }
-        // The second call to the device destroys it, as a driver reset would.
+        // The second call to the device destroys it, as a driver reset would. The kernels are
+        // chosen, so that the device is used (a CPU adapter's native paths would not notice).
+        let gpu = Gpu { remap: straighten::RemapChoice::Gpu, gradient: straighten::GradientChoice::Gpu, ..gpu };
         let devices = LosingDevices { gpu, lose_at: 1, calls: Arc::new(AtomicUsize::new(0)) };
         let (log, printed) = Log::captured();
         let task = CorrectTask {

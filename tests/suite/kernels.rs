@@ -53,6 +53,24 @@ fn gradient_matches_cpu_twin() {
     }
 }
 
+/// The native CPU path that a CPU adapter takes (`GradientChoice::Auto`) against the kernels, on
+/// sizes with partial strips and workgroups; and the Corrector's choice of it.
+#[test]
+fn native_gradient_matches_the_kernels() {
+    let Some(c) = gpu() else { return };
+    for (w, h, sigma) in [(65usize, 33usize, 2.0), (131, 70, 1.5), (9, 200, 3.0)] {
+        let img = random_image(w, h, 17 + w as u64);
+        let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
+        let g = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let (gx, gy) = straighten::edges::smooth_gradient(&img, w, h, &filter);
+        assert!(max_diff(&g.gx, &gx) < 2e-3, "gx {w}x{h}");
+        assert!(max_diff(&g.gy, &gy) < 2e-3, "gy {w}x{h}");
+    }
+    let choose = |g| straighten::Corrector::new().unwrap().with_gradient(g).native_gradient();
+    assert!(choose(straighten::GradientChoice::Cpu) && !choose(straighten::GradientChoice::Gpu));
+    assert_eq!(choose(straighten::GradientChoice::Auto), c.context().is_cpu());
+}
+
 fn random_points(n: usize, seed: u64, grid: &HoughGrid, spread: f32) -> Vec<VotePoint> {
     let mut rng = Rng::new(seed);
     let mut v: Vec<VotePoint> = Vec::with_capacity(n);

@@ -197,10 +197,12 @@ class Corrector:
         backend: Literal["auto", "vulkan", "gl", "metal", "dx12"] = "auto",
         voter: Literal["auto", "gpu", "cpu"] = "auto",
         remap: Literal["auto", "gpu", "cpu"] = "auto",
+        gradient: Literal["auto", "gpu", "cpu"] = "auto",
     ) -> None:
         """backend "auto" tries Vulkan/Metal/DX12, then GL (WGPU_BACKEND, when set, chooses, as
         for the CLI); voter is the CLI's --voter, remap its --remap (where the correction runs:
-        the kernel on a GPU, natively on a CPU adapter). Raises NoAdapter, DeviceError,
+        the kernel on a GPU, natively on a CPU adapter), gradient its --gradient (where the
+        Gaussian and the gradient run, likewise). Raises NoAdapter, DeviceError,
         InvalidParameter."""
     @property
     def adapter(self) -> str:
@@ -212,6 +214,10 @@ class Corrector:
     def native_remap(self) -> bool:
         """True when the correction runs natively on the CPU (remap "auto" on a CPU adapter, or
         "cpu")."""
+    @property
+    def native_gradient(self) -> bool:
+        """True when the Gaussian and the gradient run natively on the CPU (gradient "auto" on a
+        CPU adapter, or "cpu")."""
     def estimate(
         self,
         image: ImageLike,
