@@ -4,6 +4,7 @@
 # the same encoder settings (libx264, CRF 18, preset medium, yuv420p), interleaved repetitions.
 #
 #     cargo build --release && benches/video.sh [SECONDS] [REPEATS]
+#     STRAIGHTEN_BIN=other/straighten benches/video.sh ...   (another build, side by side)
 #
 # The clip is the example photo scaled to 1920x1080 and slowly panned (so that every frame
 # differs), SECONDS long (default 10) at 30 frames/s, with a tone as its audio. Prints each run's
@@ -12,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-10}
 reps=${2:-3}
-bin=target/release/straighten
+bin=${STRAIGHTEN_BIN:-target/release/straighten}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 ffmpeg -v error -nostdin -loop 1 -i examples/building.png -f lavfi -i "sine=frequency=440:sample_rate=48000" \

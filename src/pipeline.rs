@@ -21,6 +21,11 @@ use crate::hough::{self, HoughVoter};
 use crate::model::DistortionModel;
 use crate::params::{CorrectParams, EstimateParams};
 
+/// How many plans' source maps a [`Corrector`] keeps for the native correction, and how many
+/// sources (8 bytes each) they may hold together beyond the latest map.
+const SOURCE_MAPS: usize = 4;
+const SOURCE_MAP_POINTS: usize = 16 << 20;
+
 static CPU_VOTER: hough::CpuVoter = hough::CpuVoter { max_chunk_cells: 0 };
 
 /// Smallest image side the method accepts (the cleaning and the gradient need a few pixels).
@@ -45,8 +50,9 @@ pub struct Corrector {
     voter: VoterChoice,
     remap_choice: RemapChoice,
     gradient_choice: GradientChoice,
-    /// The native correction's source map of the last plan (a batch or a clip reuses it).
-    source_map: std::sync::Mutex<Option<(RemapPlan, std::sync::Arc<SourceMap>)>>,
+    /// The native correction's source maps of the last few plans, the latest first (a batch
+    /// reuses one; a clip's frames, a luma and a chroma plan).
+    source_maps: std::sync::Mutex<Vec<(RemapPlan, std::sync::Arc<SourceMap>)>>,
 }
 
 /// Where the correction (stage 4) runs.
@@ -128,7 +134,7 @@ impl Corrector {
             voter: VoterChoice::Auto,
             remap_choice: RemapChoice::Auto,
             gradient_choice: GradientChoice::Auto,
-            source_map: std::sync::Mutex::new(None),
+            source_maps: std::sync::Mutex::new(Vec::new()),
             ctx,
         };
         c.warm_up(false)?;
@@ -177,16 +183,26 @@ impl Corrector {
         }
     }
 
-    /// The source map of `plan`, made once for the plans that follow one another.
+    /// The source map of `plan`, made once for the plans that come back (the last
+    /// [`SOURCE_MAPS`] are kept).
     fn source_map(&self, plan: &RemapPlan) -> Result<std::sync::Arc<SourceMap>> {
-        let mut cache = self.source_map.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((p, map)) = cache.as_ref() {
-            if p == plan {
-                return Ok(map.clone());
-            }
+        let mut cache = self.source_maps.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = cache.iter().position(|(p, _)| p == plan) {
+            let hit = cache.remove(i);
+            let map = hit.1.clone();
+            cache.insert(0, hit);
+            return Ok(map);
         }
         let map = std::sync::Arc::new(SourceMap::new(plan)?);
-        *cache = Some((plan.clone(), map.clone()));
+        cache.insert(0, (plan.clone(), map.clone()));
+        // The latest is always kept; older ones while they are few and small together.
+        let mut held = 0;
+        let keep = cache.iter().take(SOURCE_MAPS).take_while(|(_, m)| {
+            held += m.source.len();
+            held <= SOURCE_MAP_POINTS
+        });
+        let keep = keep.count().max(1);
+        cache.truncate(keep);
         Ok(map)
     }
 

@@ -66,6 +66,30 @@ impl RemapPlan {
         Ok(plan)
     }
 
+    /// The plan of the chroma planes of a 4:2:0 picture (a video frame's U and V, half the
+    /// width and height): the same correction in chroma pixels. A chroma sample `u_c` stands for
+    /// luma `2·u_c + ½` (centre sited), so the centres become `(c − ½)/2`, the scale is the same
+    /// and the inverse table is read at twice the radius (`ratio_c[m] = ratio[2m]`). Both sides
+    /// of the input and of the output must be even.
+    pub fn chroma_420(&self) -> Result<RemapPlan> {
+        let (iw, ih) = self.in_size;
+        let (ow, oh) = self.out_size;
+        if iw % 2 == 1 || ih % 2 == 1 || ow % 2 == 1 || oh % 2 == 1 {
+            return Err(Error::param("chroma plan", format!("{iw}x{ih} -> {ow}x{oh}"), "needs even sides"));
+        }
+        let half = |p: DVec2| (p - DVec2::splat(0.5)) / 2.0;
+        let ratio = self.lut.ratio.iter().step_by(2).copied().collect();
+        Ok(RemapPlan {
+            in_size: (iw / 2, ih / 2),
+            out_size: (ow / 2, oh / 2),
+            centre: half(self.centre),
+            out_centre: half(self.out_centre),
+            scale: self.scale,
+            lut: InverseLut { ratio },
+            interpolation: self.interpolation,
+        })
+    }
+
     /// The source position of output pixel `u`, if the table covers it.
     pub fn source(&self, u: DVec2) -> Option<DVec2> {
         let t = self.centre + (u - self.out_centre) * self.scale;
@@ -347,48 +371,62 @@ fn lanczos3(x: f32) -> f32 {
 /// channel, as the kernel's. Within one grey level of the kernel (which works on values scaled to
 /// [0, 1] and may round differently), tested against it on lavapipe.
 pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
-    use rayon::prelude::*;
     let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     if !(1..=4).contains(&channels) || data.len() != iw * ih * channels || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
         return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels, and the map the plan's" });
     }
     let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
+    // One loop per channel count and filter, so that each is compiled for its own case.
+    match channels {
+        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, &mut out),
+        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, &mut out),
+        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out),
+        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out),
+    }
+    Ok(out)
+}
+
+/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row.
+fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T]) {
+    use rayon::prelude::*;
     let texel = |x: i32, y: i32, k: usize| -> f32 {
         let xc = x.clamp(0, iw as i32 - 1) as usize;
         let yc = y.clamp(0, ih as i32 - 1) as usize;
-        data[(yc * iw + xc) * channels + k].to_f32()
+        data[(yc * iw + xc) * C + k].to_f32()
     };
-    let filter = plan.interpolation;
-    let stride = iw * channels;
-    out.par_chunks_mut((map.width * channels).max(1)).zip(map.source.par_chunks(map.width.max(1))).for_each(|(row, sources)| {
-        for (px, &sp) in row.chunks_exact_mut(channels).zip(sources) {
-            if sp[0].is_nan() {
-                continue;
-            }
-
-            // A source is never negative (`SourceMap`): truncation is the floor.
+    let stride = iw * C;
+    let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
+    out.par_chunks_mut((map.width * C).max(1)).zip(map.source.par_chunks(map.width.max(1))).for_each(|(row, sources)| {
+        let pixels = row.chunks_exact_mut(C).zip(sources).filter(|(_, sp)| !sp[0].is_nan());
+        // A source is never negative (`SourceMap`): truncation is the floor.
+        let split = |sp: &[f32; 2]| {
             let (x0, y0) = (sp[0] as i32, sp[1] as i32);
-            let t = [sp[0] - x0 as f32, sp[1] - y0 as f32];
-            match filter {
-                Interpolation::Bilinear if (x0 as usize) + 1 < iw && (y0 as usize) + 1 < ih => {
-                    // The whole 2×2 neighbourhood inside: no clamping, every channel at once.
-                    let base = y0 as usize * stride + x0 as usize * channels;
-                    let (top, bottom) = (&data[base..base + 2 * channels], &data[base + stride..base + stride + 2 * channels]);
-                    for (k, v) in px.iter_mut().enumerate() {
-                        let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
-                        let upper = mix(top[k].to_f32(), top[channels + k].to_f32(), t[0]);
-                        let lower = mix(bottom[k].to_f32(), bottom[channels + k].to_f32(), t[0]);
-                        *v = T::from_f32(mix(upper, lower, t[1]));
+            (x0, y0, [sp[0] - x0 as f32, sp[1] - y0 as f32])
+        };
+        match filter {
+            Interpolation::Bilinear => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
+                    if (x0 as usize) + 1 < iw && (y0 as usize) + 1 < ih {
+                        // The whole 2×2 neighbourhood inside: no clamping.
+                        let base = y0 as usize * stride + x0 as usize * C;
+                        let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
+                        for k in 0..C {
+                            let upper = mix(top[k].to_f32(), top[C + k].to_f32(), t[0]);
+                            let lower = mix(bottom[k].to_f32(), bottom[C + k].to_f32(), t[0]);
+                            px[k] = T::from_f32(mix(upper, lower, t[1]));
+                        }
+                    } else {
+                        for (k, v) in px.iter_mut().enumerate() {
+                            let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
+                            *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
+                        }
                     }
                 }
-                Interpolation::Bilinear => {
-                    for (k, v) in px.iter_mut().enumerate() {
-                        let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
-                        let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
-                        *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
-                    }
-                }
-                Interpolation::Bicubic => {
+            }
+            Interpolation::Bicubic => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
                     let (wx, wy) = (cubic_weights(t[0]), cubic_weights(t[1]));
                     for (k, v) in px.iter_mut().enumerate() {
                         let mut acc = 0.0;
@@ -402,7 +440,10 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
                         *v = T::from_f32(acc);
                     }
                 }
-                Interpolation::Lanczos3 => {
+            }
+            Interpolation::Lanczos3 => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
                     let wx: [f32; 6] = std::array::from_fn(|i| lanczos3(i as f32 - 2.0 - t[0]));
                     let wy: [f32; 6] = std::array::from_fn(|j| lanczos3(j as f32 - 2.0 - t[1]));
                     for (k, v) in px.iter_mut().enumerate() {
@@ -420,5 +461,4 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
             }
         }
     });
-    Ok(out)
 }

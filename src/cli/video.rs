@@ -2,11 +2,15 @@
 //! sampled evenly across a clip; `correct` estimates so, then corrects every frame with one plan;
 //! `apply --model` corrects every frame with a given model.
 //!
-//! Frames come from an `ffmpeg` decoder as raw RGB on a pipe (8 bits, or 16 for a deeper source)
-//! and go to an `ffmpeg` encoder as raw RGB on a pipe, which muxes them with the source's audio and
-//! subtitle streams copied as they are and its container metadata. The three run at once: the
-//! decoder and the encoder are processes of their own, a thread reads the decoder's frames while
-//! the device corrects the previous one. The clip is written to a locked temporary file in the
+//! Frames come from an `ffmpeg` decoder as raw video on a pipe and go to an `ffmpeg` encoder as
+//! raw video on a pipe, which muxes them with the source's audio and subtitle streams copied as
+//! they are and its container metadata. With even sides in and out (nearly every clip) they travel
+//! as their own 4:2:0 planes (`yuv420p`, or `yuv420p10le` from a deeper source): the luma plane is
+//! corrected with the plan and the chroma planes with its half-size twin
+//! ([`RemapPlan::chroma_420`]), so there is no colour conversion on either side and half the
+//! samples of RGB; otherwise as RGB (8 bits, or 16), which the encoder converts and pads. The
+//! four run at once: the decoder and the encoder are processes of their own, a thread reads the
+//! decoder's frames and another writes the encoder's while the previous frame is corrected. The clip is written to a locked temporary file in the
 //! output folder (as the images are) and renamed into place when the encoder has finished; a
 //! failure or a signal removes it, and nothing is ever left under the final name.
 //!
@@ -197,23 +201,89 @@ pub fn sampled(total: u64, count: usize) -> Vec<u64> {
     (0..n).map(|i| (2 * i + 1) * total / (2 * n)).collect()
 }
 
-/// A running decoder: its frames, read by a thread, arrive on `frames`.
+/// How raw frames are laid out on the pipes: interleaved RGB, or the Y, U and V planes of 4:2:0
+/// (U and V at half the width and height), 8 bits a sample or 16 (little-endian) for a deeper
+/// source (10 significant bits in the planes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Layout {
+    width: u32,
+    height: u32,
+    deep: bool,
+    planar: bool,
+}
+
+impl Layout {
+    /// ffmpeg's name of the pixel format.
+    fn pix_fmt(self) -> &'static str {
+        match (self.planar, self.deep) {
+            (false, false) => "rgb24",
+            (false, true) => "rgb48le",
+            (true, false) => "yuv420p",
+            (true, true) => "yuv420p10le",
+        }
+    }
+
+    /// Samples of the planes (one plane for RGB, three for 4:2:0), as (width, height, channels).
+    fn planes(self) -> Vec<(u32, u32, u32)> {
+        let (w, h) = (self.width, self.height);
+        if self.planar {
+            vec![(w, h, 1), (w / 2, h / 2, 1), (w / 2, h / 2, 1)]
+        } else {
+            vec![(w, h, 3)]
+        }
+    }
+
+    /// Bytes of one frame.
+    fn frame_bytes(self) -> usize {
+        let samples: usize = self.planes().iter().map(|&(w, h, c)| w as usize * h as usize * c as usize).sum();
+        samples * if self.deep { 2 } else { 1 }
+    }
+
+    /// A frame's bytes as pictures: the RGB picture, or the Y, U and V planes as grey ones.
+    fn pictures(self, buf: Vec<u8>) -> std::io::Result<Vec<DynamicImage>> {
+        let wrong = || std::io::Error::other("frame buffer of the wrong size");
+        let mut out = Vec::new();
+        let mut at = 0usize;
+        for (w, h, c) in self.planes() {
+            let n = w as usize * h as usize * c as usize;
+            let img = if self.deep {
+                let bytes = buf.get(2 * at..2 * (at + n)).ok_or_else(wrong)?;
+                let samples: Vec<u16> = bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+                if c == 3 { ImageBuffer::from_raw(w, h, samples).map(DynamicImage::ImageRgb16) } else { ImageBuffer::from_raw(w, h, samples).map(DynamicImage::ImageLuma16) }
+            } else {
+                let bytes = buf.get(at..at + n).ok_or_else(wrong)?.to_vec();
+                if c == 3 { ImageBuffer::from_raw(w, h, bytes).map(DynamicImage::ImageRgb8) } else { ImageBuffer::from_raw(w, h, bytes).map(DynamicImage::ImageLuma8) }
+            };
+            out.push(img.ok_or_else(wrong)?);
+            at += n;
+        }
+        Ok(out)
+    }
+}
+
+/// A running decoder: its frames' bytes, read by a thread, arrive on `frames`.
 struct Decoder {
     child: Child,
-    frames: Receiver<std::io::Result<DynamicImage>>,
+    layout: Layout,
+    frames: Receiver<std::io::Result<Vec<u8>>>,
     reader: std::thread::JoinHandle<()>,
 }
 
 impl Decoder {
     /// Decode `path` (only the frames `select` lists, when given), upright, to RGB.
     fn start(path: &Path, p: &Probe, select: Option<&[u64]>) -> ClipResult<Decoder> {
+        Self::start_as(path, Layout { width: p.width, height: p.height, deep: p.deep, planar: false }, select)
+    }
+
+    /// Decode `path` (only the frames `select` lists, when given), upright, in `layout`.
+    fn start_as(path: &Path, layout: Layout, select: Option<&[u64]>) -> ClipResult<Decoder> {
         let mut cmd = Command::new(tool("ffmpeg")?);
         cmd.args(["-v", "error", "-nostdin", "-i"]).arg(file_arg(path)).args(["-map", "0:v:0"]);
         if let Some(frames) = select {
             let expr: Vec<String> = frames.iter().map(|n| format!("eq(n\\,{n})")).collect();
             cmd.args(["-vf", &format!("select='{}'", expr.join("+")), "-fps_mode", "passthrough"]);
         }
-        cmd.args(["-f", "rawvideo", "-pix_fmt", if p.deep { "rgb48le" } else { "rgb24" }, "pipe:1"]);
+        cmd.args(["-f", "rawvideo", "-pix_fmt", layout.pix_fmt(), "pipe:1"]);
         let mut child = cmd
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -224,9 +294,14 @@ impl Decoder {
             return Err(video_error("ffmpeg's output is not a pipe"));
         };
         let (tx, frames) = sync_channel(3);
-        let (w, h, deep) = (p.width, p.height, p.deep);
-        let reader = std::thread::spawn(move || read_frames(stdout, w, h, deep, |f| tx.send(f).is_ok()));
-        Ok(Decoder { child, frames, reader })
+        let bytes = layout.frame_bytes();
+        let reader = std::thread::spawn(move || read_frames(stdout, bytes, |f| tx.send(f).is_ok()));
+        Ok(Decoder { child, layout, frames, reader })
+    }
+
+    /// The frames as pictures (see [`Layout::pictures`]).
+    fn pictures(&self) -> impl Iterator<Item = std::io::Result<Vec<DynamicImage>>> + '_ {
+        self.frames.iter().map(|f| f.and_then(|b| self.layout.pictures(b)))
     }
 
     /// Stop it now.
@@ -259,10 +334,9 @@ fn check_status(what: &str, status: ExitStatus, stderr: &str) -> ClipResult<()> 
     }
 }
 
-/// Read whole frames of `w`×`h` RGB from `r` and hand each to `emit` (which returns false to
+/// Read whole frames of `bytes` bytes from `r` and hand each to `emit` (which returns false to
 /// stop); a short last frame is an error (a truncated stream).
-fn read_frames(mut r: ChildStdout, w: u32, h: u32, deep: bool, mut emit: impl FnMut(std::io::Result<DynamicImage>) -> bool) {
-    let bytes = w as usize * h as usize * 3 * if deep { 2 } else { 1 };
+fn read_frames(mut r: ChildStdout, bytes: usize, mut emit: impl FnMut(std::io::Result<Vec<u8>>) -> bool) {
     loop {
         let mut buf = vec![0u8; bytes];
         let mut got = 0;
@@ -284,17 +358,7 @@ fn read_frames(mut r: ChildStdout, w: u32, h: u32, deep: bool, mut emit: impl Fn
             emit(Err(std::io::Error::new(std::io::ErrorKind::UnexpectedEof, format!("a frame of {got} bytes, not {bytes}"))));
             return;
         }
-        let img = if deep {
-            let samples: Vec<u16> = buf.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
-            ImageBuffer::from_raw(w, h, samples).map(DynamicImage::ImageRgb16)
-        } else {
-            ImageBuffer::from_raw(w, h, buf).map(DynamicImage::ImageRgb8)
-        };
-        let Some(img) = img else {
-            emit(Err(std::io::Error::other("frame buffer of the wrong size")));
-            return;
-        };
-        if !emit(Ok(img)) {
+        if !emit(Ok(buf)) {
             return;
         }
     }
@@ -419,11 +483,11 @@ fn run_clip(p: &Planned, job: &ClipJob, params: &EstimateParams, correct: &Corre
             log.verbose(&format!("{}: estimating from frames {frames:?}", shown_path(&p.input)));
             let decoder = Decoder::start(&p.input, &info, Some(&frames))?;
             let images: ClipResult<Vec<DynamicImage>> = decoder
-                .frames
-                .iter()
+                .pictures()
                 .map(|f| {
                     interrupted()?;
-                    f.map_err(|e| video_error(format!("reading the decoded frames: {e}")))
+                    let mut rgb = f.map_err(|e| video_error(format!("reading the decoded frames: {e}")))?;
+                    rgb.pop().ok_or_else(|| video_error("an empty frame"))
                 })
                 .collect();
             // A stop or a bad frame: the decoder is not needed any more (killed and reaped).
@@ -458,10 +522,22 @@ fn run_clip(p: &Planned, job: &ClipJob, params: &EstimateParams, correct: &Corre
     }
     let plan = RemapPlan::new(&model, info.width, info.height, correct).map_err(Cause::Library)?;
     let (ow, oh) = plan.out_size;
+    // With even sides in and out, the frames' own 4:2:0 planes are corrected (the luma with the
+    // plan, the chroma with its half-size twin): no colour conversion on either side, half the
+    // samples of RGB. Otherwise interleaved RGB, and the encoder converts (and pads an odd side).
+    let planar = info.width % 2 == 0 && info.height % 2 == 0 && ow % 2 == 0 && oh % 2 == 0;
+    let layout = Layout { width: info.width, height: info.height, deep: info.deep, planar };
+    let plans = if planar {
+        let chroma = plan.chroma_420().map_err(Cause::Library)?;
+        vec![plan.clone(), chroma.clone(), chroma]
+    } else {
+        vec![plan.clone()]
+    };
+    let blanks = if planar { blank_pixels(engine.as_ref(), &plans, info.deep)? } else { Vec::new() };
     // Written under a locked temporary name in the output folder, renamed when complete.
     let staged = stage(&target, &[])?;
     let mut enc = Command::new(tool("ffmpeg")?);
-    enc.args(["-v", "error", "-nostdin", "-y", "-f", "rawvideo", "-pix_fmt", if info.deep { "rgb48le" } else { "rgb24" }])
+    enc.args(["-v", "error", "-nostdin", "-y", "-f", "rawvideo", "-pix_fmt", layout.pix_fmt()])
         .args(["-s", &format!("{ow}x{oh}"), "-framerate", &format!("{}/{}", info.rate.0, info.rate.1), "-i", "pipe:0", "-i"])
         .arg(file_arg(&p.input))
         .args(["-map", "0:v:0", "-map", "1:a?", "-map", "1:s?", "-map_metadata", "1", "-c:a", "copy", "-c:s", "copy"])
@@ -484,29 +560,48 @@ fn run_clip(p: &Planned, job: &ClipJob, params: &EstimateParams, correct: &Corre
             s
         })
     });
-    let decoder = Decoder::start(&p.input, &info, None)?;
+    let decoder = Decoder::start_as(&p.input, layout, None)?;
     let bar = progress(log, info.frames, &p.input);
     let result = (|| -> ClipResult<u64> {
         let Some(mut stdin) = encoder.stdin.take() else {
             return Err(video_error("ffmpeg's input is not a pipe"));
         };
+        // A thread writes to the encoder, so that the next frame is corrected while this one
+        // waits on the pipe.
+        let (tx, rx) = sync_channel::<Vec<u8>>(2);
+        let writer = std::thread::spawn(move || -> std::io::Result<()> {
+            for bytes in rx {
+                stdin.write_all(&bytes)?;
+            }
+            Ok(())
+        });
+        let written = |writer: std::thread::JoinHandle<std::io::Result<()>>| match writer.join() {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(video_error(format!("writing to the encoder: {e}"))),
+            Err(_) => Err(video_error("the encoder's writer failed")),
+        };
         let mut n = 0u64;
-        for frame in decoder.frames.iter() {
+        for frame in decoder.pictures() {
             interrupted()?;
-            let frame = frame.map_err(|e| video_error(format!("reading the decoded frames: {e}")))?;
-            let (out, _) = engine.correct(&frame, &plan).map_err(Cause::Library)?;
-            let bytes = match &out {
-                DynamicImage::ImageRgb16(b) => b.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
-                other if info.deep => other.to_rgb16().as_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
-                DynamicImage::ImageRgb8(b) => b.as_raw().clone(),
-                other => other.to_rgb8().into_raw(),
-            };
-            stdin.write_all(&bytes).map_err(|e| video_error(format!("writing to the encoder: {e}")))?;
+            let pictures = frame.map_err(|e| video_error(format!("reading the decoded frames: {e}")))?;
+            let mut bytes = Vec::with_capacity(Layout { width: ow, height: oh, ..layout }.frame_bytes());
+            for (k, picture) in pictures.iter().enumerate() {
+                let (out, _) = engine.correct(picture, &plans[k]).map_err(Cause::Library)?;
+                put_samples(&mut bytes, out, info.deep, blanks.get(k));
+            }
+            if tx.send(bytes).is_err() {
+                // The writer ended early: its error.
+                drop(tx);
+                written(writer)?;
+                return Err(video_error("writing to the encoder: it stopped"));
+            }
             n += 1;
             if let Some(b) = &bar {
                 b.inc(1);
             }
         }
+        drop(tx);
+        written(writer)?;
         Ok(n)
     })();
     if let Some(b) = bar {
@@ -538,6 +633,55 @@ fn run_clip(p: &Planned, job: &ClipJob, params: &EstimateParams, correct: &Corre
     // The clip first, the JSON (the marker of a complete output) last.
     commit(vec![staged, json_file], force, false)?;
     Ok(summary)
+}
+
+/// The output pixels that `plans` give no source (a fisheye's corners, `fit`'s border), per
+/// plane, with the value that makes them black in limited-range 4:2:0 (Y 16, U and V 128, at 8
+/// bits; 64 and 512 at 10), as the RGB path's black becomes in the encoder: found once per clip
+/// by correcting a white plane, whose every pixel with a source stays white.
+fn blank_pixels(engine: &dyn super::engine::Engine, plans: &[RemapPlan], deep: bool) -> ClipResult<Vec<(Vec<usize>, u16)>> {
+    plans
+        .iter()
+        .enumerate()
+        .map(|(k, plan)| {
+            let (w, h) = plan.in_size;
+            let white = DynamicImage::ImageLuma8(image::GrayImage::from_pixel(w, h, image::Luma([255])));
+            let (out, _) = engine.correct(&white, plan).map_err(Cause::Library)?;
+            let blank = out.as_bytes().iter().enumerate().filter(|&(_, &v)| v < 128).map(|(i, _)| i).collect();
+            let black = match (k, deep) {
+                (0, false) => 16,
+                (0, true) => 64,
+                (_, false) => 128,
+                (_, true) => 512,
+            };
+            Ok((blank, black))
+        })
+        .collect()
+}
+
+/// Append a corrected picture's samples to a frame for the encoder, in the pipe's layout (16-bit
+/// little-endian for a deep source), its pixels without a source set to `blank`'s value.
+fn put_samples(bytes: &mut Vec<u8>, out: DynamicImage, deep: bool, blank: Option<&(Vec<usize>, u16)>) {
+    match out {
+        DynamicImage::ImageLuma16(b) => {
+            let mut v = b.into_raw();
+            if let Some((at, black)) = blank {
+                at.iter().for_each(|&i| v[i] = *black);
+            }
+            bytes.extend(v.iter().flat_map(|s| s.to_le_bytes()));
+        }
+        DynamicImage::ImageLuma8(b) => {
+            let mut v = b.into_raw();
+            if let Some((at, black)) = blank {
+                at.iter().for_each(|&i| v[i] = *black as u8);
+            }
+            bytes.extend_from_slice(&v);
+        }
+        DynamicImage::ImageRgb16(b) => bytes.extend(b.as_raw().iter().flat_map(|v| v.to_le_bytes())),
+        other if deep => bytes.extend(other.to_rgb16().as_raw().iter().flat_map(|v| v.to_le_bytes())),
+        DynamicImage::ImageRgb8(b) => bytes.extend_from_slice(b.as_raw()),
+        other => bytes.extend_from_slice(other.to_rgb8().as_raw()),
+    }
 }
 
 /// ffmpeg's muxer for a file extension (the temporary file's own name says nothing).

@@ -198,3 +198,69 @@ fn an_odd_sized_clip_is_padded_to_even_sides_for_4_2_0() {
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert_eq!(ffprobe(d, "out/odd_corrected.mkv", "stream=width,height,pix_fmt,nb_read_frames"), "322,242,yuv420p,10");
 }
+
+/// The PSNR of each plane (Y, U, V) of clip `a` against clip `b`, as ffmpeg's filter gives it.
+fn plane_psnr(dir: &Path, a: &str, b: &str) -> [f64; 3] {
+    let out = Command::new("ffmpeg").current_dir(dir).args(["-v", "info", "-i", a, "-i", b, "-lavfi", "psnr", "-f", "null", "-"]).output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    let line = log.lines().find(|l| l.contains("PSNR y:")).unwrap_or_else(|| panic!("{log}")).to_string();
+    let db = |plane: &str| -> f64 {
+        let v = line.split(plane).nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or_else(|| panic!("{line}"));
+        if v == "inf" { f64::INFINITY } else { v.parse().unwrap_or_else(|_| panic!("{line}")) }
+    };
+    [db("y:"), db("u:"), db("v:")]
+}
+
+/// A colour clip with even sides is corrected in its own 4:2:0 planes (the luma with the plan, the
+/// chroma with its half-size twin, no colour conversion), at 8 bits and at 10 (kept 10-bit):
+/// under the identity model every plane comes back as it was (through RGB, the chroma lost 7 dB
+/// here: 42 dB against 49); under a strong model the same pictures as `apply` on its frames
+/// through RGB, every plane; and the pixels without a source are black (Y 16, U = V 128 at 8
+/// bits; 64 and 512 at 10), not green.
+#[test]
+fn a_colour_clip_is_corrected_in_its_own_planes_at_8_and_10_bits() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let model = |k1: f64, cx: f64, cy: f64, w: u32, h: u32| serde_json::json!({"width": w, "height": h, "model": {"type": "division", "k1": k1, "k2": 0.0, "cx": cx, "cy": cy}}).to_string();
+    std::fs::write(d.join("identity.json"), model(0.0, 159.5, 119.5, 320, 240)).unwrap();
+    std::fs::write(d.join("strong.json"), model(-1.3e-5, 156.0, 104.0, 320, 212)).unwrap();
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png");
+    for (fmt, png, black) in [("yuv420p", "rgb24", [16u16, 128, 128]), ("yuv420p10le", "rgb48be", [64, 512, 512])] {
+        // Identity on a test pattern of saturated colours.
+        let pattern = format!("pattern-{fmt}.mp4");
+        ffmpeg(d, &["-f", "lavfi", "-i", "testsrc2=size=320x240:rate=10", "-t", "1", "-c:v", "libx264", "-crf", "10", "-pix_fmt", fmt, &pattern]);
+        let r = run(d, &["apply", "--model", "identity.json", "--framing", "same", &pattern, "-o", "out", "-q"]);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        let same = format!("out/pattern-{fmt}_corrected.mp4");
+        assert_eq!(ffprobe(d, &same, "stream=width,height,pix_fmt,nb_read_frames"), format!("320,240,{fmt},10"));
+        let db = plane_psnr(d, &same, &pattern);
+        assert!(db.iter().all(|&v| v >= 45.0), "{fmt}: identity gives {db:?} dB (Y, U, V)");
+
+        // A strong model on a photograph, against the frames through RGB PNGs and `apply`.
+        let clip = format!("photo-{fmt}.mp4");
+        ffmpeg(d, &["-loop", "1", "-i", example, "-vf", "scale=320:212", "-t", "1", "-r", "10", "-c:v", "libx264", "-crf", "10", "-pix_fmt", fmt, &clip]);
+        let r = run(d, &["apply", "--model", "strong.json", "--framing", "fit", &clip, "-o", "out", "-q"]);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        let corrected = format!("out/photo-{fmt}_corrected.mp4");
+        let (src, refs) = (format!("src-{fmt}"), format!("ref-{fmt}"));
+        std::fs::create_dir(d.join(&src)).unwrap();
+        ffmpeg(d, &["-i", &clip, "-pix_fmt", png, &format!("{src}/f%03d.png")]);
+        let r = run(d, &["apply", "--model", "strong.json", "--framing", "fit", &src, "-o", &refs, "-q"]);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        let reference = format!("photo-{fmt}-ref.mp4");
+        ffmpeg(d, &["-framerate", "10", "-i", &format!("{refs}/f%03d_corrected.png"), "-c:v", "libx264", "-crf", "18", "-pix_fmt", fmt, &reference]);
+        let db = plane_psnr(d, &corrected, &reference);
+        assert!(db.iter().all(|&v| v >= 40.0), "{fmt}: against the RGB path {db:?} dB (Y, U, V)");
+        // The top-left pixel has no source under `fit`: black in every plane.
+        let raw = Command::new("ffmpeg").current_dir(d).args(["-v", "error", "-i", &corrected, "-frames:v", "1", "-f", "rawvideo", "-pix_fmt", fmt, "-"]).output().unwrap();
+        let sample = |i: usize| if fmt == "yuv420p" { u16::from(raw.stdout[i]) } else { u16::from_le_bytes([raw.stdout[2 * i], raw.stdout[2 * i + 1]]) };
+        let (luma, chroma) = (320 * 212, 160 * 106);
+        let got = [sample(0), sample(luma), sample(luma + chroma)];
+        for (g, b) in got.iter().zip(black) {
+            assert!(g.abs_diff(b) <= 2, "{fmt}: the corner is {got:?}, not black {black:?}");
+        }
+    }
+}

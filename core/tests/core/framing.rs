@@ -126,3 +126,32 @@ fn a_model_over_an_image_circle_is_framed_by_the_circle() {
         }
     }
 }
+
+/// The chroma plan of a 4:2:0 video frame is the luma plan in chroma pixels: the source of
+/// chroma sample `u` is the luma source of `2u + ½`, halved after taking off ½, to the inverse
+/// table's interpolation (read at every other entry); odd sides are refused.
+#[test]
+fn the_chroma_plan_is_the_luma_plan_at_half_resolution() {
+    for (model, w, h) in models() {
+        for framing in [Framing::Authors, Framing::Same, Framing::Fit, Framing::Fill] {
+            let luma = RemapPlan::new(&model, w, h, &CorrectParams { framing, ..Default::default() }).unwrap();
+            let chroma = luma.chroma_420().unwrap();
+            assert_eq!((chroma.in_size, chroma.out_size), ((w / 2, h / 2), (w / 2, h / 2)));
+            let mut worst = 0.0f64;
+            for y in (0..h / 2).step_by(7) {
+                for x in (0..w / 2).step_by(5) {
+                    let u = DVec2::new(f64::from(x), f64::from(y));
+                    match (chroma.source(u), luma.source(u * 2.0 + DVec2::splat(0.5))) {
+                        (Some(c), Some(l)) => worst = worst.max((c - (l - DVec2::splat(0.5)) / 2.0).length()),
+                        (None, None) => {}
+                        // At the table's end one may reach a little further than the other.
+                        _ => assert!(u.distance(chroma.out_centre) * chroma.scale * 2.0 > luma.lut.ratio.len() as f64 - 4.0),
+                    }
+                }
+            }
+            assert!(worst < 0.01, "{framing:?}: chroma source {worst} px from the luma plan's");
+        }
+    }
+    let odd = RemapPlan::new(&models()[0].0, 1071, 712, &CorrectParams::default()).unwrap();
+    assert!(odd.chroma_420().is_err());
+}
