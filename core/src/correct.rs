@@ -272,6 +272,28 @@ pub struct SourceMap {
     /// The source (x, y) of each output pixel, row by row; NaN where it has none (outside the
     /// inverse table or outside the input).
     pub source: Vec<[f32; 2]>,
+    /// The input's size.
+    in_size: (usize, usize),
+    /// The bilinear taps of 8-bit images in fixed point, made at their first use.
+    taps: std::sync::OnceLock<Vec<Tap>>,
+}
+
+/// One output pixel's bilinear sampling of an 8-bit image in fixed point (as OpenCV's
+/// `convertMaps`): the input pixel at the top left of its 2×2 neighbourhood and the weights of
+/// the right and lower neighbours in 1/4096ths. [`Tap::NONE`]: no source; [`Tap::EDGE`]: a
+/// neighbourhood over the edge, sampled by the float path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Tap {
+    offset: u32,
+    wx: u16,
+    wy: u16,
+}
+
+impl Tap {
+    const NONE: u32 = u32::MAX;
+    const EDGE: u32 = u32::MAX - 1;
+    /// Fractional bits of the weights: 12, the most whose sums fit a `u32` at 8 bits.
+    const BITS: u32 = 12;
 }
 
 impl SourceMap {
@@ -304,7 +326,34 @@ impl SourceMap {
                 }
             }
         });
-        Ok(SourceMap { width: ow, height: oh, source })
+        Ok(SourceMap { width: ow, height: oh, source, in_size: (iw as usize, ih as usize), taps: std::sync::OnceLock::new() })
+    }
+
+    /// The fixed-point taps of every output pixel (made once), or `None` for an input too large
+    /// for 32-bit offsets.
+    fn taps(&self) -> Option<&[Tap]> {
+        use rayon::prelude::*;
+        let (iw, ih) = self.in_size;
+        if iw as u64 * ih as u64 >= u64::from(Tap::EDGE) {
+            return None;
+        }
+        let one = (1u32 << Tap::BITS) as f32;
+        Some(self.taps.get_or_init(|| {
+            self.source
+                .par_iter()
+                .map(|sp| {
+                    if sp[0].is_nan() {
+                        return Tap { offset: Tap::NONE, wx: 0, wy: 0 };
+                    }
+                    let (x0, y0) = (sp[0] as usize, sp[1] as usize);
+                    if x0 + 1 >= iw || y0 + 1 >= ih {
+                        return Tap { offset: Tap::EDGE, wx: 0, wy: 0 };
+                    }
+                    let w = |t: f32| ((t * one + 0.5) as u32).min(1 << Tap::BITS) as u16;
+                    Tap { offset: (y0 * iw + x0) as u32, wx: w(sp[0] - x0 as f32), wy: w(sp[1] - y0 as f32) }
+                })
+                .collect()
+        }))
     }
 }
 
@@ -312,6 +361,12 @@ impl SourceMap {
 pub trait Sample: Copy + Default + Send + Sync {
     /// The largest value.
     const MAX: f32;
+    /// Whether bilinear sampling runs in fixed point ([`Tap`], 12-bit weights in `u32`).
+    const FIXED_POINT: bool;
+    /// The value as an integer.
+    fn to_u32(self) -> u32;
+    /// An integer in the range as the value.
+    fn from_u32(v: u32) -> Self;
     /// The value as a float, in its own units.
     fn to_f32(self) -> f32;
     /// `v` rounded and clamped to the range.
@@ -320,6 +375,15 @@ pub trait Sample: Copy + Default + Send + Sync {
 
 impl Sample for u8 {
     const MAX: f32 = 255.0;
+    const FIXED_POINT: bool = true;
+    #[inline]
+    fn to_u32(self) -> u32 {
+        u32::from(self)
+    }
+    #[inline]
+    fn from_u32(v: u32) -> Self {
+        v.min(255) as u8
+    }
     #[inline]
     fn to_f32(self) -> f32 {
         f32::from(self)
@@ -334,6 +398,15 @@ impl Sample for u8 {
 
 impl Sample for u16 {
     const MAX: f32 = 65535.0;
+    const FIXED_POINT: bool = false;
+    #[inline]
+    fn to_u32(self) -> u32 {
+        u32::from(self)
+    }
+    #[inline]
+    fn from_u32(v: u32) -> Self {
+        v.min(65535) as u16
+    }
     #[inline]
     fn to_f32(self) -> f32 {
         f32::from(self)
@@ -367,9 +440,10 @@ fn lanczos3(x: f32) -> f32 {
 
 /// The native CPU correction (issue 18) of an interleaved image of `channels` (1–4) channels:
 /// every output pixel sampled at its source in `map` with the plan's filter, the kernel's
-/// formulas in f32 on the raw values, rows in parallel; a pixel without a source is 0 in every
-/// channel, as the kernel's. Within one grey level of the kernel (which works on values scaled to
-/// [0, 1] and may round differently), tested against it on lavapipe.
+/// formulas in f32 on the raw values (8-bit bilinear in fixed point instead: the map's taps, made
+/// once, with 12-bit weights, as OpenCV's remap does), rows in parallel; a pixel without a source
+/// is 0 in every channel, as the kernel's. Within one grey level of the kernel (which works on
+/// values scaled to [0, 1] and may round differently), tested against it on lavapipe.
 pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
     let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     if !(1..=4).contains(&channels) || data.len() != iw * ih * channels || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
@@ -396,6 +470,41 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
     };
     let stride = iw * C;
     let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
+    let edge = |px: &mut [T], sp: &[f32; 2]| {
+        let (x0, y0) = (sp[0] as i32, sp[1] as i32);
+        let t = [sp[0] - x0 as f32, sp[1] - y0 as f32];
+        for (k, v) in px.iter_mut().enumerate() {
+            let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
+            *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
+        }
+    };
+    if let (Interpolation::Bilinear, true, Some(taps)) = (filter, T::FIXED_POINT, map.taps().filter(|_| T::FIXED_POINT)) {
+        // 8 bits: the fixed-point taps, no float in the loop (within one level of the floats).
+        // 255 · 2^24 + 2^23 < 2^32: the sums of 12-bit weights fit a u32.
+        let (bits, one, half) = (Tap::BITS, 1u32 << Tap::BITS, 1u32 << (2 * Tap::BITS - 1));
+        let width = map.width.max(1);
+        out.par_chunks_mut(width * C).zip(taps.par_chunks(width)).zip(map.source.par_chunks(width)).for_each(|((row, taps), sources)| {
+            for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
+                match tap.offset {
+                    Tap::NONE => {}
+                    Tap::EDGE => edge(px, sp),
+                    offset => {
+                        let base = offset as usize * C;
+                        let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
+                        let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
+                        let (vx, vy) = (one - wx, one - wy);
+                        for k in 0..C {
+                            let (a, b) = (top[k].to_u32(), top[C + k].to_u32());
+                            let (c, d) = (bottom[k].to_u32(), bottom[C + k].to_u32());
+                            let (upper, lower) = (a * vx + b * wx, c * vx + d * wx);
+                            px[k] = T::from_u32((upper * vy + lower * wy + half) >> (2 * bits));
+                        }
+                    }
+                }
+            }
+        });
+        return;
+    }
     out.par_chunks_mut((map.width * C).max(1)).zip(map.source.par_chunks(map.width.max(1))).for_each(|(row, sources)| {
         let pixels = row.chunks_exact_mut(C).zip(sources).filter(|(_, sp)| !sp[0].is_nan());
         // A source is never negative (`SourceMap`): truncation is the floor.
@@ -417,10 +526,7 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
                             px[k] = T::from_f32(mix(upper, lower, t[1]));
                         }
                     } else {
-                        for (k, v) in px.iter_mut().enumerate() {
-                            let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
-                            *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
-                        }
+                        edge(px, sp);
                     }
                 }
             }
