@@ -39,7 +39,7 @@ pub mod pipeline;
 
 // The device-free modules are the `straighten-core` crate's, here under the same paths
 // (`straighten::model` is `straighten_core::model`).
-pub use straighten_core::{correct, diagnostics, edges, error, estimate, export, frame, gate, hough, limits, lines, model, names, optimise, params, solver, summary, uncertainty};
+pub use straighten_core::{correct, diagnostics, edges, error, estimate, export, frame, gate, hough, limits, lines, model, names, optimise, params, smoothing, solver, summary, uncertainty};
 
 /// The `image` crate this library takes and returns images of (the same version, re-exported).
 pub use image;

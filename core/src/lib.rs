@@ -9,8 +9,8 @@
 //!
 //! The four stages of Alg. 1 and where they live:
 //!
-//! 1. **Edges** ([`edges`], [`frame`]): recursive Gaussian, the paper's rotation-invariant
-//!    gradient (CPU twins of the kernels), Canny with percentile thresholds, the edge cleaning of
+//! 1. **Edges** ([`smoothing`], [`edges`], [`frame`]): recursive Gaussian, the paper's
+//!    rotation-invariant gradient (CPU twins of the kernels, and the native path), Canny with percentile thresholds, the edge cleaning of
 //!    Alg. 3 and the image circle of a fisheye; [`edges::detect`] runs all of it.
 //! 2. **Improved Hough transform** ([`hough`], [`lines`]): the distortion parameter as a third
 //!    Hough dimension, behind [`hough::HoughVoter`] (the CPU voter [`hough::CpuVoter`] here, the
@@ -46,6 +46,7 @@ pub mod model;
 pub mod names;
 pub mod optimise;
 pub mod params;
+pub mod smoothing;
 pub mod solver;
 pub mod summary;
 pub mod uncertainty;

@@ -12,6 +12,7 @@ mod crash;
 mod export;
 mod fuzz;
 mod hostile;
+mod hostile_cli;
 mod kernels;
 mod limits;
 mod pipeline;

@@ -1,0 +1,274 @@
+//! Stage 1's first two steps on the CPU (§2.1 steps 1–2): the recursive Gaussian and the paper's
+//! rotation-invariant gradient. [`RecursiveGaussian::apply`] and [`gradient`] are the CPU twins of
+//! `shaders/gauss.wgsl` and `shaders/gradient.wgsl` (tested against the kernels);
+//! [`smooth_gradient`] is the same arithmetic bit for bit, vectorised and on every core: the
+//! native path that a CPU adapter takes.
+
+/// Filter constants of the recursive Gaussian (Alvarez–Mazorra, ref. [6] of the paper): each of
+/// the `iterations` passes is a causal and an anti-causal first-order recursion with pole λ,
+/// followed by a gain ν (applied once at the end as ν^iterations).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RecursiveGaussian {
+    /// Pole λ.
+    pub lambda: f32,
+    /// 1/(1 − λ): boundary factor (constant extension of the signal).
+    pub boundary: f32,
+    /// Total gain ν^iterations.
+    pub gain: f32,
+    /// Number of passes.
+    pub iterations: u32,
+}
+
+impl RecursiveGaussian {
+    /// The filter for standard deviation `sigma` with `iterations` passes: each pass is the
+    /// implicit discretisation of the heat equation over time t = σ²/(2·iterations).
+    pub fn new(sigma: f64, iterations: u32) -> Self {
+        let n = f64::from(iterations.max(1));
+        let t = sigma * sigma / (2.0 * n);
+        let lambda = (1.0 + 2.0 * t - (4.0 * t + 1.0).sqrt()) / (2.0 * t);
+        let nu = lambda / t;
+        RecursiveGaussian { lambda: lambda as f32, boundary: (1.0 / (1.0 - lambda)) as f32, gain: nu.powf(n) as f32, iterations: iterations.max(1) }
+    }
+
+    /// Filter one line (a row or a column, reached with `stride`) in place. This is the exact
+    /// order of operations of `shaders/gauss.wgsl`.
+    pub fn filter_line(&self, data: &mut [f32], start: usize, len: usize, stride: usize) {
+        if len == 0 {
+            return;
+        }
+        let at = |i: usize| start + i * stride;
+        let l = self.lambda;
+        for _ in 0..self.iterations {
+            data[at(0)] *= self.boundary;
+            for i in 1..len {
+                data[at(i)] += l * data[at(i - 1)];
+            }
+            data[at(len - 1)] *= self.boundary;
+            for i in (0..len - 1).rev() {
+                data[at(i)] += l * data[at(i + 1)];
+            }
+        }
+        for i in 0..len {
+            data[at(i)] *= self.gain;
+        }
+    }
+
+    /// [`filter_line`](Self::filter_line) down every column of a row-major block of `rows` rows
+    /// of `cols` values at once: each step is one operation across a row (which the compiler
+    /// vectorises), each column sees exactly the operations of `filter_line` in its order.
+    fn filter_columns(&self, data: &mut [f32], cols: usize, rows: usize) {
+        if rows == 0 || cols == 0 {
+            return;
+        }
+        let l = self.lambda;
+        let data = &mut data[..rows * cols];
+        for _ in 0..self.iterations {
+            data[..cols].iter_mut().for_each(|v| *v *= self.boundary);
+            for i in 1..rows {
+                let (before, cur) = data.split_at_mut(i * cols);
+                let prev = &before[(i - 1) * cols..];
+                cur[..cols].iter_mut().zip(prev).for_each(|(c, p)| *c += l * *p);
+            }
+            data[(rows - 1) * cols..].iter_mut().for_each(|v| *v *= self.boundary);
+            for i in (0..rows - 1).rev() {
+                let (upto, after) = data.split_at_mut((i + 1) * cols);
+                upto[i * cols..].iter_mut().zip(&after[..cols]).for_each(|(c, n)| *c += l * *n);
+            }
+        }
+        data.iter_mut().for_each(|v| *v *= self.gain);
+    }
+
+    /// CPU twin of the GPU Gaussian: rows, then columns.
+    pub fn apply(&self, data: &mut [f32], width: usize, height: usize) {
+        for y in 0..height {
+            self.filter_line(data, y * width, width, 1);
+        }
+        for x in 0..width {
+            self.filter_line(data, x, height, width);
+        }
+    }
+}
+
+/// Coefficients of the paper's 3×3 gradient masks (§2.1 step 2), whose norm is invariant under
+/// rotations of 45°: the centre row/column weight 0.5(√2 − 1) and the corner weight
+/// 0.25(2 − √2).
+pub const GRADIENT_CENTRE: f32 = 0.207_106_78;
+/// Corner weight of the gradient masks.
+pub const GRADIENT_CORNER: f32 = 0.146_446_6;
+
+/// CPU twin of `shaders/gradient.wgsl`: the gradient of `img` with the image border replicated.
+pub fn gradient(img: &[f32], width: usize, height: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut gx = vec![0.0f32; width * height];
+    let mut gy = vec![0.0f32; width * height];
+    for y in 0..height {
+        let ym = y.saturating_sub(1);
+        let yp = (y + 1).min(height - 1);
+        for x in 0..width {
+            let xm = x.saturating_sub(1);
+            let xp = (x + 1).min(width - 1);
+            let p = |xx: usize, yy: usize| img[yy * width + xx];
+            let dx_c = p(xp, y) - p(xm, y);
+            let dx_k = (p(xp, ym) - p(xm, ym)) + (p(xp, yp) - p(xm, yp));
+            let dy_c = p(x, yp) - p(x, ym);
+            let dy_k = (p(xm, yp) - p(xm, ym)) + (p(xp, yp) - p(xp, ym));
+            gx[y * width + x] = GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k;
+            gy[y * width + x] = GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k;
+        }
+    }
+    (gx, gy)
+}
+
+/// Columns of one strip of [`smooth_gradient`]'s column pass (64 floats a row: the strip of a
+/// 4000-row image stays in a core's L2 cache).
+const STRIP_COLUMNS: usize = 64;
+
+/// The native CPU path of stage 1's first two steps (§2.1 steps 1–2): the recursive Gaussian
+/// of `grey` and the gradient of the result, **bit for bit** [`RecursiveGaussian::apply`]
+/// followed by [`gradient`] (the same operations on every value in the same order), on every
+/// core. The rows are filtered in parallel blocks of 16, each block turned on its side so that
+/// its 16 recursions run as one vectorised loop; then the image is cut into strips of
+/// [`STRIP_COLUMNS`] columns (plus the column each side the gradient reads), and each strip, in
+/// parallel, runs the column recursion down its rows a whole row of the strip at a time
+/// (vectorised) and takes the gradient of its own columns. What a CPU adapter (lavapipe,
+/// llvmpipe) runs instead of the emulated kernels, several times faster (bench report).
+///
+/// `grey` must hold `width × height` values, with both sides at least 1.
+pub fn smooth_gradient(grey: &[f32], width: usize, height: usize, filter: &RecursiveGaussian) -> (Vec<f32>, Vec<f32>) {
+    use rayon::prelude::*;
+    let (w, h) = (width, height);
+    if w == 0 || h == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    // The rows, a block of ROW_BLOCK at a time, turned on its side so that the recursion along
+    // a row runs across the block's rows at once.
+    const ROW_BLOCK: usize = 16;
+    let mut rows = grey[..w * h].to_vec();
+    rows.par_chunks_mut(w * ROW_BLOCK).for_each(|block| {
+        let n = block.len() / w;
+        let mut side = vec![0.0f32; w * n];
+        for (r, row) in block.chunks_exact(w).enumerate() {
+            for (x, &v) in row.iter().enumerate() {
+                side[x * n + r] = v;
+            }
+        }
+        filter.filter_columns(&mut side, n, w);
+        for (r, row) in block.chunks_exact_mut(w).enumerate() {
+            for (x, v) in row.iter_mut().enumerate() {
+                *v = side[x * n + r];
+            }
+        }
+    });
+    /// A strip's gradient: its first column, and gx, gy row by row over its own columns.
+    struct Strip {
+        x0: usize,
+        gx: Vec<f32>,
+        gy: Vec<f32>,
+    }
+    let strips: Vec<Strip> = (0..w.div_ceil(STRIP_COLUMNS))
+        .into_par_iter()
+        .map(|s| {
+            let (x0, x1) = (s * STRIP_COLUMNS, ((s + 1) * STRIP_COLUMNS).min(w));
+            // The strip with the column each side that the gradient reads.
+            let (l0, l1) = (x0.saturating_sub(1), (x1 + 1).min(w));
+            let lw = l1 - l0;
+            let mut local = Vec::with_capacity(lw * h);
+            for row in rows.chunks_exact(w) {
+                local.extend_from_slice(&row[l0..l1]);
+            }
+            filter.filter_columns(&mut local, lw, h);
+            let sw = x1 - x0;
+            let (mut gx, mut gy) = (vec![0.0f32; sw * h], vec![0.0f32; sw * h]);
+            for y in 0..h {
+                let ym = y.saturating_sub(1);
+                let yp = (y + 1).min(h - 1);
+                let (rm, r, rp) = (&local[ym * lw..][..lw], &local[y * lw..][..lw], &local[yp * lw..][..lw]);
+                for x in x0..x1 {
+                    let (xm, xp, c) = (x.saturating_sub(1) - l0, (x + 1).min(w - 1) - l0, x - l0);
+                    let dx_c = r[xp] - r[xm];
+                    let dx_k = (rm[xp] - rm[xm]) + (rp[xp] - rp[xm]);
+                    let dy_c = rp[c] - rm[c];
+                    let dy_k = (rp[xm] - rm[xm]) + (rp[xp] - rm[xp]);
+                    gx[y * sw + x - x0] = GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k;
+                    gy[y * sw + x - x0] = GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k;
+                }
+            }
+            Strip { x0, gx, gy }
+        })
+        .collect();
+    drop(rows);
+    let gather = |pick: fn(&Strip) -> &[f32]| {
+        let mut out = vec![0.0f32; w * h];
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for strip in &strips {
+                let part = pick(strip);
+                let sw = part.len() / h;
+                row[strip.x0..strip.x0 + sw].copy_from_slice(&part[y * sw..][..sw]);
+            }
+        });
+        out
+    };
+    (gather(|s| &s.gx), gather(|s| &s.gy))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recursive_gaussian_keeps_constants_and_matches_sigma() {
+        let g = RecursiveGaussian::new(2.0, 4);
+        let mut flat = vec![7.0f32; 64];
+        g.filter_line(&mut flat, 0, 64, 1);
+        for v in &flat {
+            assert!((v - 7.0).abs() < 1e-4, "{v}");
+        }
+        // An impulse far from the ends spreads with variance close to sigma^2.
+        let n = 201;
+        let mut imp = vec![0.0f32; n];
+        imp[100] = 1.0;
+        g.filter_line(&mut imp, 0, n, 1);
+        let mass: f64 = imp.iter().map(|&v| f64::from(v)).sum();
+        let var: f64 = imp.iter().enumerate().map(|(i, &v)| f64::from(v) * (i as f64 - 100.0).powi(2)).sum::<f64>() / mass;
+        assert!((mass - 1.0).abs() < 1e-4, "mass {mass}");
+        assert!((var - 4.0).abs() < 0.05, "variance {var}");
+    }
+
+    #[test]
+    fn gradient_masks_are_rotation_invariant_at_45_degrees() {
+        // A linear ramp along x and the same ramp along the diagonal give the same norm.
+        let (w, h) = (9usize, 9usize);
+        let ramp_x: Vec<f32> = (0..w * h).map(|k| (k % w) as f32).collect();
+        let ramp_d: Vec<f32> = (0..w * h).map(|k| ((k % w) as f32 + (k / w) as f32) / 2f32.sqrt()).collect();
+        let (ax, ay) = gradient(&ramp_x, w, h);
+        let (bx, by) = gradient(&ramp_d, w, h);
+        let k = 4 * w + 4;
+        let na = (ax[k] * ax[k] + ay[k] * ay[k]).sqrt();
+        let nb = (bx[k] * bx[k] + by[k] * by[k]).sqrt();
+        assert!((na - 1.0).abs() < 1e-5, "{na}");
+        assert!((na - nb).abs() < 1e-5, "{na} {nb}");
+    }
+
+    /// The native path is the twins bit for bit, on sizes that leave a partial strip, one
+    /// strip, a column or a row alone, and with several filters.
+    #[test]
+    fn smooth_gradient_is_the_twins_bit_for_bit() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 255.0
+        };
+        for (w, h, sigma, iterations) in [(1usize, 1usize, 2.0, 4), (1, 37, 2.0, 4), (29, 1, 1.0, 2), (64, 5, 2.0, 4), (65, 33, 2.0, 4), (130, 71, 3.5, 7), (200, 3, 0.5, 1)] {
+            let img: Vec<f32> = (0..w * h).map(|_| next()).collect();
+            let filter = RecursiveGaussian::new(sigma, iterations);
+            let mut smooth = img.clone();
+            filter.apply(&mut smooth, w, h);
+            let (tx, ty) = gradient(&smooth, w, h);
+            let (nx, ny) = smooth_gradient(&img, w, h, &filter);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&nx), bits(&tx), "gx {w}x{h}");
+            assert_eq!(bits(&ny), bits(&ty), "gy {w}x{h}");
+        }
+    }
+}
