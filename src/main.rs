@@ -203,6 +203,10 @@ struct EstimationArgs {
     /// and lines that model does not straighten are then dropped and E minimised once more).
     #[arg(long)]
     no_trim: bool,
+    /// In that last minimisation, keep the points at their pixel centres (default: each at the
+    /// sub-pixel position of its edge; the lines are the same).
+    #[arg(long)]
+    no_subpixel_refinement: bool,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
     vote_weight: VoteWeight,
@@ -351,6 +355,9 @@ impl EstimationArgs {
         }
         if self.no_trim {
             p.solver.trim = false;
+        }
+        if self.no_subpixel_refinement {
+            p.solver.subpixel_refinement = false;
         }
         p.max_uncertainty_px = self.max_uncertainty;
         p

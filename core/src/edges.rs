@@ -76,12 +76,16 @@ pub struct EdgePoint {
     pub dx: f32,
     /// Sub-pixel offset, y.
     pub dy: f32,
+    /// The sub-pixel offset of the edge from the pixel centre, computed by [`canny`] whether or
+    /// not [`EdgeParams::subpixel`] puts it in `dx`, `dy`: the final refinement of the estimate
+    /// uses it ([`crate::params::SolverParams::subpixel_refinement`]). Not in the paper.
+    pub offset: [f32; 2],
 }
 
 impl EdgePoint {
     /// A point at the centre of pixel (`x`, `y`) with unit tangent (`tx`, `ty`).
     pub fn at(x: u32, y: u32, tx: f32, ty: f32) -> Self {
-        EdgePoint { x, y, tx, ty, eosm: 0.0, dx: 0.0, dy: 0.0 }
+        EdgePoint { x, y, tx, ty, eosm: 0.0, dx: 0.0, dy: 0.0, offset: [0.0; 2] }
     }
 
     /// Where the edge is: the pixel centre plus the sub-pixel offset.
@@ -219,8 +223,10 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
         if c == STRONG {
             let inv = 1.0 / norm[k];
             let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
+            let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
+            p.offset = [ox, oy];
             if params.subpixel {
-                (p.dx, p.dy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
+                (p.dx, p.dy) = (ox, oy);
             }
             edges.points.push(p);
         }

@@ -127,11 +127,42 @@ pub fn iterative_optimisation(
         }
     }
     if s.trim {
-        if let Some((model, lines, energy)) = trimmed_refinement(&best_model, &best_lines, width, height, s) {
+        let refined_lines = if s.subpixel_refinement && !params.edges.subpixel { at_subpixel_positions(&best_lines, sets) } else { best_lines.clone() };
+        if let Some((model, lines, energy)) = trimmed_refinement(&best_model, &refined_lines, width, height, s) {
             return Ok(Optimised { model, lines, rounds, energy });
         }
     }
     Ok(Optimised { model: best_model, lines: best_lines, rounds, energy: final_error })
+}
+
+/// `lines` with every point moved from its pixel centre to the sub-pixel position of its edge
+/// point ([`crate::edges::EdgePoint::offset`]), found in its image's edges (`sets[i]` for
+/// `lines[i]`; the points are in raster order); a point not found stays where it is. For
+/// [`crate::params::SolverParams::subpixel_refinement`].
+pub fn at_subpixel_positions(lines: &[Vec<LinePoints>], sets: &[&Edges]) -> Vec<Vec<LinePoints>> {
+    lines
+        .iter()
+        .zip(sets)
+        .map(|(set, edges)| {
+            set.iter()
+                .map(|l| {
+                    let mut l = l.clone();
+                    for p in &mut l.original {
+                        let (x, y) = (p.x.round(), p.y.round());
+                        if !(x >= 0.0 && y >= 0.0) {
+                            continue;
+                        }
+                        let key = (y as u32, x as u32);
+                        if let Ok(i) = edges.points.binary_search_by(|e| (e.y, e.x).cmp(&key)) {
+                            let o = edges.points[i].offset;
+                            *p = glam::DVec2::new(x + f64::from(o[0]), y + f64::from(o[1]));
+                        }
+                    }
+                    l
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// Passes of [`trimmed_refinement`]. Three passes were measured too: a little better on the
@@ -256,5 +287,28 @@ pub fn authors_guard(fixed: Minimisation, free: Minimisation, width: u32, height
         Minimisation { iterations, ..fixed }
     } else {
         Minimisation { iterations, accepted: fixed.accepted + free.accepted, ..free }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edges::EdgePoint;
+    use glam::DVec2;
+
+    /// Each point of the lines moves from its pixel centre by its own edge point's sub-pixel
+    /// offset, found in its own image's edges; a point with no edge point stays.
+    #[test]
+    fn the_refinement_points_take_their_edges_subpixel_offsets() {
+        let edge = |x: u32, y: u32, o: [f32; 2]| EdgePoint { offset: o, ..EdgePoint::at(x, y, 1.0, 0.0) };
+        // Raster order, as canny and the cleaning leave them.
+        let a = Edges { width: 20, height: 10, points: vec![edge(3, 1, [0.25, -0.5]), edge(7, 1, [0.0, 0.125]), edge(2, 4, [-0.375, 0.0])], ..Default::default() };
+        let b = Edges { width: 20, height: 10, points: vec![edge(3, 1, [0.5, 0.5])], ..Default::default() };
+        let line = |pts: &[(f64, f64)]| LinePoints { original: pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect(), ..Default::default() };
+        let lines = vec![vec![line(&[(3.0, 1.0), (7.0, 1.0), (9.0, 9.0)]), line(&[(2.0, 4.0)])], vec![line(&[(3.0, 1.0)])]];
+        let moved = at_subpixel_positions(&lines, &[&a, &b]);
+        assert_eq!(moved[0][0].original, vec![DVec2::new(3.25, 0.5), DVec2::new(7.0, 1.125), DVec2::new(9.0, 9.0)]);
+        assert_eq!(moved[0][1].original, vec![DVec2::new(1.625, 4.0)]);
+        assert_eq!(moved[1][0].original, vec![DVec2::new(3.5, 1.5)]);
     }
 }

@@ -225,6 +225,15 @@ pub struct SolverParams {
     /// real-camera benchmark it brings the median field error from 2.66 to 2.42 px, on the
     /// rendered one from 0.251 to 0.148 px (`docs/accuracy.md`).
     pub trim: bool,
+    /// In that final minimisation, place each point of the lines at the sub-pixel position of
+    /// its edge ([`crate::edges::subpixel_offset`], the vertex of the parabola through the
+    /// gradient norms across the edge) instead of its pixel centre: the lines are the ones Alg. 5
+    /// found at pixel centres, only their points are located more finely. Not in the paper.
+    /// Default on (with `trim`): on the real-camera benchmark the median field error goes from
+    /// 2.42 to 2.35 px and every camera's median down, on the rendered one the median field RMS
+    /// from 0.148 to 0.111 px (`docs/accuracy.md`). No effect when the edge points are already
+    /// sub-pixel ([`crate::params::EdgeParams::subpixel`]).
+    pub subpixel_refinement: bool,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -242,6 +251,7 @@ impl Default for SolverParams {
             max_fails: 3,
             two_round_growth: true,
             trim: true,
+            subpixel_refinement: true,
             max_rounds: 50,
         }
     }

@@ -20,10 +20,11 @@ import truth
 from field import ROOT, ModelMap
 
 BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "straighten"))
-# camera: (views, bound on board_rms px). Today (/tmp/straighten-base): opencv_left 0.22, 0.42,
-# 0.49 px; wide1280 1.74, 1.70, 1.88 px; fisheye640 1.93, 1.93, 1.04 px.
+# camera: (views, bound on board_rms px). Today: opencv_left 0.21, 0.28, 0.16 px (0.71, 0.55,
+# 0.49 px with the points at pixel centres, `--no-subpixel-refinement`: the bound of 0.55 px
+# needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px.
 SUBSET = {
-    "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 1.0),
+    "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 0.55),
     "wide1280": (["012.jpg", "017.jpg", "018.jpg"], 4.0),
     "fisheye640": (
         ["04E6768321D0_07-27-2015_10-59-57.jpg", "04E6768321D0_07-27-2015_11-10-18.jpg", "04E6768321D0_07-27-2015_11-11-47.jpg"],
@@ -139,16 +140,18 @@ def test_the_optimisation_does_not_stay_at_the_first_slice():
         assert m["k2"] != 0 and (m["cx"], m["cy"]) != (639.5, 479.5), m
 
 
-@pytest.mark.parametrize("view", ["left02.jpg", "left04.jpg", "left14.jpg"])
+@pytest.mark.parametrize("view", ["left06.jpg", "left11.jpg", "left13.jpg"])
 def test_the_default_gate_accepts_a_weak_distortion_with_an_uncertain_centre(cams, view):
     """opencv_left: centres uncertain by 17-280 px (over the 2 %-of-diagonal bound) that move the
     correction by less than 8 px; the gate refused all 13 views, whose ungated median is 1.05 px.
-    The gate now judges the correction, not the centre (issue 17, item 4). (left03.jpg was one of
-    these views until its centre became certain to 9.8 px, under the bound.)"""
+    The gate now judges the correction, not the centre (issue 17, item 4). Today these three
+    views have σc 18-31 px and board RMS 0.97, 1.74, 1.21 px (the camera's median 0.91 px); the
+    sub-pixel refinement made the centres of left02, left04 and left14, once in this test,
+    certain to 9-16 px, under the bound."""
     obj = estimate("opencv_left", view)
     assert not obj.get("failed"), obj.get("reason")
     assert obj["uncertainty"]["centre_px"] > 0.02 * (640**2 + 480**2) ** 0.5
-    assert score.score_model(cams["opencv_left"], obj, [view])["board_rms"] < 1.0
+    assert score.score_model(cams["opencv_left"], obj, [view])["board_rms"] < 2.0
 
 
 FISHEYE_VIEW = "04E6768321D0_07-27-2015_11-11-19.jpg"
