@@ -12,7 +12,7 @@ use std::sync::Mutex;
 use clap::{Args, Parser, Subcommand};
 
 use straighten::export::ExportFormat;
-use straighten::params::{Framing, HoughParams, Interpolation, VoteWeight};
+use straighten::params::{Framing, HoughParams, Interpolation, SolverParams, VoteWeight};
 use straighten::summary::parse_model;
 use straighten::{BackendChoice, CorrectParams, EstimateParams, GradientChoice, ModelKind, RemapChoice, VoterChoice};
 
@@ -207,6 +207,10 @@ struct EstimationArgs {
     /// sub-pixel position of its edge; the lines are the same).
     #[arg(long)]
     no_subpixel_refinement: bool,
+    /// Passes of that trimmed refinement: each trims the captured lines with the model of the
+    /// pass before and minimises E again (1 to 100).
+    #[arg(long, value_name = "N", default_value_t = SolverParams::default().trim_passes)]
+    trim_passes: u32,
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
     vote_weight: VoteWeight,
@@ -359,6 +363,7 @@ impl EstimationArgs {
         if self.no_subpixel_refinement {
             p.solver.subpixel_refinement = false;
         }
+        p.solver.trim_passes = self.trim_passes;
         p.max_uncertainty_px = self.max_uncertainty;
         p
     }
@@ -366,11 +371,7 @@ impl EstimationArgs {
 
 impl OutputArgs {
     fn correct_params(&self) -> CorrectParams {
-        CorrectParams {
-            framing: self.framing,
-            interpolation: self.interpolation,
-            output_size: self.output_size.map(|s| (s.width, s.height)),
-        }
+        CorrectParams { framing: self.framing, interpolation: self.interpolation, output_size: self.output_size.map(|s| (s.width, s.height)) }
     }
 }
 
@@ -550,7 +551,8 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
         Command::Export(a) => {
             let correct = a.stmap.correct_params();
             let exports = ExportSpec { formats: a.to.clone(), focal_px: a.focal, focal_mm: a.focal_mm };
-            ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct, interrupted: Default::default() }.run(log)
+            ExportTask { model: &a.model, exports: &exports, output_dir: a.output_dir.as_deref(), force: a.force, correct, interrupted: Default::default() }
+                .run(log)
         }
     })
 }

@@ -165,10 +165,6 @@ pub fn at_subpixel_positions(lines: &[Vec<LinePoints>], sets: &[&Edges]) -> Vec<
         .collect()
 }
 
-/// Passes of [`trimmed_refinement`]. Three passes were measured too: a little better on the
-/// real cameras (median 2.31 px against 2.42), but the centre of a sparse rendered scene
-/// (sparse-div-1024, p1 2.5) drifted by 1.4 px, its field max 2.7 → 24 px.
-const TRIM_PASSES: usize = 1;
 /// A point further than this many robust standard deviations from its line is trimmed.
 const TRIM_POINT_SIGMAS: f64 = 3.0;
 /// A line whose RMS residual is over this many times the median line's is trimmed.
@@ -177,18 +173,26 @@ const TRIM_LINE_RATIO: f64 = 3.0;
 const TRIM_MIN_POINTS: usize = 20;
 
 /// A robust end to Alg. 5 (not in the paper): the Hough transform captures every edge point
-/// within 3 px of a line, and takes for lines some curves that are not straight in the world;
-/// both pull E's minimum. Each pass ([`TRIM_PASSES`]) corrects the lines with the current model, drops the points
-/// further than 3 robust σ (1.4826 · the median absolute residual) from their line's
-/// total-least-squares fit and the lines whose RMS residual is over three times the median
-/// line's, and minimises E again over what is left (the centre as `s.centre` says). `None`
-/// when too little is left or a pass fails (the model of Alg. 5 then stands).
-pub fn trimmed_refinement(model: &DistortionModel, lines: &[Vec<LinePoints>], width: u32, height: u32, s: &SolverParams) -> Option<(DistortionModel, Vec<Vec<LinePoints>>, f64)> {
+/// within 3 px of a line (clutter, the other side of a rod, a crossing edge), and takes for
+/// lines some curves that are not straight in the world; both pull E's minimum. Each of the
+/// `s.trim_passes` passes trims the lines Alg. 5 captured (`lines`, always those: a point trimmed
+/// by a poor model comes back once the model has improved) with the current model
+/// ([`trim_lines`]: points further than 3 robust σ from their line, in image pixels, and lines
+/// whose RMS residual is over three times the median line's) and minimises E again over what is
+/// left (the centre as `s.centre` says), from the current model. `None` when too little is left
+/// or a pass fails (the model of Alg. 5 then stands).
+pub fn trimmed_refinement(
+    model: &DistortionModel,
+    lines: &[Vec<LinePoints>],
+    width: u32,
+    height: u32,
+    s: &SolverParams,
+) -> Option<(DistortionModel, Vec<Vec<LinePoints>>, f64)> {
     let mut model = *model;
-    let mut kept: Vec<Vec<LinePoints>> = lines.to_vec();
+    let mut kept: Vec<Vec<LinePoints>> = Vec::new();
     let mut energy = f64::NAN;
-    for _ in 0..TRIM_PASSES {
-        let trimmed = trim_lines(&kept, &model)?;
+    for _ in 0..s.trim_passes.max(1) {
+        let trimmed = trim_lines(lines, &model)?;
         let flat: Vec<LinePoints> = trimmed.iter().flatten().cloned().collect();
         if flat.len() < 2 {
             return None;
@@ -205,6 +209,13 @@ pub fn trimmed_refinement(model: &DistortionModel, lines: &[Vec<LinePoints>], wi
 
 /// One trimming of [`trimmed_refinement`]: `lines` corrected with `model`, their outlying points
 /// and curved lines dropped; the points kept are corrected again with `model`.
+///
+/// A point's residual (its distance from its line's total-least-squares fit, in corrected
+/// coordinates) is divided by the model's local stretch across the line, |Jᵀn| (J the Jacobian
+/// of the undistortion at the point, n the line's normal): the distance in image pixels the
+/// point would have to move to lie on the line. Edge noise is a matter of image pixels; in
+/// corrected coordinates a strong barrel model magnifies the residuals towards the corners, where
+/// one bound for all would trim the points that determine the distortion best.
 fn trim_lines(lines: &[Vec<LinePoints>], model: &DistortionModel) -> Option<Vec<Vec<LinePoints>>> {
     use crate::lines::LineEquation;
     use glam::DVec2;
@@ -219,7 +230,9 @@ fn trim_lines(lines: &[Vec<LinePoints>], model: &DistortionModel) -> Option<Vec<
                         Some((eq, _)) if pts.len() >= 3 => {
                             let r: Vec<f64> = pts.iter().map(|&p| eq.eval(p)).collect();
                             let rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt();
-                            (r, rms)
+                            let normal = DVec2::new(eq.a, eq.b);
+                            let in_pixels = l.original.iter().zip(&r).map(|(p, &v)| v / stretch_across(model, *p, normal)).collect();
+                            (in_pixels, rms)
                         }
                         _ => (Vec::new(), f64::INFINITY),
                     }
@@ -263,6 +276,23 @@ fn trim_lines(lines: &[Vec<LinePoints>], model: &DistortionModel) -> Option<Vec<
     Some(out)
 }
 
+/// |Jᵀn|: how far a point of the corrected line moves along `normal` per pixel the image point
+/// `p` moves (at most, over directions), J the undistortion's Jacobian at `p` by central
+/// differences of half a pixel. 1 where the model is degenerate there, so the residual stands.
+fn stretch_across(model: &DistortionModel, p: glam::DVec2, normal: glam::DVec2) -> f64 {
+    use glam::DVec2;
+    const H: f64 = 0.5;
+    let u = |x: f64, y: f64| DVec2::from(model.undistort(x, y));
+    let jx = (u(p.x + H, p.y) - u(p.x - H, p.y)) / (2.0 * H);
+    let jy = (u(p.x, p.y + H) - u(p.x, p.y - H)) / (2.0 * H);
+    let g = DVec2::new(normal.dot(jx), normal.dot(jy)).length();
+    if g.is_finite() && g > 1e-9 {
+        g
+    } else {
+        1.0
+    }
+}
+
 /// One minimisation of Alg. 5 (Alg. 7), the centre handled as `strategy` says.
 pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, height: u32, strategy: CentreStrategy, s: &SolverParams) -> Minimisation {
     match strategy {
@@ -294,6 +324,8 @@ pub fn authors_guard(fixed: Minimisation, free: Minimisation, width: u32, height
 mod tests {
     use super::*;
     use crate::edges::EdgePoint;
+    use crate::model::ModelKind;
+    use crate::params::CentreStrategy;
     use glam::DVec2;
 
     /// Each point of the lines moves from its pixel centre by its own edge point's sub-pixel
@@ -302,7 +334,8 @@ mod tests {
     fn the_refinement_points_take_their_edges_subpixel_offsets() {
         let edge = |x: u32, y: u32, o: [f32; 2]| EdgePoint { offset: o, ..EdgePoint::at(x, y, 1.0, 0.0) };
         // Raster order, as canny and the cleaning leave them.
-        let a = Edges { width: 20, height: 10, points: vec![edge(3, 1, [0.25, -0.5]), edge(7, 1, [0.0, 0.125]), edge(2, 4, [-0.375, 0.0])], ..Default::default() };
+        let a =
+            Edges { width: 20, height: 10, points: vec![edge(3, 1, [0.25, -0.5]), edge(7, 1, [0.0, 0.125]), edge(2, 4, [-0.375, 0.0])], ..Default::default() };
         let b = Edges { width: 20, height: 10, points: vec![edge(3, 1, [0.5, 0.5])], ..Default::default() };
         let line = |pts: &[(f64, f64)]| LinePoints { original: pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect(), ..Default::default() };
         let lines = vec![vec![line(&[(3.0, 1.0), (7.0, 1.0), (9.0, 9.0)]), line(&[(2.0, 4.0)])], vec![line(&[(3.0, 1.0)])]];
@@ -310,5 +343,77 @@ mod tests {
         assert_eq!(moved[0][0].original, vec![DVec2::new(3.25, 0.5), DVec2::new(7.0, 1.125), DVec2::new(9.0, 9.0)]);
         assert_eq!(moved[0][1].original, vec![DVec2::new(1.625, 4.0)]);
         assert_eq!(moved[1][0].original, vec![DVec2::new(3.5, 1.5)]);
+    }
+
+    /// |Jᵀn| against the closed forms: across a radius the stretch is dr̂/dr, along it
+    /// (across a line through the centre) L(r); 1 for the identity.
+    #[test]
+    fn the_stretch_across_a_line_is_the_models_radial_and_tangential_scale() {
+        let m = DistortionModel { k1: -1.2e-6, k2: 3e-13, ..DistortionModel::identity(ModelKind::Division, 500.0, 400.0) };
+        for r in [50.0, 300.0, 560.0] {
+            let p = DVec2::new(500.0 + r, 400.0);
+            let radial = stretch_across(&m, p, DVec2::X);
+            let tangential = stretch_across(&m, p, DVec2::Y);
+            assert!((radial / m.radial_derivative(r) - 1.0).abs() < 1e-5, "r {r}: {radial} vs {}", m.radial_derivative(r));
+            assert!((tangential / m.factor(r * r) - 1.0).abs() < 1e-5, "r {r}: {tangential} vs {}", m.factor(r * r));
+            assert!(radial > 1.2 && tangential > 1.0 || r < 100.0);
+        }
+        let id = DistortionModel::identity(ModelKind::Division, 500.0, 400.0);
+        assert!((stretch_across(&id, DVec2::new(900.0, 10.0), DVec2::new(0.6, 0.8)) - 1.0).abs() < 1e-12);
+    }
+
+    /// Straight world lines seen through a barrel, edge noise of ±0.1 px, and a start at the
+    /// identity: the first trimming, by the residuals the poor model leaves, drops points; every
+    /// later pass trims the captured lines again with the better model, and they come back.
+    /// (Trimming what the pass before kept could only lose more.)
+    #[test]
+    fn points_trimmed_by_a_poor_model_come_back_in_the_next_pass() {
+        let (w, h) = (1000u32, 800u32);
+        let truth = DistortionModel { k1: -8e-7, ..DistortionModel::identity(ModelKind::Division, 500.0, 400.0) };
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2
+        };
+        let r_max = truth.r_max(w, h);
+        let mut lines = Vec::new();
+        for k in 0..12 {
+            // Horizontal and vertical world lines, seen inside the frame.
+            let offset = -330.0 + 60.0 * f64::from(k);
+            let mut original = Vec::new();
+            for t in -500..=500 {
+                let u = if k % 2 == 0 {
+                    DVec2::new(500.0 + 1.3 * f64::from(t), 400.0 + offset)
+                } else {
+                    DVec2::new(500.0 + offset * 1.2, 400.0 + 1.3 * f64::from(t))
+                };
+                let ru = (u - DVec2::new(500.0, 400.0)).length();
+                let Some(rd) = truth.inverse_radial(ru, ru.min(r_max), 0.0, r_max) else { continue };
+                let d = DVec2::new(500.0, 400.0) + (u - DVec2::new(500.0, 400.0)) * (rd / ru.max(1e-12));
+                if d.x >= 0.0 && d.y >= 0.0 && d.x <= f64::from(w - 1) && d.y <= f64::from(h - 1) {
+                    original.push(d + DVec2::new(noise(), noise()));
+                }
+            }
+            assert!(original.len() > 300);
+            lines.push(LinePoints { original, ..Default::default() });
+        }
+        let total: usize = lines.iter().map(|l| l.original.len()).sum();
+        let start = DistortionModel { k1: 0.0, ..truth };
+        let run = |passes: u32| {
+            let s = SolverParams { centre: CentreStrategy::Fixed, trim_passes: passes, ..SolverParams::default() };
+            trimmed_refinement(&start, &[lines.clone()], w, h, &s).expect("the refinement runs")
+        };
+        let kept = |l: &[Vec<LinePoints>]| l.iter().flatten().map(|l| l.original.len()).sum::<usize>();
+        let (one, one_lines, _) = run(1);
+        let (three, three_lines, _) = run(3);
+        // The trimming by the identity drops the points of the most bent stretches (83 here);
+        // once the model is right, the noise is uniform within ±0.1 px and every point is kept.
+        assert!(kept(&one_lines) + 50 < total, "one pass kept {} of {total}", kept(&one_lines));
+        assert_eq!(kept(&three_lines), total);
+        for m in [one, three] {
+            assert!((m.k1 / truth.k1 - 1.0).abs() < 0.01, "k1 {} for {}", m.k1, truth.k1);
+        }
     }
 }

@@ -234,6 +234,14 @@ pub struct SolverParams {
     /// from 0.148 to 0.111 px (`docs/accuracy.md`). No effect when the edge points are already
     /// sub-pixel ([`crate::params::EdgeParams::subpixel`]).
     pub subpixel_refinement: bool,
+    /// Passes of that trimmed refinement (with `trim`): each trims the lines Alg. 5 captured
+    /// with the model of the pass before and minimises E again. Not in the paper. Default 3: on
+    /// the real-camera benchmark the median field error of the 48 shared views goes from 2.35
+    /// (one pass) to 1.96 px, every camera's median down (fisheye640 3.02 -> 1.75 px); on the
+    /// rendered one the median field RMS from 0.111 to 0.132 px, the worst field max unchanged
+    /// (8.92 px), the grids' and fisheyes' lower (2.84 -> 2.10, 8.33 -> 6.85 px)
+    /// (`docs/accuracy.md`). 1 to 100.
+    pub trim_passes: u32,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -252,6 +260,7 @@ impl Default for SolverParams {
             two_round_growth: true,
             trim: true,
             subpixel_refinement: true,
+            trim_passes: 3,
             max_rounds: 50,
         }
     }
@@ -383,6 +392,9 @@ impl EstimateParams {
         check_positive("gamma", s.gamma)?;
         check_positive("tolerance", s.tolerance)?;
         check_positive("growth-tolerance", s.growth_tolerance)?;
+        if s.trim_passes == 0 || s.trim_passes > 100 {
+            return Err(Error::param("trim-passes", s.trim_passes, "must be in 1..=100 (--no-trim turns the trimmed refinement off)"));
+        }
         if let Some(u) = self.max_uncertainty_px {
             if !(u > 0.0) {
                 return Err(Error::param("max-uncertainty", u, "must be a positive number of pixels (inf disables the bound)"));
@@ -469,5 +481,13 @@ mod tests {
         let mut p = EstimateParams::default();
         p.edges.canny_high = 1.0;
         assert!(p.validate().is_err());
+        for passes in [0, 101] {
+            let mut p = EstimateParams::default();
+            p.solver.trim_passes = passes;
+            assert!(matches!(p.validate(), Err(Error::InvalidParameter { name: "trim-passes", .. })), "{passes}");
+        }
+        let mut p = EstimateParams::default();
+        p.solver.trim_passes = 100;
+        assert!(p.validate().is_ok());
     }
 }
