@@ -1,7 +1,7 @@
 //! Video clips through the system's ffmpeg (issue 21), as processes: clips made in the test with
 //! ffmpeg from frames rendered with a known distortion, with an audio track; the joint estimate
 //! against the truth, the corrected clip against `apply` on the extracted frames, what is kept
-//! (frames, rate, audio bytes), and the bad inputs (each: its message, exit status, nothing under
+//! (frames, rate, audio and subtitle bytes; a rotated clip comes out upright), and the bad inputs (each: its message, exit status, nothing under
 //! the final name). Skipped where ffmpeg is missing, except under CI (`.ci/run` installs it).
 
 use std::path::Path;
@@ -263,4 +263,55 @@ fn a_colour_clip_is_corrected_in_its_own_planes_at_8_and_10_bits() {
             assert!(g.abs_diff(b) <= 2, "{fmt}: the corner is {got:?}, not black {black:?}");
         }
     }
+}
+
+/// The MD5 of the packets of the streams `map` selects (as `0:s`), as stored.
+fn packets_md5(dir: &Path, file: &str, map: &str) -> String {
+    let out = Command::new("ffmpeg").current_dir(dir).args(["-v", "error", "-nostdin", "-i", file, "-map", map, "-c", "copy", "-f", "md5", "-"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// A clip filmed on its side (a rotation flag of 90°) with a subtitle track: the rotation is
+/// applied on decoding, as ffmpeg does by default, so the estimate is of the upright frames
+/// (its JSON 480×640), the corrected clip is upright with no rotation flag (a player would
+/// otherwise turn it twice), its first frame is `apply` on ffmpeg's upright first frame (and not
+/// that frame turned the other way), and the subtitle packets are copied bit for bit.
+#[test]
+fn a_rotated_clip_comes_out_upright_with_its_subtitles_kept() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    clip_of(d, "checker-div-mild-640", 6, "flat.mp4");
+    std::fs::write(d.join("subs.srt"), "1\n00:00:00,000 --> 00:00:00,300\nfirst\n\n2\n00:00:00,300 --> 00:00:00,600\nsecond\n").unwrap();
+    ffmpeg(d, &["-i", "flat.mp4", "-i", "subs.srt", "-map", "0", "-map", "1", "-c", "copy", "-c:s", "mov_text", "-metadata:s:v:0", "rotate=90", "clip.mp4"]);
+    // The premise: the flag, stored 640x480 frames, a subtitle stream.
+    assert!(ffprobe(d, "clip.mp4", "stream_side_data=rotation").contains("90"));
+    assert!(ffprobe(d, "clip.mp4", "stream=codec_type,width,height").starts_with("video,640,480"));
+
+    let r = run(d, &["correct", "clip.mp4", "-o", "out", "--sample-frames", "3"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("out/clip.json")).unwrap()).unwrap();
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(480), Some(640)), "{v}");
+    let streams = ffprobe(d, "out/clip_corrected.mp4", "stream=codec_type,width,height,nb_read_frames");
+    assert!(streams.starts_with("video,480,640,6") && streams.contains("subtitle"), "{streams}");
+    let flag = ffprobe(d, "out/clip_corrected.mp4", "stream_side_data=rotation");
+    assert!(!flag.chars().any(|c| c.is_ascii_digit()), "a rotation flag is left: {flag:?}");
+    assert_eq!(packets_md5(d, "out/clip_corrected.mp4", "0:s"), packets_md5(d, "clip.mp4", "0:s"));
+
+    ffmpeg(d, &["-i", "clip.mp4", "-frames:v", "1", "up.png"]);
+    let r = run(d, &["apply", "--model", "out/clip.json", "up.png", "-o", "ref", "-q"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    ffmpeg(d, &["-i", "out/clip_corrected.mp4", "-frames:v", "1", "got.png"]);
+    ffmpeg(d, &["-i", "ref/up_corrected.png", "-vf", "hflip,vflip", "turned.png"]);
+    let psnr = |a: &str, b: &str| {
+        let (a, b) = (image::open(d.join(a)).unwrap().to_rgb8(), image::open(d.join(b)).unwrap().to_rgb8());
+        assert_eq!(a.dimensions(), b.dimensions());
+        let mse = a.as_raw().iter().zip(b.as_raw()).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum::<f64>() / a.as_raw().len() as f64;
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    };
+    let (y, turned) = (psnr("got.png", "ref/up_corrected.png"), psnr("got.png", "turned.png"));
+    assert!(y >= 35.0 && turned < 0.6 * y, "PSNR against apply {y} dB, against it turned {turned} dB");
 }
