@@ -102,7 +102,8 @@ fn main() -> Result<(), Box<dyn Error>> {
     let corrector = Corrector::new()?;
     let adapter = corrector.context().describe();
     println!("adapter: {adapter}; {} scenes", specs.len());
-    let mut params = EstimateParams { max_uncertainty_px: args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px), ..EstimateParams::default() };
+    let mut params = EstimateParams::default();
+    params.max_uncertainty_px = args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px);
     if let Some(on) = args.subpixel {
         params.edges.subpixel = on;
     }

@@ -9,7 +9,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args().nth(1).unwrap_or_else(|| "examples/building.png".into());
     let corrector = Corrector::new()?; // or Corrector::from_device(device, queue)
     let img = straighten::image::open(&path)?; // the `image` crate, re-exported
-    let params = EstimateParams { model: ModelKind::Division, ..Default::default() };
+    let mut params = EstimateParams::default(); // #[non_exhaustive]: set the fields
+    params.model = ModelKind::Division;
     let est = corrector.estimate(&img, &params)?; // model, lines, error, report with timings
     let fixed = corrector.correct(&img, &est.model, &CorrectParams::default())?; // same size and depth
     fixed.save("corrected.png")?;

@@ -16,7 +16,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let Some(path) = args.iter().enumerate().find(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--dump")).map(|(_, a)| a) else {
         return Err("usage: rounds IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--dump FILE]".into());
     };
-    let mut params = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
+    let mut params = EstimateParams::default();
+    params.max_uncertainty_px = Some(f64::INFINITY);
     if args.iter().any(|a| a == "--fixed-centre") {
         params.solver.centre = CentreStrategy::Fixed;
     }

@@ -145,7 +145,10 @@ struct StmapFrame {
 
 impl StmapFrame {
     fn correct_params(self) -> CorrectParams {
-        CorrectParams { framing: self.framing, output_size: self.output_size.map(|s| (s.width, s.height)), ..CorrectParams::default() }
+        let mut p = CorrectParams::default();
+        p.framing = self.framing;
+        p.output_size = self.output_size.map(|s| (s.width, s.height));
+        p
     }
 }
 
@@ -371,7 +374,11 @@ impl EstimationArgs {
 
 impl OutputArgs {
     fn correct_params(&self) -> CorrectParams {
-        CorrectParams { framing: self.framing, interpolation: self.interpolation, output_size: self.output_size.map(|s| (s.width, s.height)) }
+        let mut p = CorrectParams::default();
+        p.framing = self.framing;
+        p.interpolation = self.interpolation;
+        p.output_size = self.output_size.map(|s| (s.width, s.height));
+        p
     }
 }
 

@@ -1,5 +1,9 @@
 //! Typed parameters of every stage, with the paper's defaults (Tables 3–5) and the few values
 //! that only the authors' implementation fixes (each one says so).
+//!
+//! Every parameter struct is `#[non_exhaustive]`, so that a field added later is not a breaking
+//! change: outside this crate, build one from `Default` and set its fields
+//! (`let mut p = EstimateParams::default(); p.model = ModelKind::Polynomial;`).
 
 use serde::{Deserialize, Serialize};
 
@@ -7,8 +11,11 @@ use crate::error::{Error, Result};
 use crate::model::ModelKind;
 
 /// Stage 1, edge detection with Canny (§2.1, Alg. 2, Table 3).
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct EdgeParams {
     /// Standard deviation of the Gaussian, in pixels. Default 2.0 (Table 3).
     pub gaussian_sigma_px: f64,
@@ -45,8 +52,11 @@ impl EdgeParams {
 }
 
 /// Stage 1, edge cleaning (Alg. 3, Table 4).
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct CleanParams {
     /// Radius of the square neighbourhood, in pixels. Default 2 (Table 4).
     pub neighbourhood_radius_px: u32,
@@ -100,8 +110,11 @@ pub enum VoteWeight {
 crate::option_names!(VoteWeight, "vote-weight", { DistanceAndAngle => "distance-and-angle", Distance => "distance" });
 
 /// Stage 2, the improved Hough transform (§2.2, Alg. 4, 9–19, Table 5).
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct HoughParams {
     /// Smallest normalised distortion parameter of the first call. Default 0.0 (Table 5).
     pub p_min: f64,
@@ -194,8 +207,11 @@ pub enum CentreStrategy {
 }
 
 /// Stage 3, the iterative optimisation (§2.3, Alg. 5, 7, 20, 21).
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct SolverParams {
     /// Whether and how the distortion centre is optimised with p1, p2.
     pub centre: CentreStrategy,
@@ -267,8 +283,11 @@ impl Default for SolverParams {
 }
 
 /// Every parameter of an estimate.
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct EstimateParams {
     /// Division (default) or polynomial model.
     pub model: ModelKind,
@@ -440,8 +459,11 @@ pub enum Interpolation {
 crate::option_names!(Interpolation, "interpolation", { Bilinear => "bilinear", Bicubic => "bicubic", Lanczos3 => "lanczos3" });
 
 /// Parameters of the correction (stage 4).
+///
+/// `#[non_exhaustive]`: outside this crate, build it from [`Default`] and set fields.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
+#[non_exhaustive]
 pub struct CorrectParams {
     /// How the corrected image is scaled into the output.
     pub framing: Framing,

@@ -32,7 +32,8 @@ fn number(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
 /// `EstimateParams` from `model` and the keyword arguments; unknown names are refused. Ranges
 /// (and NaN) are checked by the library, which names the CLI option.
 pub fn estimate_params(model: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<EstimateParams> {
-    let mut p = EstimateParams { model: parse_kind(model)?, ..EstimateParams::default() };
+    let mut p = EstimateParams::default();
+    p.model = parse_kind(model)?;
     let Some(kwargs) = kwargs else { return Ok(p) };
     for (k, v) in kwargs.iter() {
         let name: String = k.extract()?;
@@ -78,5 +79,9 @@ pub fn correct_params(framing: &str, output_size: Option<&Bound<'_, PyAny>>, int
         Some((w, h)) if (1..=65_535).contains(&w) && (1..=65_535).contains(&h) => Some((w as u32, h as u32)),
         Some((w, h)) => return Err(errors::param(format!("invalid parameter output_size = ({w}, {h}): must be (width, height) between 1 and 65535"))),
     };
-    Ok(CorrectParams { framing, interpolation, output_size })
+    let mut p = CorrectParams::default();
+    p.framing = framing;
+    p.interpolation = interpolation;
+    p.output_size = output_size;
+    Ok(p)
 }

@@ -95,7 +95,11 @@ fn a_lost_device_is_replaced_and_the_batch_goes_on() {
         let task = CorrectTask {
             // The gate is not what this test is about: the half-size example is uncertain at
             // its corners (25 % of the diagonal), near the default bound.
-            params: EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() },
+            params: {
+                let mut p = EstimateParams::default();
+                p.max_uncertainty_px = Some(f64::INFINITY);
+                p
+            },
             correct: CorrectParams::default(),
             diagnostics: false,
             exports: no_exports(),

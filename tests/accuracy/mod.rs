@@ -117,7 +117,8 @@ pub type Estimator<'a> = &'a dyn Fn(&DynamicImage, &EstimateParams) -> straighte
 pub fn run(estimate: Estimator, r: &Rendered, kind: ModelKind, params: &EstimateParams) -> Record {
     let spec = &r.built.spec;
     let lines = r.built.scene.lines();
-    let params = EstimateParams { model: kind, ..*params };
+    let mut params = *params;
+    params.model = kind;
     let t = Instant::now();
     let result = estimate(&r.image, &params);
     let estimate_s = t.elapsed().as_secs_f64();

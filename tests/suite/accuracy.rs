@@ -41,7 +41,8 @@ fn a_slow_climb_is_followed_to_the_optimum() {
     let Some(c) = gpu() else { return };
     let r = bench::render(&spec("facade-div-2000"));
     let diag = r.truth.diagonal();
-    let mut paper = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
+    let mut paper = EstimateParams::default();
+    paper.max_uncertainty_px = Some(f64::INFINITY);
     paper.solver.two_round_growth = false;
     let stopped = bench::run(&|img, p| c.estimate(img, p), &r, ModelKind::Division, &paper);
     eprintln!("paper's rule: {}", bench::report::line(&stopped));

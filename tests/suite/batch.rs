@@ -132,7 +132,8 @@ fn a_joint_estimate_shares_one_model_between_images() {
     }
     // A joint estimate of one image is the plain estimate (with the gate off: one 320x240 view
     // alone leaves the centre too uncertain for the default gate, which three views satisfy).
-    let ungated = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() };
+    let mut ungated = EstimateParams::default();
+    ungated.max_uncertainty_px = Some(f64::INFINITY);
     let single = c.estimate(&imgs[0], &ungated).unwrap();
     let alone = c.estimate_joint(&refs[..1], &ungated).unwrap();
     assert_eq!(single.model, alone.model);
@@ -160,27 +161,27 @@ fn framing_size_and_filters() {
     let (w, h) = (320, 240);
     let opaque = |o: &DynamicImage| o.to_rgba8().pixels().filter(|p| p[3] == 0).count();
     // fill: no empty pixel.
-    let fill = c.correct(&img, &m, &CorrectParams { framing: Framing::Fill, ..Default::default() }).unwrap();
+    let fill = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.framing = Framing::Fill; p }).unwrap();
     assert_eq!(opaque(&fill), 0, "fill leaves no empty pixel");
     // fit: every input pixel visible: the input's border lands inside the frame.
-    let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Fit, ..Default::default() }).unwrap();
+    let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = Framing::Fit; p }).unwrap();
     for (x, y) in [(0.0, 0.0), (319.0, 0.0), (0.0, 239.0), (319.0, 239.0), (160.0, 0.0), (0.0, 120.0)] {
         let (ux, uy) = m.undistort(x, y);
         let o = plan.out_centre + (glam::DVec2::new(ux, uy) - plan.centre) / plan.scale;
         assert!(o.x >= -0.5 && o.y >= -0.5 && o.x <= 319.5 && o.y <= 239.5, "({x}, {y}) -> {o}");
     }
-    let fit = c.correct(&img, &m, &CorrectParams { framing: Framing::Fit, ..Default::default() }).unwrap();
+    let fit = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.framing = Framing::Fit; p }).unwrap();
     assert!(opaque(&fit) > 0, "fit has empty corners");
     // same: scale 1 at the centre.
-    let same = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    let same = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap();
     assert_eq!(same.scale, 1.0);
     // --output-size.
-    let big = c.correct(&img, &m, &CorrectParams { output_size: Some((640, 480)), ..Default::default() }).unwrap();
+    let big = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.output_size = Some((640, 480)); p }).unwrap();
     assert_eq!((big.width(), big.height()), (640, 480));
     // Filters: close to bilinear, not identical.
     let bil = c.correct(&img, &m, &CorrectParams::default()).unwrap().to_rgba8();
     for f in [Interpolation::Bicubic, Interpolation::Lanczos3] {
-        let o = c.correct(&img, &m, &CorrectParams { interpolation: f, ..Default::default() }).unwrap().to_rgba8();
+        let o = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.interpolation = f; p }).unwrap().to_rgba8();
         let diff: f64 =
             o.as_raw().iter().zip(bil.as_raw()).map(|(a, b)| f64::from((*a as i32 - *b as i32).unsigned_abs())).sum::<f64>() / bil.as_raw().len() as f64;
         assert!(diff > 0.01 && diff < 6.0, "{f:?}: mean difference {diff}");

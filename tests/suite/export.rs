@@ -350,7 +350,8 @@ fn pgm16(bytes: &[u8]) -> (u32, u32, Vec<u16>) {
 
 #[test]
 fn ffmpeg_maps_hold_the_nearest_source_and_lenscorrection_its_fit() {
-    let same = CorrectParams { framing: straighten::params::Framing::Same, ..Default::default() };
+    let mut same = CorrectParams::default();
+    same.framing = straighten::params::Framing::Same;
     for model in models() {
         for correct in [CorrectParams::default(), same.clone()] {
             let opts = ExportOptions { correct: correct.clone(), stem: Some("clip".into()), ..Default::default() };

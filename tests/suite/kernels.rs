@@ -160,7 +160,7 @@ fn gpu_remap_matches_cpu_twin() {
         (ModelKind::Polynomial, 1.5, 0.2, Framing::Fill),
     ] {
         let m = DistortionModel::from_normalized(kind, p1, p2, 50.3, 28.7, w, h);
-        let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, ..Default::default() }).unwrap();
+        let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p }).unwrap();
         let gpu_out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
         let src: Vec<f32> = rgba.iter().map(|&v| f32::from(v) / 255.0).collect();
         let cpu = remap_cpu(&plan, &src, 4);
@@ -182,7 +182,7 @@ fn sixteen_bit_remap_keeps_every_bit() {
     let (w, h) = (41u32, 23u32);
     let rgba: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
     let m = DistortionModel::identity(ModelKind::Division, 20.0, 11.0);
-    let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap();
     let out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
     assert_eq!(out, rgba);
 }
@@ -200,7 +200,11 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
     let m = DistortionModel::from_normalized(ModelKind::Division, 0.9, 0.15, 38.2, 20.6, w, h);
     for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
         for framing in [Framing::Authors, Framing::Fit] {
-            let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: Some((61, 52)) }).unwrap();
+            let mut correct = CorrectParams::default();
+            correct.framing = framing;
+            correct.interpolation = interpolation;
+            correct.output_size = Some((61, 52));
+            let plan = RemapPlan::new(&m, w, h, &correct).unwrap();
             let k = c.remap_kernels();
             let b8 = k.remap_rgba_via(&plan, &rgba8, RemapIo::Buffers).unwrap().0;
             assert_eq!(b8.len(), 61 * 52 * 4);
@@ -300,7 +304,11 @@ fn native_remap_is_within_one_level_of_the_kernel() {
         let m = DistortionModel::from_normalized(kind, p1, p2, 47.2, 25.9, w, h);
         for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
             for (framing, size) in [(Framing::Authors, None), (Framing::Fit, Some((70, 66))), (Framing::Same, None)] {
-                let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, interpolation, output_size: size }).unwrap();
+                let mut correct = CorrectParams::default();
+                correct.framing = framing;
+                correct.interpolation = interpolation;
+                correct.output_size = size;
+                let plan = RemapPlan::new(&m, w, h, &correct).unwrap();
                 let map = SourceMap::new(&plan).unwrap();
                 let what = format!("{kind:?} {interpolation:?} {framing:?}");
                 let k8 = c.remap_kernels().remap_rgba(&plan, &rgba8).unwrap();

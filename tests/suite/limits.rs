@@ -31,7 +31,7 @@ fn an_image_wider_than_the_texture_limit_is_corrected_through_buffers() {
     let (w, h) = (limit + 1, 16);
     let img = image::DynamicImage::ImageLuma8(image::GrayImage::from_fn(w, h, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8])));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 8.0);
-    let out = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap();
+    let out = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap();
     assert_eq!(out.to_luma8(), img.to_luma8(), "the identity model gives the input back");
 }
 
@@ -50,7 +50,7 @@ fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
     let h = u32::try_from(binding / (8 * u64::from(w)) + 1).unwrap();
     let img = image::DynamicImage::ImageRgba16(image::ImageBuffer::new(w, h));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, f64::from(h) / 2.0);
-    let err = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap_err();
+    let err = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap_err();
     assert!(matches!(err, Error::TooLarge { limit_name: "max_texture_dimension_2d", .. }), "{err:?}");
     let msg = err.to_string();
     assert!(msg.contains(&format!("{w}x{h}")) && msg.contains(&limit.to_string()), "{msg}");
@@ -68,7 +68,7 @@ fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
     let (w, h) = (16 * groups + 1, 8);
     let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 4.0);
-    let err = c.correct(&img, &m, &CorrectParams { framing: Framing::Same, ..Default::default() }).unwrap_err();
+    let err = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap_err();
     assert!(matches!(err, Error::TooLarge { limit_name: "max_compute_workgroups_per_dimension", .. }), "{err:?}");
     assert!(err.to_string().contains(&format!("{w}x{h}")), "{err}");
 }

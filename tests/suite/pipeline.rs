@@ -12,7 +12,8 @@ fn check(scene: &dyn Scene, kind: ModelKind, p1: f64, p2: f64, grid: bool, seed:
     let Some(c) = gpu() else { return };
     let truth = DistortionModel::from_normalized(kind, p1, p2, 0.53 * f64::from(W), 0.46 * f64::from(H), W, H);
     let img = render(scene, &truth, W, H, seed);
-    let params = EstimateParams { model: kind, ..Default::default() };
+    let mut params = EstimateParams::default();
+    params.model = kind;
     let e = c.estimate(&img, &params).unwrap_or_else(|err| panic!("{kind:?} p1 {p1}: {err}"));
     let (rms, lines) = straightness(scene, &truth, &e.model, W, H);
     let (rms_before, _) = straightness(scene, &truth, &DistortionModel::identity(kind, truth.cx, truth.cy), W, H);

@@ -32,7 +32,8 @@ fn division_model_matches_the_reference() {
 fn polynomial_model_matches_the_reference() {
     let Some(c) = gpu() else { return };
     let img = building();
-    let params = EstimateParams { model: ModelKind::Polynomial, ..Default::default() };
+    let mut params = EstimateParams::default();
+    params.model = ModelKind::Polynomial;
     let e = c.estimate(&img, &params).unwrap();
     let (cx, cy) = (e.model.cx, e.model.cy);
     eprintln!("polynomial: {} lines, {} points, centre ({cx:.2}, {cy:.2}), error {:.4}, {:?}", e.lines.len(), e.point_count(), e.error, e.normalized());

@@ -59,7 +59,8 @@ fn the_uncertainty_matches_a_monte_carlo_estimate() {
     // One scene, its noise re-drawn 30 times.
     let spec = bench::catalogue::all().into_iter().find(|s| s.name == "grid-div-mild-640").unwrap_or_else(|| panic!("no scene"));
     let built = spec.build();
-    let params = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..EstimateParams::default() };
+    let mut params = EstimateParams::default();
+    params.max_uncertainty_px = Some(f64::INFINITY);
     let (mut centres, mut corner, mut sigma_c, mut sigma_e) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for draw in 0..30u64 {
         let render = bench::scene::RenderParams { seed: built.render.seed ^ (draw * 0x9E37_79B9), ..built.render };
@@ -265,7 +266,7 @@ fn checker_board_png_is_straightened() {
     assert!(u.centre_px < 10.0 && u.edge_px < 40.0, "{u:?}");
     // The correction is planned over the circle under every framing.
     for framing in [straighten::Framing::Authors, straighten::Framing::Same, straighten::Framing::Fit, straighten::Framing::Fill] {
-        let plan = straighten::RemapPlan::new(&e.model, w, h, &straighten::CorrectParams { framing, ..Default::default() })
+        let plan = straighten::RemapPlan::new(&e.model, w, h, &{ let mut p = straighten::CorrectParams::default(); p.framing = framing; p })
             .unwrap_or_else(|e| panic!("{framing:?}: {e}"));
         assert!(plan.scale.is_finite() && plan.scale > 0.0, "{framing:?}: scale {}", plan.scale);
     }
@@ -279,7 +280,8 @@ fn a_refused_estimate_keeps_its_model_and_uncertainty_in_the_error() {
     let Some(c) = gpu() else { return };
     let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
     let accepted = c.estimate(&img, &straighten::EstimateParams::default()).unwrap();
-    let tight = straighten::EstimateParams { max_uncertainty_px: Some(0.5), ..Default::default() };
+    let mut tight = straighten::EstimateParams::default();
+    tight.max_uncertainty_px = Some(0.5);
     match c.estimate(&img, &tight) {
         Err(straighten::Error::Unreliable { test, figure, model, uncertainty, .. }) => {
             assert_eq!(test, "centre uncertainty");

@@ -9,7 +9,7 @@ use straighten::{CorrectParams, Framing, RemapPlan};
 
 /// The share of output pixels with no source inside the input.
 fn empty_share(model: &DistortionModel, w: u32, h: u32, framing: Framing, out: (u32, u32)) -> f64 {
-    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing, output_size: Some(out), ..Default::default() }).unwrap();
+    let plan = RemapPlan::new(model, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p.output_size = Some(out); p }).unwrap();
     let (iw, ih) = (f64::from(w - 1), f64::from(h - 1));
     let mut empty = 0usize;
     for y in 0..out.1 {
@@ -26,7 +26,7 @@ fn empty_share(model: &DistortionModel, w: u32, h: u32, framing: Framing, out: (
 
 /// Is every input pixel (its boundary) inside the output?
 fn shows_every_input_pixel(model: &DistortionModel, w: u32, h: u32, out: (u32, u32)) -> bool {
-    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing: Framing::Fit, output_size: Some(out), ..Default::default() }).unwrap();
+    let plan = RemapPlan::new(model, w, h, &{ let mut p = CorrectParams::default(); p.framing = Framing::Fit; p.output_size = Some(out); p }).unwrap();
     let (iw, ih) = (f64::from(w - 1), f64::from(h - 1));
     let (ow, oh) = (f64::from(out.0 - 1), f64::from(out.1 - 1));
     (0..=200).all(|i| {
@@ -50,7 +50,7 @@ fn models() -> Vec<(DistortionModel, u32, u32)> {
 
 /// The rectangle of the undistorted frame an output shows: (min, max) corners.
 fn view(model: &DistortionModel, w: u32, h: u32, framing: Framing, out: (u32, u32)) -> (DVec2, DVec2) {
-    let plan = RemapPlan::new(model, w, h, &CorrectParams { framing, output_size: Some(out), ..Default::default() }).unwrap();
+    let plan = RemapPlan::new(model, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p.output_size = Some(out); p }).unwrap();
     let t = |u: DVec2| plan.centre + (u - plan.out_centre) * plan.scale;
     (t(DVec2::ZERO), t(DVec2::new(f64::from(out.0 - 1), f64::from(out.1 - 1))))
 }
@@ -104,7 +104,7 @@ fn a_model_over_an_image_circle_is_framed_by_the_circle() {
     assert!(m.is_invertible(w, h) && !m.within(None).is_invertible(w, h), "the model folds the frame but not the circle: {m:?}");
     let centre = DVec2::new(circle.x, circle.y);
     for framing in [Framing::Authors, Framing::Same, Framing::Fit, Framing::Fill] {
-        let plan = RemapPlan::new(&m, w, h, &CorrectParams { framing, ..Default::default() }).unwrap_or_else(|e| panic!("{framing:?}: {e}"));
+        let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p }).unwrap_or_else(|e| panic!("{framing:?}: {e}"));
         assert!(plan.scale.is_finite() && plan.scale > 0.0, "{framing:?}: scale {}", plan.scale);
         let sources: Vec<Option<DVec2>> =
             (0..h).step_by(3).flat_map(|y| (0..w).step_by(3).map(move |x| DVec2::new(f64::from(x), f64::from(y)))).map(|u| plan.source(u)).collect();
@@ -134,7 +134,7 @@ fn a_model_over_an_image_circle_is_framed_by_the_circle() {
 fn the_chroma_plan_is_the_luma_plan_at_half_resolution() {
     for (model, w, h) in models() {
         for framing in [Framing::Authors, Framing::Same, Framing::Fit, Framing::Fill] {
-            let luma = RemapPlan::new(&model, w, h, &CorrectParams { framing, ..Default::default() }).unwrap();
+            let luma = RemapPlan::new(&model, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p }).unwrap();
             let chroma = luma.chroma_420().unwrap();
             assert_eq!((chroma.in_size, chroma.out_size), ((w / 2, h / 2), (w / 2, h / 2)));
             let mut worst = 0.0f64;

@@ -47,7 +47,8 @@ fn models_whose_table_would_be_unbounded_are_refused() {
 #[test]
 fn an_output_over_the_pixel_bound_is_refused() {
     let m = model(ModelKind::Division, -1e-7, 0.0, 320.0, 240.0);
-    let huge = CorrectParams { output_size: Some((65535, 65535)), ..CorrectParams::default() };
+    let mut huge = CorrectParams::default();
+    huge.output_size = Some((65535, 65535));
     match RemapPlan::new(&m, 640, 480, &huge) {
         Err(Error::ImageTooLarge { width: 65535, height: 65535, pixels, max }) => assert!(pixels > max && max == MAX_PIXELS),
         other => panic!("expected ImageTooLarge, got {:?}", other.map(|p| p.out_size)),
@@ -55,7 +56,8 @@ fn an_output_over_the_pixel_bound_is_refused() {
     let opts = straighten::export::ExportOptions { correct: huge, ..Default::default() };
     assert!(matches!(straighten::export::export(&m, 640, 480, straighten::export::ExportFormat::Stmap, &opts), Err(Error::ImageTooLarge { .. })));
     // The largest medium-format back's frame is taken; one pixel past the bound is not.
-    let fine = CorrectParams { output_size: Some((14204, 10652)), ..CorrectParams::default() };
+    let mut fine = CorrectParams::default();
+    fine.output_size = Some((14204, 10652));
     assert!(limits::check_pixels(14204, 10652).is_ok() && RemapPlan::new(&m, 640, 480, &fine).is_ok());
     assert!(limits::check_pixels(16000, 10000).is_ok() && limits::check_pixels(16000, 10001).is_err());
 }
