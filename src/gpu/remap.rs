@@ -4,6 +4,7 @@
 //! application's own textures are remapped texture to texture (`remap_textures.wgsl`).
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 use super::context::GpuContext;
@@ -66,16 +67,40 @@ pub struct RemapKernels {
     ctx: GpuContext,
     pipelines: Mutex<HashMap<(&'static str, wgpu::TextureFormat), wgpu::ComputePipeline>>,
     /// The uniform and the inverse table of the last plan dispatched, uploaded once for the
-    /// calls that follow with the same plan (a clip's frames, `correct_texture` every frame); the
-    /// bind group, which names the call's own views or buffers, is made per call.
+    /// calls that follow with the same plan (a clip's frames, `correct_texture` every frame).
     plan_buffers: Mutex<Option<(RemapPlan, wgpu::Buffer, wgpu::Buffer)>>,
+    /// The bind groups of the texture path for the last plan, most recent last: at most
+    /// [`TEXTURE_BINDS`] pairs of views (a ring of frames reuses them, nothing made per frame).
+    /// They hold their views, and so their textures, until evicted or the plan changes.
+    texture_binds: Mutex<Vec<(TextureBind, wgpu::BindGroup)>>,
+    /// Bind groups made so far ([`RemapKernels::bind_groups_made`]).
+    bind_groups_made: AtomicU64,
+}
+
+/// Bind groups of the texture path kept for reuse (a triple-buffered ring of frames and one more).
+const TEXTURE_BINDS: usize = 4;
+
+/// What a bind group of the texture path binds: the plan's uniform (its inverse table goes with
+/// it), the views and the pipeline's formats.
+#[derive(Debug, PartialEq)]
+struct TextureBind {
+    params: wgpu::Buffer,
+    src: wgpu::TextureView,
+    dst: wgpu::TextureView,
+    formats: (wgpu::TextureFormat, wgpu::TextureFormat),
 }
 
 impl RemapKernels {
     /// Build the pipelines for 8- and 16-bit images in buffers (those for textures are built on
     /// first use).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let k = RemapKernels { ctx: ctx.clone(), pipelines: Mutex::new(HashMap::new()), plan_buffers: Mutex::new(None) };
+        let k = RemapKernels {
+            ctx: ctx.clone(),
+            pipelines: Mutex::new(HashMap::new()),
+            plan_buffers: Mutex::new(None),
+            texture_binds: Mutex::new(Vec::new()),
+            bind_groups_made: AtomicU64::new(0),
+        };
         k.buffer_pipeline(1)?;
         k.buffer_pipeline(2)?;
         Ok(k)
@@ -194,7 +219,50 @@ impl RemapKernels {
         timer: Option<&super::context::PassTimer>,
     ) -> Result<()> {
         let pipeline = self.pipeline(src_format, dst_format)?;
-        self.dispatch(encoder, plan, &pipeline, wgpu::BindingResource::TextureView(src), wgpu::BindingResource::TextureView(dst), timer)
+        self.ctx.scoped("remap", || {
+            let (params, lut) = self.plan_buffers(plan);
+            let key = TextureBind { params: params.clone(), src: src.clone(), dst: dst.clone(), formats: (src_format, dst_format) };
+            let bg = {
+                let mut cache = self.texture_binds.lock().unwrap_or_else(|e| e.into_inner());
+                // Those of an earlier plan bind its old buffers: never used again.
+                cache.retain(|(k, _)| k.params == params);
+                if let Some(i) = cache.iter().position(|(k, _)| *k == key) {
+                    let hit = cache.remove(i);
+                    let bg = hit.1.clone();
+                    cache.push(hit);
+                    bg
+                } else {
+                    let bg = self.bind(&pipeline, &params, &lut, wgpu::BindingResource::TextureView(src), wgpu::BindingResource::TextureView(dst));
+                    if cache.len() == TEXTURE_BINDS {
+                        cache.remove(0);
+                    }
+                    cache.push((key, bg.clone()));
+                    bg
+                }
+            };
+            Self::record(encoder, plan, &pipeline, &bg, timer);
+            Ok(())
+        })
+    }
+
+    /// How many bind groups the kernel has made (a diagnostic: `correct_texture` over a ring of
+    /// frames with one plan makes one per pair of views, once).
+    pub fn bind_groups_made(&self) -> u64 {
+        self.bind_groups_made.load(Ordering::Relaxed)
+    }
+
+    /// The bind group of one remap: uniform, source, inverse table, target.
+    fn bind(&self, pipeline: &wgpu::ComputePipeline, params: &wgpu::Buffer, lut: &wgpu::Buffer, src: wgpu::BindingResource<'_>, dst: wgpu::BindingResource<'_>) -> wgpu::BindGroup {
+        self.bind_groups_made.fetch_add(1, Ordering::Relaxed);
+        self.ctx.bind("remap", pipeline, &[params.as_entire_binding(), src, lut.as_entire_binding(), dst])
+    }
+
+    /// Record one remap pass with `pipeline` and its bind group.
+    fn record(encoder: &mut wgpu::CommandEncoder, plan: &RemapPlan, pipeline: &wgpu::ComputePipeline, bg: &wgpu::BindGroup, timer: Option<&super::context::PassTimer>) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: timer.map(|t| t.writes()) });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, bg, &[]);
+        pass.dispatch_workgroups(plan.out_size.0.div_ceil(16), plan.out_size.1.div_ceil(16), 1);
     }
 
     /// The uniform and the inverse table of `plan`: the cached ones when the plan is the last
@@ -225,11 +293,8 @@ impl RemapKernels {
         let ctx = &self.ctx;
         ctx.scoped("remap", || {
             let (params, lut) = self.plan_buffers(plan);
-            let bg = ctx.bind("remap", pipeline, &[params.as_entire_binding(), src, lut.as_entire_binding(), dst]);
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("remap"), timestamp_writes: timer.map(|t| t.writes()) });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(plan.out_size.0.div_ceil(16), plan.out_size.1.div_ceil(16), 1);
+            let bg = self.bind(pipeline, &params, &lut, src, dst);
+            Self::record(encoder, plan, pipeline, &bg, timer);
             Ok(())
         })
     }

@@ -288,6 +288,94 @@ fn texture_to_texture_matches_the_readback_path() {
     }
 }
 
+/// `correct_texture` over a ring of frames with one plan (issue 19): the plan's uniform, table
+/// and a bind group per pair of views are made once, then every frame only records its pass
+/// (two pairs, eight frames: two bind groups); each frame is still the readback path's
+/// correction of its own source, and a new plan binds its own table at once (no stale bind
+/// group: the next frame is the new plan's correction).
+#[test]
+fn a_ring_of_frames_reuses_its_bind_groups() {
+    let Some(shared) = gpu() else { return };
+    // A corrector of its own on the shared device: the other tests' remaps must not count here.
+    let c = straighten::Corrector::from_context(shared.context().clone()).unwrap();
+    let c = &c;
+    let dev = &c.context().device;
+    let queue = &c.context().queue;
+    let mut rng = Rng::new(19);
+    let (w, h) = (61u32, 45u32);
+    let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
+    let tex = |usage| {
+        dev.create_texture(&wgpu::TextureDescriptor {
+            label: None,
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage,
+            view_formats: &[],
+        })
+    };
+    let images: Vec<Vec<u8>> = (0..2).map(|_| (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect()).collect();
+    let sources: Vec<wgpu::Texture> = images
+        .iter()
+        .map(|rgba| {
+            let t = tex(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
+            queue.write_texture(
+                wgpu::TexelCopyTextureInfo { texture: &t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                rgba,
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
+                size,
+            );
+            t
+        })
+        .collect();
+    let targets: Vec<wgpu::Texture> = (0..2).map(|_| tex(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC)).collect();
+    // The application's views, made once, as a renderer keeps them.
+    let src_views: Vec<wgpu::TextureView> = sources.iter().map(|t| t.create_view(&Default::default())).collect();
+    let dst_views: Vec<wgpu::TextureView> = targets.iter().map(|t| t.create_view(&Default::default())).collect();
+    let row = (4 * w).next_multiple_of(256);
+    let read = |t: &wgpu::Texture| -> Vec<u8> {
+        let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: u64::from(row * h), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let mut enc = dev.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },
+            size,
+        );
+        queue.submit([enc.finish()]);
+        let slice = rb.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |_| {});
+        dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let data = slice.get_mapped_range().unwrap();
+        (0..h as usize).flat_map(|y| data[y * row as usize..y * row as usize + (4 * w) as usize].to_vec()).collect()
+    };
+    let near = |a: &[u8], b: &[u8]| a.len() == b.len() && a.iter().zip(b).all(|(&x, &y)| (i32::from(x) - i32::from(y)).abs() <= 1);
+    let frame = |plan: &RemapPlan, i: usize| {
+        let mut enc = dev.create_command_encoder(&Default::default());
+        c.correct_texture(&mut enc, plan, &src_views[i], wgpu::TextureFormat::Rgba8Unorm, &dst_views[i], wgpu::TextureFormat::Rgba8Unorm).unwrap();
+        queue.submit([enc.finish()]);
+    };
+    let k = c.remap_kernels();
+    let strong = RemapPlan::new(&DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 30.0, 22.0, w, h), w, h, &CorrectParams::default()).unwrap();
+    let before = k.bind_groups_made();
+    for f in 0..8 {
+        frame(&strong, f % 2);
+    }
+    assert_eq!(k.bind_groups_made() - before, 2, "a bind group per pair of views, once");
+    for i in 0..2 {
+        assert!(near(&read(&targets[i]), &k.remap_rgba(&strong, &images[i]).unwrap()), "frame {i}");
+    }
+    // Another plan: its own table from the next frame on.
+    let mild = RemapPlan::new(&DistortionModel::from_normalized(ModelKind::Division, 0.2, 0.0, 30.0, 22.0, w, h), w, h, &CorrectParams::default()).unwrap();
+    let mid = k.bind_groups_made();
+    frame(&mild, 0);
+    frame(&mild, 0);
+    assert_eq!(k.bind_groups_made() - mid, 1);
+    let got = read(&targets[0]);
+    assert!(near(&got, &k.remap_rgba(&mild, &images[0]).unwrap()) && !near(&got, &k.remap_rgba(&strong, &images[0]).unwrap()));
+}
+
 #[test]
 fn native_remap_is_within_one_level_of_the_kernel() {
     // Issue 18: the native CPU correction (chosen on CPU adapters) against the remap kernel, on
