@@ -253,7 +253,7 @@ pub struct SolverParams {
     /// Passes of that trimmed refinement (with `trim`): each trims the lines Alg. 5 captured
     /// with the model of the pass before and minimises E again. Not in the paper. Default 3: on
     /// the real-camera benchmark the median field error of the 48 shared views goes from 2.35
-    /// (one pass) to 1.96 px, every camera's median down (fisheye640 3.02 -> 1.75 px); on the
+    /// (the single pass before, residuals in corrected coordinates) to 1.96 px, every camera's median down (fisheye640 3.02 -> 1.75 px); on the
     /// rendered one the median field RMS from 0.111 to 0.132 px, the worst field max unchanged
     /// (8.92 px), the grids' and fisheyes' lower (2.84 -> 2.10, 8.33 -> 6.85 px)
     /// (`docs/accuracy.md`). 1 to 100.

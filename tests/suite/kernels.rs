@@ -220,6 +220,55 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
     assert!(c.remap_kernels().remap_rgba(&plan, &rgba8[..100]).is_err());
 }
 
+/// An `Rgba8Unorm` texture of `w`×`h` on `dev`.
+fn rgba8_texture(dev: &wgpu::Device, w: u32, h: u32, usage: wgpu::TextureUsages) -> wgpu::Texture {
+    dev.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba8Unorm,
+        usage,
+        view_formats: &[],
+    })
+}
+
+/// A source texture (sampled, copied to) holding the tightly packed RGBA8 `rgba`.
+fn rgba8_source(dev: &wgpu::Device, queue: &wgpu::Queue, w: u32, h: u32, rgba: &[u8]) -> wgpu::Texture {
+    let t = rgba8_texture(dev, w, h, wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo { texture: &t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        rgba,
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
+        wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+    );
+    t
+}
+
+/// A target texture (storage, copied from).
+fn rgba8_target(dev: &wgpu::Device, w: u32, h: u32) -> wgpu::Texture {
+    rgba8_texture(dev, w, h, wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC)
+}
+
+/// The pixels of an RGBA8 texture of `w`×`h`, tightly packed, after what was submitted before.
+fn read_rgba8(dev: &wgpu::Device, queue: &wgpu::Queue, t: &wgpu::Texture, w: u32, h: u32) -> Vec<u8> {
+    let row = (4 * w).next_multiple_of(256);
+    let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: u64::from(row * h), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+    let mut enc = dev.create_command_encoder(&Default::default());
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo { texture: t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },
+        wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+    );
+    queue.submit([enc.finish()]);
+    let slice = rb.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |_| {});
+    dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let data = slice.get_mapped_range().unwrap();
+    (0..h as usize).flat_map(|y| data[y * row as usize..y * row as usize + (4 * w) as usize].to_vec()).collect()
+}
+
 #[test]
 fn texture_to_texture_matches_the_readback_path() {
     let Some(c) = gpu() else { return };
@@ -231,34 +280,8 @@ fn texture_to_texture_matches_the_readback_path() {
     let m = DistortionModel::from_normalized(ModelKind::Division, 0.7, 0.1, 40.0, 30.0, w, h);
     let plan = RemapPlan::new(&m, w, h, &CorrectParams::default()).unwrap();
     let via_cpu = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
-    let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
-    let tex = |usage| {
-        dev.create_texture(&wgpu::TextureDescriptor {
-            label: None,
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8Unorm,
-            usage,
-            view_formats: &[],
-        })
-    };
-    let src = tex(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
-    let dst = tex(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC);
-    queue.write_texture(
-        wgpu::TexelCopyTextureInfo { texture: &src, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-        &rgba,
-        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
-        size,
-    );
-    let row = (4 * w).next_multiple_of(256);
-    let rb = dev.create_buffer(&wgpu::BufferDescriptor {
-        label: None,
-        size: u64::from(row * h),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let src = rgba8_source(dev, queue, w, h, &rgba);
+    let dst = rgba8_target(dev, w, h);
     let mut enc = dev.create_command_encoder(&Default::default());
     c.correct_texture(
         &mut enc,
@@ -269,19 +292,11 @@ fn texture_to_texture_matches_the_readback_path() {
         wgpu::TextureFormat::Rgba8Unorm,
     )
     .unwrap();
-    enc.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo { texture: &dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-        wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },
-        size,
-    );
     queue.submit([enc.finish()]);
-    let slice = rb.slice(..);
-    slice.map_async(wgpu::MapMode::Read, |_| {});
-    dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
-    let data = slice.get_mapped_range().unwrap();
+    let data = read_rgba8(dev, queue, &dst, w, h);
     for y in 0..h as usize {
         for x in 0..(4 * w) as usize {
-            let a = i32::from(data[y * row as usize + x]);
+            let a = i32::from(data[y * (4 * w) as usize + x]);
             let b = i32::from(via_cpu[y * (4 * w) as usize + x]);
             assert!((a - b).abs() <= 1, "({x}, {y}): {a} vs {b}");
         }
@@ -303,53 +318,13 @@ fn a_ring_of_frames_reuses_its_bind_groups() {
     let queue = &c.context().queue;
     let mut rng = Rng::new(19);
     let (w, h) = (61u32, 45u32);
-    let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
-    let tex = |usage| {
-        dev.create_texture(&wgpu::TextureDescriptor {
-            label: None,
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8Unorm,
-            usage,
-            view_formats: &[],
-        })
-    };
     let images: Vec<Vec<u8>> = (0..2).map(|_| (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect()).collect();
-    let sources: Vec<wgpu::Texture> = images
-        .iter()
-        .map(|rgba| {
-            let t = tex(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST);
-            queue.write_texture(
-                wgpu::TexelCopyTextureInfo { texture: &t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-                rgba,
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
-                size,
-            );
-            t
-        })
-        .collect();
-    let targets: Vec<wgpu::Texture> = (0..2).map(|_| tex(wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC)).collect();
+    let sources: Vec<wgpu::Texture> = images.iter().map(|rgba| rgba8_source(dev, queue, w, h, rgba)).collect();
+    let targets: Vec<wgpu::Texture> = (0..2).map(|_| rgba8_target(dev, w, h)).collect();
     // The application's views, made once, as a renderer keeps them.
     let src_views: Vec<wgpu::TextureView> = sources.iter().map(|t| t.create_view(&Default::default())).collect();
     let dst_views: Vec<wgpu::TextureView> = targets.iter().map(|t| t.create_view(&Default::default())).collect();
-    let row = (4 * w).next_multiple_of(256);
-    let read = |t: &wgpu::Texture| -> Vec<u8> {
-        let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: u64::from(row * h), usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-        let mut enc = dev.create_command_encoder(&Default::default());
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: t, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &rb, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(h) } },
-            size,
-        );
-        queue.submit([enc.finish()]);
-        let slice = rb.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
-        let data = slice.get_mapped_range().unwrap();
-        (0..h as usize).flat_map(|y| data[y * row as usize..y * row as usize + (4 * w) as usize].to_vec()).collect()
-    };
+    let read = |t: &wgpu::Texture| read_rgba8(dev, queue, t, w, h);
     let near = |a: &[u8], b: &[u8]| a.len() == b.len() && a.iter().zip(b).all(|(&x, &y)| (i32::from(x) - i32::from(y)).abs() <= 1);
     let frame = |plan: &RemapPlan, i: usize| {
         let mut enc = dev.create_command_encoder(&Default::default());

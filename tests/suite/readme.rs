@@ -161,6 +161,16 @@ fn estimate_example(extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+/// The number at `path` of an estimate's JSON.
+fn num(v: &serde_json::Value, path: &[&str]) -> f64 {
+    path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or_else(|| panic!("{path:?} in {v}"))
+}
+
+/// What the README states of a run, in its order: lines, points, centre, p1, p2, error.
+fn run_figures(e: &serde_json::Value) -> [f64; 7] {
+    [num(e, &["lines"]), num(e, &["points"]), num(e, &["model", "cx"]), num(e, &["model", "cy"]), num(e, &["model", "p1"]), num(e, &["model", "p2"]), num(e, &["error"])]
+}
+
 /// Issue 20, item 18: every figure the README quotes from the tool on the example is what the
 /// tool prints now, to the digits shown: the JSON block, the reference table's straighten rows,
 /// the pixel-centre runs, and the export table's forward and inverse residuals.
@@ -168,7 +178,6 @@ fn estimate_example(extra: &[&str]) -> serde_json::Value {
 fn the_readmes_figures_of_the_example_are_what_the_tool_prints() {
     let division = estimate_example(&[]);
     let polynomial = estimate_example(&["--model", "polynomial"]);
-    let num = |v: &serde_json::Value, path: &[&str]| -> f64 { path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or_else(|| panic!("{path:?} in {v}")) };
 
     // The JSON block: every number it shows, by key.
     let (_, block) = blocks().into_iter().find(|(i, _)| i == "json").expect("a JSON block");
@@ -202,7 +211,7 @@ fn the_readmes_figures_of_the_example_are_what_the_tool_prints() {
     for (row, est) in [("| division, straighten |", &division), ("| polynomial, straighten |", &polynomial)] {
         let line = README.lines().find(|l| l.starts_with(row)).unwrap_or_else(|| panic!("README: no row {row}"));
         let shown = figures(&line[row.len()..]);
-        let actual = [num(est, &["lines"]), num(est, &["points"]), num(est, &["model", "cx"]), num(est, &["model", "cy"]), num(est, &["model", "p1"]), num(est, &["model", "p2"]), num(est, &["error"])];
+        let actual = run_figures(est);
         assert_eq!(shown.len(), actual.len(), "README: {line}");
         for (s, a) in shown.iter().zip(actual) {
             assert!(shows(s, a), "README: {line}: {s}, the tool prints {a}");
@@ -214,10 +223,7 @@ fn the_readmes_figures_of_the_example_are_what_the_tool_prints() {
     let centres = [estimate_example(&["--no-subpixel-refinement"]), estimate_example(&["--no-subpixel-refinement", "--model", "polynomial"])];
     let text = README.split("the same runs give").nth(1).and_then(|t| t.split("(polynomial)").next()).expect("README: the pixel-centre runs");
     let shown = figures(text);
-    let actual: Vec<f64> = centres
-        .iter()
-        .flat_map(|e| [num(e, &["lines"]), num(e, &["points"]), num(e, &["model", "cx"]), num(e, &["model", "cy"]), num(e, &["model", "p1"]), num(e, &["model", "p2"]), num(e, &["error"])])
-        .collect();
+    let actual: Vec<f64> = centres.iter().flat_map(run_figures).collect();
     assert_eq!(shown.len(), actual.len(), "README: the pixel-centre runs: {text}");
     for (s, a) in shown.iter().zip(&actual) {
         assert!(shows(s, *a), "README: the pixel-centre runs: {s}, the tool prints {a}");
