@@ -82,6 +82,9 @@ fn stages(c: &mut Criterion) {
     let native = Corrector::new().unwrap().with_remap(straighten::RemapChoice::Cpu);
     g.bench_function("remap_gpu", |b| b.iter(|| kernel.correct_with_plan(&img, &plan).unwrap()));
     g.bench_function("remap_native", |b| b.iter(|| native.correct_with_plan(&img, &plan).unwrap()));
+    // Nearest (the pixels ffmpeg's remap picks): a gather of the pixels the plan's map picks.
+    let nearest = RemapPlan::new(&est.model, w, h, &{ let mut c = CorrectParams::default(); c.interpolation = straighten::Interpolation::Nearest; c }).unwrap();
+    g.bench_function("remap_native_nearest", |b| b.iter(|| native.correct_with_plan(&img, &nearest).unwrap()));
     g.bench_function("remap_native_source_map", |b| b.iter(|| straighten::correct::SourceMap::new(black_box(&plan)).unwrap()));
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
     g.bench_function("decode_png", |b| b.iter(|| straighten::io::decode_bytes(black_box(&bytes), Some("png")).unwrap()));

@@ -5,6 +5,8 @@
 #
 #     cargo build --release && benches/video.sh [SECONDS] [REPEATS]
 #     STRAIGHTEN_BIN=other/straighten benches/video.sh ...   (another build, side by side)
+#     STRAIGHTEN_ARGS="--interpolation nearest" benches/video.sh ...   (options of straighten's apply:
+#         nearest picks the pixels ffmpeg's remap picks, like for like)
 #
 # The clip is the example photo scaled to 1920x1080 and slowly panned (so that every frame
 # differs), SECONDS long (default 10) at 30 frames/s, with a tone as its audio. Prints each run's
@@ -14,6 +16,7 @@ cd "$(dirname "$0")/.."
 secs=${1:-10}
 reps=${2:-3}
 bin=${STRAIGHTEN_BIN:-target/release/straighten}
+read -r -a args <<< "${STRAIGHTEN_ARGS:-}"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 ffmpeg -v error -nostdin -loop 1 -i examples/building.png -f lavfi -i "sine=frequency=440:sample_rate=48000" \
@@ -27,10 +30,11 @@ echo "clip: 1920x1080, $frames frames at 30/s; $(nproc) cores; $("$bin" estimate
 t() { local start; start=$(date +%s.%N); "$@" > /dev/null 2>&1; awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { print b - a }'; }
 for r in $(seq "$reps"); do
     rm -rf "$work/out" "$work/ff.mp4"
-    a=$(t "$bin" apply -q --model "$work/m.json" "$work/clip.mp4" -o "$work/out" --force)
+    a=$(t "$bin" apply -q "${args[@]}" --model "$work/m.json" "$work/clip.mp4" -o "$work/out" --force)
     b=$(t ffmpeg -v error -nostdin -y -i "$work/clip.mp4" -i "$work/m_ffmpeg_xmap.pgm" -i "$work/m_ffmpeg_ymap.pgm" \
         -filter_complex "[0:v][1:v][2:v]remap=fill=black[v]" -map "[v]" -map 0:a -c:a copy \
         -c:v libx264 -crf 18 -preset medium -pix_fmt yuv420p "$work/ff.mp4")
-    awk -v r="$r" -v a="$a" -v b="$b" -v n="$frames" 'BEGIN {
-        printf "run %d: straighten apply %.2f s (%.1f frames/s) | ffmpeg remap %.2f s (%.1f frames/s) | straighten %.2fx ffmpeg'"'"'s frames/s\n", r, a, n / a, b, n / b, b / a }'
+    sa=$(find "$work/out" -type f -name '*.mp4' -printf '%s') sb=$(stat -c %s "$work/ff.mp4")
+    awk -v r="$r" -v a="$a" -v b="$b" -v n="$frames" -v sa="$sa" -v sb="$sb" 'BEGIN {
+        printf "run %d: straighten apply %.2f s (%.1f frames/s, %.1f MB) | ffmpeg remap %.2f s (%.1f frames/s, %.1f MB) | straighten %.2fx ffmpeg'"'"'s frames/s\n", r, a, n / a, sa / 1e6, b, n / b, sb / 1e6, b / a }'
 done

@@ -1,7 +1,8 @@
 // Distortion-free image (§2.4, Alg. 8 and 22-23): every output pixel is taken to the undistorted
 // frame (scale and offset of the chosen framing), its radius r' about the distortion centre is
 // turned into the distorted radius with the inverse table (r/r-hat sampled at r-hat = 0, 1, 2, ...,
-// linearly interpolated), and the input is sampled there, every channel.
+// linearly interpolated), and the input is sampled there, every channel (interpolation 0 bilinear,
+// 1 bicubic, 2 Lanczos-3, 3 nearest).
 // CPU twin: `correct::remap_cpu`.
 //
 // This is the body of the kernel. `gpu::remap` puts one of two preludes in front of it, which
@@ -71,6 +72,11 @@ fn lanczos3(x: f32) -> f32 {
 }
 
 fn sample(s: vec2<f32>) -> vec4<f32> {
+    if params.interpolation == 3u {
+        // Nearest: floor(s + 1/2), as `correct::nearest` (never a half-to-even round).
+        let n = floor(s + vec2<f32>(0.5));
+        return texel(i32(n.x), i32(n.y));
+    }
     let f = floor(s);
     let t = s - f;
     let x0 = i32(f.x);

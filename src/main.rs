@@ -87,7 +87,7 @@ enum Command {
     Estimate(EstimateArgs),
     /// Correct images with a model saved by `correct` or `estimate --json`.
     Apply(ApplyArgs),
-    /// Convert a model file for another tool (STMap, COLMAP, OpenCV, Lensfun, Hugin).
+    /// Convert a model file for another tool (STMap, COLMAP, OpenCV, Lensfun, Hugin, ffmpeg).
     ///
     /// Writes <stem>_<format>.<ext> next to the model file (or in --output-dir) and prints how
     /// well the exported model reproduces ours.

@@ -276,6 +276,9 @@ pub struct SourceMap {
     in_size: (usize, usize),
     /// The bilinear taps of 8-bit images in fixed point, made at their first use.
     taps: std::sync::OnceLock<Vec<Tap>>,
+    /// The input pixel (its index) that nearest copies into each output pixel, [`Tap::NONE`]
+    /// where none, made at its first use.
+    picks: std::sync::OnceLock<Vec<u32>>,
 }
 
 /// One output pixel's bilinear sampling of an 8-bit image in fixed point (as OpenCV's
@@ -326,7 +329,29 @@ impl SourceMap {
                 }
             }
         });
-        Ok(SourceMap { width: ow, height: oh, source, in_size: (iw as usize, ih as usize), taps: std::sync::OnceLock::new() })
+        Ok(SourceMap { width: ow, height: oh, source, in_size: (iw as usize, ih as usize), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() })
+    }
+
+    /// The pixel [`nearest`] picks for every output pixel, as an index into the input (made
+    /// once), or `None` for an input too large for 32-bit indices.
+    fn picks(&self) -> Option<&[u32]> {
+        use rayon::prelude::*;
+        let (iw, ih) = self.in_size;
+        if iw as u64 * ih as u64 >= u64::from(Tap::EDGE) {
+            return None;
+        }
+        Some(self.picks.get_or_init(|| {
+            self.source
+                .par_iter()
+                .map(|sp| {
+                    if sp[0].is_nan() {
+                        return Tap::NONE;
+                    }
+                    let (x, y) = nearest(*sp);
+                    (y * iw + x) as u32
+                })
+                .collect()
+        }))
     }
 
     /// The fixed-point taps of every output pixel (made once), or `None` for an input too large
@@ -417,6 +442,16 @@ impl Sample for u16 {
     }
 }
 
+/// The input pixel that [`Interpolation::Nearest`] copies for a source `sp` of a [`SourceMap`]
+/// (inside the input, never NaN): ⌊s + ½⌋ in x and y, as the kernel's nearest branch and the
+/// `--export ffmpeg` maps, so that the three pick the same pixel. A source is at most `w − 1`,
+/// so the pixel is inside the input.
+#[inline]
+pub fn nearest(sp: [f32; 2]) -> (usize, usize) {
+    // A source is never negative: the cast's truncation is the floor (no call to libm).
+    ((sp[0] + 0.5) as usize, (sp[1] + 0.5) as usize)
+}
+
 /// Catmull-Rom weights (a = −0.5), as the kernel's `cubic`.
 fn cubic_weights(t: f32) -> [f32; 4] {
     let (t2, t3) = (t * t, t * t * t);
@@ -478,7 +513,23 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
             *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
         }
     };
-    if let (Interpolation::Bilinear, true, Some(taps)) = (filter, T::FIXED_POINT, map.taps().filter(|_| T::FIXED_POINT)) {
+    // (The tables are made only for the filter and depth that use them.)
+    let picks = if filter == Interpolation::Nearest { map.picks() } else { None };
+    if let Some(picks) = picks {
+        // Nearest: a gather of the picked pixels, made once per map.
+        let width = map.width.max(1);
+        out.par_chunks_mut(width * C).zip(picks.par_chunks(width)).for_each(|(row, picks)| {
+            for (px, &pick) in row.chunks_exact_mut(C).zip(picks) {
+                if pick != Tap::NONE {
+                    let base = pick as usize * C;
+                    px.copy_from_slice(&data[base..base + C]);
+                }
+            }
+        });
+        return;
+    }
+    let taps = if filter == Interpolation::Bilinear && T::FIXED_POINT { map.taps() } else { None };
+    if let Some(taps) = taps {
         // 8 bits: the fixed-point taps, no float in the loop (within one level of the floats).
         // 255 · 2^24 + 2^23 < 2^32: the sums of 12-bit weights fit a u32.
         let (bits, one, half) = (Tap::BITS, 1u32 << Tap::BITS, 1u32 << (2 * Tap::BITS - 1));
@@ -528,6 +579,13 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
                     } else {
                         edge(px, sp);
                     }
+                }
+            }
+            Interpolation::Nearest => {
+                for (px, sp) in pixels {
+                    let (x, y) = nearest(*sp);
+                    let base = y * stride + x * C;
+                    px.copy_from_slice(&data[base..base + C]);
                 }
             }
             Interpolation::Bicubic => {

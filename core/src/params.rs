@@ -454,9 +454,14 @@ pub enum Interpolation {
     Bicubic,
     /// Lanczos, 3 lobes.
     Lanczos3,
+    /// Nearest neighbour: the input pixel nearest the exact source, ⌊s + ½⌋ in x and y, its
+    /// values copied. What ffmpeg's `remap` filter picks with the `--export ffmpeg` maps (made
+    /// with the same arithmetic), so that the two give the same pixels; no new values, for label
+    /// or mask images.
+    Nearest,
 }
 
-crate::option_names!(Interpolation, "interpolation", { Bilinear => "bilinear", Bicubic => "bicubic", Lanczos3 => "lanczos3" });
+crate::option_names!(Interpolation, "interpolation", { Bilinear => "bilinear", Bicubic => "bicubic", Lanczos3 => "lanczos3", Nearest => "nearest" });
 
 /// Parameters of the correction (stage 4).
 ///

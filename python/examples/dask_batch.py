@@ -463,7 +463,7 @@ def main(argv=None):
     ap.add_argument("--no-centre-opt", "--no-center-opt", action="store_true", help="keep the distortion centre at the image centre")
     ap.add_argument("--max-uncertainty", type=_uncertainty, metavar="PX", help="the CLI's gate (default its own; inf disables it)")
     ap.add_argument("--framing", choices=["authors", "same", "fit", "fill"], default="authors")
-    ap.add_argument("--interpolation", choices=["bilinear", "bicubic", "lanczos3"], default="bilinear")
+    ap.add_argument("--interpolation", choices=["bilinear", "bicubic", "lanczos3", "nearest"], default="bilinear")
     ap.add_argument("--output-size", type=_size, metavar="WxH")
     ap.add_argument("--backend", choices=["auto", "vulkan", "gl", "metal", "dx12"], default="auto")
     ap.add_argument("--voter", choices=["auto", "gpu", "cpu"], default="auto")

@@ -121,7 +121,7 @@ impl Corrector {
     /// Correct an image with a model (a Model or an Estimate), as `straighten apply`: the result
     /// has the input's dtype, channels and shape (float32 is resampled at 16 bits). `framing`:
     /// "authors", "same", "fit" or "fill"; `output_size`: (width, height), default the input's;
-    /// `interpolation`: "bilinear", "bicubic" or "lanczos3".
+    /// `interpolation`: "bilinear", "bicubic", "lanczos3" or "nearest".
     #[pyo3(signature = (image, model, framing="authors", output_size=None, interpolation="bilinear"))]
     fn correct<'py>(
         &self,

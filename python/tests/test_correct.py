@@ -32,8 +32,9 @@ def test_the_png_writer_and_read_image_agree(written):
         {"framing": "fit", "interpolation": "bicubic", "output_size": (800, 600)},
         {"framing": "fill", "interpolation": "lanczos3"},
         {"framing": "same"},
+        {"interpolation": "nearest"},
     ],
-    ids=["defaults", "fit-bicubic-800x600", "fill-lanczos3", "same"],
+    ids=["defaults", "fit-bicubic-800x600", "fill-lanczos3", "same", "nearest"],
 )
 def test_correct_gives_the_pixels_of_straighten_apply(corrector, written, example_model_file, tmp_path, options):
     d, arrays = written

@@ -111,7 +111,7 @@ def test_bad_parameters(corrector, grey, kwargs, match):
     "kwargs, match",
     [
         ({"framing": "crop"}, "framing"),
-        ({"interpolation": "nearest"}, "interpolation"),
+        ({"interpolation": "area"}, "interpolation"),
         ({"output_size": (0, 10)}, "output_size"),
         ({"output_size": (70000, 10)}, "output_size"),
         ({"output_size": "10x10"}, "output_size"),

@@ -177,6 +177,7 @@ impl RemapKernels {
                 Interpolation::Bilinear => 0,
                 Interpolation::Bicubic => 1,
                 Interpolation::Lanczos3 => 2,
+                Interpolation::Nearest => 3,
             },
             _pad: 0,
         }

@@ -94,22 +94,36 @@ def test_remap_picks_the_models_source(model_file, tmp_path):
 
 def test_the_written_command_runs(building_json, tmp_path):
     """The remap command of the text file, run by the shell as written (the map names are
-    relative: run in the export folder), against straighten's `apply` on the same framing."""
+    relative: run in the export folder), against straighten's `apply` on the same framing: with
+    `--interpolation nearest` the same pixels (within one grey level inside the picture, issue
+    21), with the default bilinear those of a half-pixel resampling."""
     e = Export(building_json, "ffmpeg", tmp_path, "--framing", "same")
     text = e.file("_ffmpeg.txt").read_text()
     commands = [line for line in text.splitlines() if line.startswith("ffmpeg ")]
     assert len(commands) == 2, text
     subprocess.run(shlex.split(commands[0]) + ["-y", "-loglevel", "error"], cwd=tmp_path, check=True)
     (out,) = tmp_path.glob("*_remapped.png")
-    ours_dir = tmp_path / "apply"
-    run("apply", "--model", building_json, "--framing", "same", ROOT / "examples" / "building.png", "-o", ours_dir, "-q")
     a = cv2.imread(str(out)).astype(int)
-    b = cv2.imread(str(ours_dir / "building_corrected.png")).astype(int)
-    assert a.shape == b.shape
+
+    def ours(*interpolation):
+        d = tmp_path / ("apply" + "-".join(interpolation))
+        run("apply", "--model", building_json, "--framing", "same", *interpolation, ROOT / "examples" / "building.png", "-o", d, "-q")
+        b = cv2.imread(str(d / "building_corrected.png")).astype(int)
+        assert a.shape == b.shape
+        return b
+
+    # The same pixels as straighten's nearest: ffmpeg's fill (black) where straighten has none.
+    b = ours("--interpolation", "nearest")
+    inside = b.max(axis=2) > 0
+    assert inside.mean() > 0.9, inside.mean()
+    diff = np.abs(a - b).max(axis=2)
+    assert diff[inside].max() <= 1, (diff[inside].max(), (diff[inside] > 1).sum())
+    assert (a[~inside] == 0).all()
+    # Nearest neighbour (ffmpeg) against bilinear (ours, the default) on a photograph: half of the
+    # pixels within one grey level, the differences those of a half-pixel resampling.
+    b = ours()
     inside = b.max(axis=2) > 0
     diff = np.abs(a - b).max(axis=2)[inside]
-    # Nearest neighbour (ffmpeg) against bilinear (ours) on a photograph: half of the pixels
-    # within one grey level, the differences those of a half-pixel resampling.
     assert np.median(diff) <= 1 and diff.mean() < 5, (np.median(diff), diff.mean())
     # The building's strong model is beyond lenscorrection's two terms: given, with a warning.
     assert "lenscorrection" in text and e.files[e.file("_ffmpeg.txt")]

@@ -180,7 +180,7 @@ fn framing_size_and_filters() {
     assert_eq!((big.width(), big.height()), (640, 480));
     // Filters: close to bilinear, not identical.
     let bil = c.correct(&img, &m, &CorrectParams::default()).unwrap().to_rgba8();
-    for f in [Interpolation::Bicubic, Interpolation::Lanczos3] {
+    for f in [Interpolation::Bicubic, Interpolation::Lanczos3, Interpolation::Nearest] {
         let o = c.correct(&img, &m, &{ let mut p = CorrectParams::default(); p.interpolation = f; p }).unwrap().to_rgba8();
         let diff: f64 =
             o.as_raw().iter().zip(bil.as_raw()).map(|(a, b)| f64::from((*a as i32 - *b as i32).unsigned_abs())).sum::<f64>() / bil.as_raw().len() as f64;

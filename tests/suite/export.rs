@@ -370,11 +370,13 @@ fn ffmpeg_maps_hold_the_nearest_source_and_lenscorrection_its_fit() {
                     assert_eq!(mx == u16::MAX, my == u16::MAX);
                     match plan.source(DVec2::new(f64::from(x), f64::from(y))) {
                         Some(s) if mx != u16::MAX => {
-                            assert!((f64::from(mx) - s.x).abs() <= 0.5 + 1e-9 && (f64::from(my) - s.y).abs() <= 0.5 + 1e-9, "({x}, {y}): {mx}, {my} for {s}");
+                            // The nearest pixel of the correction's f32 source (`--interpolation
+                            // nearest`'s pick), within its f32 error of the exact source's.
+                            assert!((f64::from(mx) - s.x).abs() <= 0.5 + 2e-3 && (f64::from(my) - s.y).abs() <= 0.5 + 2e-3, "({x}, {y}): {mx}, {my} for {s}");
                             mapped += 1;
                         }
-                        // Unmapped: no source, or one that rounds outside the input.
-                        Some(s) => assert!(s.x.round() < 0.0 || s.y.round() < 0.0 || s.x.round() > f64::from(W - 1) || s.y.round() > f64::from(H - 1), "({x}, {y}) unmapped, source {s}"),
+                        // Unmapped: no source, or one outside the input (as the correction's).
+                        Some(s) => assert!(s.x < 2e-3 || s.y < 2e-3 || s.x > f64::from(W - 1) - 2e-3 || s.y > f64::from(H - 1) - 2e-3, "({x}, {y}) unmapped, source {s}"),
                         None => assert_eq!(mx, u16::MAX),
                     }
                 }

@@ -198,7 +198,7 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
     let rgba8: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
     let rgba16: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
     let m = DistortionModel::from_normalized(ModelKind::Division, 0.9, 0.15, 38.2, 20.6, w, h);
-    for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
+    for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3, Interpolation::Nearest] {
         for framing in [Framing::Authors, Framing::Fit] {
             let mut correct = CorrectParams::default();
             correct.framing = framing;
@@ -355,7 +355,9 @@ fn a_ring_of_frames_reuses_its_bind_groups() {
 fn native_remap_is_within_one_level_of_the_kernel() {
     // Issue 18: the native CPU correction (chosen on CPU adapters) against the remap kernel, on
     // seeded random images, 8 and 16 bits, every filter and framing, another output size, and
-    // 1 to 4 channels (the kernel's RGBA with the same value in each channel).
+    // 1 to 4 channels (the kernel's RGBA with the same value in each channel). Nearest copies a
+    // pixel: the same values, except where the source lies within 1e-3 px of a half (the kernel's
+    // f32 may round the other way there).
     use straighten::correct::{remap_native, SourceMap};
     let Some(c) = gpu() else { return };
     let mut rng = Rng::new(33);
@@ -365,7 +367,7 @@ fn native_remap_is_within_one_level_of_the_kernel() {
     let mut unmapped = 0;
     for (kind, p1, p2) in [(ModelKind::Division, 0.9, 0.15), (ModelKind::Polynomial, -0.2, -0.03)] {
         let m = DistortionModel::from_normalized(kind, p1, p2, 47.2, 25.9, w, h);
-        for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3] {
+        for interpolation in [Interpolation::Bilinear, Interpolation::Bicubic, Interpolation::Lanczos3, Interpolation::Nearest] {
             for (framing, size) in [(Framing::Authors, None), (Framing::Fit, Some((70, 66))), (Framing::Same, None)] {
                 let mut correct = CorrectParams::default();
                 correct.framing = framing;
@@ -374,19 +376,22 @@ fn native_remap_is_within_one_level_of_the_kernel() {
                 let plan = RemapPlan::new(&m, w, h, &correct).unwrap();
                 let map = SourceMap::new(&plan).unwrap();
                 let what = format!("{kind:?} {interpolation:?} {framing:?}");
+                let at_half = |v: f32| ((v + 0.5) - (v + 0.5).round()).abs() < 1e-3;
+                let tie: Vec<bool> = map.source.iter().map(|s| interpolation == Interpolation::Nearest && !s[0].is_nan() && (at_half(s[0]) || at_half(s[1]))).collect();
                 let k8 = c.remap_kernels().remap_rgba(&plan, &rgba8).unwrap();
                 let n8 = remap_native(&plan, &map, &rgba8, 4).unwrap();
                 let k16 = c.remap_kernels().remap_rgba(&plan, &rgba16).unwrap();
                 let n16 = remap_native(&plan, &map, &rgba16, 4).unwrap();
                 assert_eq!((n8.len(), n16.len()), (k8.len(), k16.len()), "{what}");
                 let mut differ = 0;
-                for (a, b) in k8.iter().zip(&n8) {
-                    assert!(a.abs_diff(*b) <= 1, "{what}: kernel {a}, native {b}");
+                for (i, (a, b)) in k8.iter().zip(&n8).enumerate() {
+                    assert!(a.abs_diff(*b) <= 1 || tie[i / 4], "{what}: kernel {a}, native {b}");
+                    assert!(interpolation != Interpolation::Nearest || a == b || tie[i / 4], "{what}: nearest copies, kernel {a}, native {b}");
                     differ += usize::from(a != b);
                 }
                 assert!(differ * 100 < n8.len(), "{what}: {differ} of {} values differ", n8.len());
-                for (a, b) in k16.iter().zip(&n16) {
-                    assert!(a.abs_diff(*b) <= 1, "{what} 16-bit: kernel {a}, native {b}");
+                for (i, (a, b)) in k16.iter().zip(&n16).enumerate() {
+                    assert!(a.abs_diff(*b) <= 1 || tie[i / 4], "{what} 16-bit: kernel {a}, native {b}");
                 }
                 assert!(n8.iter().any(|&v| v != 0), "{what}: pixels mapped");
                 unmapped += map.source.iter().filter(|s| s[0].is_nan()).count();
@@ -395,7 +400,7 @@ fn native_remap_is_within_one_level_of_the_kernel() {
                 let spread: Vec<u8> = grey.iter().flat_map(|&v| [v, v, v, v]).collect();
                 let kg = c.remap_kernels().remap_rgba(&plan, &spread).unwrap();
                 let ng = remap_native(&plan, &map, &grey, 1).unwrap();
-                assert!(kg.chunks(4).zip(&ng).all(|(k, n)| k[0].abs_diff(*n) <= 1), "{what}: one channel");
+                assert!(kg.chunks(4).zip(&ng).zip(&tie).all(|((k, n), t)| k[0].abs_diff(*n) <= 1 || *t), "{what}: one channel");
             }
         }
     }

@@ -1,9 +1,9 @@
 //! Maps and command lines for ffmpeg's `remap` and `lenscorrection` filters (issue 21).
 //!
 //! `remap` takes two 16-bit grey maps the size of the output: the source column and row of each
-//! output pixel, picked by nearest neighbour (ffmpeg 5–7 has no other interpolation for it); a
-//! value outside the input is painted with the filter's `fill` colour. The maps are exact up to
-//! that rounding (at most √2/2 px). `lenscorrection` holds a polynomial in the radius normalised
+//! output pixel, picked by nearest neighbour (ffmpeg 5–7 has no other interpolation for it), the
+//! pixels `--interpolation nearest` picks; a value outside the input is painted with the filter's
+//! `fill` colour. The maps are exact up to that rounding (at most √2/2 px). `lenscorrection` holds a polynomial in the radius normalised
 //! by half the diagonal, r_src = r_tgt (1 + k1 ρ² + k2 ρ⁴), the output the input's size with the
 //! scale 1 at the centre (`--framing same` only); it interpolates bilinearly. Its fit is given
 //! with its residual, or refused with the reason.
@@ -11,7 +11,7 @@
 use glam::DVec2;
 
 use super::{fit, ExportFile, ExportOptions, Exported, Residual, TOLERANCE_PX};
-use crate::correct::RemapPlan;
+use crate::correct::{nearest, RemapPlan, SourceMap};
 use crate::error::{Error, Result};
 use crate::model::DistortionModel;
 use crate::params::Framing;
@@ -28,31 +28,30 @@ pub(super) fn ffmpeg(model: &DistortionModel, width: u32, height: u32, opts: &Ex
     }
     let plan = RemapPlan::new(model, width, height, &opts.correct)?;
     let (ow, oh) = plan.out_size;
-    let mut xmap = Vec::with_capacity(ow as usize * oh as usize);
-    let mut ymap = Vec::with_capacity(ow as usize * oh as usize);
+    // The pixels picked as `--interpolation nearest` picks them: from the correction's own source
+    // map (f32, the kernel's arithmetic) and `correct::nearest`, so that ffmpeg's frames are
+    // straighten's nearest `apply` pixel for pixel (an f64 source would round the other way on
+    // the few pixels within 1e-4 px of a half). The residual: the distance from the exact source.
+    let map = SourceMap::new(&plan)?;
+    let mut xmap = Vec::with_capacity(map.source.len());
+    let mut ymap = Vec::with_capacity(map.source.len());
     let (mut worst, mut sum2, mut n) = (0.0f64, 0.0f64, 0usize);
-    for y in 0..oh {
-        for x in 0..ow {
-            let source = plan.source(DVec2::new(f64::from(x), f64::from(y)));
-            let picked = source.and_then(|p| {
-                let r = p.round();
-                (r.x >= 0.0 && r.y >= 0.0 && r.x <= f64::from(width - 1) && r.y <= f64::from(height - 1)).then_some((p, r))
-            });
-            match picked {
-                Some((p, r)) => {
-                    let e = p.distance(r);
-                    worst = worst.max(e);
-                    sum2 += e * e;
-                    n += 1;
-                    xmap.push(r.x as u16);
-                    ymap.push(r.y as u16);
-                }
-                None => {
-                    xmap.push(UNMAPPED);
-                    ymap.push(UNMAPPED);
-                }
-            }
+    for (i, sp) in map.source.iter().enumerate() {
+        if sp[0].is_nan() {
+            xmap.push(UNMAPPED);
+            ymap.push(UNMAPPED);
+            continue;
         }
+        let (x, y) = nearest(*sp);
+        let u = DVec2::new((i % map.width) as f64, (i / map.width) as f64);
+        if let Some(p) = plan.source(u) {
+            let e = p.distance(DVec2::new(x as f64, y as f64));
+            worst = worst.max(e);
+            sum2 += e * e;
+            n += 1;
+        }
+        xmap.push(x as u16);
+        ymap.push(y as u16);
     }
     let rms = if n > 0 { (sum2 / n as f64).sqrt() } else { 0.0 };
     let stem = opts.stem.as_deref().unwrap_or("image");
@@ -71,6 +70,7 @@ pub(super) fn ffmpeg(model: &DistortionModel, width: u32, height: u32, opts: &Ex
     text.push_str(&format!(
         "# remap: {stem}_ffmpeg_xmap.pgm and {stem}_ffmpeg_ymap.pgm, 16-bit, the source column and row of every output pixel\n\
          # (nearest neighbour: the filter has no other; {:.3} px from the exact source at most, RMS {:.3} px); {UNMAPPED} where no input pixel is.\n\
+         # The pixels of `straighten apply --interpolation nearest` with the same model and framing.\n\
          # For a video, add -c:a copy to keep the audio, and codec options as wanted.\n",
         worst, rms
     ));

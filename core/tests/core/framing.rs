@@ -155,3 +155,54 @@ fn the_chroma_plan_is_the_luma_plan_at_half_resolution() {
     let odd = RemapPlan::new(&models()[0].0, 1071, 712, &CorrectParams::default()).unwrap();
     assert!(odd.chroma_420().is_err());
 }
+
+/// `--interpolation nearest` copies the input pixel at ⌊s + ½⌋ of every output pixel's source,
+/// unmapped pixels 0, and the `--export ffmpeg` maps name that same pixel for every mapped output
+/// pixel (and none where nearest leaves a pixel empty), so that ffmpeg's `remap` with them gives
+/// `apply --interpolation nearest`'s pixels; and its picks are within √2/2 px (plus the f32 map's
+/// error) of the exact source.
+#[test]
+fn nearest_copies_the_pixels_the_ffmpeg_maps_name() {
+    use straighten::correct::{remap_native, SourceMap};
+    use straighten::export::{export, ExportFormat, ExportOptions};
+    use straighten::Interpolation;
+    for (model, w, h) in models() {
+        // Every pixel holds its own index, in two 16-bit channels: what is copied says from where.
+        let data: Vec<u16> = (0..h).flat_map(|y| (0..w).flat_map(move |x| [x as u16, y as u16])).collect();
+        for framing in [Framing::Authors, Framing::Same, Framing::Fit] {
+            let mut correct = CorrectParams::default();
+            correct.framing = framing;
+            correct.interpolation = Interpolation::Nearest;
+            let plan = RemapPlan::new(&model, w, h, &correct).unwrap();
+            let map = SourceMap::new(&plan).unwrap();
+            let out = remap_native(&plan, &map, &data, 2).unwrap();
+            let mut opts = ExportOptions::default();
+            opts.correct = correct;
+            let e = export(&model, w, h, ExportFormat::Ffmpeg, &opts).unwrap();
+            let pgm = |suffix: &str| -> Vec<u16> {
+                let f = e.files.iter().find(|f| f.suffix == suffix).unwrap();
+                let header = format!("P5\n{} {}\n65535\n", plan.out_size.0, plan.out_size.1);
+                assert!(f.bytes.starts_with(header.as_bytes()), "{suffix}: header");
+                f.bytes[header.len()..].chunks(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect()
+            };
+            let (xmap, ymap) = (pgm("_ffmpeg_xmap.pgm"), pgm("_ffmpeg_ymap.pgm"));
+            assert_eq!(xmap.len(), map.source.len());
+            let (mut mapped, mut worst) = (0usize, 0.0f64);
+            for (i, sp) in map.source.iter().enumerate() {
+                let got = [out[2 * i], out[2 * i + 1]];
+                if sp[0].is_nan() {
+                    assert_eq!(got, [0, 0], "{framing:?}: an unmapped pixel is 0");
+                    assert_eq!((xmap[i], ymap[i]), (u16::MAX, u16::MAX), "{framing:?}: unmapped in the maps too");
+                    continue;
+                }
+                mapped += 1;
+                assert_eq!(got, [xmap[i], ymap[i]], "{framing:?}: output pixel {i}");
+                let u = DVec2::new((i % map.width) as f64, (i / map.width) as f64);
+                let exact = plan.source(u).unwrap();
+                worst = worst.max(exact.distance(DVec2::new(f64::from(got[0]), f64::from(got[1]))));
+            }
+            assert!(mapped * 20 > map.source.len(), "{framing:?}: {mapped} of {} mapped", map.source.len());
+            assert!(worst <= 0.5f64.sqrt() + 1e-3, "{framing:?}: a pick {worst} px from its source");
+        }
+    }
+}

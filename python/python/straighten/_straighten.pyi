@@ -245,7 +245,7 @@ class Corrector:
         model: Union[Model, Estimate],
         framing: Literal["authors", "same", "fit", "fill"] = "authors",
         output_size: Optional[Tuple[int, int]] = None,
-        interpolation: Literal["bilinear", "bicubic", "lanczos3"] = "bilinear",
+        interpolation: Literal["bilinear", "bicubic", "lanczos3", "nearest"] = "bilinear",
     ) -> npt.NDArray[Any]:
         """Correct an image with a model, as `straighten apply`: the result has the input's
         dtype, channels and number of dimensions (a file: its decoded type). output_size is
