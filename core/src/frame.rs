@@ -26,6 +26,10 @@ pub const RIM_INLIER_PX: f64 = 3.0;
 pub const MIN_RIM_SHARE: f64 = 0.6;
 /// Smallest share of the image the surround must cover.
 pub const MIN_SURROUND_SHARE: f64 = 0.01;
+/// Share of a border row or column within the surround's tolerance for it to be a thin frame's.
+pub const FRAME_LINE_SHARE: f64 = 0.9;
+/// Most rows or columns of a thin frame, per side.
+pub const MAX_FRAME_DEPTH: usize = 4;
 
 /// Where the picture is inside the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -122,7 +126,7 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
         }
     }
     if (area as f64) < MIN_SURROUND_SHARE * (w * h) as f64 || area == w * h {
-        return ImageArea::Whole;
+        return thin_frame(grey, median);
     }
 
     // The picture: the largest 4-connected part of what is not surround. Noise in the surround
@@ -152,12 +156,44 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
         }
     }
     if boundary.len() < 32 || bx0 > bx1 {
-        return ImageArea::Whole;
+        return thin_frame(grey, median);
     }
     if let Some(c) = fit_circle(&boundary, w, h) {
         return c;
     }
-    fit_rectangle(&boundary, (bx0, by0, bx1, by1))
+    match fit_rectangle(&boundary, (bx0, by0, bx1, by1)) {
+        ImageArea::Whole => thin_frame(grey, median),
+        area => area,
+    }
+}
+
+/// A thin frame around the picture, when the surround's flood fill found no area: on each of
+/// the four sides the outermost rows or columns (at least one, at most [`MAX_FRAME_DEPTH`])
+/// whose pixels are nearly all ([`FRAME_LINE_SHARE`]) within [`SURROUND_TOLERANCE`] of the
+/// border's median. OpenCV's calibration views (`opencv_left/`) have one black pixel on every
+/// side, JPEG noise of up to 22 grey levels in it, and darker rows inside it at the top that
+/// let the fill leak into the scene: the fill finds no clean boundary there, but the frame's
+/// inner edge is a straight line the lens did not bend, at the border where the distortion is
+/// largest; kept, it pulls the model towards none (`left01.jpg`: p1 0.008 for a true 0.09). A
+/// scene whose border is uniform deeper than that (a sky, a backdrop) is no thin frame.
+fn thin_frame(grey: &GreyImage, median: f32) -> ImageArea {
+    let (w, h) = (grey.width as usize, grey.height as usize);
+    let at = |x: usize, y: usize| grey.data[y * w + x];
+    let constant = |values: &mut dyn Iterator<Item = f32>, n: usize| values.filter(|v| (v - median).abs() <= SURROUND_TOLERANCE).count() as f64 >= FRAME_LINE_SHARE * n as f64;
+    let max_depth = MAX_FRAME_DEPTH.min(w / 4).min(h / 4);
+    // How many lines from the side inwards are frame: `None` when none is, or more than the most.
+    let depth = |line: &dyn Fn(usize) -> bool| -> Option<usize> {
+        let d = (0..=max_depth).take_while(|&k| line(k)).count();
+        (1..=max_depth).contains(&d).then_some(d)
+    };
+    let top = depth(&|k| constant(&mut (0..w).map(|x| at(x, k)), w));
+    let bottom = depth(&|k| constant(&mut (0..w).map(|x| at(x, h - 1 - k)), w));
+    let left = depth(&|k| constant(&mut (0..h).map(|y| at(k, y)), h));
+    let right = depth(&|k| constant(&mut (0..h).map(|y| at(w - 1 - k, y)), h));
+    match (top, bottom, left, right) {
+        (Some(t), Some(b), Some(l), Some(r)) => ImageArea::Rectangle { x0: l as f64, y0: t as f64, x1: (w - 1 - r) as f64, y1: (h - 1 - b) as f64 },
+        _ => ImageArea::Whole,
+    }
 }
 
 /// The largest 4-connected set of pixels outside `surround` (the first found among equals), as

@@ -194,24 +194,48 @@ fn the_rim_of_a_circular_fisheye_is_found_and_its_edges_dropped() {
 }
 
 /// A one-pixel black frame with a dark band along one side (OpenCV's calibration views,
-/// `opencv_left/left06.jpg`): the band's boundary is a straight line, which a circle of a radius
-/// far larger than the frame also fits; that is no image circle, and the picture stays whole
-/// (it was a circle of radius 8231 px centred above the image, outside which every edge point
-/// lay: "no edges found").
+/// `opencv_left/`), JPEG noise in it: the band's boundary is a straight line, which a circle of a
+/// radius far larger than the frame also fits; that is no image circle (it was a circle of radius
+/// 8231 px centred above the image, outside which every edge point lay: "no edges found" on
+/// `left06.jpg`). It is a thin frame: the picture inside it is the area, so that the frame's
+/// straight inner edges, which the lens did not bend, are dropped as a rim (kept, they pulled
+/// `left01.jpg`'s model towards none). Without the frame on one side, or with the picture's own
+/// pattern reaching the border, there is none.
 #[test]
-fn a_thin_frame_with_a_dark_band_is_no_image_circle() {
-    let mut img = fisheye_frame(640, 480, 320.0, 240.0, 1e9);
-    for (i, v) in img.data.iter_mut().enumerate() {
-        let (x, y) = (i % 640, i / 640);
-        if x == 0 || y == 0 || x == 639 || y == 479 {
-            *v = 0.0;
-        } else if y <= 3 {
-            *v = 3.0;
+fn a_thin_frame_with_a_dark_band_is_found_and_is_no_image_circle() {
+    let framed_with = |sides: [bool; 4], band: f32| {
+        let mut img = fisheye_frame(640, 480, 320.0, 240.0, 1e9);
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for (i, v) in img.data.iter_mut().enumerate() {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            let (x, y) = (i % 640, i / 640);
+            let [left, top, right, bottom] = sides;
+            if (left && x == 0) || (top && y == 0) || (right && x == 639) || (bottom && y == 479) {
+                // One pixel in twenty 10-22 grey levels (JPEG's ringing), over the tolerance.
+                *v = if (state >> 33) % 20 == 0 { 10.0 + ((state >> 40) % 13) as f32 } else { 0.0 };
+            } else if top && y <= 3 {
+                *v = band;
+            }
         }
+        frame::find_image_area(&img)
+    };
+    // A band within the surround's tolerance (3 grey levels): the flood fill's rectangle, the
+    // noisy frame pixels joining the picture at the sides. A band darker than the picture but
+    // outside the tolerance (9, as left01's rows 1-3): the fill covers the frame alone, too
+    // little for an area, and the thin frame gives it.
+    for (band, expected) in [(3.0, ImageArea::Rectangle { x0: 0.0, y0: 4.0, x1: 639.0, y1: 479.0 }), (9.0, ImageArea::Rectangle { x0: 1.0, y0: 1.0, x1: 638.0, y1: 478.0 })] {
+        let found = framed_with([true; 4], band);
+        assert_eq!(found, expected, "band {band}");
+        assert!(!found.near_rim(320.0, 240.0, 8.0) && !found.near_rim(320.0, 20.0, 8.0), "the picture is kept: {found:?}");
+        assert!(found.near_rim(1.0, 240.0, 8.0) && found.near_rim(638.0, 240.0, 8.0) && found.near_rim(320.0, 478.0, 8.0), "the frame's edges are its rim: {found:?}");
     }
-    let found = frame::find_image_area(&img);
-    assert!(!matches!(found, ImageArea::Circle { .. }), "{found:?}");
-    assert!(!found.near_rim(320.0, 240.0, 8.0) && !found.near_rim(320.0, 20.0, 8.0), "the picture is kept: {found:?}");
+    let framed = |sides: [bool; 4]| framed_with(sides, 9.0);
+    for open in 0..4 {
+        let mut sides = [true; 4];
+        sides[open] = false;
+        assert_eq!(framed(sides), ImageArea::Whole, "no frame on side {open}");
+    }
+    assert_eq!(frame::find_image_area(&fisheye_frame(640, 480, 320.0, 240.0, 1e9)), ImageArea::Whole);
 }
 
 /// A noisy black surround (sensor or JPEG noise: specks brighter than the tolerance) still gives
