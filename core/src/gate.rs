@@ -104,7 +104,7 @@ mod tests {
     const H: u32 = 600; // diagonal 1000 px: the floor is 10 px
 
     fn u(field_px: f64, correction_px: f64) -> Uncertainty {
-        Uncertainty { centre_px: 500.0, edge_px: 900.0, centre_field_px: 400.0, field_px, correction_px }
+        Uncertainty { centre_px: 500.0, edge_px: 900.0, centre_field_px: 400.0, field_px, correction_px, covariance: [[0.0; 4]; 4] }
     }
 
     fn barrel() -> DistortionModel {

@@ -60,6 +60,14 @@ pub struct Uncertainty {
     /// of the input. `field_px` relative to it says how well the lines determine the correction.
     #[serde(default)]
     pub correction_px: f64,
+    /// The covariance of the model's own (k1, k2, cx, cy), in the JSON model's units, inflated
+    /// as the figures above (by [`INFLATION`]², the covariance of whichever of the classical and
+    /// the line-clustered estimate gives the larger `edge_px`); the centre's rows and columns 0
+    /// when it was fixed. With it the standard error of any corrected position, or of any figure
+    /// of the model, follows by propagation (as `tests/realcam/score.py` does at the board's
+    /// farthest corner).
+    #[serde(default)]
+    pub covariance: [[f64; 4]; 4],
 }
 
 /// The statistical covariance covers the noise of the edge points only, not the bias of their
@@ -246,14 +254,39 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     // How far the correction moves the picture, after the best scale and shift (input pixels).
     let (s0, t0) = best_scale_shift(&base, &grid)?;
     let correction_px = (grid.iter().zip(&base).map(|(&p, &b)| (p - (b * s0 + t0)).length_squared()).sum::<f64>() / grid.len() as f64).sqrt();
+    // The chosen covariance over d, in the model's (k1, k2, cx, cy): C_k = J C_d Jᵀ with J the
+    // central differences of (k1, k2, cx, cy) over d (k1 and k2 depend on the centre through
+    // the normalisation).
+    let chosen = if e1 >= e2 { &classical } else { &sandwich };
+    let mut cov_d = [[0.0; 4]; 4];
+    for (a, &ka) in active.iter().enumerate() {
+        for (b, &kb) in active.iter().enumerate() {
+            cov_d[ka][kb] = INFLATION * INFLATION * chosen[a][b];
+        }
+    }
+    let mut jac_k = [[0.0; 4]; 4];
+    for k in 0..4 {
+        let (mp, mm) = (at(k, STEPS[k])?, at(k, -STEPS[k])?);
+        let (vp, vm) = ([mp.k1, mp.k2, mp.cx, mp.cy], [mm.k1, mm.k2, mm.cx, mm.cy]);
+        for (row, (p, m)) in jac_k.iter_mut().zip(vp.iter().zip(&vm)) {
+            row[k] = (p - m) / (2.0 * STEPS[k]);
+        }
+    }
+    let mut covariance = [[0.0; 4]; 4];
+    for (i, row) in covariance.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..4).map(|a| (0..4).map(|b| jac_k[i][a] * cov_d[a][b] * jac_k[j][b]).sum::<f64>()).sum();
+        }
+    }
     let u = Uncertainty {
+        covariance,
         correction_px,
         centre_px: INFLATION * c1.max(c2),
         edge_px: INFLATION * e1.max(e2),
         centre_field_px: INFLATION * f1.max(f2),
         field_px: INFLATION * g1.max(g2),
     };
-    (u.centre_px.is_finite() && u.edge_px.is_finite() && u.centre_field_px.is_finite() && u.field_px.is_finite()).then_some(u)
+    (u.centre_px.is_finite() && u.edge_px.is_finite() && u.centre_field_px.is_finite() && u.field_px.is_finite() && u.covariance.iter().flatten().all(|v| v.is_finite())).then_some(u)
 }
 
 /// The point of the picture farthest from `centre`: the farthest image corner, or for a

@@ -18,6 +18,9 @@ undistorted pixel; everything in px):
 - edge_err: |s E + t - T| at the board corner (of all views) farthest from E's centre, beside
   edge_px, the estimate's own one-sigma figure (taken at the image corner, so larger); the view is
   within 3 sigma when edge_err <= 3 edge_px;
+- sigma_board: the estimate's one-sigma error of that same corrected position, after the same
+  alignment over the board area, propagated from the covariance of (k1, k2, cx, cy) in
+  straighten's JSON (`uncertainty.covariance`); within_3sigma_board when edge_err <= 3 of it;
 - centre_err: |c_E - c_T|, c_T the principal point, beside the estimate's centre_px (within 3
   sigma when centre_err <= 3 centre_px);
 - straight_est, straight_truth, straight_identity: RMS distance of this view's corners,
@@ -29,7 +32,8 @@ undistorted pixel; everything in px):
 
 A camera's summary: views estimated, refused (and missing); median and max of board_rms and of
 board_max; median disc figures; median centre_err; the estimated views within 3 sigma (edge
-and centre); Spearman's rank correlation of edge_px with edge_err and of centre_px with centre_err;
+and centre, and at the board by sigma_board); Spearman's rank correlation of edge_px with
+edge_err, of sigma_board with edge_err and of centre_px with centre_err;
 views wildly wrong (board_rms > 5 px). With --against DIR2, the views where the first directory's
 board_rms is lower (better) and where the second's is.
 
@@ -82,6 +86,39 @@ def strength(field, centre, x):
     return float(np.linalg.norm(field.undistort(x[None])[0] - centre) / np.linalg.norm(x - centre) - 1.0)
 
 
+def board_sigma(cam, est, cov, far, s):
+    """The standard error of the estimate's corrected position at the board corner `far`, after
+    the best scale and shift over the board area (as `edge_err` is measured there), from the
+    covariance of the model's (k1, k2, cx, cy) that straighten's JSON gives: each variable's
+    perturbation of the field over the board area, less the scale and shift that explain it,
+    propagated at `far` (times the alignment's scale s). None without a covariance."""
+    cov = np.asarray(cov, dtype=np.float64) if cov is not None else None
+    if cov is None or cov.shape != (4, 4) or not np.all(np.isfinite(cov)):
+        return None
+    theta = np.array([est.k1, est.k2, est.c[0], est.c[1]])
+    pts = np.vstack([cam.board, far[None]])
+    base = est.undistort(pts)
+    aligned = []
+    for a in range(4):
+        h = 1e-3 * math.sqrt(cov[a, a]) if cov[a, a] > 0 else 0.0
+        if h == 0.0:
+            aligned.append(np.zeros(2))
+            continue
+        plus, minus = theta.copy(), theta.copy()
+        plus[a] += h
+        minus[a] -= h
+        d = (ModelMap(est.kind, *plus).undistort(pts) - ModelMap(est.kind, *minus).undistort(pts)) / (2 * h)
+        # The scale and shift explaining d over the board area: d ~ s' base + t'.
+        b, dd = base[:-1], d[:-1]
+        cb = b - b.mean(0)
+        s_a = float((cb * (dd - dd.mean(0))).sum() / (cb * cb).sum())
+        t_a = dd.mean(0) - s_a * b.mean(0)
+        aligned.append(d[-1] - (s_a * base[-1] + t_a))
+    A = np.array(aligned)
+    var = float(np.einsum("ab,ai,bi->", cov, A, A))
+    return abs(s) * math.sqrt(max(var, 0.0)) if math.isfinite(var) else None
+
+
 def score_model(cam, obj, views):
     """The figures of one model (an estimate's JSON object, or a ModelMap) against the camera's
     truth; the straightness figures are the median over `views` (those with a board)."""
@@ -95,6 +132,7 @@ def score_model(cam, obj, views):
     if not math.isfinite(edge_err):
         edge_err = math.inf
     edge_px, centre_px = unc.get("edge_px"), unc.get("centre_px")
+    sigma_board = board_sigma(cam, est, unc.get("covariance"), far, s) if math.isfinite(edge_err) else None
     centre_err = float(np.linalg.norm(est.centre - cam.truth.centre))
     identity = ModelMap.identity(cam.truth.centre)
     s_id, t_id, _ = align(identity.undistort(cam.board), cam.T_board)
@@ -115,6 +153,8 @@ def score_model(cam, obj, views):
         "edge_err": edge_err,
         "edge_px": edge_px,
         "within_3sigma": None if edge_px is None else bool(edge_err <= 3 * edge_px),
+        "sigma_board": sigma_board,
+        "within_3sigma_board": None if sigma_board is None else bool(edge_err <= 3 * sigma_board),
         "centre_err": centre_err,
         "centre_px": centre_px,
         "centre_within_3sigma": None if centre_px is None else bool(centre_err <= 3 * centre_px),
@@ -167,6 +207,7 @@ def summarise(records):
     col = lambda k: [r[k] for r in est]
     sig = [r["within_3sigma"] for r in est if r["within_3sigma"] is not None]
     sig_c = [r["centre_within_3sigma"] for r in est if r["centre_within_3sigma"] is not None]
+    sig_b = [r.get("within_3sigma_board") for r in est if r.get("within_3sigma_board") is not None]
     return {
         "views": len(records),
         "estimated": len(est),
@@ -183,6 +224,8 @@ def summarise(records):
         "within_3sigma_fraction": sum(sig) / len(sig) if sig else None,
         "centre_within_3sigma": f"{sum(sig_c)}/{len(sig_c)}",
         "spearman_edge": spearman(col("edge_px"), col("edge_err")),
+        "within_3sigma_board": f"{sum(sig_b)}/{len(sig_b)}",
+        "spearman_board": spearman([r.get("sigma_board") for r in est], col("edge_err")),
         "spearman_centre": spearman(col("centre_px"), col("centre_err")),
         "wild": sum(r["board_rms"] > WILD_PX for r in est),
         "straight_est_median": median(col("straight_est")),
@@ -241,6 +284,7 @@ VIEW_COLUMNS = [
     ("disc max", "disc_max", ".2f"),
     ("edge err", "edge_err", ".2f"),
     ("edge_px", "edge_px", ".2f"),
+    ("σ board", "sigma_board", ".2f"),
     ("centre err", "centre_err", ".1f"),
     ("centre_px", "centre_px", ".1f"),
     (
@@ -269,6 +313,8 @@ SUMMARY_COLUMNS = [
     ("edge in 3σ", "within_3sigma", ""),
     ("centre in 3σ", "centre_within_3sigma", ""),
     ("ρ edge", "spearman_edge", ".2f"),
+    ("board in 3σ", "within_3sigma_board", ""),
+    ("ρ board", "spearman_board", ".2f"),
     ("ρ centre", "spearman_centre", ".2f"),
     (">5px", "wild", ""),
     (

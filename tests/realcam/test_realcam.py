@@ -13,6 +13,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import score
@@ -89,6 +90,33 @@ def test_scorer_identity(cams, camera):
     rec = score.score_model(cam, ModelMap.identity(cam.truth.centre), list(cam.views))
     assert rec["board_rms"] >= IDENTITY_PX
     assert rec["strength_est"] == 0.0
+
+
+def test_the_board_sigma_is_the_spread_of_models_drawn_from_the_covariance(cams, estimates):
+    """sigma_board, the covariance of straighten's JSON propagated to the farthest board corner
+    after the board-area alignment, against brute force: models drawn from N(model, covariance)
+    (seeded), each aligned over the board area as the scorer aligns an estimate, the spread of
+    their corrected position at that corner (the linearisation holds to within 20 %)."""
+    cam_name, view = "opencv_left", SUBSET["opencv_left"][0][0]
+    obj, cam = estimates[(cam_name, view)], cams[cam_name]
+    rec = score.score_model(cam, obj, [view])
+    cov = np.asarray(obj["uncertainty"]["covariance"])
+    assert cov.shape == (4, 4) and rec["sigma_board"] > 0
+    est = ModelMap.from_json(obj)
+    theta = np.array([est.k1, est.k2, *est.c])
+    far = cam.corners[int(np.argmax(np.linalg.norm(cam.corners - est.centre, axis=1)))]
+    ref = cam.field_error(est)
+    rng = np.random.default_rng(5)
+    pos = []
+    # Drawn in units of each variable's own sigma (k1 and k2 differ by 10^11 in scale).
+    sd = np.sqrt(np.diag(cov))
+    for z in rng.multivariate_normal(np.zeros(4), cov / np.outer(sd, sd), size=400):
+        d = theta + sd * z
+        m = ModelMap(est.kind, *d)
+        f = cam.field_error(m)
+        pos.append(f["s"] * m.undistort(far[None])[0] + f["t"])
+    spread = float(np.sqrt(np.mean(np.sum((np.array(pos) - (ref["s"] * est.undistort(far[None])[0] + ref["t"])) ** 2, axis=1))))
+    assert 0.8 < spread / rec["sigma_board"] < 1.25, (spread, rec["sigma_board"])
 
 
 def test_refused_file(tmp_path, cams):

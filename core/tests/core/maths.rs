@@ -233,3 +233,76 @@ fn model_files_keep_the_image_circle() {
         assert!(parse_model(&text).is_err(), "{text} was accepted");
     }
 }
+
+/// The covariance of (k1, k2, cx, cy) that the uncertainty carries (issue 17: so that a user, or
+/// the real-camera scorer, can propagate it to any corrected position) is the one its figures
+/// come from: symmetric, positive on its diagonal, the centre's part within `centre_px`, and
+/// propagated by brute force to the farthest corner, after the best scale and shift over the
+/// 9×9 grid and at the input's scale, it gives `edge_px` again. With the centre fixed its rows
+/// are zero.
+#[test]
+fn the_uncertainty_carries_the_covariance_its_figures_come_from() {
+    use straighten::frame::ImageArea;
+    use straighten::uncertainty::uncertainty;
+    let (w, h) = (640u32, 480u32);
+    let truth = DistortionModel::from_normalized(ModelKind::Division, 0.6, 0.1, 335.0, 228.0, w, h);
+    let mut rng = Rng::new(17);
+    let mut lines = distorted_lines(&truth, w, h);
+    for l in &mut lines {
+        for p in &mut l.original {
+            *p += DVec2::new(rng.range(-0.3, 0.3), rng.range(-0.3, 0.3));
+        }
+        l.corrected = l.original.clone();
+    }
+    let m = solver::minimise(&truth, &lines, w, h, solver::Unknowns::DistortionAndCentre, &SolverParams::default()).model;
+    let u = uncertainty(&m, &lines, w, h, &ImageArea::Whole, solver::Unknowns::DistortionAndCentre).expect("an uncertainty");
+    let c = u.covariance;
+    for i in 0..4 {
+        assert!(c[i][i] > 0.0, "variance {i}: {}", c[i][i]);
+        for j in 0..4 {
+            assert!((c[i][j] - c[j][i]).abs() <= 1e-9 * (c[i][i] * c[j][j]).sqrt(), "asymmetric at {i},{j}");
+        }
+    }
+    assert!((c[2][2] + c[3][3]).sqrt() <= u.centre_px * (1.0 + 1e-9), "centre {} against {}", (c[2][2] + c[3][3]).sqrt(), u.centre_px);
+    // Brute force: each of k1, k2, cx, cy moved by a small share of its own sigma.
+    let (wf, hf) = (f64::from(w - 1), f64::from(h - 1));
+    let centre = DVec2::new(m.cx, m.cy);
+    let corner = [DVec2::ZERO, DVec2::new(wf, 0.0), DVec2::new(0.0, hf), DVec2::new(wf, hf)]
+        .into_iter()
+        .max_by(|a, b| a.distance_squared(centre).total_cmp(&b.distance_squared(centre)))
+        .unwrap_or_default();
+    let grid: Vec<DVec2> = (0..9).flat_map(|j| (0..9).map(move |i| DVec2::new(wf * f64::from(i) / 8.0, hf * f64::from(j) / 8.0))).collect();
+    let field = |m: &DistortionModel, p: DVec2| DVec2::from(m.undistort(p.x, p.y));
+    let base: Vec<DVec2> = grid.iter().map(|&p| field(&m, p)).collect();
+    let n = base.len() as f64;
+    let mean_b = base.iter().copied().sum::<DVec2>() / n;
+    let moved = |k: usize, s: f64| {
+        let mut v = m;
+        match k {
+            0 => v.k1 += s,
+            1 => v.k2 += s,
+            2 => v.cx += s,
+            _ => v.cy += s,
+        }
+        v
+    };
+    let aligned: Vec<DVec2> = (0..4)
+        .map(|k| {
+            let step = 1e-3 * c[k][k].sqrt();
+            let (mp, mm) = (moved(k, step), moved(k, -step));
+            let d = |p: DVec2| (field(&mp, p) - field(&mm, p)) / (2.0 * step);
+            let ds: Vec<DVec2> = grid.iter().map(|&p| d(p)).collect();
+            let mean_d = ds.iter().copied().sum::<DVec2>() / n;
+            let (num, den) = base.iter().zip(&ds).fold((0.0, 0.0), |(a, b), (&q, &x)| (a + (q - mean_b).dot(x - mean_d), b + (q - mean_b).length_squared()));
+            let s = num / den;
+            d(corner) - (field(&m, corner) * s + (mean_d - mean_b * s))
+        })
+        .collect();
+    let var: f64 = (0..4).flat_map(|a| (0..4).map(move |b| (a, b))).map(|(a, b)| c[a][b] * aligned[a].dot(aligned[b])).sum();
+    let to_input = grid.iter().map(|p| p.distance(centre)).sum::<f64>() / base.iter().map(|q| q.distance(centre)).sum::<f64>();
+    let edge = to_input * var.sqrt();
+    assert!((edge - u.edge_px).abs() <= 0.02 * u.edge_px, "propagated {edge} against edge_px {}", u.edge_px);
+    // The centre fixed: its rows and columns are zero.
+    let fixed = uncertainty(&m, &lines, w, h, &ImageArea::Whole, solver::Unknowns::Distortion).expect("an uncertainty");
+    assert!(fixed.covariance[0][0] > 0.0 && (0..4).all(|k| fixed.covariance[2][k] == 0.0 && fixed.covariance[k][3] == 0.0), "{:?}", fixed.covariance);
+}
