@@ -1,0 +1,375 @@
+//! The native CPU correction (issue 18), which CPU adapters take instead of the remap kernel: the
+//! source of every output pixel made once per plan ([`SourceMap`], with the kernel's f32
+//! arithmetic), then every image sampled at those sources with the plan's filter, rows in
+//! parallel, 8-bit bilinear in fixed point and nearest as a gather of picked pixels.
+
+use super::RemapPlan;
+use crate::error::{Error, Result};
+use crate::params::Interpolation;
+
+/// The source of every output pixel of a plan, computed once with the remap kernel's arithmetic
+/// (f32, as `shaders/remap.wgsl`): the native CPU correction ([`remap_native`]) reuses it for
+/// every image corrected with the plan, so a batch or a clip pays for it once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SourceMap {
+    /// Output width.
+    pub width: usize,
+    /// Output height.
+    pub height: usize,
+    /// The source (x, y) of each output pixel, row by row; NaN where it has none (outside the
+    /// inverse table or outside the input).
+    pub source: Vec<[f32; 2]>,
+    /// The input's size.
+    in_size: (usize, usize),
+    /// The bilinear taps of 8-bit images in fixed point, made at their first use.
+    taps: std::sync::OnceLock<Vec<Tap>>,
+    /// The input pixel (its index) that nearest copies into each output pixel, [`Tap::NONE`]
+    /// where none, made at its first use.
+    picks: std::sync::OnceLock<Vec<u32>>,
+}
+
+/// One output pixel's bilinear sampling of an 8-bit image in fixed point (as OpenCV's
+/// `convertMaps`): the input pixel at the top left of its 2×2 neighbourhood and the weights of
+/// the right and lower neighbours in 1/4096ths. [`Tap::NONE`]: no source; [`Tap::EDGE`]: a
+/// neighbourhood over the edge, sampled by the float path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Tap {
+    offset: u32,
+    wx: u16,
+    wy: u16,
+}
+
+impl Tap {
+    const NONE: u32 = u32::MAX;
+    const EDGE: u32 = u32::MAX - 1;
+    /// Fractional bits of the weights: 12, the most whose sums fit a `u32` at 8 bits.
+    const BITS: u32 = 12;
+}
+
+impl SourceMap {
+    /// The sources of `plan`'s output pixels (rows in parallel).
+    pub fn new(plan: &RemapPlan) -> Result<Self> {
+        use rayon::prelude::*;
+        let (iw, ih) = (plan.in_size.0, plan.in_size.1);
+        let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
+        let lut: Vec<f32> = plan.lut.to_f32();
+        let c = [plan.centre.x as f32, plan.centre.y as f32];
+        let oc = [plan.out_centre.x as f32, plan.out_centre.y as f32];
+        let s = plan.scale as f32;
+        let (xmax, ymax) = ((iw.max(1) - 1) as f32, (ih.max(1) - 1) as f32);
+        let mut source = crate::limits::try_filled("the correction's source map", ow * oh, [f32::NAN; 2])?;
+        source.par_chunks_mut(ow.max(1)).enumerate().for_each(|(y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let t = [c[0] + (x as f32 - oc[0]) * s, c[1] + (y as f32 - oc[1]) * s];
+                let dv = [t[0] - c[0], t[1] - c[1]];
+                let r = (dv[0] * dv[0] + dv[1] * dv[1]).sqrt();
+                let fi = r.floor();
+                let i = fi as usize;
+                if !(i + 1 < lut.len()) {
+                    continue;
+                }
+                let w = r - fi;
+                let ratio = (1.0 - w) * lut[i] + w * lut[i + 1];
+                let sp = [c[0] + dv[0] * ratio, c[1] + dv[1] * ratio];
+                if sp[0] >= 0.0 && sp[1] >= 0.0 && sp[0] <= xmax && sp[1] <= ymax {
+                    *out = sp;
+                }
+            }
+        });
+        Ok(SourceMap { width: ow, height: oh, source, in_size: (iw as usize, ih as usize), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() })
+    }
+
+    /// The pixel [`nearest`] picks for every output pixel, as an index into the input (made
+    /// once), or `None` for an input too large for 32-bit indices.
+    fn picks(&self) -> Option<&[u32]> {
+        use rayon::prelude::*;
+        let (iw, ih) = self.in_size;
+        if iw as u64 * ih as u64 >= u64::from(Tap::EDGE) {
+            return None;
+        }
+        Some(self.picks.get_or_init(|| {
+            self.source
+                .par_iter()
+                .map(|sp| {
+                    if sp[0].is_nan() {
+                        return Tap::NONE;
+                    }
+                    let (x, y) = nearest(*sp);
+                    (y * iw + x) as u32
+                })
+                .collect()
+        }))
+    }
+
+    /// The fixed-point taps of every output pixel (made once), or `None` for an input too large
+    /// for 32-bit offsets.
+    fn taps(&self) -> Option<&[Tap]> {
+        use rayon::prelude::*;
+        let (iw, ih) = self.in_size;
+        if iw as u64 * ih as u64 >= u64::from(Tap::EDGE) {
+            return None;
+        }
+        let one = (1u32 << Tap::BITS) as f32;
+        Some(self.taps.get_or_init(|| {
+            self.source
+                .par_iter()
+                .map(|sp| {
+                    if sp[0].is_nan() {
+                        return Tap { offset: Tap::NONE, wx: 0, wy: 0 };
+                    }
+                    let (x0, y0) = (sp[0] as usize, sp[1] as usize);
+                    if x0 + 1 >= iw || y0 + 1 >= ih {
+                        return Tap { offset: Tap::EDGE, wx: 0, wy: 0 };
+                    }
+                    let w = |t: f32| ((t * one + 0.5) as u32).min(1 << Tap::BITS) as u16;
+                    Tap { offset: (y0 * iw + x0) as u32, wx: w(sp[0] - x0 as f32), wy: w(sp[1] - y0 as f32) }
+                })
+                .collect()
+        }))
+    }
+}
+
+/// A channel value the native correction reads and writes: 8 or 16 bits.
+pub trait Sample: Copy + Default + Send + Sync {
+    /// The largest value.
+    const MAX: f32;
+    /// Whether bilinear sampling runs in fixed point ([`Tap`], 12-bit weights in `u32`).
+    const FIXED_POINT: bool;
+    /// The value as an integer.
+    fn to_u32(self) -> u32;
+    /// An integer in the range as the value.
+    fn from_u32(v: u32) -> Self;
+    /// The value as a float, in its own units.
+    fn to_f32(self) -> f32;
+    /// `v` rounded and clamped to the range.
+    fn from_f32(v: f32) -> Self;
+}
+
+impl Sample for u8 {
+    const MAX: f32 = 255.0;
+    const FIXED_POINT: bool = true;
+    #[inline]
+    fn to_u32(self) -> u32 {
+        u32::from(self)
+    }
+    #[inline]
+    fn from_u32(v: u32) -> Self {
+        v.min(255) as u8
+    }
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    #[inline]
+    fn from_f32(v: f32) -> Self {
+        // Half up (the kernel rounds half to even: the two differ only on exact halves); a
+        // float-to-int cast, no call to libm.
+        (v.clamp(0.0, 255.0) + 0.5) as u8
+    }
+}
+
+impl Sample for u16 {
+    const MAX: f32 = 65535.0;
+    const FIXED_POINT: bool = false;
+    #[inline]
+    fn to_u32(self) -> u32 {
+        u32::from(self)
+    }
+    #[inline]
+    fn from_u32(v: u32) -> Self {
+        v.min(65535) as u16
+    }
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+    #[inline]
+    fn from_f32(v: f32) -> Self {
+        (v.clamp(0.0, 65535.0) + 0.5) as u16
+    }
+}
+
+/// The input pixel that [`Interpolation::Nearest`] copies for a source `sp` of a [`SourceMap`]
+/// (inside the input, never NaN): ⌊s + ½⌋ in x and y, as the kernel's nearest branch and the
+/// `--export ffmpeg` maps, so that the three pick the same pixel. A source is at most `w − 1`,
+/// so the pixel is inside the input.
+#[inline]
+pub fn nearest(sp: [f32; 2]) -> (usize, usize) {
+    // A source is never negative: the cast's truncation is the floor (no call to libm).
+    ((sp[0] + 0.5) as usize, (sp[1] + 0.5) as usize)
+}
+
+/// Catmull-Rom weights (a = −0.5), as the kernel's `cubic`.
+fn cubic_weights(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2]
+}
+
+fn lanczos3(x: f32) -> f32 {
+    if x.abs() >= 3.0 {
+        return 0.0;
+    }
+    let sinc = |x: f32| {
+        if x.abs() < 1e-6 {
+            1.0
+        } else {
+            let px = std::f32::consts::PI * x;
+            px.sin() / px
+        }
+    };
+    sinc(x) * sinc(x / 3.0)
+}
+
+/// The native CPU correction (issue 18) of an interleaved image of `channels` (1–4) channels:
+/// every output pixel sampled at its source in `map` with the plan's filter, the kernel's
+/// formulas in f32 on the raw values (8-bit bilinear in fixed point instead: the map's taps, made
+/// once, with 12-bit weights, as OpenCV's remap does), rows in parallel; a pixel without a source
+/// is 0 in every channel, as the kernel's. Within one grey level of the kernel (which works on
+/// values scaled to [0, 1] and may round differently), tested against it on lavapipe.
+pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
+    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
+    if !(1..=4).contains(&channels) || data.len() != iw * ih * channels || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
+        return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels, and the map the plan's" });
+    }
+    let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
+    // One loop per channel count and filter, so that each is compiled for its own case.
+    match channels {
+        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, &mut out),
+        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, &mut out),
+        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out),
+        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out),
+    }
+    Ok(out)
+}
+
+/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row.
+fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T]) {
+    use rayon::prelude::*;
+    let texel = |x: i32, y: i32, k: usize| -> f32 {
+        let xc = x.clamp(0, iw as i32 - 1) as usize;
+        let yc = y.clamp(0, ih as i32 - 1) as usize;
+        data[(yc * iw + xc) * C + k].to_f32()
+    };
+    let stride = iw * C;
+    let mix = |p: f32, q: f32, w: f32| p * (1.0 - w) + q * w;
+    let edge = |px: &mut [T], sp: &[f32; 2]| {
+        let (x0, y0) = (sp[0] as i32, sp[1] as i32);
+        let t = [sp[0] - x0 as f32, sp[1] - y0 as f32];
+        for (k, v) in px.iter_mut().enumerate() {
+            let (a, b, c, d) = (texel(x0, y0, k), texel(x0 + 1, y0, k), texel(x0, y0 + 1, k), texel(x0 + 1, y0 + 1, k));
+            *v = T::from_f32(mix(mix(a, b, t[0]), mix(c, d, t[0]), t[1]));
+        }
+    };
+    // (The tables are made only for the filter and depth that use them.)
+    let picks = if filter == Interpolation::Nearest { map.picks() } else { None };
+    if let Some(picks) = picks {
+        // Nearest: a gather of the picked pixels, made once per map.
+        let width = map.width.max(1);
+        out.par_chunks_mut(width * C).zip(picks.par_chunks(width)).for_each(|(row, picks)| {
+            for (px, &pick) in row.chunks_exact_mut(C).zip(picks) {
+                if pick != Tap::NONE {
+                    let base = pick as usize * C;
+                    px.copy_from_slice(&data[base..base + C]);
+                }
+            }
+        });
+        return;
+    }
+    let taps = if filter == Interpolation::Bilinear && T::FIXED_POINT { map.taps() } else { None };
+    if let Some(taps) = taps {
+        // 8 bits: the fixed-point taps, no float in the loop (within one level of the floats).
+        // 255 · 2^24 + 2^23 < 2^32: the sums of 12-bit weights fit a u32.
+        let (bits, one, half) = (Tap::BITS, 1u32 << Tap::BITS, 1u32 << (2 * Tap::BITS - 1));
+        let width = map.width.max(1);
+        out.par_chunks_mut(width * C).zip(taps.par_chunks(width)).zip(map.source.par_chunks(width)).for_each(|((row, taps), sources)| {
+            for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
+                match tap.offset {
+                    Tap::NONE => {}
+                    Tap::EDGE => edge(px, sp),
+                    offset => {
+                        let base = offset as usize * C;
+                        let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
+                        let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
+                        let (vx, vy) = (one - wx, one - wy);
+                        for k in 0..C {
+                            let (a, b) = (top[k].to_u32(), top[C + k].to_u32());
+                            let (c, d) = (bottom[k].to_u32(), bottom[C + k].to_u32());
+                            let (upper, lower) = (a * vx + b * wx, c * vx + d * wx);
+                            px[k] = T::from_u32((upper * vy + lower * wy + half) >> (2 * bits));
+                        }
+                    }
+                }
+            }
+        });
+        return;
+    }
+    out.par_chunks_mut((map.width * C).max(1)).zip(map.source.par_chunks(map.width.max(1))).for_each(|(row, sources)| {
+        let pixels = row.chunks_exact_mut(C).zip(sources).filter(|(_, sp)| !sp[0].is_nan());
+        // A source is never negative (`SourceMap`): truncation is the floor.
+        let split = |sp: &[f32; 2]| {
+            let (x0, y0) = (sp[0] as i32, sp[1] as i32);
+            (x0, y0, [sp[0] - x0 as f32, sp[1] - y0 as f32])
+        };
+        match filter {
+            Interpolation::Bilinear => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
+                    if (x0 as usize) + 1 < iw && (y0 as usize) + 1 < ih {
+                        // The whole 2×2 neighbourhood inside: no clamping.
+                        let base = y0 as usize * stride + x0 as usize * C;
+                        let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
+                        for k in 0..C {
+                            let upper = mix(top[k].to_f32(), top[C + k].to_f32(), t[0]);
+                            let lower = mix(bottom[k].to_f32(), bottom[C + k].to_f32(), t[0]);
+                            px[k] = T::from_f32(mix(upper, lower, t[1]));
+                        }
+                    } else {
+                        edge(px, sp);
+                    }
+                }
+            }
+            Interpolation::Nearest => {
+                for (px, sp) in pixels {
+                    let (x, y) = nearest(*sp);
+                    let base = y * stride + x * C;
+                    px.copy_from_slice(&data[base..base + C]);
+                }
+            }
+            Interpolation::Bicubic => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
+                    let (wx, wy) = (cubic_weights(t[0]), cubic_weights(t[1]));
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0;
+                        for (j, wyj) in wy.iter().enumerate() {
+                            let mut r = 0.0;
+                            for (i, wxi) in wx.iter().enumerate() {
+                                r += wxi * texel(x0 - 1 + i as i32, y0 - 1 + j as i32, k);
+                            }
+                            acc += wyj * r;
+                        }
+                        *v = T::from_f32(acc);
+                    }
+                }
+            }
+            Interpolation::Lanczos3 => {
+                for (px, sp) in pixels {
+                    let (x0, y0, t) = split(sp);
+                    let wx: [f32; 6] = std::array::from_fn(|i| lanczos3(i as f32 - 2.0 - t[0]));
+                    let wy: [f32; 6] = std::array::from_fn(|j| lanczos3(j as f32 - 2.0 - t[1]));
+                    for (k, v) in px.iter_mut().enumerate() {
+                        let (mut acc, mut wsum) = (0.0, 0.0);
+                        for (j, wyj) in wy.iter().enumerate() {
+                            for (i, wxi) in wx.iter().enumerate() {
+                                let w = wyj * wxi;
+                                acc += w * texel(x0 + i as i32 - 2, y0 + j as i32 - 2, k);
+                                wsum += w;
+                            }
+                        }
+                        *v = T::from_f32(acc / wsum);
+                    }
+                }
+            }
+        }
+    });
+}
