@@ -109,10 +109,7 @@ def board_sigma(cam, est, cov, far, s):
         minus[a] -= h
         d = (ModelMap(est.kind, *plus).undistort(pts) - ModelMap(est.kind, *minus).undistort(pts)) / (2 * h)
         # The scale and shift explaining d over the board area: d ~ s' base + t'.
-        b, dd = base[:-1], d[:-1]
-        cb = b - b.mean(0)
-        s_a = float((cb * (dd - dd.mean(0))).sum() / (cb * cb).sum())
-        t_a = dd.mean(0) - s_a * b.mean(0)
+        s_a, t_a, _ = align(base[:-1], d[:-1])
         aligned.append(d[-1] - (s_a * base[-1] + t_a))
     A = np.array(aligned)
     var = float(np.einsum("ab,ai,bi->", cov, A, A))
