@@ -143,6 +143,15 @@ pub trait Sample: Copy + Default + Send + Sync {
     fn to_f32(self) -> f32;
     /// `v` rounded and clamped to the range.
     fn from_f32(v: f32) -> Self;
+    /// The samples as bytes where they are bytes (8 bits: the vector path of the fixed-point
+    /// bilinear), `None` otherwise.
+    fn as_bytes(_data: &[Self]) -> Option<&[u8]> {
+        None
+    }
+    /// [`as_bytes`](Self::as_bytes) for the output.
+    fn as_bytes_mut(_data: &mut [Self]) -> Option<&mut [u8]> {
+        None
+    }
 }
 
 impl Sample for u8 {
@@ -165,6 +174,12 @@ impl Sample for u8 {
         // Half up (the kernel rounds half to even: the two differ only on exact halves); a
         // float-to-int cast, no call to libm.
         (v.clamp(0.0, 255.0) + 0.5) as u8
+    }
+    fn as_bytes(data: &[Self]) -> Option<&[u8]> {
+        Some(data)
+    }
+    fn as_bytes_mut(data: &mut [Self]) -> Option<&mut [u8]> {
+        Some(data)
     }
 }
 
@@ -234,16 +249,18 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
     let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
     // One loop per channel count and filter, so that each is compiled for its own case.
     match channels {
-        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, &mut out),
-        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, &mut out),
-        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out),
-        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out),
+        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, &mut out, true),
+        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, &mut out, true),
+        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out, true),
+        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out, true),
     }
     Ok(out)
 }
 
-/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row.
-fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T]) {
+/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row; `vector`:
+/// the vector path of the 8-bit bilinear where the CPU has it (the tests compare it with the
+/// scalar loop).
+fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T], vector: bool) {
     use rayon::prelude::*;
     let texel = |x: i32, y: i32, k: usize| -> f32 {
         let xc = x.clamp(0, iw as i32 - 1) as usize;
@@ -281,23 +298,38 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
         // 255 · 2^24 + 2^23 < 2^32: the sums of 12-bit weights fit a u32.
         let (bits, one, half) = (Tap::BITS, 1u32 << Tap::BITS, 1u32 << (2 * Tap::BITS - 1));
         let width = map.width.max(1);
+        let pixel = |px: &mut [T], tap: &Tap, sp: &[f32; 2]| match tap.offset {
+            Tap::NONE => {}
+            Tap::EDGE => edge(px, sp),
+            offset => {
+                let base = offset as usize * C;
+                let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
+                let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
+                let (vx, vy) = (one - wx, one - wy);
+                for k in 0..C {
+                    let (a, b) = (top[k].to_u32(), top[C + k].to_u32());
+                    let (c, d) = (bottom[k].to_u32(), bottom[C + k].to_u32());
+                    let (upper, lower) = (a * vx + b * wx, c * vx + d * wx);
+                    px[k] = T::from_u32((upper * vy + lower * wy + half) >> (2 * bits));
+                }
+            }
+        };
         out.par_chunks_mut(width * C).zip(taps.par_chunks(width)).zip(map.source.par_chunks(width)).for_each(|((row, taps), sources)| {
-            for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
-                match tap.offset {
-                    Tap::NONE => {}
-                    Tap::EDGE => edge(px, sp),
-                    offset => {
-                        let base = offset as usize * C;
-                        let (top, bottom) = (&data[base..base + 2 * C], &data[base + stride..base + stride + 2 * C]);
-                        let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
-                        let (vx, vy) = (one - wx, one - wy);
-                        for k in 0..C {
-                            let (a, b) = (top[k].to_u32(), top[C + k].to_u32());
-                            let (c, d) = (bottom[k].to_u32(), bottom[C + k].to_u32());
-                            let (upper, lower) = (a * vx + b * wx, c * vx + d * wx);
-                            px[k] = T::from_u32((upper * vy + lower * wy + half) >> (2 * bits));
-                        }
+            // The same integers in SSE4.1 vectors where the CPU has them; the pixels they leave
+            // (no source, over the edge, at the end of the input) by the scalar code.
+            let vectorised = match (vector, T::as_bytes(data), T::as_bytes_mut(row)) {
+                (true, Some(bytes), Some(out)) => bilinear_row_vector::<C>(out, taps, bytes, stride),
+                _ => false,
+            };
+            if vectorised {
+                for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
+                    if tap.offset >= Tap::EDGE || tap.offset as usize * C + stride + 8 > data.len() {
+                        pixel(px, tap, sp);
                     }
+                }
+            } else {
+                for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
+                    pixel(px, tap, sp);
                 }
             }
         });
@@ -372,4 +404,105 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
             }
         }
     });
+}
+
+/// One row of the 8-bit fixed-point bilinear in SSE4.1 vectors, the scalar loop's integers
+/// exactly: a pixel's channels in four 32-bit lanes, the upper and lower rows' a·(1 − wx) + b·wx
+/// as one `pmaddwd` each, then (upper·(1 − wy) + lower·wy + ½) >> 24. Fills the pixels whose 2×2
+/// neighbourhood is inside the input and whose eight bytes from each of its rows can be read;
+/// returns false (and fills nothing) where the CPU lacks the instructions.
+fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("ssse3") {
+        // SAFETY: the CPU has the instructions the function is compiled with; every read is of 8
+        // bytes at an offset checked against the input's length.
+        unsafe { bilinear_row_sse41::<C>(row, taps, data, stride) };
+        return true;
+    }
+    let _ = (row, taps, data, stride);
+    false
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "ssse3,sse4.1")]
+unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) {
+    use std::arch::x86_64::*;
+    // Bytes [a0 … aC−1 b0 … bC−1] of one input row to 16-bit pairs (a_k, b_k), k < C.
+    let mut mask = [-128i8; 16];
+    for k in 0..C {
+        mask[4 * k] = k as i8;
+        mask[4 * k + 2] = (C + k) as i8;
+    }
+    let mask = _mm_loadu_si128(mask.as_ptr().cast());
+    let half = _mm_set1_epi32(1 << (2 * Tap::BITS - 1));
+    let one = 1u32 << Tap::BITS;
+    let zero = _mm_setzero_si128();
+    for (px, tap) in row.chunks_exact_mut(C).zip(taps) {
+        if tap.offset >= Tap::EDGE {
+            continue;
+        }
+        let base = tap.offset as usize * C;
+        if base + stride + 8 > data.len() {
+            continue;
+        }
+        let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
+        let weights = _mm_set1_epi32(((wx << 16) | (one - wx)) as i32);
+        let top = _mm_shuffle_epi8(_mm_loadl_epi64(data.as_ptr().add(base).cast()), mask);
+        let bottom = _mm_shuffle_epi8(_mm_loadl_epi64(data.as_ptr().add(base + stride).cast()), mask);
+        let upper = _mm_madd_epi16(top, weights);
+        let lower = _mm_madd_epi16(bottom, weights);
+        let sum = _mm_add_epi32(_mm_add_epi32(_mm_mullo_epi32(upper, _mm_set1_epi32((one - wy) as i32)), _mm_mullo_epi32(lower, _mm_set1_epi32(wy as i32))), half);
+        let v = _mm_srli_epi32(sum, 2 * Tap::BITS as i32);
+        let bytes = _mm_packus_epi16(_mm_packus_epi32(v, zero), zero);
+        let word = (_mm_cvtsi128_si32(bytes) as u32).to_le_bytes();
+        px.copy_from_slice(&word[..C]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{DistortionModel, ModelKind};
+    use crate::params::{CorrectParams, Framing};
+
+    /// The vector path of the 8-bit bilinear gives the scalar loop's bytes exactly, for 1 to 4
+    /// channels and every framing, on an odd-sized input whose last rows and columns (where the
+    /// vector path may not read eight bytes) and unmapped or edge pixels are all present.
+    #[test]
+    fn the_vector_bilinear_equals_the_scalar_loop() {
+        let (w, h) = (97u32, 61u32);
+        #[cfg(target_arch = "x86_64")]
+        assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4), "the test machine runs the vector path");
+        let mut seed = 7u64;
+        let mut byte = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 24) as u8
+        };
+        for (p1, p2) in [(0.6, 0.1), (-0.2, 0.0), (2.5, 0.4)] {
+            let model = DistortionModel::from_normalized(ModelKind::Division, p1, p2, 50.3, 29.1, w, h);
+            for framing in [Framing::Same, Framing::Authors, Framing::Fit] {
+                let mut params = CorrectParams::default();
+                params.framing = framing;
+                let plan = RemapPlan::new(&model, w, h, &params).unwrap();
+                let map = SourceMap::new(&plan).unwrap();
+                macro_rules! compare {
+                    ($c:literal) => {{
+                        let data: Vec<u8> = (0..(w * h) as usize * $c).map(|_| byte()).collect();
+                        let n = map.width * map.height * $c;
+                        let (mut fast, mut plain) = (vec![0u8; n], vec![0u8; n]);
+                        remap_rows::<u8, $c>(Interpolation::Bilinear, w as usize, h as usize, &map, &data, &mut fast, true);
+                        remap_rows::<u8, $c>(Interpolation::Bilinear, w as usize, h as usize, &map, &data, &mut plain, false);
+                        assert!(plain.iter().any(|&v| v != 0));
+                        assert_eq!(fast, plain, "{} channels, p1 {p1}, {framing:?}", $c);
+                    }};
+                }
+                compare!(1);
+                compare!(2);
+                compare!(3);
+                compare!(4);
+            }
+        }
+    }
 }
