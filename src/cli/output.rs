@@ -5,27 +5,28 @@ use image::{DynamicImage, ImageFormat};
 use std::path::{Path, PathBuf};
 
 /// The image in a colour type `format` can store: JPEG 8-bit without alpha, WebP and BMP 8-bit,
-/// PNG and TIFF as they are (float images as 16-bit PNG).
-fn storable(img: &DynamicImage, format: ImageFormat) -> DynamicImage {
+/// PNG and TIFF as they are (float images as 16-bit PNG); borrowed where it needs no conversion.
+fn storable(img: &DynamicImage, format: ImageFormat) -> std::borrow::Cow<'_, DynamicImage> {
+    use std::borrow::Cow::{Borrowed, Owned};
     use DynamicImage as D;
-    match format {
+    Owned(match format {
         ImageFormat::Jpeg => match img {
-            D::ImageLuma8(_) | D::ImageRgb8(_) => img.clone(),
+            D::ImageLuma8(_) | D::ImageRgb8(_) => return Borrowed(img),
             D::ImageLuma16(_) | D::ImageLumaA8(_) | D::ImageLumaA16(_) => D::ImageLuma8(img.to_luma8()),
             _ => D::ImageRgb8(img.to_rgb8()),
         },
         ImageFormat::WebP | ImageFormat::Bmp => match img {
             D::ImageRgba16(_) | D::ImageLumaA16(_) | D::ImageLumaA8(_) | D::ImageRgba32F(_) => D::ImageRgba8(img.to_rgba8()),
             D::ImageLuma8(_) if format == ImageFormat::WebP => D::ImageRgb8(img.to_rgb8()),
-            D::ImageLuma8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => img.clone(),
+            D::ImageLuma8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => return Borrowed(img),
             _ => D::ImageRgb8(img.to_rgb8()),
         },
         _ => match img {
             D::ImageRgb32F(_) => D::ImageRgb16(img.to_rgb16()),
             D::ImageRgba32F(_) => D::ImageRgba16(img.to_rgba16()),
-            _ => img.clone(),
+            _ => return Borrowed(img),
         },
-    }
+    })
 }
 
 /// Encode an image in `format` (JPEG at `quality`), with the ICC profile and EXIF block where
