@@ -317,14 +317,16 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
         out.par_chunks_mut(width * C).zip(taps.par_chunks(width)).zip(map.source.par_chunks(width)).for_each(|((row, taps), sources)| {
             // The same integers in SSE4.1 vectors where the CPU has them; the pixels they leave
             // (no source, over the edge, at the end of the input) by the scalar code.
-            let vectorised = match (vector, T::as_bytes(data), T::as_bytes_mut(row)) {
+            let left = match (vector, T::as_bytes(data), T::as_bytes_mut(row)) {
                 (true, Some(bytes), Some(out)) => bilinear_row_vector::<C>(out, taps, bytes, stride),
-                _ => false,
+                _ => None,
             };
-            if vectorised {
-                for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
-                    if tap.offset >= Tap::EDGE || tap.offset as usize * C + stride + 8 > data.len() {
-                        pixel(px, tap, sp);
+            if let Some(left) = left {
+                if left {
+                    for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
+                        if tap.offset == Tap::EDGE || (tap.offset != Tap::NONE && tap.offset as usize * C + stride + 8 > data.len()) {
+                            pixel(px, tap, sp);
+                        }
                     }
                 }
             } else {
@@ -409,23 +411,23 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
 /// One row of the 8-bit fixed-point bilinear in SSE4.1 vectors, the scalar loop's integers
 /// exactly: a pixel's channels in four 32-bit lanes, the upper and lower rows' a·(1 − wx) + b·wx
 /// as one `pmaddwd` each, then (upper·(1 − wy) + lower·wy + ½) >> 24. Fills the pixels whose 2×2
-/// neighbourhood is inside the input and whose eight bytes from each of its rows can be read;
-/// returns false (and fills nothing) where the CPU lacks the instructions.
-fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
+/// neighbourhood is inside the input and whose eight bytes from each of its rows can be read,
+/// and says whether it left any pixel with a source to the scalar code (over the edge, or at the
+/// input's end); `None` (nothing filled) where the CPU lacks the instructions.
+fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> Option<bool> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("ssse3") {
         // SAFETY: the CPU has the instructions the function is compiled with; every read is of 8
         // bytes at an offset checked against the input's length.
-        unsafe { bilinear_row_sse41::<C>(row, taps, data, stride) };
-        return true;
+        return Some(unsafe { bilinear_row_sse41::<C>(row, taps, data, stride) });
     }
     let _ = (row, taps, data, stride);
-    false
+    None
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "ssse3,sse4.1")]
-unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) {
+unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
     use std::arch::x86_64::*;
     // Bytes [a0 … aC−1 b0 … bC−1] of one input row to 16-bit pairs (a_k, b_k), k < C.
     let mut mask = [-128i8; 16];
@@ -437,12 +439,15 @@ unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data:
     let half = _mm_set1_epi32(1 << (2 * Tap::BITS - 1));
     let one = 1u32 << Tap::BITS;
     let zero = _mm_setzero_si128();
+    let mut left = false;
     for (px, tap) in row.chunks_exact_mut(C).zip(taps) {
         if tap.offset >= Tap::EDGE {
+            left |= tap.offset == Tap::EDGE;
             continue;
         }
         let base = tap.offset as usize * C;
         if base + stride + 8 > data.len() {
+            left = true;
             continue;
         }
         let (wx, wy) = (u32::from(tap.wx), u32::from(tap.wy));
@@ -457,6 +462,7 @@ unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data:
         let word = (_mm_cvtsi128_si32(bytes) as u32).to_le_bytes();
         px.copy_from_slice(&word[..C]);
     }
+    left
 }
 
 #[cfg(test)]
@@ -472,7 +478,7 @@ mod tests {
     fn the_vector_bilinear_equals_the_scalar_loop() {
         let (w, h) = (97u32, 61u32);
         #[cfg(target_arch = "x86_64")]
-        assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4), "the test machine runs the vector path");
+        assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4).is_some(), "the test machine runs the vector path");
         let mut seed = 7u64;
         let mut byte = || {
             seed ^= seed << 13;
@@ -480,6 +486,7 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 24) as u8
         };
+        let (mut edges, mut ends) = (0, 0);
         for (p1, p2) in [(0.6, 0.1), (-0.2, 0.0), (2.5, 0.4)] {
             let model = DistortionModel::from_normalized(ModelKind::Division, p1, p2, 50.3, 29.1, w, h);
             for framing in [Framing::Same, Framing::Authors, Framing::Fit] {
@@ -502,7 +509,39 @@ mod tests {
                 compare!(2);
                 compare!(3);
                 compare!(4);
+                let taps = map.taps().unwrap();
+                edges += taps.iter().filter(|t| t.offset == Tap::EDGE).count();
+                ends += taps.iter().filter(|t| t.offset < Tap::EDGE && t.offset as usize + w as usize + 8 > (w * h) as usize).count();
             }
         }
+        // And a map of random sources, some without a source and some on the last row or column
+        // (a neighbourhood over the edge, which the float code samples).
+        let (iw, ih, ow, oh) = (37usize, 23usize, 41usize, 29usize);
+        let mut unit = || f32::from(byte()) / 255.0;
+        let source: Vec<[f32; 2]> = (0..ow * oh)
+            .map(|i| match i % 10 {
+                0 => [f32::NAN; 2],
+                1 => [(iw - 1) as f32, unit() * (ih - 1) as f32],
+                2 => [unit() * (iw - 1) as f32, (ih - 1) as f32],
+                _ => [unit() * (iw - 1) as f32, unit() * (ih - 1) as f32],
+            })
+            .collect();
+        let map = SourceMap { width: ow, height: oh, source, in_size: (iw, ih), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() };
+        for c in 1..=4usize {
+            let data: Vec<u8> = (0..iw * ih * c).map(|_| byte()).collect();
+            let (mut fast, mut plain) = (vec![0u8; ow * oh * c], vec![0u8; ow * oh * c]);
+            match c {
+                1 => (remap_rows::<u8, 1>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 1>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
+                2 => (remap_rows::<u8, 2>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 2>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
+                3 => (remap_rows::<u8, 3>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 3>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
+                _ => (remap_rows::<u8, 4>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 4>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
+            };
+            assert_eq!(fast, plain, "random sources, {c} channels");
+        }
+        let taps = map.taps().unwrap();
+        edges += taps.iter().filter(|t| t.offset == Tap::EDGE).count();
+        // The scalar code's share was exercised: pixels over the edge, and pixels near the end of
+        // the input (for one channel, where eight bytes cannot be read from the lower row).
+        assert!(edges > 0 && ends > 0, "{edges} edge and {ends} end pixels");
     }
 }
