@@ -40,10 +40,10 @@ fn stages(c: &mut Criterion) {
     let filter = RecursiveGaussian::new(p.edges.gaussian_sigma_px, p.edges.gaussian_iterations());
     let mut g = c.benchmark_group("stages");
     g.sample_size(20);
-    g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
+    g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().unwrap().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
     // The native CPU path (what a CPU adapter takes by default), bit for bit the CPU twins.
     g.bench_function("gradient_native", |b| b.iter(|| edges::smooth_gradient(black_box(&grey.data), w as usize, h as usize, &filter)));
-    let grad = corrector.edge_kernels().run(corrector.context(), &grey.data, w, h, &filter, false).unwrap();
+    let grad = corrector.edge_kernels().unwrap().run(corrector.context(), &grey.data, w, h, &filter, false).unwrap();
     g.bench_function("canny", |b| b.iter(|| edges::canny(black_box(&grad.gx), &grad.gy, w as usize, h as usize, &p.edges)));
     let raw = edges::canny(&grad.gx, &grad.gy, w as usize, h as usize, &p.edges);
     g.bench_function("cleaning", |b| {
@@ -60,12 +60,12 @@ fn stages(c: &mut Criterion) {
     let slices = p.hough.slices();
     let first_call = HoughCall { initial: id, kind: ModelKind::Division, slices: &slices, params: &p.hough, width: w, height: h };
     let cpu = CpuVoter::default();
-    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
+    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter().unwrap() as &dyn HoughVoter)] {
         g.bench_function(BenchmarkId::new("hough_first_31_slices", name), |b| b.iter(|| hough::hough(&cleaned.points, &first_call, voter).unwrap()));
     }
     let first = hough::hough(&cleaned.points, &first_call, &cpu).unwrap();
     let model = first.slice_model;
-    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter() as &dyn HoughVoter)] {
+    for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter().unwrap() as &dyn HoughVoter)] {
         g.bench_function(BenchmarkId::new("hough_one_slice", name), |b| {
             b.iter(|| hough::hough(&cleaned.points, &HoughCall { initial: model, slices: &[0.0], ..first_call }, voter).unwrap())
         });

@@ -1,8 +1,10 @@
 //! The façade of the whole method (Alg. 1): [`Corrector`] owns (or borrows) the device and the
-//! pipelines, built and warmed up once, and runs stage 1 (edges, on the device), stages 2–3
+//! pipelines, built and warmed up once (on a CPU adapter, whose stages run natively, at their
+//! first use), and runs stage 1 (edges, on the device), stages 2–3
 //! ([`crate::estimate`], on the CPU over a [`HoughVoter`]) and stage 4 (the remap, on the device)
 //! for as many images as you like.
 
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use image::DynamicImage;
@@ -44,9 +46,12 @@ pub use crate::edges::MIN_SIDE;
 #[derive(Debug)]
 pub struct Corrector {
     ctx: GpuContext,
-    edges: EdgeKernels,
-    hough: GpuHough,
-    remap: RemapKernels,
+    // The kernels, built at construction on a GPU and at their first use on a CPU adapter,
+    // where every stage runs natively unless told otherwise (a cold Mesa shader cache costs
+    // llvmpipe most of a second to compile them).
+    edges: OnceLock<EdgeKernels>,
+    hough: OnceLock<GpuHough>,
+    remap: OnceLock<RemapKernels>,
     voter: VoterChoice,
     remap_choice: RemapChoice,
     gradient_choice: GradientChoice,
@@ -124,21 +129,31 @@ impl Corrector {
     }
 
     /// Build the pipelines on an existing context, and run each once on a tiny input so that
-    /// drivers which compile at the first dispatch (llvmpipe) do it now rather than on the first
-    /// image.
+    /// drivers which compile at the first dispatch do it now rather than on the first image. On
+    /// a CPU adapter (lavapipe, llvmpipe), where every stage runs natively by default, they are
+    /// built at their first use instead (choosing a GPU stage with [`with_voter`](Self::with_voter)
+    /// builds and warms the Hough kernels then; the others are built by the first image that
+    /// needs them, which reports an error in building them).
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
         let c = Corrector {
-            edges: EdgeKernels::new(&ctx)?,
-            hough: GpuHough::new(&ctx, 0)?,
-            remap: RemapKernels::new(&ctx)?,
+            edges: OnceLock::new(),
+            hough: OnceLock::new(),
+            remap: OnceLock::new(),
             voter: VoterChoice::Auto,
             remap_choice: RemapChoice::Auto,
             gradient_choice: GradientChoice::Auto,
             source_maps: std::sync::Mutex::new(Vec::new()),
             ctx,
         };
-        c.warm_up(false)?;
+        if !c.ctx.is_cpu() {
+            c.warm_up(false)?;
+        }
         Ok(c)
+    }
+
+    /// Whether the kernels of the edges, the Hough transform and the remap are built yet.
+    pub fn kernels_built(&self) -> [bool; 3] {
+        [self.edges.get().is_some(), self.hough.get().is_some(), self.remap.get().is_some()]
     }
 
     /// Choose where the Hough transform votes (default [`VoterChoice::Auto`]). Choosing the GPU
@@ -238,26 +253,27 @@ impl Corrector {
     pub fn warm_up(&self, hough: bool) -> Result<()> {
         let (w, h) = (16u32, 16u32);
         let filter = RecursiveGaussian::new(2.0, 4);
-        self.edges.run(&self.ctx, &vec![0.0; (w * h) as usize], w, h, &filter, false)?;
+        self.edge_kernels()?.run(&self.ctx, &vec![0.0; (w * h) as usize], w, h, &filter, false)?;
         let plan = RemapPlan::new(&DistortionModel::identity(crate::ModelKind::Division, 7.5, 7.5), w, h, &CorrectParams::default())?;
-        self.remap.remap_rgba(&plan, &vec![0u8; (w * h * 4) as usize])?;
-        self.remap.remap_rgba(&plan, &vec![0u16; (w * h * 4) as usize])?;
+        self.remap_kernels()?.remap_rgba(&plan, &vec![0u8; (w * h * 4) as usize])?;
+        self.remap_kernels()?.remap_rgba(&plan, &vec![0u16; (w * h * 4) as usize])?;
         if hough || (self.voter == VoterChoice::Auto && !self.ctx.is_cpu()) || self.voter == VoterChoice::Gpu {
             let grid = hough::HoughGrid::new(&crate::HoughParams::default(), 20.0);
             let p = hough::VotePoint { x: 1.0, y: 2.0, angle: 3, _pad: 0 };
-            self.hough.vote(&grid, &[vec![p; 4]], 0)?;
+            self.hough_voter()?.vote(&grid, &[vec![p; 4]], 0)?;
         }
         Ok(())
     }
 
-    /// The voter that [`estimate`](Self::estimate) uses.
-    pub fn voter(&self) -> &dyn HoughVoter {
-        match self.voter {
-            VoterChoice::Gpu => &self.hough,
+    /// The voter that [`estimate`](Self::estimate) uses (building the GPU kernels if they are
+    /// not built yet).
+    pub fn voter(&self) -> Result<&dyn HoughVoter> {
+        Ok(match self.voter {
+            VoterChoice::Gpu => self.hough_voter()?,
             VoterChoice::Cpu => &CPU_VOTER,
             VoterChoice::Auto if self.ctx.is_cpu() => &CPU_VOTER,
-            VoterChoice::Auto => &self.hough,
-        }
+            VoterChoice::Auto => self.hough_voter()?,
+        })
     }
 
     /// The device context.
@@ -265,19 +281,20 @@ impl Corrector {
         &self.ctx
     }
 
-    /// The Hough voter (for benches and tests).
-    pub fn hough_voter(&self) -> &GpuHough {
-        &self.hough
+    /// The GPU Hough voter (for benches and tests), built at the first call on a CPU adapter.
+    pub fn hough_voter(&self) -> Result<&GpuHough> {
+        built(&self.hough, || GpuHough::new(&self.ctx, 0))
     }
 
-    /// The edge kernels (for benches and tests).
-    pub fn edge_kernels(&self) -> &EdgeKernels {
-        &self.edges
+    /// The edge kernels (for benches and tests), built at the first call on a CPU adapter.
+    pub fn edge_kernels(&self) -> Result<&EdgeKernels> {
+        built(&self.edges, || EdgeKernels::new(&self.ctx))
     }
 
-    /// The remap kernels (for benches, tests and texture-to-texture correction).
-    pub fn remap_kernels(&self) -> &RemapKernels {
-        &self.remap
+    /// The remap kernels (for benches, tests and texture-to-texture correction), built at the
+    /// first call on a CPU adapter.
+    pub fn remap_kernels(&self) -> Result<&RemapKernels> {
+        built(&self.remap, || RemapKernels::new(&self.ctx))
     }
 
     /// Stage 1: Canny and cleaning.
@@ -292,7 +309,7 @@ impl Corrector {
         let (gx, gy) = if self.native_gradient() {
             edges::smooth_gradient(&grey.data, w, h, &filter)
         } else {
-            let g = self.edges.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
+            let g = self.edge_kernels()?.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
             timings.gradient_gpu = g.gpu_time;
             (g.gx, g.gy)
         };
@@ -321,7 +338,7 @@ impl Corrector {
             })
             .collect::<Result<_>>()?;
         let refs: Vec<&Edges> = edges.iter().collect();
-        estimate_joint_from_edges(&refs, params, self.voter(), timings)
+        estimate_joint_from_edges(&refs, params, self.voter()?, timings)
     }
 
     /// Estimate from a grey image.
@@ -329,7 +346,7 @@ impl Corrector {
         params.validate()?;
         let mut timings = Timings::default();
         let edges = self.detect_edges(grey, params, &mut timings)?;
-        estimate_from_edges(&edges, params, self.voter(), timings)
+        estimate_from_edges(&edges, params, self.voter()?, timings)
     }
 
     /// Correct an image with a model (stage 4), keeping its colour type and bit depth.
@@ -394,7 +411,7 @@ impl Corrector {
         dst: &wgpu::TextureView,
         dst_format: wgpu::TextureFormat,
     ) -> Result<()> {
-        self.remap.encode(encoder, plan, src, src_format, dst, dst_format)
+        self.remap_kernels()?.encode(encoder, plan, src, src_format, dst, dst_format)
     }
 
     /// Correct an image with a plan made beforehand (to reuse it for many frames).
@@ -423,13 +440,13 @@ impl Corrector {
         );
         let (out, gpu) = if sixteen {
             let rgba = image.to_rgba16();
-            let (data, t) = self.remap.remap_rgba_timed(plan, rgba.as_raw())?;
+            let (data, t) = self.remap_kernels()?.remap_rgba_timed(plan, rgba.as_raw())?;
             let buf = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(ow, oh, data)
                 .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
             (DynamicImage::ImageRgba16(buf), t)
         } else {
             let rgba = image.to_rgba8();
-            let (data, t) = self.remap.remap_rgba_timed(plan, rgba.as_raw())?;
+            let (data, t) = self.remap_kernels()?.remap_rgba_timed(plan, rgba.as_raw())?;
             let buf = image::ImageBuffer::<image::Rgba<u8>, _>::from_raw(ow, oh, data)
                 .ok_or_else(|| Error::Gpu { stage: "remap", reason: "readback has the wrong size".into() })?;
             (DynamicImage::ImageRgba8(buf), t)
@@ -449,4 +466,14 @@ impl Corrector {
             gpu,
         ))
     }
+}
+
+/// The value of `cell`, made by `make` if it is not there yet. Two threads may both make it; the
+/// first one stored is kept (the same pipelines either way).
+fn built<'a, T>(cell: &'a OnceLock<T>, make: impl FnOnce() -> Result<T>) -> Result<&'a T> {
+    if let Some(v) = cell.get() {
+        return Ok(v);
+    }
+    let _ = cell.set(make()?);
+    cell.get().ok_or_else(|| Error::Gpu { stage: "pipelines", reason: "a pipeline was built but not kept".into() })
 }

@@ -30,7 +30,7 @@ fn gaussian_matches_cpu_twin() {
     for (w, h, sigma) in [(65usize, 33usize, 2.0), (130, 71, 1.0), (7, 300, 3.5)] {
         let img = random_image(w, h, 11 + w as u64);
         let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
-        let gpu_out = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, true).unwrap().gx;
+        let gpu_out = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, true).unwrap().gx;
         let mut cpu = img.clone();
         filter.apply(&mut cpu, w, h);
         let d = max_diff(&gpu_out, &cpu);
@@ -44,7 +44,7 @@ fn gradient_matches_cpu_twin() {
     for (w, h) in [(65usize, 33usize), (17, 129)] {
         let img = random_image(w, h, 5 + h as u64);
         let filter = RecursiveGaussian::new(2.0, 4);
-        let g = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let g = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
         let mut smooth = img.clone();
         filter.apply(&mut smooth, w, h);
         let (gx, gy) = gradient(&smooth, w, h);
@@ -61,7 +61,7 @@ fn native_gradient_matches_the_kernels() {
     for (w, h, sigma) in [(65usize, 33usize, 2.0), (131, 70, 1.5), (9, 200, 3.0)] {
         let img = random_image(w, h, 17 + w as u64);
         let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
-        let g = c.edge_kernels().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let g = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
         let (gx, gy) = straighten::edges::smooth_gradient(&img, w, h, &filter);
         assert!(max_diff(&g.gx, &gx) < 2e-3, "gx {w}x{h}");
         assert!(max_diff(&g.gy, &gy) < 2e-3, "gy {w}x{h}");
@@ -104,7 +104,7 @@ fn gpu_votes_equal_cpu_votes_exactly() {
     let pts = random_points(2001, 7, &grid, 300.0);
     // One chunk with every angle (its halo columns duplicate the seam), and small chunks.
     for max_cells in [grid.chunk_cells(grid.angle_cells), grid.chunk_cells(257)] {
-        let gpu_chunks = c.hough_voter().accumulators(&grid, &pts, max_cells).unwrap();
+        let gpu_chunks = c.hough_voter().unwrap().accumulators(&grid, &pts, max_cells).unwrap();
         for (chunk, acc) in gpu_chunks {
             let mut cpu = vec![0u32; grid.chunk_cells(chunk.angles) as usize];
             hough::vote_chunk(&grid, &pts, &chunk, &mut cpu);
@@ -129,7 +129,7 @@ fn candidates_agree_between_gpu_twin_and_gather() {
     let grid = HoughGrid::new(&HoughParams::default(), 250.0);
     let slices: Vec<Vec<VotePoint>> = (0..3).map(|s| random_points(1500, 100 + s, &grid, 250.0)).collect();
     let min = 3 * hough::VOTE_SCALE;
-    let from_gpu = c.hough_voter().vote(&grid, &slices, min).unwrap();
+    let from_gpu = c.hough_voter().unwrap().vote(&grid, &slices, min).unwrap();
     let from_gather = CpuVoter::default().vote(&grid, &slices, min).unwrap();
     assert_eq!(from_gpu, from_gather);
     // The literal twins: whole-slice vote, then the peak search.
@@ -161,7 +161,7 @@ fn gpu_remap_matches_cpu_twin() {
     ] {
         let m = DistortionModel::from_normalized(kind, p1, p2, 50.3, 28.7, w, h);
         let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = framing; p }).unwrap();
-        let gpu_out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+        let gpu_out = c.remap_kernels().unwrap().remap_rgba(&plan, &rgba).unwrap();
         let src: Vec<f32> = rgba.iter().map(|&v| f32::from(v) / 255.0).collect();
         let cpu = remap_cpu(&plan, &src, 4);
         let mut off = 0;
@@ -183,7 +183,7 @@ fn sixteen_bit_remap_keeps_every_bit() {
     let rgba: Vec<u16> = (0..w * h * 4).map(|_| (rng.next_u64() % 65536) as u16).collect();
     let m = DistortionModel::identity(ModelKind::Division, 20.0, 11.0);
     let plan = RemapPlan::new(&m, w, h, &{ let mut p = CorrectParams::default(); p.framing = Framing::Same; p }).unwrap();
-    let out = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+    let out = c.remap_kernels().unwrap().remap_rgba(&plan, &rgba).unwrap();
     assert_eq!(out, rgba);
 }
 
@@ -205,7 +205,7 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
             correct.interpolation = interpolation;
             correct.output_size = Some((61, 52));
             let plan = RemapPlan::new(&m, w, h, &correct).unwrap();
-            let k = c.remap_kernels();
+            let k = c.remap_kernels().unwrap();
             let b8 = k.remap_rgba_via(&plan, &rgba8, RemapIo::Buffers).unwrap().0;
             assert_eq!(b8.len(), 61 * 52 * 4);
             assert!(b8.iter().any(|&v| v != 0));
@@ -217,7 +217,7 @@ fn buffer_and_texture_remaps_agree_bit_for_bit() {
     }
     // Data of the wrong length is an error, not a panic.
     let plan = RemapPlan::new(&m, w, h, &CorrectParams::default()).unwrap();
-    assert!(c.remap_kernels().remap_rgba(&plan, &rgba8[..100]).is_err());
+    assert!(c.remap_kernels().unwrap().remap_rgba(&plan, &rgba8[..100]).is_err());
 }
 
 /// An `Rgba8Unorm` texture of `w`×`h` on `dev`.
@@ -279,7 +279,7 @@ fn texture_to_texture_matches_the_readback_path() {
     let rgba: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
     let m = DistortionModel::from_normalized(ModelKind::Division, 0.7, 0.1, 40.0, 30.0, w, h);
     let plan = RemapPlan::new(&m, w, h, &CorrectParams::default()).unwrap();
-    let via_cpu = c.remap_kernels().remap_rgba(&plan, &rgba).unwrap();
+    let via_cpu = c.remap_kernels().unwrap().remap_rgba(&plan, &rgba).unwrap();
     let src = rgba8_source(dev, queue, w, h, &rgba);
     let dst = rgba8_target(dev, w, h);
     let mut enc = dev.create_command_encoder(&Default::default());
@@ -331,7 +331,7 @@ fn a_ring_of_frames_reuses_its_bind_groups() {
         c.correct_texture(&mut enc, plan, &src_views[i], wgpu::TextureFormat::Rgba8Unorm, &dst_views[i], wgpu::TextureFormat::Rgba8Unorm).unwrap();
         queue.submit([enc.finish()]);
     };
-    let k = c.remap_kernels();
+    let k = c.remap_kernels().unwrap();
     let strong = RemapPlan::new(&DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 30.0, 22.0, w, h), w, h, &CorrectParams::default()).unwrap();
     let before = k.bind_groups_made();
     for f in 0..8 {
@@ -378,9 +378,9 @@ fn native_remap_is_within_one_level_of_the_kernel() {
                 let what = format!("{kind:?} {interpolation:?} {framing:?}");
                 let at_half = |v: f32| ((v + 0.5) - (v + 0.5).round()).abs() < 1e-3;
                 let tie: Vec<bool> = map.source.iter().map(|s| interpolation == Interpolation::Nearest && !s[0].is_nan() && (at_half(s[0]) || at_half(s[1]))).collect();
-                let k8 = c.remap_kernels().remap_rgba(&plan, &rgba8).unwrap();
+                let k8 = c.remap_kernels().unwrap().remap_rgba(&plan, &rgba8).unwrap();
                 let n8 = remap_native(&plan, &map, &rgba8, 4).unwrap();
-                let k16 = c.remap_kernels().remap_rgba(&plan, &rgba16).unwrap();
+                let k16 = c.remap_kernels().unwrap().remap_rgba(&plan, &rgba16).unwrap();
                 let n16 = remap_native(&plan, &map, &rgba16, 4).unwrap();
                 assert_eq!((n8.len(), n16.len()), (k8.len(), k16.len()), "{what}");
                 let mut differ = 0;
@@ -398,7 +398,7 @@ fn native_remap_is_within_one_level_of_the_kernel() {
                 // One channel: the kernel's first channel of a grey image spread to RGBA.
                 let grey: Vec<u8> = rgba8.chunks(4).map(|p| p[0]).collect();
                 let spread: Vec<u8> = grey.iter().flat_map(|&v| [v, v, v, v]).collect();
-                let kg = c.remap_kernels().remap_rgba(&plan, &spread).unwrap();
+                let kg = c.remap_kernels().unwrap().remap_rgba(&plan, &spread).unwrap();
                 let ng = remap_native(&plan, &map, &grey, 1).unwrap();
                 assert!(kg.chunks(4).zip(&ng).zip(&tie).all(|((k, n), t)| k[0].abs_diff(*n) <= 1 || *t), "{what}: one channel");
             }
@@ -428,4 +428,32 @@ fn the_corrector_takes_the_native_correction_on_a_cpu_adapter() {
     assert_eq!(a.color(), img.color());
     assert_eq!(a.color(), b.color());
     assert!(a.as_bytes().iter().zip(b.as_bytes()).all(|(x, y)| x.abs_diff(*y) <= 1));
+}
+
+#[test]
+fn the_kernels_are_built_where_they_are_used() {
+    // On a GPU every kernel is built and warmed up with the corrector. On a CPU adapter, where
+    // every stage runs natively by default, none is built until one is used (a cold shader cache
+    // costs llvmpipe most of a second): an estimate and a correction leave them unbuilt; the GPU
+    // remap builds the remap kernels alone and gives the kernel's correction; the GPU voter
+    // builds and warms every kernel.
+    let Some(shared) = gpu() else { return };
+    let c = straighten::Corrector::new().unwrap();
+    if !shared.context().is_cpu() {
+        assert_eq!(c.kernels_built(), [true; 3]);
+        return;
+    }
+    assert_eq!(c.kernels_built(), [false; 3]);
+    let img = crate::common::photo(11);
+    let est = c.estimate(&img, &straighten::EstimateParams::default()).unwrap();
+    let native = c.correct(&img, &est.model, &CorrectParams::default()).unwrap();
+    assert_eq!(c.kernels_built(), [false; 3]);
+    let k = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
+    assert_eq!(k.kernels_built(), [false; 3]);
+    let kernel = k.correct(&img, &est.model, &CorrectParams::default()).unwrap();
+    assert_eq!(k.kernels_built(), [false, false, true]);
+    assert!(native.as_bytes().iter().zip(kernel.as_bytes()).all(|(x, y)| x.abs_diff(*y) <= 1));
+    let v = straighten::Corrector::new().and_then(|c| c.with_voter(straighten::VoterChoice::Gpu)).unwrap();
+    assert_eq!(v.kernels_built(), [true; 3]);
+    assert_eq!(v.estimate(&img, &straighten::EstimateParams::default()).unwrap().model, est.model);
 }
