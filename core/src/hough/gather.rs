@@ -154,7 +154,6 @@ pub(super) fn has_fma() -> bool {
 /// within the window) to column `buf`.
 #[inline(always)]
 fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
-    let d = buf.len();
     let inv = 1.0 / grid.resolution as f32;
     let [c, s] = grid.trig[la as usize];
     // The first of the five cells of a vote, relative to the point's own cell.
@@ -165,21 +164,7 @@ fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint],
             let p: &VotePoint = $p;
             if let Some(w) = grid.weights8.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
                 let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
-                let start = round_to_cell(rho).wrapping_add(first);
-                // One bounds check (`start as u32` is huge for a negative start), and the five
-                // weights and three zeros added as one 8-lane vector.
-                if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(8)) {
-                    for j in 0..8 {
-                        cells[j] += w[j];
-                    }
-                } else {
-                    for (j, wj) in w[..5].iter().enumerate() {
-                        let q = start.wrapping_add(j as i32);
-                        if q >= 0 && (q as usize) < d {
-                            buf[q as usize] += wj;
-                        }
-                    }
-                }
+                add_vote(buf, round_to_cell(rho).wrapping_add(first), w);
             }
         }};
     }
@@ -190,7 +175,33 @@ fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint],
     let (b, rest) = rest.split_at(quarter);
     let (cc, rest) = rest.split_at(quarter);
     let (dd, tail) = rest.split_at(quarter);
-    for i in 0..quarter {
+    // Batches of K points of each stream in two phases: first the first cell and the weight row
+    // of each of the 4·K votes (no memory written, so the compiler vectorises it over the
+    // points), then the additions, the four streams in turn. The additions' loop then keeps its
+    // few values in registers (the one-phase loop spilled its constants to the stack): a quarter
+    // less time for the first Hough call on the example.
+    const K: usize = 16;
+    let mut starts = [0i32; 4 * K];
+    let mut rows = [0u32; 4 * K];
+    let batches = quarter / K;
+    for bi in 0..batches {
+        for (si, stream) in [a, b, cc, dd].iter().enumerate() {
+            let pts = &stream[bi * K..bi * K + K];
+            for (j, p) in pts.iter().enumerate() {
+                let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
+                starts[si * K + j] = round_to_cell(rho).wrapping_add(first);
+                rows[si * K + j] = (p.angle as i32 + base_angle).unsigned_abs();
+            }
+        }
+        for j in 0..K {
+            for si in 0..4 {
+                if let Some(w) = grid.weights8.get(rows[si * K + j] as usize) {
+                    add_vote(buf, starts[si * K + j], w);
+                }
+            }
+        }
+    }
+    for i in batches * K..quarter {
         vote!(&a[i]);
         vote!(&b[i]);
         vote!(&cc[i]);
@@ -198,6 +209,26 @@ fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint],
     }
     for p in tail {
         vote!(p);
+    }
+}
+
+/// One vote of [`fill_column`]: the five weights of `w` and three zeros added to the cells from
+/// `start` on, as one 8-lane addition where all eight are inside the column (one bounds check:
+/// `start as u32` is huge for a negative start), else cell by cell where they fall inside.
+#[inline(always)]
+fn add_vote(buf: &mut [u32], start: i32, w: &[u32; 8]) {
+    if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(8)) {
+        for j in 0..8 {
+            cells[j] += w[j];
+        }
+    } else {
+        let d = buf.len();
+        for (j, wj) in w[..5].iter().enumerate() {
+            let q = start.wrapping_add(j as i32);
+            if q >= 0 && (q as usize) < d {
+                buf[q as usize] += wj;
+            }
+        }
     }
 }
 
