@@ -324,7 +324,7 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
             if let Some(left) = left {
                 if left {
                     for ((px, tap), sp) in row.chunks_exact_mut(C).zip(taps).zip(sources) {
-                        if tap.offset == Tap::EDGE || (tap.offset != Tap::NONE && tap.offset as usize * C + stride + 8 > data.len()) {
+                        if tap.offset == Tap::EDGE || (tap.offset != Tap::NONE && !vector_reads(tap.offset as usize * C, stride, data.len())) {
                             pixel(px, tap, sp);
                         }
                     }
@@ -425,6 +425,13 @@ fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8]
     None
 }
 
+/// Whether the vector path can read eight bytes from each of the two input rows of a pixel whose
+/// neighbourhood starts at `base`, in an input of `len` bytes and rows of `stride`.
+#[inline]
+fn vector_reads(base: usize, stride: usize, len: usize) -> bool {
+    base + stride + 8 <= len
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "ssse3,sse4.1")]
 unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
@@ -446,7 +453,7 @@ unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data:
             continue;
         }
         let base = tap.offset as usize * C;
-        if base + stride + 8 > data.len() {
+        if !vector_reads(base, stride, data.len()) {
             left = true;
             continue;
         }
@@ -471,6 +478,23 @@ mod tests {
     use crate::model::{DistortionModel, ModelKind};
     use crate::params::{CorrectParams, Framing};
 
+    /// The 8-bit bilinear of `data` (`c` channels, `iw`×`ih`) at `map`'s sources, by the vector
+    /// path and by the scalar loop.
+    fn vector_and_scalar(c: usize, map: &SourceMap, data: &[u8], iw: usize, ih: usize) -> (Vec<u8>, Vec<u8>) {
+        fn run<const C: usize>(map: &SourceMap, data: &[u8], iw: usize, ih: usize, vector: bool) -> Vec<u8> {
+            let mut out = vec![0u8; map.width * map.height * C];
+            remap_rows::<u8, C>(Interpolation::Bilinear, iw, ih, map, data, &mut out, vector);
+            out
+        }
+        let both = |f: fn(&SourceMap, &[u8], usize, usize, bool) -> Vec<u8>| (f(map, data, iw, ih, true), f(map, data, iw, ih, false));
+        match c {
+            1 => both(run::<1>),
+            2 => both(run::<2>),
+            3 => both(run::<3>),
+            _ => both(run::<4>),
+        }
+    }
+
     /// The vector path of the 8-bit bilinear gives the scalar loop's bytes exactly, for 1 to 4
     /// channels and every framing, on an odd-sized input whose last rows and columns (where the
     /// vector path may not read eight bytes) and unmapped or edge pixels are all present.
@@ -494,21 +518,12 @@ mod tests {
                 params.framing = framing;
                 let plan = RemapPlan::new(&model, w, h, &params).unwrap();
                 let map = SourceMap::new(&plan).unwrap();
-                macro_rules! compare {
-                    ($c:literal) => {{
-                        let data: Vec<u8> = (0..(w * h) as usize * $c).map(|_| byte()).collect();
-                        let n = map.width * map.height * $c;
-                        let (mut fast, mut plain) = (vec![0u8; n], vec![0u8; n]);
-                        remap_rows::<u8, $c>(Interpolation::Bilinear, w as usize, h as usize, &map, &data, &mut fast, true);
-                        remap_rows::<u8, $c>(Interpolation::Bilinear, w as usize, h as usize, &map, &data, &mut plain, false);
-                        assert!(plain.iter().any(|&v| v != 0));
-                        assert_eq!(fast, plain, "{} channels, p1 {p1}, {framing:?}", $c);
-                    }};
+                for c in 1..=4usize {
+                    let data: Vec<u8> = (0..(w * h) as usize * c).map(|_| byte()).collect();
+                    let (fast, plain) = vector_and_scalar(c, &map, &data, w as usize, h as usize);
+                    assert!(plain.iter().any(|&v| v != 0));
+                    assert_eq!(fast, plain, "{c} channels, p1 {p1}, {framing:?}");
                 }
-                compare!(1);
-                compare!(2);
-                compare!(3);
-                compare!(4);
                 let taps = map.taps().unwrap();
                 edges += taps.iter().filter(|t| t.offset == Tap::EDGE).count();
                 ends += taps.iter().filter(|t| t.offset < Tap::EDGE && t.offset as usize + w as usize + 8 > (w * h) as usize).count();
@@ -529,13 +544,7 @@ mod tests {
         let map = SourceMap { width: ow, height: oh, source, in_size: (iw, ih), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() };
         for c in 1..=4usize {
             let data: Vec<u8> = (0..iw * ih * c).map(|_| byte()).collect();
-            let (mut fast, mut plain) = (vec![0u8; ow * oh * c], vec![0u8; ow * oh * c]);
-            match c {
-                1 => (remap_rows::<u8, 1>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 1>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
-                2 => (remap_rows::<u8, 2>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 2>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
-                3 => (remap_rows::<u8, 3>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 3>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
-                _ => (remap_rows::<u8, 4>(Interpolation::Bilinear, iw, ih, &map, &data, &mut fast, true), remap_rows::<u8, 4>(Interpolation::Bilinear, iw, ih, &map, &data, &mut plain, false)),
-            };
+            let (fast, plain) = vector_and_scalar(c, &map, &data, iw, ih);
             assert_eq!(fast, plain, "random sources, {c} channels");
         }
         let taps = map.taps().unwrap();
