@@ -131,9 +131,10 @@ impl Corrector {
     /// Build the pipelines on an existing context, and run each once on a tiny input so that
     /// drivers which compile at the first dispatch do it now rather than on the first image. On
     /// a CPU adapter (lavapipe, llvmpipe), where every stage runs natively by default, they are
-    /// built at their first use instead (choosing a GPU stage with [`with_voter`](Self::with_voter)
-    /// builds and warms the Hough kernels then; the others are built by the first image that
-    /// needs them, which reports an error in building them).
+    /// built at their first use instead: choosing the GPU voter with
+    /// [`with_voter`](Self::with_voter) builds and warms every kernel then; a GPU remap or
+    /// gradient builds its kernels at the first image that needs them, which returns any error in
+    /// building them.
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
         let c = Corrector {
             edges: OnceLock::new(),
