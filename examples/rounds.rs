@@ -2,7 +2,10 @@
 //! its minimisation reached, E before and after, the points its Hough call found), then the
 //! final model and its uncertainty, with the gate off so that a refused estimate shows too.
 //!
-//! `cargo run --release --example rounds -- IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--dump FILE]`
+//! `cargo run --release --example rounds -- IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--p-max P] [--dump FILE]`
+//!
+//! `--p-max P` ends the first call's range at P instead of 3 (its v_i printed for every slice:
+//! how the line evidence runs beyond the paper's range).
 //!
 //! `--dump FILE` writes the final lines as JSON (`[{"x": [...], "y": [...]}, ...]`, the points
 //! as found in the image), to score them against an independent truth (`tests/realcam`).
@@ -13,8 +16,8 @@ use straighten::{Corrector, EstimateParams};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dump = args.iter().position(|a| a == "--dump").and_then(|i| args.get(i + 1)).cloned();
-    let Some(path) = args.iter().enumerate().find(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--dump")).map(|(_, a)| a) else {
-        return Err("usage: rounds IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--dump FILE]".into());
+    let Some(path) = args.iter().enumerate().find(|(i, a)| !a.starts_with("--") && (*i == 0 || (args[i - 1] != "--dump" && args[i - 1] != "--p-max"))).map(|(_, a)| a) else {
+        return Err("usage: rounds IMAGE [--fixed-centre] [--subpixel] [--no-trim] [--p-max P] [--dump FILE]".into());
     };
     let mut params = EstimateParams::default();
     params.max_uncertainty_px = Some(f64::INFINITY);
@@ -23,6 +26,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if args.iter().any(|a| a == "--no-trim") {
         params.solver.trim = false;
+    }
+    if let Some(v) = args.iter().position(|a| a == "--p-max").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()) {
+        params.hough.p_max = v;
     }
     if args.iter().any(|a| a == "--subpixel") {
         params.edges.subpixel = true;

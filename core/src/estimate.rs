@@ -58,6 +58,9 @@ pub struct EstimateReport {
     /// Whether the pincushion search voted the slices below p = 0 (`report.slice_scores` are
     /// then those slices' when one of them won).
     pub pincushion_searched: bool,
+    /// The line evidence far beyond the searched range, when the default gate voted it
+    /// ([`BeyondRange`]).
+    pub beyond_range: Option<BeyondRange>,
     /// Each round of Alg. 5 in detail.
     pub round_details: Vec<RoundDetail>,
     /// Newton iterations over all minimisations.
@@ -65,6 +68,30 @@ pub struct EstimateReport {
     /// Stage timings.
     pub timings: Timings,
 }
+
+/// The line evidence of the first Hough call's slices far beyond its range (not in the paper;
+/// issue 17), which the default gate tests ([`crate::gate`]): the paper searches p in
+/// [`HoughParams::p_min`](crate::params::HoughParams::p_min)–`p_max`, and Alg. 5 refines from the
+/// best slice there; a lens whose lines straighten only far past `p_max` (a fisheye of 180° or
+/// more: its image circle's rim is the horizon) leaves an estimate that corrects it a fraction.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BeyondRange {
+    /// The most reliable of the slices beyond the range ([`BEYOND_RANGE_FACTORS`] × `p_max`).
+    pub p: f64,
+    /// Its reliability v_i (eq. 4).
+    pub score: f64,
+    /// The reliability of the best slice within the range.
+    pub range_score: f64,
+    /// The top of the range, `p_max`.
+    pub p_max: f64,
+}
+
+/// The slices the default gate votes beyond the range, as multiples of `p_max`: three to ten times
+/// the range, where a lens the range was made for has its lines bent the other way (measured:
+/// v_i there at most 0.89 of the range's best on five real lenses under 180° and the 51 rendered
+/// scenes, 0.87–1.06 on a fisheye webcam whose lens lies at the range's top; 1.18–1.55 on the
+/// accepted views of a > 180° circular fisheye, 220–400 px from its truth; `docs/accuracy.md`).
+pub const BEYOND_RANGE_FACTORS: [f64; 3] = [3.0, 6.0, 10.0];
 
 /// One round of Alg. 5: the minimisation, then the one-slice Hough call with its model.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -214,6 +241,15 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let best = hough::best_of(&total);
     let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
     drop(votes);
+    // The slices far beyond the range, for the default gate only (it alone tests them), and only
+    // when the range's best is a barrel slice of a range that has a top.
+    let range_best = slices.get(best).copied().unwrap_or(0.0);
+    if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 && range_best >= 0.0 {
+        let far: Vec<f64> = BEYOND_RANGE_FACTORS.iter().map(|f| f * params.hough.p_max).collect();
+        let (_, far_total) = vote(&far)?;
+        let i = hough::best_of(&far_total);
+        report.beyond_range = Some(BeyondRange { p: far[i], score: far_total[i], range_score: total[best], p_max: params.hough.p_max });
+    }
     timings.first_hough = t.elapsed();
     report.first_p = slices.get(best).copied().unwrap_or(0.0);
     report.slice_scores = total;
@@ -239,7 +275,7 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let unknowns = if params.solver.centre == CentreStrategy::Fixed { Unknowns::Distortion } else { Unknowns::DistortionAndCentre };
     let all: Vec<LinePoints> = lines.iter().flatten().cloned().collect();
     let uncertainty = uncertainty::uncertainty(&model, &all, width, height, &first_set.area, unknowns);
-    gate::check(&model, uncertainty.as_ref(), width, height, params)?;
+    gate::check(&model, uncertainty.as_ref(), report.beyond_range.as_ref(), width, height, params)?;
     report.timings = timings;
     Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })
 }

@@ -22,10 +22,22 @@
 //!   (the corrected rim closer to the centre than the rim itself) is refused: a lens that draws an
 //!   image circle bends lines outwards, and on a real > 180° fisheye such estimates were 330–375 px
 //!   from the truth;
+//! * by default, **a lens beyond the searched range**: the first Hough call's slices far past its
+//!   range ([`crate::estimate::BEYOND_RANGE_FACTORS`] × `p_max`) are voted too, and an estimate is
+//!   refused when the best of them is more reliable (v_i, eq. 4) than the range's best by more
+//!   than [`BEYOND_RANGE_MARGIN`]: the lines straighten only under a correction several times
+//!   stronger than any the paper's range holds, so Alg. 5, which refines from the range's best,
+//!   corrects the lens a fraction (a > 180° circular fisheye: strength 0.1–1.5 at the board
+//!   against a true 25.7, 220–400 px wrong);
+//! * by default, **a pincushion no lens has**: a correction that pulls the farthest point of the
+//!   domain in to less than [`MIN_PINCUSHION_RATIO`] of its radius (p1 below −0.5, past the
+//!   pincushion search's slices; the rendered pincushions reach −0.3, real lenses a few per cent)
+//!   is refused: on a real > 180° fisheye such estimates were 360–400 px from the truth;
 //! * with a bound given (`max_uncertainty_px`, `--max-uncertainty PX`): the centre's and the
 //!   edge's standard errors (`centre_px`, `edge_px`) each within it, as documented for that option.
 
 use crate::error::{Error, Result};
+use crate::estimate::BeyondRange;
 use crate::model::DistortionModel;
 use crate::params::EstimateParams;
 use crate::uncertainty::Uncertainty;
@@ -35,9 +47,17 @@ use crate::uncertainty::Uncertainty;
 pub const MAX_RELATIVE_FIELD_UNCERTAINTY: f64 = 0.5;
 /// ... and more than this fraction of the image diagonal.
 pub const MIN_REFUSED_FIELD_UNCERTAINTY: f64 = 0.01;
+/// The default gate refuses a correction that moves the farthest point of its domain to less than
+/// this fraction of its radius (the pincushion search votes down to p = −0.5).
+pub const MIN_PINCUSHION_RATIO: f64 = 0.5;
+/// The default gate refuses an estimate when a slice far beyond the range is more reliable than
+/// the range's best by more than this factor (15 % more line evidence; v_i of neighbouring slices
+/// differ by up to 10 % on real views).
+pub const BEYOND_RANGE_MARGIN: f64 = 1.15;
 
-/// Refuse `model` (with its `uncertainty`) if it fails a test of the gate.
-pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, width: u32, height: u32, params: &EstimateParams) -> Result<()> {
+/// Refuse `model` (with its `uncertainty`, and the first call's evidence `beyond` its range) if
+/// it fails a test of the gate.
+pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond: Option<&BeyondRange>, width: u32, height: u32, params: &EstimateParams) -> Result<()> {
     let refuse = |test: &'static str, figure: f64, reason: String| Err(Error::Unreliable { test, figure, reason, model: Box::new(*model), uncertainty: uncertainty.copied() });
     if ![model.k1, model.k2, model.cx, model.cy].iter().all(|v| v.is_finite()) {
         return refuse("non-finite model", f64::NAN, format!("non-finite model (k1 = {}, k2 = {}, centre ({}, {}))", model.k1, model.k2, model.cx, model.cy));
@@ -67,9 +87,33 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, width: 
                     ),
                 );
             }
+            if let Some(b) = beyond.filter(|b| b.score > BEYOND_RANGE_MARGIN * b.range_score) {
+                return refuse(
+                    "beyond the range",
+                    b.score / b.range_score,
+                    format!(
+                        "lens beyond the searched range: the lines are straighter at p = {:.1} than anywhere in p ≤ {:.1} (v_i {:.0} against {:.0}, {:.2} times; limit {BEYOND_RANGE_MARGIN}), so the correction found within the range corrects a stronger lens only in part (a fisheye of 180° or more, which a two-parameter model does not follow to its rim)",
+                        b.p,
+                        b.p_max,
+                        b.score,
+                        b.range_score,
+                        b.score / b.range_score
+                    ),
+                );
+            }
+            // The farthest point of the domain from the distortion centre (the paper's r₁).
+            let rim = model.r_max(width, height);
+            if rim > 0.0 && model.radial(rim) < MIN_PINCUSHION_RATIO * rim {
+                return refuse(
+                    "implausible pincushion",
+                    model.radial(rim) / rim,
+                    format!(
+                        "pincushion correction pulls the farthest point in to {:.2} of its radius (limit {MIN_PINCUSHION_RATIO}): no lens has such a pincushion, the lines ask for something else",
+                        model.radial(rim) / rim
+                    ),
+                );
+            }
             if let Some(circle) = model.circle {
-                // The farthest point of the circle from the distortion centre (the paper's r₁).
-                let rim = model.r_max(width, height);
                 if model.radial(rim) < rim {
                     return refuse(
                         "pincushion fisheye",
@@ -124,10 +168,10 @@ mod tests {
         let p = EstimateParams::default();
         let m = barrel();
         // A centre and a corner uncertain by hundreds of pixels, a correction known to 5 %: kept.
-        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), W, H, &p)), None);
+        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), None, W, H, &p)), None);
         // Over half the correction and over 1 % of the diagonal: refused, with the figure.
-        assert_eq!(test_of(check(&m, Some(&u(60.0, 100.0)), W, H, &p)), Some("field uncertainty"));
-        match check(&m, Some(&u(60.0, 100.0)), W, H, &p) {
+        assert_eq!(test_of(check(&m, Some(&u(60.0, 100.0)), None, W, H, &p)), Some("field uncertainty"));
+        match check(&m, Some(&u(60.0, 100.0)), None, W, H, &p) {
             Err(Error::Unreliable { figure, reason, .. }) => {
                 assert_eq!(figure, 60.0);
                 assert!(reason.contains("60.0 px is 0.60 of the correction (100.0 px") && reason.contains("10.0 px, 1 % of the diagonal"), "{reason}");
@@ -136,23 +180,23 @@ mod tests {
         }
         // Either condition alone is not enough: a weak lens known to a pixel (over its
         // correction, under the floor), a strong one uncertain by 40 px that is 40 % of it.
-        assert_eq!(test_of(check(&m, Some(&u(9.9, 1.0)), W, H, &p)), None);
-        assert_eq!(test_of(check(&m, Some(&u(40.0, 100.0)), W, H, &p)), None);
+        assert_eq!(test_of(check(&m, Some(&u(9.9, 1.0)), None, W, H, &p)), None);
+        assert_eq!(test_of(check(&m, Some(&u(40.0, 100.0)), None, W, H, &p)), None);
         // No uncertainty: refused; the gate off: nothing but the model's own tests.
-        assert_eq!(test_of(check(&m, None, W, H, &p)), Some("uncertainty undefined"));
+        assert_eq!(test_of(check(&m, None, None, W, H, &p)), Some("uncertainty undefined"));
         let off = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
-        assert_eq!(test_of(check(&m, Some(&u(1e6, 1.0)), W, H, &off)), None);
-        assert_eq!(test_of(check(&DistortionModel { cx: -1.0, ..m }, None, W, H, &off)), Some("centre outside the image"));
+        assert_eq!(test_of(check(&m, Some(&u(1e6, 1.0)), None, W, H, &off)), None);
+        assert_eq!(test_of(check(&DistortionModel { cx: -1.0, ..m }, None, None, W, H, &off)), Some("centre outside the image"));
     }
 
     #[test]
     fn a_given_bound_is_on_the_centre_and_the_edge_themselves() {
         let p = EstimateParams { max_uncertainty_px: Some(450.0), ..Default::default() };
-        assert_eq!(test_of(check(&barrel(), Some(&u(5.0, 100.0)), W, H, &p)), Some("centre uncertainty"));
+        assert_eq!(test_of(check(&barrel(), Some(&u(5.0, 100.0)), None, W, H, &p)), Some("centre uncertainty"));
         let p = EstimateParams { max_uncertainty_px: Some(600.0), ..Default::default() };
-        assert_eq!(test_of(check(&barrel(), Some(&u(5.0, 100.0)), W, H, &p)), Some("edge uncertainty"));
+        assert_eq!(test_of(check(&barrel(), Some(&u(5.0, 100.0)), None, W, H, &p)), Some("edge uncertainty"));
         let p = EstimateParams { max_uncertainty_px: Some(1000.0), ..Default::default() };
-        assert_eq!(test_of(check(&barrel(), Some(&u(900.0, 100.0)), W, H, &p)), None);
+        assert_eq!(test_of(check(&barrel(), Some(&u(900.0, 100.0)), None, W, H, &p)), None);
     }
 
     #[test]
@@ -163,9 +207,57 @@ mod tests {
         let pincushion = DistortionModel::from_normalized_within(ModelKind::Division, -0.3, 0.0, 400.0, 300.0, W, H, circle);
         let r1 = pincushion.r_max(W, H);
         assert!(pincushion.radial(r1) < r1 && barrel.radial(r1) > r1);
-        assert_eq!(test_of(check(&barrel, Some(&u(5.0, 100.0)), W, H, &p)), None);
-        assert_eq!(test_of(check(&pincushion, Some(&u(5.0, 100.0)), W, H, &p)), Some("pincushion fisheye"));
-        // The same pincushion model over the whole frame (no image circle) is a pincushion lens.
-        assert_eq!(test_of(check(&DistortionModel { circle: None, ..pincushion }, Some(&u(5.0, 100.0)), W, H, &p)), None);
+        assert_eq!(test_of(check(&barrel, Some(&u(5.0, 100.0)), None, W, H, &p)), None);
+        assert_eq!(test_of(check(&pincushion, Some(&u(5.0, 100.0)), None, W, H, &p)), Some("pincushion fisheye"));
+        // The same pincushion over the whole frame (no image circle) is a pincushion lens.
+        let lens = DistortionModel::from_normalized(ModelKind::Division, -0.3, 0.0, 400.0, 300.0, W, H);
+        assert_eq!(test_of(check(&lens, Some(&u(5.0, 100.0)), None, W, H, &p)), None);
+    }
+
+    #[test]
+    fn a_lens_whose_lines_straighten_beyond_the_range_is_refused() {
+        let p = EstimateParams::default();
+        let m = barrel();
+        let beyond = |score: f64| BeyondRange { p: 18.0, score, range_score: 400.0, p_max: 3.0 };
+        // Far beyond the range, the lines of a lens within it are bent the other way: kept.
+        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(300.0)), W, H, &p)), None);
+        // As reliable, or up to the margin more: kept (the v_i of neighbouring slices differ).
+        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(400.0 * BEYOND_RANGE_MARGIN)), W, H, &p)), None);
+        // Over it: refused, with the ratio as the figure and the slice in the reason.
+        match check(&m, Some(&u(5.0, 100.0)), Some(&beyond(520.0)), W, H, &p) {
+            Err(Error::Unreliable { test, figure, reason, .. }) => {
+                assert_eq!(test, "beyond the range");
+                assert!((figure - 1.3).abs() < 1e-12, "{figure}");
+                assert!(reason.contains("p = 18.0") && reason.contains("p ≤ 3.0") && reason.contains("v_i 520 against 400, 1.30 times"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // The gate off, or its bounds given instead of the default tests: not tested.
+        let mut off = p;
+        off.max_uncertainty_px = Some(f64::INFINITY);
+        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(520.0)), W, H, &off)), None);
+        off.max_uncertainty_px = Some(1000.0);
+        assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(520.0)), W, H, &off)), None);
+    }
+
+    #[test]
+    fn a_pincushion_that_no_lens_has_is_refused() {
+        let p = EstimateParams::default();
+        let kept = DistortionModel::from_normalized(ModelKind::Division, -0.45, 0.0, 400.0, 300.0, W, H);
+        let refused = DistortionModel::from_normalized(ModelKind::Division, -0.67, 0.0, 400.0, 300.0, W, H);
+        let r1 = refused.r_max(W, H);
+        assert!(kept.radial(r1) > MIN_PINCUSHION_RATIO * r1 && refused.radial(r1) < MIN_PINCUSHION_RATIO * r1);
+        assert_eq!(test_of(check(&kept, Some(&u(5.0, 100.0)), None, W, H, &p)), None);
+        match check(&refused, Some(&u(5.0, 100.0)), None, W, H, &p) {
+            Err(Error::Unreliable { test, figure, reason, .. }) => {
+                assert_eq!(test, "implausible pincushion");
+                assert!((figure - refused.radial(r1) / r1).abs() < 1e-12 && figure < 0.5, "{figure}");
+                assert!(reason.contains(&format!("in to {figure:.2} of its radius")), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        let mut off = p;
+        off.max_uncertainty_px = Some(f64::INFINITY);
+        assert_eq!(test_of(check(&refused, Some(&u(5.0, 100.0)), None, W, H, &off)), None);
     }
 }

@@ -210,13 +210,22 @@ def test_the_default_gate_keeps_a_right_fisheye_view(cams):
 
 @pytest.mark.parametrize(
     "view,test",
-    [("13.jpg", "unreliable estimate: field uncertainty"), ("22.jpg", "unreliable estimate: pincushion correction")],
+    [
+        ("13.jpg", "unreliable estimate: field uncertainty"),
+        ("22.jpg", "unreliable estimate: pincushion correction ("),
+        ("11.jpg", "unreliable estimate: lens beyond the searched range"),
+        ("5.jpg", "unreliable estimate: pincushion correction pulls the farthest point in to"),
+    ],
 )
 def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, view, test):
     """fisheye_circ_boofcv (a > 180° circular fisheye, which no rectilinear correction can hold to
     its rim): 13.jpg's correction is undetermined (its uncertainty over the picture 35 times the
-    correction itself), 22.jpg's is pincushion inside a detected image circle; ungated they are
-    280 and 330 px from the truth. Refused: exit 1, the reason in the JSON, no corrected image."""
+    correction itself), 22.jpg's is pincushion inside a detected image circle; 11.jpg's lines are
+    straighter at p = 18 than anywhere in the Hough range (v_i 1.55 times the range's best), and
+    its estimate, accepted before, corrects the lens a fraction (strength 0.87 at the board against
+    the truth's 25.7); 5.jpg's correction, over the whole frame, pulls the corner in to a third of
+    its radius (p1 −0.67), accepted before too. Ungated they are 280, 330, 227 and 364 px from the
+    truth. Refused: exit 1, the reason in the JSON, no corrected image."""
     src = ROOT / "tests/realcam/data/fisheye_circ_boofcv" / view
     p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
     assert p.returncode == 1, p.stdout + p.stderr

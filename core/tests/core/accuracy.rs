@@ -160,3 +160,24 @@ fn adaptive_rendering_matches_full_supersampling() {
 fn easy_scenes_are_accurate_on_the_cpu() {
     bench::assert_easy_scenes(&|img, p| straighten::estimate::estimate_cpu(&GreyImage::from_image(img), p));
 }
+
+#[test]
+fn a_lens_stronger_than_the_hough_range_is_refused_by_the_default_gate() {
+    // grid-div-strong-800 (p1 2.2; its first call picks p = 1.9 of the range 0–3): with the range
+    // cut to 0–0.5 the lines are straighter at the far slices (1.5, 3, 5) than anywhere in it,
+    // and the estimate is refused for it; with the paper's range it is kept and right.
+    let estimate = |img: &image::DynamicImage, p: &straighten::EstimateParams| straighten::estimate::estimate_cpu(&GreyImage::from_image(img), p);
+    let r = bench::render(&spec("grid-div-strong-800"));
+    let default = straighten::EstimateParams::default();
+    let kept = bench::run(&estimate, &r, r.built.spec.kind, &default);
+    let s = kept.score.unwrap_or_else(|| panic!("refused: {:?}", kept.refused));
+    assert!(s.field_max <= 0.01 * r.truth.diagonal(), "field max {} px", s.field_max);
+    let mut short = default;
+    short.hough.p_max = 0.5;
+    let refused = bench::run(&estimate, &r, r.built.spec.kind, &short);
+    let reason = refused.refused.unwrap_or_else(|| panic!("kept with the range 0-0.5: {:?}", refused.score));
+    assert!(reason.contains("lens beyond the searched range") && reason.contains("p ≤ 0.5"), "{reason}");
+    // The gate off: the same short range gives an estimate.
+    short.max_uncertainty_px = Some(f64::INFINITY);
+    assert!(bench::run(&estimate, &r, r.built.spec.kind, &short).refused.is_none());
+}
