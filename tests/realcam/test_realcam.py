@@ -71,6 +71,21 @@ def test_view(cams, estimates, camera, view):
     assert rec["board_rms"] < bound, f"board-area field RMS {rec['board_rms']:.3f} px (bound {bound} px)"
 
 
+def test_the_uncertainty_covers_the_error_on_the_subset(cams, estimates):
+    """The calibration of `edge_px` (issue 17, item 5) on the subset: the true error at the board
+    corner farthest from the estimate's centre lies within 3 σe on every one of the nine views (on
+    all 82 views the default gate accepts of seven cameras, 82 within 3 σe), and σe is no blanket:
+    under a quarter of the image diagonal on every view (today 7–42 px on the two weak lenses,
+    88–200 px, 10–22 % of the diagonal, on the fisheye webcam), so that a σ inflated to cover
+    anything fails here too. σe is conservative (today 10–40 times the error on most of these
+    views): the rank correlation with the error is what issue 17 still asks of it."""
+    for (camera, view), obj in estimates.items():
+        rec = score.score_model(cams[camera], obj, [view])
+        w, h = obj["width"], obj["height"]
+        assert rec["within_3sigma"], f"{camera}/{view}: edge error {rec['edge_err']:.2f} px, 3 σe {3 * rec['edge_px']:.2f} px"
+        assert rec["edge_px"] < (w * w + h * h) ** 0.5 / 4, f"{camera}/{view}: σe {rec['edge_px']:.1f} px"
+
+
 @pytest.mark.parametrize("camera", list(SUBSET))
 def test_scorer_floor(cams, camera):
     """The division model fitted to the truth (its own least squares, scale and shift free)
