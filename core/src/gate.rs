@@ -29,10 +29,12 @@
 //!   stronger than any the paper's range holds, so Alg. 5, which refines from the range's best,
 //!   corrects the lens a fraction (a > 180° circular fisheye: strength 0.1–1.5 at the board
 //!   against a true 25.7, 220–400 px wrong);
-//! * by default, **a pincushion no lens has**: a correction that pulls the farthest point of the
-//!   domain in to less than [`MIN_PINCUSHION_RATIO`] of its radius (p1 below −0.5, past the
-//!   pincushion search's slices; the rendered pincushions reach −0.3, real lenses a few per cent)
-//!   is refused: on a real > 180° fisheye such estimates were 360–400 px from the truth;
+//! * by default, **a pincushion no lens has**: a correction that pulls points anywhere in its
+//!   domain (sampled at 64 radii out to the farthest) in to less than [`MIN_PINCUSHION_RATIO`] of
+//!   their radius (at the rim: p1 below −0.5, past the pincushion search's slices; the rendered
+//!   pincushions reach −0.3, real lenses a few per cent) is refused: on a real > 180° fisheye such
+//!   estimates were 360–400 px from the truth, among them a joint estimate pincushion at the
+//!   boards (0.26 of the radius) and barrel at the rim;
 //! * with a bound given (`max_uncertainty_px`, `--max-uncertainty PX`): the centre's and the
 //!   edge's standard errors (`centre_px`, `edge_px`) each within it, as documented for that option.
 
@@ -47,13 +49,25 @@ use crate::uncertainty::Uncertainty;
 pub const MAX_RELATIVE_FIELD_UNCERTAINTY: f64 = 0.5;
 /// ... and more than this fraction of the image diagonal.
 pub const MIN_REFUSED_FIELD_UNCERTAINTY: f64 = 0.01;
-/// The default gate refuses a correction that moves the farthest point of its domain to less than
-/// this fraction of its radius (the pincushion search votes down to p = −0.5).
+/// The default gate refuses a correction that moves points of its domain to less than this
+/// fraction of their radius (the pincushion search votes down to p = −0.5).
 pub const MIN_PINCUSHION_RATIO: f64 = 0.5;
 /// The default gate refuses an estimate when a slice far beyond the range is more reliable than
 /// the range's best by more than this factor (15 % more line evidence; v_i of neighbouring slices
 /// differ by up to 10 % on real views).
 pub const BEYOND_RANGE_MARGIN: f64 = 1.15;
+
+/// Radii at which the gate samples the correction for its strongest pincushion.
+const PINCUSHION_SAMPLES: usize = 64;
+
+/// The radius in (0, `rim`] where `model` pulls points in the most, and radial(r)/r there; `None`
+/// for an empty domain.
+fn strongest_pincushion(model: &DistortionModel, rim: f64) -> Option<(f64, f64)> {
+    if !(rim > 0.0 && rim.is_finite()) {
+        return None;
+    }
+    (1..=PINCUSHION_SAMPLES).map(|i| rim * i as f64 / PINCUSHION_SAMPLES as f64).map(|r| (r, model.radial(r) / r)).min_by(|a, b| a.1.total_cmp(&b.1))
+}
 
 /// Refuse `model` (with its `uncertainty`, and the first call's evidence `beyond` its range) if
 /// it fails a test of the gate.
@@ -103,13 +117,14 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
             }
             // The farthest point of the domain from the distortion centre (the paper's r₁).
             let rim = model.r_max(width, height);
-            if rim > 0.0 && model.radial(rim) < MIN_PINCUSHION_RATIO * rim {
+            if let Some((r, ratio)) = strongest_pincushion(model, rim).filter(|&(_, ratio)| ratio < MIN_PINCUSHION_RATIO) {
                 return refuse(
                     "implausible pincushion",
-                    model.radial(rim) / rim,
+                    ratio,
                     format!(
-                        "pincushion correction pulls the farthest point in to {:.2} of its radius (limit {MIN_PINCUSHION_RATIO}): no lens has such a pincushion, the lines ask for something else",
-                        model.radial(rim) / rim
+                        "pincushion correction pulls the points at {:.0} px from the centre ({:.0} % of the farthest) in to {ratio:.2} of their radius (limit {MIN_PINCUSHION_RATIO}): no lens has such a pincushion, the lines ask for something else",
+                        r,
+                        100.0 * r / rim
                     ),
                 );
             }
@@ -252,8 +267,16 @@ mod tests {
             Err(Error::Unreliable { test, figure, reason, .. }) => {
                 assert_eq!(test, "implausible pincushion");
                 assert!((figure - refused.radial(r1) / r1).abs() < 1e-12 && figure < 0.5, "{figure}");
-                assert!(reason.contains(&format!("in to {figure:.2} of its radius")), "{reason}");
+                assert!(reason.contains(&format!("in to {figure:.2} of their radius")) && reason.contains("(100 % of the farthest)"), "{reason}");
             }
+            other => panic!("{other:?}"),
+        }
+        // Pincushion inside and barrel at the rim (a real joint estimate's shape: 0.26 of the
+        // radius at the boards, ×640 at the corner): refused for its inside.
+        let inside = DistortionModel { k1: 6.0 / (r1 * r1), k2: -6.5 / (r1 * r1 * r1 * r1), ..refused };
+        assert!(inside.radial(r1) > r1 && inside.radial(0.6 * r1) < 0.5 * 0.6 * r1);
+        match check(&inside, Some(&u(5.0, 100.0)), None, W, H, &p) {
+            Err(Error::Unreliable { test, figure, .. }) => assert!(test == "implausible pincushion" && figure < 0.5, "{test} {figure}"),
             other => panic!("{other:?}"),
         }
         let mut off = p;
