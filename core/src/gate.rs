@@ -6,10 +6,12 @@
 //! * the uncertainty ([`crate::uncertainty`]) defined;
 //! * by default, **the correction determined** (issue 17): refused when the standard error of the
 //!   corrected positions over the picture, after the best scale and shift (`field_px`), is more
-//!   than half the correction itself (`correction_px`, how far the correction moves the picture
-//!   after the same scale and shift) *and* more than 1 % of the image diagonal. The lines then do
-//!   not tell which correction the picture needs, and one σ already reaches half the way to the
-//!   benchmark's grotesque level (2 % of the diagonal). A weakly constrained centre, or a corner
+//!   than three quarters of the correction itself (`correction_px`, how far the correction moves
+//!   the picture after the same scale and shift) *and* more than 1.5 % of the image diagonal:
+//!   the statistical σ, before the [`INFLATION`] of 3, a quarter of the correction and 0.5 % of
+//!   the diagonal (the bounds were set as half and 1 % of a σ inflated twofold, and scale with
+//!   the inflation, so that calibrating it moves no decision). The lines then do not tell which
+//!   correction the picture needs. The figures below are of the twofold σ. A weakly constrained centre, or a corner
 //!   far out of a strong correction, is no reason in itself: the centre bound of the earlier gate
 //!   (2 % of the diagonal) refused every view of a weak real lens and the edge bound (30 %) a
 //!   fisheye view 0.85 px from its truth. Measured (`docs/accuracy.md`): on the rendered
@@ -42,13 +44,13 @@ use crate::error::{Error, Result};
 use crate::estimate::BeyondRange;
 use crate::model::DistortionModel;
 use crate::params::EstimateParams;
-use crate::uncertainty::Uncertainty;
+use crate::uncertainty::{Uncertainty, INFLATION};
 
 /// The default gate refuses a correction whose uncertainty over the picture is more than this
-/// fraction of the correction itself ...
-pub const MAX_RELATIVE_FIELD_UNCERTAINTY: f64 = 0.5;
-/// ... and more than this fraction of the image diagonal.
-pub const MIN_REFUSED_FIELD_UNCERTAINTY: f64 = 0.01;
+/// fraction of the correction itself (a quarter of it in the statistical σ) ...
+pub const MAX_RELATIVE_FIELD_UNCERTAINTY: f64 = 0.25 * INFLATION;
+/// ... and more than this fraction of the image diagonal (0.5 % in the statistical σ).
+pub const MIN_REFUSED_FIELD_UNCERTAINTY: f64 = 0.005 * INFLATION;
 /// The default gate refuses a correction that moves points of its domain to less than this
 /// fraction of their radius (the pincushion search votes down to p = −0.5).
 pub const MIN_PINCUSHION_RATIO: f64 = 0.5;
@@ -94,10 +96,11 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
                     "field uncertainty",
                     u.field_px,
                     format!(
-                        "field uncertainty {:.1} px is {:.2} of the correction ({:.1} px; limit {MAX_RELATIVE_FIELD_UNCERTAINTY} of it, or {floor:.1} px, 1 % of the diagonal): the lines do not determine the correction",
+                        "field uncertainty {:.1} px is {:.2} of the correction ({:.1} px; limit {MAX_RELATIVE_FIELD_UNCERTAINTY} of it, or {floor:.1} px, {:.1} % of the diagonal): the lines do not determine the correction",
                         u.field_px,
                         u.field_px / u.correction_px,
-                        u.correction_px
+                        u.correction_px,
+                        100.0 * MIN_REFUSED_FIELD_UNCERTAINTY
                     ),
                 );
             }
@@ -160,7 +163,7 @@ mod tests {
     use crate::model::{ImageCircle, ModelKind};
 
     const W: u32 = 800;
-    const H: u32 = 600; // diagonal 1000 px: the floor is 10 px
+    const H: u32 = 600; // diagonal 1000 px: the floor is 15 px
 
     fn u(field_px: f64, correction_px: f64) -> Uncertainty {
         Uncertainty { centre_px: 500.0, edge_px: 900.0, centre_field_px: 400.0, field_px, correction_px, covariance: [[0.0; 4]; 4] }
@@ -184,19 +187,24 @@ mod tests {
         let m = barrel();
         // A centre and a corner uncertain by hundreds of pixels, a correction known to 5 %: kept.
         assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), None, W, H, &p)), None);
-        // Over half the correction and over 1 % of the diagonal: refused, with the figure.
-        assert_eq!(test_of(check(&m, Some(&u(60.0, 100.0)), None, W, H, &p)), Some("field uncertainty"));
-        match check(&m, Some(&u(60.0, 100.0)), None, W, H, &p) {
+        // Over three quarters of the correction and over 1.5 % of the diagonal: refused, with the
+        // figure.
+        assert_eq!(test_of(check(&m, Some(&u(90.0, 100.0)), None, W, H, &p)), Some("field uncertainty"));
+        match check(&m, Some(&u(90.0, 100.0)), None, W, H, &p) {
             Err(Error::Unreliable { figure, reason, .. }) => {
-                assert_eq!(figure, 60.0);
-                assert!(reason.contains("60.0 px is 0.60 of the correction (100.0 px") && reason.contains("10.0 px, 1 % of the diagonal"), "{reason}");
+                assert_eq!(figure, 90.0);
+                assert!(reason.contains("90.0 px is 0.90 of the correction (100.0 px; limit 0.75 of it") && reason.contains("15.0 px, 1.5 % of the diagonal"), "{reason}");
             }
             other => panic!("{other:?}"),
         }
         // Either condition alone is not enough: a weak lens known to a pixel (over its
-        // correction, under the floor), a strong one uncertain by 40 px that is 40 % of it.
-        assert_eq!(test_of(check(&m, Some(&u(9.9, 1.0)), None, W, H, &p)), None);
-        assert_eq!(test_of(check(&m, Some(&u(40.0, 100.0)), None, W, H, &p)), None);
+        // correction, under the floor), a strong one uncertain by 70 px that is 70 % of it.
+        assert_eq!(test_of(check(&m, Some(&u(14.9, 1.0)), None, W, H, &p)), None);
+        assert_eq!(test_of(check(&m, Some(&u(70.0, 100.0)), None, W, H, &p)), None);
+        // The bounds are those of the statistical σ times the inflation: the decision at a given
+        // statistical σ does not depend on the inflation.
+        assert_eq!(MAX_RELATIVE_FIELD_UNCERTAINTY / INFLATION, 0.25);
+        assert_eq!(MIN_REFUSED_FIELD_UNCERTAINTY / INFLATION, 0.005);
         // No uncertainty: refused; the gate off: nothing but the model's own tests.
         assert_eq!(test_of(check(&m, None, None, W, H, &p)), Some("uncertainty undefined"));
         let off = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };

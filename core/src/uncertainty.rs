@@ -71,10 +71,14 @@ pub struct Uncertainty {
 }
 
 /// The statistical covariance covers the noise of the edge points only, not the bias of their
-/// localisation (Canny's on curved edges, the pixel grid); on the accuracy benchmark
-/// (`docs/accuracy.md`) the true error at the edge exceeded 3σ of the statistical figure in a
-/// third of the scenes. Both figures are inflated by this factor, which brings that below 10 %.
-pub const INFLATION: f64 = 2.0;
+/// localisation (Canny's on curved edges, JPEG, the pixel grid), lines not straight in the world
+/// or a lens the model does not quite follow; every figure and the covariance are inflated by this
+/// factor. Calibrated on real cameras (issue 17, item 5; `docs/accuracy.md`): with a factor of 2,
+/// the true error at the farthest board corner exceeded 3σ there (`sigma_board` of
+/// `tests/realcam`) on 19 of the 82 views of seven cameras that the default gate accepts; 2.86 is
+/// the least factor within which 90 % lie, and 3 leaves 8 outside (74 of 82). On the rendered
+/// benchmark 2 already covered every scene at the picture's farthest point.
+pub const INFLATION: f64 = 3.0;
 
 /// Central-difference steps for (p1, p2, xc, yc): small against any meaningful change, large
 /// against rounding (E is smooth in d).

@@ -75,15 +75,15 @@ def test_the_uncertainty_covers_the_error_on_the_subset(cams, estimates):
     """The calibration of `edge_px` (issue 17, item 5) on the subset: the true error at the board
     corner farthest from the estimate's centre lies within 3 σe on every one of the nine views (on
     all 82 views the default gate accepts of seven cameras, 82 within 3 σe), and σe is no blanket:
-    under a quarter of the image diagonal on every view (today 7–42 px on the two weak lenses,
-    88–200 px, 10–22 % of the diagonal, on the fisheye webcam), so that a σ inflated to cover
-    anything fails here too. σe is conservative (today 10–40 times the error on most of these
+    under half the image diagonal on every view (today 10–63 px on the two weak lenses,
+    132–300 px, 15–33 % of the diagonal, on the fisheye webcam), so that a σ inflated to cover
+    anything fails here too. σe is conservative (today 15–60 times the error on most of these
     views): the rank correlation with the error is what issue 17 still asks of it."""
     for (camera, view), obj in estimates.items():
         rec = score.score_model(cams[camera], obj, [view])
         w, h = obj["width"], obj["height"]
         assert rec["within_3sigma"], f"{camera}/{view}: edge error {rec['edge_err']:.2f} px, 3 σe {3 * rec['edge_px']:.2f} px"
-        assert rec["edge_px"] < (w * w + h * h) ** 0.5 / 4, f"{camera}/{view}: σe {rec['edge_px']:.1f} px"
+        assert rec["edge_px"] < (w * w + h * h) ** 0.5 / 2, f"{camera}/{view}: σe {rec['edge_px']:.1f} px"
 
 
 @pytest.mark.parametrize("camera", list(SUBSET))
@@ -215,11 +215,12 @@ def test_the_default_gate_keeps_a_right_fisheye_view(cams):
     """fisheye640/11-11-19: 0.85 px from the truth over the boards, refused by the earlier gate
     for "edge uncertainty 289.5 px (limit 271.5 px)", the corner of a strong correction being
     uncertain without being wrong. The gate now judges the whole correction: its uncertainty
-    over the picture (51 px) is a quarter of the correction (about 197 px)."""
+    over the picture (102 px with the threefold inflation) is half the correction (about 200 px),
+    under the gate's three quarters."""
     obj = estimate("fisheye640", FISHEYE_VIEW)
     assert not obj.get("failed"), obj.get("reason")
     u = obj["uncertainty"]
-    assert u["edge_px"] > 0.3 * (640**2 + 640**2) ** 0.5 and u["field_px"] < 0.5 * u["correction_px"], u
+    assert u["edge_px"] > 0.3 * (640**2 + 640**2) ** 0.5 and u["field_px"] < 0.75 * u["correction_px"], u
     assert score.score_model(cams["fisheye640"], obj, [FISHEYE_VIEW])["board_rms"] < 2.0
 
 
@@ -229,7 +230,7 @@ def test_the_default_gate_keeps_a_right_fisheye_view(cams):
         ("13.jpg", "unreliable estimate: field uncertainty"),
         ("22.jpg", "unreliable estimate: pincushion correction ("),
         ("11.jpg", "unreliable estimate: lens beyond the searched range"),
-        ("5.jpg", "unreliable estimate: pincushion correction pulls the farthest point in to"),
+        ("5.jpg", "unreliable estimate: pincushion correction pulls the points at"),
     ],
 )
 def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, view, test):
