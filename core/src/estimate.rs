@@ -242,13 +242,15 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
     drop(votes);
     // The slices far beyond the range, for the default gate only (it alone tests them), and only
-    // when the range's best is a barrel slice of a range that has a top.
+    // when the range's best is a barrel slice of a range that has a top. A probe that cannot be
+    // voted (no far slice one-to-one for this image) tests nothing: it never fails the estimate.
     let range_best = slices.get(best).copied().unwrap_or(0.0);
     if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 && range_best >= 0.0 {
         let far: Vec<f64> = BEYOND_RANGE_FACTORS.iter().map(|f| f * params.hough.p_max).collect();
-        let (_, far_total) = vote(&far)?;
-        let i = hough::best_of(&far_total);
-        report.beyond_range = Some(BeyondRange { p: far[i], score: far_total[i], range_score: total[best], p_max: params.hough.p_max });
+        if let Ok((_, far_total)) = vote(&far) {
+            let i = hough::best_of(&far_total);
+            report.beyond_range = Some(BeyondRange { p: far[i], score: far_total[i], range_score: total[best], p_max: params.hough.p_max });
+        }
     }
     timings.first_hough = t.elapsed();
     report.first_p = slices.get(best).copied().unwrap_or(0.0);

@@ -11,10 +11,10 @@
 //!   the statistical σ, before the [`INFLATION`] of 3, a quarter of the correction and 0.5 % of
 //!   the diagonal (the bounds were set as half and 1 % of a σ inflated twofold, and scale with
 //!   the inflation, so that calibrating it moves no decision). The lines then do not tell which
-//!   correction the picture needs. The figures below are of the twofold σ. A weakly constrained centre, or a corner
-//!   far out of a strong correction, is no reason in itself: the centre bound of the earlier gate
-//!   (2 % of the diagonal) refused every view of a weak real lens and the edge bound (30 %) a
-//!   fisheye view 0.85 px from its truth. Measured (`docs/accuracy.md`): on the rendered
+//!   correction the picture needs. (The figures below are of the twofold σ.) A weakly
+//!   constrained centre, or a corner far out of a strong correction, is no reason in itself: the
+//!   centre bound of the earlier gate (2 % of the diagonal) refused every view of a weak real lens
+//!   and the edge bound (30 %) a fisheye view 0.85 px from its truth. Measured (`docs/accuracy.md`): on the rendered
 //!   benchmark the good estimates have `field_px` at most 1.07 % of the diagonal or at most 0.10
 //!   of their correction, the five grotesque ones 0.58–41 times their correction and 1.95 % of the
 //!   diagonal or more; on seven real cameras the right estimates are at most 0.35 of their
@@ -36,7 +36,7 @@
 //!   their radius (at the rim: p1 below −0.5, past the pincushion search's slices; the rendered
 //!   pincushions reach −0.3, real lenses a few per cent) is refused: on a real > 180° fisheye such
 //!   estimates were 360–400 px from the truth, among them a joint estimate pincushion at the
-//!   boards (0.26 of the radius) and barrel at the rim;
+//!   boards (0.25 of the radius) and barrel at the rim;
 //! * with a bound given (`max_uncertainty_px`, `--max-uncertainty PX`): the centre's and the
 //!   edge's standard errors (`centre_px`, `edge_px`) each within it, as documented for that option.
 
