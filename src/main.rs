@@ -218,8 +218,8 @@ struct EstimationArgs {
     #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
     vote_weight: VoteWeight,
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
-    /// (default: refuse a correction whose uncertainty over the picture is over half the
-    /// correction and over 1 % of the diagonal, a lens whose lines straighten only far beyond the
+    /// (default: refuse a correction whose uncertainty over the picture is over three quarters of
+    /// the correction and over 1.5 % of the diagonal, a lens whose lines straighten only far beyond the
     /// Hough range, a pincushion that pulls points in to under half their radius, or a
     /// pincushion circular fisheye; `inf` disables the gate).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]

@@ -301,8 +301,8 @@ pub struct EstimateParams {
     pub solver: SolverParams,
     /// The gate on the result ([`crate::gate`]): an estimate whose centre or edge uncertainty
     /// ([`crate::uncertainty`]) exceeds this many pixels is refused as unreliable. `None`: the
-    /// default tests instead (a correction whose uncertainty over the picture is over half the
-    /// correction and over 1 % of the diagonal; a lens whose lines straighten only far beyond the
+    /// default tests instead (a correction whose uncertainty over the picture is over three
+    /// quarters of the correction and over 1.5 % of the diagonal; a lens whose lines straighten only far beyond the
     /// Hough range; a pincushion no lens has; a circular fisheye corrected as pincushion);
     /// infinity disables the gate (a non-finite model and a centre outside the image are still
     /// refused).
