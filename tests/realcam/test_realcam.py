@@ -237,7 +237,7 @@ def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, 
     """fisheye_circ_boofcv (a > 180° circular fisheye, which no rectilinear correction can hold to
     its rim): 13.jpg's correction is undetermined (its uncertainty over the picture 35 times the
     correction itself), 22.jpg's is pincushion inside a detected image circle; 11.jpg's lines are
-    straighter at p = 18 than anywhere in the Hough range (v_i 1.55 times the range's best), and
+    straighter at p = 30 than anywhere in the Hough range (v_i 1.55 times the range's best), and
     its estimate, accepted before, corrects the lens a fraction (strength 0.87 at the board against
     the truth's 25.7); 5.jpg's correction, over the whole frame, pulls the corner in to a third of
     its radius (p1 −0.67), accepted before too. Ungated they are 280, 330, 227 and 364 px from the
