@@ -87,10 +87,11 @@ pub struct BeyondRange {
 }
 
 /// The slices the default gate votes beyond the range, as multiples of `p_max`: three to ten times
-/// the range, where a lens the range was made for has its lines bent the other way (measured:
-/// v_i there at most 0.89 of the range's best on five real lenses under 180° and the 51 rendered
-/// scenes, 0.87–1.06 on a fisheye webcam whose lens lies at the range's top; 1.18–1.55 on the
-/// accepted views of a > 180° circular fisheye, 220–400 px from its truth; `docs/accuracy.md`).
+/// the range, where a lens the range was made for has its lines bent the other way (measured on
+/// these three slices: v_i at most 0.78 of the range's best on five real lenses under 180°, at
+/// most 0.76 on the rendered scenes with a barrel best, 0.78–1.06 on a fisheye webcam whose lens
+/// lies at the range's top; 1.18–1.55 on seven accepted views of a > 180° circular fisheye,
+/// 220–400 px from its truth; `docs/accuracy.md`).
 pub const BEYOND_RANGE_FACTORS: [f64; 3] = [3.0, 6.0, 10.0];
 
 /// One round of Alg. 5: the minimisation, then the one-slice Hough call with its model.
@@ -244,8 +245,8 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     // The slices far beyond the range, for the default gate only (it alone tests them), and only
     // when the range's best is a barrel slice of a range that has a top. A probe that cannot be
     // voted (no far slice one-to-one for this image) tests nothing: it never fails the estimate.
-    let range_best = slices.get(best).copied().unwrap_or(0.0);
-    if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 && range_best >= 0.0 {
+    report.first_p = slices.get(best).copied().unwrap_or(0.0);
+    if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 && report.first_p >= 0.0 {
         let far: Vec<f64> = BEYOND_RANGE_FACTORS.iter().map(|f| f * params.hough.p_max).collect();
         if let Ok((_, far_total)) = vote(&far) {
             let i = hough::best_of(&far_total);
@@ -253,7 +254,6 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         }
     }
     timings.first_hough = t.elapsed();
-    report.first_p = slices.get(best).copied().unwrap_or(0.0);
     report.slice_scores = total;
     report.first_lines = firsts.iter().map(|f| f.lines.len()).sum();
     report.first_points = firsts.iter().map(|f| f.point_count()).sum();
