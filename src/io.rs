@@ -100,6 +100,8 @@ pub fn decode_file(path: &Path) -> Result<Decoded> {
         return Err(Error::FileTooLarge { bytes: len, max });
     }
     let mut bytes = head;
+    // Room for the whole file at once (its length is known), not a doubling buffer's copies.
+    bytes.reserve_exact((len as usize).saturating_sub(bytes.len()) + 1);
     // The file may grow while it is read: never past the bound.
     (&mut file).take(max + 1 - bytes.len() as u64).read_to_end(&mut bytes).map_err(|e| decode_error(io_reason(&e)))?;
     if bytes.len() as u64 > max {

@@ -565,9 +565,21 @@ fn run(command: Command, devices: &dyn Devices, jobs: usize, log: &Log) -> Resul
     })
 }
 
+/// Keep freed memory for the next image: a batch allocates the same few buffers for every image,
+/// and glibc otherwise returns them to the system and faults the pages in again each time.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets glibc's allocator parameters; called before any other thread.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 << 20);
+    }
+}
+
 fn main() -> ExitCode {
     // Parsed first: clap exits the process on --help and usage errors, before any drop.
     let cli = Cli::parse();
+    keep_freed_memory();
     let _runtime_dir = quiet_mesa_runtime_dir();
     cli::stop::install();
     // -vv: every stage's time, as --timings.

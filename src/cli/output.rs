@@ -35,9 +35,11 @@ fn storable(img: &DynamicImage, format: ImageFormat) -> std::borrow::Cow<'_, Dyn
 pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &straighten::io::Metadata) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
     let img = storable(img, format);
-    let mut bytes = Vec::new();
     let (w, h, color) = (img.width(), img.height(), img.color().into());
     let data = img.as_bytes();
+    // Room for half the pixels' bytes (a photograph's PNG, a JPEG well within it): fewer copies
+    // of a growing buffer; what is not written is never touched.
+    let mut bytes = Vec::with_capacity(data.len() / 2 + 4096);
     let fail = |e: image::ImageError| format!("cannot encode the corrected image: {e}");
     macro_rules! with_meta {
         ($enc:expr, $icc:expr, $exif:expr) => {{
