@@ -32,7 +32,7 @@ fn scene(width: u32, height: u32) -> DynamicImage {
 }
 
 fn stages(c: &mut Criterion) {
-    let corrector = Corrector::new().expect("an adapter");
+    let corrector = Corrector::on_device(straighten::BackendChoice::Auto).expect("an adapter");
     let img = building();
     let grey = GreyImage::from_image(&img);
     let p = EstimateParams::default();
@@ -40,10 +40,10 @@ fn stages(c: &mut Criterion) {
     let filter = RecursiveGaussian::new(p.edges.gaussian_sigma_px, p.edges.gaussian_iterations());
     let mut g = c.benchmark_group("stages");
     g.sample_size(20);
-    g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().unwrap().run(corrector.context(), black_box(&grey.data), w, h, &filter, false).unwrap()));
+    g.bench_function("gradient_gpu", |b| b.iter(|| corrector.edge_kernels().unwrap().run(corrector.context().unwrap(), black_box(&grey.data), w, h, &filter, false).unwrap()));
     // The native CPU path (what a CPU adapter takes by default), bit for bit the CPU twins.
     g.bench_function("gradient_native", |b| b.iter(|| edges::smooth_gradient(black_box(&grey.data), w as usize, h as usize, &filter)));
-    let grad = corrector.edge_kernels().unwrap().run(corrector.context(), &grey.data, w, h, &filter, false).unwrap();
+    let grad = corrector.edge_kernels().unwrap().run(corrector.context().unwrap(), &grey.data, w, h, &filter, false).unwrap();
     g.bench_function("canny", |b| b.iter(|| edges::canny(black_box(&grad.gx), &grad.gy, w as usize, h as usize, &p.edges)));
     let raw = edges::canny(&grad.gx, &grad.gy, w as usize, h as usize, &p.edges);
     g.bench_function("cleaning", |b| {
@@ -78,8 +78,8 @@ fn stages(c: &mut Criterion) {
     g.bench_function("lut", |b| b.iter(|| est.model.inverse_lut(w, h).unwrap()));
     let plan = RemapPlan::new(&est.model, w, h, &CorrectParams::default()).unwrap();
     // The kernel and the native CPU correction (what a CPU adapter takes by default).
-    let kernel = Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
-    let native = Corrector::new().unwrap().with_remap(straighten::RemapChoice::Cpu);
+    let kernel = Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let native = Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Cpu);
     g.bench_function("remap_gpu", |b| b.iter(|| kernel.correct_with_plan(&img, &plan).unwrap()));
     g.bench_function("remap_native", |b| b.iter(|| native.correct_with_plan(&img, &plan).unwrap()));
     // Nearest (the pixels ffmpeg's remap picks): a gather of the pixels the plan's map picks.
@@ -118,13 +118,13 @@ fn stages(c: &mut Criterion) {
         b.iter_custom(|n| {
             let t = Instant::now();
             for _ in 0..n {
-                black_box(Corrector::new().unwrap());
+                black_box(Corrector::on_device(straighten::BackendChoice::Auto).unwrap());
             }
             t.elapsed()
         })
     });
     for voter in [VoterChoice::Auto, VoterChoice::Gpu] {
-        let c2 = Corrector::new().and_then(|c| c.with_voter(voter)).unwrap();
+        let c2 = Corrector::on_device(straighten::BackendChoice::Auto).and_then(|c| c.with_voter(voter)).unwrap();
         g.bench_function(BenchmarkId::new("estimate", format!("{voter:?}").to_lowercase()), |b| b.iter(|| c2.estimate(&img, &p).unwrap()));
     }
     g.bench_function("correct", |b| b.iter(|| corrector.correct(&img, &est.model, &CorrectParams::default()).unwrap()));
@@ -132,7 +132,7 @@ fn stages(c: &mut Criterion) {
 }
 
 fn scaling(c: &mut Criterion) {
-    let corrector = Corrector::new().expect("an adapter");
+    let corrector = Corrector::on_device(straighten::BackendChoice::Auto).expect("an adapter");
     let p = EstimateParams::default();
     let mut g = c.benchmark_group("scaling");
     g.sample_size(10);

@@ -100,7 +100,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     let corrector = Corrector::new()?;
-    let adapter = corrector.context().describe();
+    let adapter = corrector.describe();
     println!("adapter: {adapter}; {} scenes", specs.len());
     let mut params = EstimateParams::default();
     params.max_uncertainty_px = args.max_uncertainty.or(EstimateParams::default().max_uncertainty_px);

@@ -30,10 +30,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// `plan.out_size` large.
 #[allow(dead_code)]
 fn correct_frame(corrector: &Corrector, plan: &RemapPlan, frame: &wgpu::TextureView, out: &wgpu::TextureView) -> straighten::Result<()> {
-    let device = &corrector.context().device;
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("app.correct") });
+    let ctx = corrector.context().ok_or(straighten::Error::NoDevice { what: "correct_frame" })?;
+    let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("app.correct") });
     let rgba = wgpu::TextureFormat::Rgba8Unorm;
     corrector.correct_texture(&mut encoder, plan, frame, rgba, out, rgba)?;
-    corrector.context().queue.submit([encoder.finish()]);
+    ctx.queue.submit([encoder.finish()]);
     Ok(())
 }

@@ -51,8 +51,9 @@ struct Cli {
     /// Print nothing but errors and the JSON asked for.
     #[arg(short, long, global = true)]
     quiet: bool,
-    /// Which wgpu backend to use (auto tries Vulkan/Metal/DX12, then GL). Default: auto, or
-    /// WGPU_BACKEND (vulkan, gl, metal, dx12) when set.
+    /// Which wgpu backend to use (auto tries Vulkan/Metal/DX12, then GL; on a Linux machine
+    /// without a GPU it opens no device and runs every stage natively on the CPU, as cpu does).
+    /// Default: auto, or WGPU_BACKEND (vulkan, gl, metal, dx12) when set.
     #[arg(long, value_enum, global = true)]
     backend: Option<BackendChoice>,
     /// Print the wall time of each stage of each image on stderr.

@@ -45,7 +45,9 @@ pub use crate::edges::MIN_SIDE;
 /// ```
 #[derive(Debug)]
 pub struct Corrector {
-    ctx: GpuContext,
+    /// The device; `None` for a corrector without one ([`Corrector::native`]), where every
+    /// stage runs natively on the CPU.
+    ctx: Option<GpuContext>,
     // The kernels, built at construction on a GPU and at their first use on a CPU adapter,
     // where every stage runs natively unless told otherwise (a cold Mesa shader cache costs
     // llvmpipe most of a second to compile them).
@@ -113,14 +115,59 @@ pub enum VoterChoice {
 straighten_core::option_names!(VoterChoice, "voter", { Auto => "auto", Gpu => "gpu", Cpu => "cpu" });
 
 impl Corrector {
-    /// Find an adapter ([`BackendChoice::Auto`]) and build the pipelines.
+    /// Find an adapter ([`BackendChoice::Auto`]) and build the pipelines; on a Linux machine
+    /// without a GPU, no device at all ([`Corrector::native`]).
     pub fn new() -> Result<Self> {
         Self::with_backend(BackendChoice::Auto)
     }
 
-    /// Use the given backends.
+    /// Use the given backends ([`BackendChoice::resolve`]: `Auto` on a Linux machine without a
+    /// GPU, and [`BackendChoice::Cpu`], give a corrector without a device).
     pub fn with_backend(choice: BackendChoice) -> Result<Self> {
+        Self::with_choices(choice, VoterChoice::Auto, RemapChoice::Auto, GradientChoice::Auto)
+    }
+
+    /// The corrector of a front end's four choices (the CLI's `--backend`, `--voter`, `--remap`
+    /// and `--gradient`; the Python package's arguments): without a device when the backend
+    /// resolves to [`BackendChoice::Cpu`] ([`BackendChoice::resolve`]; a stage asked to run on
+    /// the GPU keeps `Auto`'s adapter search), else on the adapter found.
+    pub fn with_choices(backend: BackendChoice, voter: VoterChoice, remap: RemapChoice, gradient: GradientChoice) -> Result<Self> {
+        let device_stage = voter == VoterChoice::Gpu || remap == RemapChoice::Gpu || gradient == GradientChoice::Gpu;
+        let c = match backend.resolve(device_stage) {
+            BackendChoice::Cpu => Self::native(),
+            b => Self::from_context(GpuContext::new(b)?)?,
+        };
+        Ok(c.with_voter(voter)?.with_remap(remap).with_gradient(gradient))
+    }
+
+    /// A corrector on a device always: the adapter search of [`GpuContext::new`] for `choice`
+    /// (on a machine without a GPU, Mesa's lavapipe or llvmpipe), never the device-free
+    /// corrector that [`with_backend`](Self::with_backend) makes there. For the GPU kernels
+    /// themselves (tests against their CPU twins, benches).
+    pub fn on_device(choice: BackendChoice) -> Result<Self> {
         Self::from_context(GpuContext::new(choice)?)
+    }
+
+    /// A corrector without a device: every stage (the Gaussian and the gradient, the Hough
+    /// votes, the correction) runs natively on the CPU, as on a CPU adapter, with the same
+    /// results and without the 50–130 ms of starting one. A stage asked of the GPU
+    /// ([`VoterChoice::Gpu`], …) and [`correct_texture`](Self::correct_texture) give
+    /// [`Error::NoDevice`].
+    pub fn native() -> Self {
+        Self::make(None)
+    }
+
+    fn make(ctx: Option<GpuContext>) -> Self {
+        Corrector {
+            edges: OnceLock::new(),
+            hough: OnceLock::new(),
+            remap: OnceLock::new(),
+            voter: VoterChoice::Auto,
+            remap_choice: RemapChoice::Auto,
+            gradient_choice: GradientChoice::Auto,
+            source_maps: std::sync::Mutex::new(Vec::new()),
+            ctx,
+        }
     }
 
     /// Share the host application's device and queue.
@@ -136,20 +183,25 @@ impl Corrector {
     /// gradient builds its kernels at the first image that needs them, which returns any error in
     /// building them.
     pub fn from_context(ctx: GpuContext) -> Result<Self> {
-        let c = Corrector {
-            edges: OnceLock::new(),
-            hough: OnceLock::new(),
-            remap: OnceLock::new(),
-            voter: VoterChoice::Auto,
-            remap_choice: RemapChoice::Auto,
-            gradient_choice: GradientChoice::Auto,
-            source_maps: std::sync::Mutex::new(Vec::new()),
-            ctx,
-        };
-        if !c.ctx.is_cpu() {
+        let c = Self::make(Some(ctx));
+        if !c.is_cpu() {
             c.warm_up(false)?;
         }
         Ok(c)
+    }
+
+    /// True when the stages run on the CPU by default: a CPU adapter (lavapipe, llvmpipe,
+    /// WARP), or no device ([`Corrector::native`]).
+    pub fn is_cpu(&self) -> bool {
+        self.ctx.as_ref().is_none_or(GpuContext::is_cpu)
+    }
+
+    /// The adapter in one line (as `straighten -v` prints it), or that there is no device.
+    pub fn describe(&self) -> String {
+        match &self.ctx {
+            Some(c) => c.describe(),
+            None => "none (no device: every stage runs natively on the CPU)".to_string(),
+        }
     }
 
     /// Whether the kernels of the edges, the Hough transform and the remap are built yet.
@@ -184,7 +236,7 @@ impl Corrector {
     /// CPU.
     pub fn native_gradient(&self) -> bool {
         match self.gradient_choice {
-            GradientChoice::Auto => self.ctx.is_cpu(),
+            GradientChoice::Auto => self.is_cpu(),
             GradientChoice::Gpu => false,
             GradientChoice::Cpu => true,
         }
@@ -193,7 +245,7 @@ impl Corrector {
     /// Whether [`correct`](Self::correct) runs natively on the CPU.
     pub fn native_remap(&self) -> bool {
         match self.remap_choice {
-            RemapChoice::Auto => self.ctx.is_cpu(),
+            RemapChoice::Auto => self.is_cpu(),
             RemapChoice::Gpu => false,
             RemapChoice::Cpu => true,
         }
@@ -254,11 +306,11 @@ impl Corrector {
     pub fn warm_up(&self, hough: bool) -> Result<()> {
         let (w, h) = (16u32, 16u32);
         let filter = RecursiveGaussian::new(2.0, 4);
-        self.edge_kernels()?.run(&self.ctx, &vec![0.0; (w * h) as usize], w, h, &filter, false)?;
+        self.edge_kernels()?.run(self.device("the GPU kernels")?, &vec![0.0; (w * h) as usize], w, h, &filter, false)?;
         let plan = RemapPlan::new(&DistortionModel::identity(crate::ModelKind::Division, 7.5, 7.5), w, h, &CorrectParams::default())?;
         self.remap_kernels()?.remap_rgba(&plan, &vec![0u8; (w * h * 4) as usize])?;
         self.remap_kernels()?.remap_rgba(&plan, &vec![0u16; (w * h * 4) as usize])?;
-        if hough || (self.voter == VoterChoice::Auto && !self.ctx.is_cpu()) || self.voter == VoterChoice::Gpu {
+        if hough || (self.voter == VoterChoice::Auto && !self.is_cpu()) || self.voter == VoterChoice::Gpu {
             let grid = hough::HoughGrid::new(&crate::HoughParams::default(), 20.0);
             let p = hough::VotePoint { x: 1.0, y: 2.0, angle: 3, _pad: 0 };
             self.hough_voter()?.vote(&grid, &[vec![p; 4]], 0)?;
@@ -272,30 +324,35 @@ impl Corrector {
         Ok(match self.voter {
             VoterChoice::Gpu => self.hough_voter()?,
             VoterChoice::Cpu => &CPU_VOTER,
-            VoterChoice::Auto if self.ctx.is_cpu() => &CPU_VOTER,
+            VoterChoice::Auto if self.is_cpu() => &CPU_VOTER,
             VoterChoice::Auto => self.hough_voter()?,
         })
     }
 
-    /// The device context.
-    pub fn context(&self) -> &GpuContext {
-        &self.ctx
+    /// The device context; `None` for a corrector without a device ([`Corrector::native`]).
+    pub fn context(&self) -> Option<&GpuContext> {
+        self.ctx.as_ref()
+    }
+
+    /// The device context, or [`Error::NoDevice`] naming `what` needed it.
+    fn device(&self, what: &'static str) -> Result<&GpuContext> {
+        self.ctx.as_ref().ok_or(Error::NoDevice { what })
     }
 
     /// The GPU Hough voter (for benches and tests), built at the first call on a CPU adapter.
     pub fn hough_voter(&self) -> Result<&GpuHough> {
-        built(&self.hough, || GpuHough::new(&self.ctx, 0))
+        built(&self.hough, || GpuHough::new(self.device("the GPU voter")?, 0))
     }
 
     /// The edge kernels (for benches and tests), built at the first call on a CPU adapter.
     pub fn edge_kernels(&self) -> Result<&EdgeKernels> {
-        built(&self.edges, || EdgeKernels::new(&self.ctx))
+        built(&self.edges, || EdgeKernels::new(self.device("the GPU gradient")?))
     }
 
     /// The remap kernels (for benches, tests and texture-to-texture correction), built at the
     /// first call on a CPU adapter.
     pub fn remap_kernels(&self) -> Result<&RemapKernels> {
-        built(&self.remap, || RemapKernels::new(&self.ctx))
+        built(&self.remap, || RemapKernels::new(self.device("the GPU correction")?))
     }
 
     /// Stage 1: Canny and cleaning.
@@ -310,7 +367,7 @@ impl Corrector {
         let (gx, gy) = if self.native_gradient() {
             edges::smooth_gradient(&grey.data, w, h, &filter)
         } else {
-            let g = self.edge_kernels()?.run(&self.ctx, &grey.data, grey.width, grey.height, &filter, false)?;
+            let g = self.edge_kernels()?.run(self.device("the GPU gradient")?, &grey.data, grey.width, grey.height, &filter, false)?;
             timings.gradient_gpu = g.gpu_time;
             (g.gx, g.gy)
         };

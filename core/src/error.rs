@@ -22,6 +22,17 @@ pub enum Error {
         /// The backends that were searched, as text.
         backends: String,
     },
+    /// A GPU stage was asked of a `straighten::Corrector` that has no device: one made without a backend (`BackendChoice::Cpu`, or `Auto` on a machine without a
+    /// GPU), where every stage runs natively on the CPU.
+    #[error(
+        "{what} needs a device, and this corrector has none (every stage runs on the CPU): choose \
+         a backend (`--backend vulkan` or `--backend gl` on a machine without a GPU, Mesa's \
+         lavapipe or llvmpipe)"
+    )]
+    NoDevice {
+        /// What needed the device.
+        what: &'static str,
+    },
     /// The device could not be created from the adapter.
     #[error("could not create a device on adapter {adapter}: {reason}")]
     DeviceCreation {

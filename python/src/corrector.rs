@@ -60,25 +60,23 @@ impl Corrector {
         let gradient: GradientChoice = crate::params::choice("gradient", gradient, GradientChoice::ALL)?;
         let inner = py.detach(|| {
             errors::guarded(|| {
-                straighten::Corrector::with_backend(choice)
-                    .and_then(|c| c.with_voter(voter))
-                    .map(|c| c.with_remap(remap).with_gradient(gradient))
-                    .map_err(errors::to_py)
+                straighten::Corrector::with_choices(choice, voter, remap, gradient).map_err(errors::to_py)
             })
         })?;
         Ok(Corrector { inner })
     }
 
-    /// The adapter, as `straighten -v` prints it.
+    /// The adapter, as `straighten -v` prints it ("none (no device: …)" without one).
     #[getter]
     fn adapter(&self) -> String {
-        self.inner.context().describe()
+        self.inner.describe()
     }
 
-    /// True on a CPU adapter (lavapipe, llvmpipe, WARP).
+    /// True on a CPU adapter (lavapipe, llvmpipe, WARP) or without a device (`backend="cpu"`,
+    /// or "auto" on a machine without a GPU).
     #[getter]
     fn is_cpu(&self) -> bool {
-        self.inner.context().is_cpu()
+        self.inner.is_cpu()
     }
 
     /// True when the correction runs natively on the CPU (`remap="auto"` on a CPU adapter, or

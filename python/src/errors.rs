@@ -46,7 +46,7 @@ pub fn prefixed(file: Option<&str>, e: straighten::Error) -> PyErr {
         None => e.to_string(),
     };
     match &e {
-        E::NoAdapter { .. } => NoAdapter::new_err(msg),
+        E::NoAdapter { .. } | E::NoDevice { .. } => NoAdapter::new_err(msg),
         E::DeviceCreation { .. } => DeviceError::new_err(msg),
         E::Gpu { .. } => GpuError::new_err(msg),
         E::DeviceLost { .. } => DeviceLost::new_err(msg),

@@ -36,7 +36,7 @@ impl Engine for Corrector {
         self.correct_with_plan_timed(image, plan)
     }
     fn describe(&self) -> String {
-        self.context().describe()
+        Corrector::describe(self)
     }
 }
 
@@ -61,7 +61,7 @@ pub struct Gpu {
 
 impl Devices for Gpu {
     fn open(&self) -> Result<Arc<dyn Engine>, Error> {
-        Ok(Arc::new(make_corrector(self.backend, self.voter)?.with_remap(self.remap).with_gradient(self.gradient)))
+        Ok(Arc::new(make_corrector(self)?))
     }
 }
 
@@ -76,15 +76,22 @@ fn cache_file(ctx: &straighten::GpuContext) -> Option<PathBuf> {
     Some(base.join("straighten").join(format!("{key}.bin")))
 }
 
-/// A corrector on `backend`, its pipelines built through the cache of earlier runs.
-pub fn make_corrector(backend: BackendChoice, voter: VoterChoice) -> Result<Corrector, Error> {
+/// The corrector of the command line's choices ([`Corrector::with_choices`]): without a device
+/// where the backend resolves to `cpu` (`auto` on a machine without a GPU), else on the adapter
+/// found, its pipelines built through the cache of earlier runs.
+pub fn make_corrector(gpu: &Gpu) -> Result<Corrector, Error> {
+    let device_stage = gpu.voter == VoterChoice::Gpu || gpu.remap == RemapChoice::Gpu || gpu.gradient == GradientChoice::Gpu;
+    let backend = gpu.backend.resolve(device_stage);
+    if backend == BackendChoice::Cpu {
+        return Corrector::with_choices(backend, gpu.voter, gpu.remap, gpu.gradient);
+    }
     let mut ctx = straighten::GpuContext::new(backend)?;
     let file = cache_file(&ctx);
     let data = file.as_ref().and_then(|f| std::fs::read(f).ok());
     ctx.use_pipeline_cache(data.as_deref());
-    let c = Corrector::from_context(ctx)?.with_voter(voter)?;
+    let c = Corrector::from_context(ctx)?.with_voter(gpu.voter)?.with_remap(gpu.remap).with_gradient(gpu.gradient);
     // Save what the cache holds now (the pipelines are built); a failure only costs time later.
-    if let (Some(f), Some(now)) = (file, c.context().pipeline_cache_data()) {
+    if let (Some(f), Some(now)) = (file, c.context().and_then(|c| c.pipeline_cache_data())) {
         if data.as_deref() != Some(now.as_slice()) {
             if let Ok(st) = stage(&f, &now) {
                 let _ = commit(vec![st], true, false);
@@ -121,7 +128,9 @@ pub mod double {
     impl Losing {
         fn tick(&self) {
             if self.calls.fetch_add(1, Ordering::SeqCst) == self.lose_at {
-                self.inner.context().device.destroy();
+                if let Some(c) = self.inner.context() {
+                    c.device.destroy();
+                }
             }
         }
     }
@@ -140,13 +149,13 @@ pub mod double {
             self.inner.correct_with_plan_timed(image, plan)
         }
         fn describe(&self) -> String {
-            self.inner.context().describe()
+            self.inner.describe()
         }
     }
 
     impl Devices for LosingDevices {
         fn open(&self) -> Result<Arc<dyn Engine>, Error> {
-            let inner = make_corrector(self.gpu.backend, self.gpu.voter)?.with_remap(self.gpu.remap).with_gradient(self.gpu.gradient);
+            let inner = make_corrector(&self.gpu)?;
             Ok(Arc::new(Losing { inner, lose_at: self.lose_at, calls: self.calls.clone() }))
         }
     }

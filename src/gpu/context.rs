@@ -20,9 +20,53 @@ pub enum BackendChoice {
     Metal,
     /// DirectX 12 only.
     Dx12,
+    /// No device at all: every stage runs natively on the CPU (the same results as on a CPU
+    /// adapter, where every stage runs natively too, without the 50–130 ms of starting one).
+    /// What [`Auto`](Self::Auto) takes for a [`Corrector`](crate::Corrector) on a Linux machine
+    /// without a GPU ([`gpu_visible`]). Not a backend of [`GpuContext::new`].
+    Cpu,
 }
 
-straighten_core::option_names!(BackendChoice, "backend", { Auto => "auto", Vulkan => "vulkan", Gl => "gl", Metal => "metal", Dx12 => "dx12" });
+straighten_core::option_names!(BackendChoice, "backend", { Auto => "auto", Vulkan => "vulkan", Gl => "gl", Metal => "metal", Dx12 => "dx12", Cpu => "cpu" });
+
+/// Whether this machine may have a GPU: false only on Linux when `/dev` lists no GPU device
+/// (no `/dev/dri/renderD*` or `card*`, which every Mesa, AMD, Intel and virtual GPU has; no
+/// `/dev/nvidia*`; no `/dev/kfd`, AMD's compute device; no `/dev/dxg`, the GPU of WSL). Then no
+/// driver can reach a GPU, and looking for an adapter would only find a CPU one (lavapipe,
+/// llvmpipe) after starting LLVM. True elsewhere, and when `/dev` cannot be read.
+pub fn gpu_visible() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        gpu_nodes_in(std::path::Path::new("/dev")).unwrap_or(true)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        true
+    }
+}
+
+/// [`gpu_visible`] for a device directory `dev`: `None` when it cannot be read.
+pub fn gpu_nodes_in(dev: &std::path::Path) -> Option<bool> {
+    let names = |dir: &std::path::Path| -> Option<Vec<String>> {
+        match std::fs::read_dir(dir) {
+            Ok(rd) => Some(rd.filter_map(|e| e.ok()).filter_map(|e| e.file_name().into_string().ok()).collect()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Some(Vec::new()),
+            Err(_) => None,
+        }
+    };
+    let top = names(dev)?;
+    if top.is_empty() {
+        // A /dev with nothing in it is not a machine's device directory.
+        return None;
+    }
+    let dri = names(&dev.join("dri"))?;
+    Some(top.iter().any(|n| n.starts_with("nvidia") || n == "kfd" || n == "dxg") || dri.iter().any(|n| n.starts_with("renderD") || n.starts_with("card")))
+}
+
+/// The backend `WGPU_BACKEND` names (wgpu's own variable: `cpu` is not one of its backends).
+fn from_env() -> Option<BackendChoice> {
+    std::env::var("WGPU_BACKEND").ok().and_then(|v| v.parse().ok()).filter(|b| !matches!(b, BackendChoice::Auto | BackendChoice::Cpu))
+}
 
 /// Whether every Vulkan/Metal/DX12 adapter is a CPU device (Mesa's lavapipe): there is one and
 /// no GPU.
@@ -34,9 +78,25 @@ fn only_cpu_adapters() -> bool {
 }
 
 impl BackendChoice {
+    /// What a front end (the CLI, the Python package, [`crate::Corrector::with_backend`]) uses
+    /// for this choice: [`Auto`](Self::Auto) becomes the backend named by `WGPU_BACKEND` when it
+    /// is set to one, else [`Cpu`](Self::Cpu) where no GPU is visible ([`gpu_visible`]) and no
+    /// stage is asked to run on the device (`device_stage`), else stays `Auto` (the adapter
+    /// search of [`GpuContext::new`]). Other choices are kept.
+    pub fn resolve(self, device_stage: bool) -> BackendChoice {
+        match self {
+            BackendChoice::Auto => match from_env() {
+                Some(b) => b,
+                None if !device_stage && !gpu_visible() => BackendChoice::Cpu,
+                None => BackendChoice::Auto,
+            },
+            given => given,
+        }
+    }
+
     fn backends(self) -> wgpu::Backends {
         match self {
-            BackendChoice::Auto => wgpu::Backends::PRIMARY,
+            BackendChoice::Auto | BackendChoice::Cpu => wgpu::Backends::PRIMARY,
             BackendChoice::Vulkan => wgpu::Backends::VULKAN,
             BackendChoice::Gl => wgpu::Backends::GL,
             BackendChoice::Metal => wgpu::Backends::METAL,
@@ -72,9 +132,12 @@ impl GpuContext {
     /// (lavapipe), the GL backend on the same CPU (llvmpipe) when it is there (the same results,
     /// and memory that does not grow with every image: lavapipe keeps about 140 KB an image);
     /// otherwise Vulkan, Metal or DX12, and the GL backend when none of them has an adapter.
+    ///
+    /// [`BackendChoice::Cpu`] is no backend: it gives [`Error::NoDevice`].
     pub fn new(choice: BackendChoice) -> Result<Self> {
         let choice = match choice {
-            BackendChoice::Auto => std::env::var("WGPU_BACKEND").ok().and_then(|v| v.parse().ok()).unwrap_or(BackendChoice::Auto),
+            BackendChoice::Auto => from_env().unwrap_or(BackendChoice::Auto),
+            BackendChoice::Cpu => return Err(Error::NoDevice { what: "a device context" }),
             given => given,
         };
         if choice == BackendChoice::Auto && only_cpu_adapters() {
@@ -438,5 +501,57 @@ pub(crate) fn dispatch_2d(groups: u32, max_per_dim: u32) -> (u32, u32) {
     } else {
         let y = groups.div_ceil(max);
         (groups.div_ceil(y), y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A device directory with these entries (a name ending in `/` is a directory).
+    fn dev(entries: &[&str]) -> tempfile::TempDir {
+        let d = tempfile::tempdir().unwrap();
+        for e in entries {
+            let p = d.path().join(e.trim_end_matches('/'));
+            if let Some(parent) = p.parent() {
+                std::fs::create_dir_all(parent).unwrap();
+            }
+            if e.ends_with('/') {
+                std::fs::create_dir_all(&p).unwrap();
+            } else {
+                std::fs::write(&p, b"").unwrap();
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn a_gpu_is_visible_by_its_device_nodes() {
+        // A container without a GPU: no DRM node, no NVIDIA, AMD compute or WSL device.
+        assert_eq!(gpu_nodes_in(dev(&["null", "zero", "urandom", "shm/"]).path()), Some(false));
+        // DRM without a render or card node (only its by-path links' directory) is no GPU.
+        assert_eq!(gpu_nodes_in(dev(&["null", "dri/by-path/"]).path()), Some(false));
+        for gpu in ["dri/renderD128", "dri/card0", "nvidia0", "nvidiactl", "kfd", "dxg"] {
+            assert_eq!(gpu_nodes_in(dev(&["null", gpu]).path()), Some(true), "{gpu}");
+        }
+        // Nothing to go by: a directory that is missing, or empty, is not taken for a machine
+        // without a GPU.
+        assert_eq!(gpu_nodes_in(&std::path::Path::new("/nonexistent-straighten-dev")), None);
+        assert_eq!(gpu_nodes_in(dev(&[]).path()), None);
+    }
+
+    #[test]
+    fn only_auto_without_a_device_stage_may_resolve_to_no_device() {
+        for given in [BackendChoice::Vulkan, BackendChoice::Gl, BackendChoice::Metal, BackendChoice::Dx12, BackendChoice::Cpu] {
+            assert_eq!(given.resolve(false), given);
+            assert_eq!(given.resolve(true), given);
+        }
+        // A stage asked of the device keeps the adapter search, whatever the machine.
+        assert_ne!(BackendChoice::Auto.resolve(true), BackendChoice::Cpu);
+        if std::env::var_os("WGPU_BACKEND").is_none() {
+            let expect = if gpu_visible() { BackendChoice::Auto } else { BackendChoice::Cpu };
+            assert_eq!(BackendChoice::Auto.resolve(false), expect);
+        }
+        assert!(matches!(GpuContext::new(BackendChoice::Cpu), Err(Error::NoDevice { .. })));
     }
 }

@@ -6,7 +6,7 @@ pub mod edges;
 pub mod hough;
 pub mod remap;
 
-pub use context::{BackendChoice, GpuContext};
+pub use context::{gpu_visible, BackendChoice, GpuContext};
 
 /// The WGSL sources, included in one place so that one test can validate them all.
 pub mod shaders {

@@ -392,9 +392,39 @@ fn no_adapter_says_how_to_get_one() {
         ("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent.json"),
         ("WGPU_BACKEND", ""),
     ];
-    let r = run_in(d.path(), &["correct", "a.png"], &hide);
+    // A device asked for (here a stage on the GPU; `auto` on a machine without a GPU needs none).
+    let r = run_in(d.path(), &["correct", "a.png", "--voter", "gpu"], &hide);
     assert_eq!(r.code, 1, "{}", r.stderr);
     assert!(r.stderr.contains("no GPU adapter found") && r.stderr.contains("mesa-vulkan-drivers"), "{}", r.stderr);
+    assert_eq!(files(d.path()), vec!["a.png"]);
+    // Without a GPU, `auto` needs no driver at all: every stage runs on the CPU.
+    if !straighten::gpu::gpu_visible() {
+        let r = run_in(d.path(), &["correct", "-v", "a.png"], &hide);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+        assert!(r.stderr.contains("adapter: none (no device"), "{}", r.stderr);
+        assert_eq!(files(d.path()), vec!["a.json", "a.png", "a_corrected.png"]);
+    }
+}
+
+/// `--backend cpu`: no device, every stage on the CPU, the same model as the CPU stages on a
+/// device; a stage asked of the GPU with it is refused before any work, with the reason and no
+/// output.
+#[test]
+fn the_cpu_backend_runs_without_a_device() {
+    let Some(_) = gpu() else { return };
+    let d = tempdir();
+    save(&photo(12), &d.path().join("a.png"));
+    let cpu = run_in(d.path(), &["estimate", "-v", "--json", "--backend", "cpu", "a.png"], &[]);
+    assert_eq!(cpu.code, 0, "{}", cpu.stderr);
+    assert!(cpu.stderr.contains("adapter: none (no device: every stage runs natively on the CPU)"), "{}", cpu.stderr);
+    // Every stage on the CPU under `auto` (on a device where this machine has a GPU).
+    let device = run_in(d.path(), &["estimate", "--json", "--voter", "cpu", "--remap", "cpu", "--gradient", "cpu", "a.png"], &[("WGPU_BACKEND", "")]);
+    assert_eq!(device.code, 0, "{}", device.stderr);
+    let model = |s: &str| serde_json::from_str::<serde_json::Value>(s.trim()).unwrap()["model"].clone();
+    assert_eq!(model(&cpu.stdout), model(&device.stdout));
+    let r = run_in(d.path(), &["correct", "--backend", "cpu", "--voter", "gpu", "a.png"], &[]);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(r.stderr.contains("needs a device, and this corrector has none"), "{}", r.stderr);
     assert_eq!(files(d.path()), vec!["a.png"]);
 }
 

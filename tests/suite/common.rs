@@ -27,7 +27,7 @@ pub fn gpu() -> Option<&'static Corrector> {
                 unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
             }
         }
-        Corrector::new().map_err(|e| e.to_string())
+        Corrector::on_device(straighten::BackendChoice::Auto).map_err(|e| e.to_string())
     });
     match c {
         Ok(c) => Some(c),

@@ -30,7 +30,7 @@ fn gaussian_matches_cpu_twin() {
     for (w, h, sigma) in [(65usize, 33usize, 2.0), (130, 71, 1.0), (7, 300, 3.5)] {
         let img = random_image(w, h, 11 + w as u64);
         let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
-        let gpu_out = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, true).unwrap().gx;
+        let gpu_out = c.edge_kernels().unwrap().run(c.context().unwrap(), &img, w as u32, h as u32, &filter, true).unwrap().gx;
         let mut cpu = img.clone();
         filter.apply(&mut cpu, w, h);
         let d = max_diff(&gpu_out, &cpu);
@@ -44,7 +44,7 @@ fn gradient_matches_cpu_twin() {
     for (w, h) in [(65usize, 33usize), (17, 129)] {
         let img = random_image(w, h, 5 + h as u64);
         let filter = RecursiveGaussian::new(2.0, 4);
-        let g = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let g = c.edge_kernels().unwrap().run(c.context().unwrap(), &img, w as u32, h as u32, &filter, false).unwrap();
         let mut smooth = img.clone();
         filter.apply(&mut smooth, w, h);
         let (gx, gy) = gradient(&smooth, w, h);
@@ -61,14 +61,14 @@ fn native_gradient_matches_the_kernels() {
     for (w, h, sigma) in [(65usize, 33usize, 2.0), (131, 70, 1.5), (9, 200, 3.0)] {
         let img = random_image(w, h, 17 + w as u64);
         let filter = RecursiveGaussian::new(sigma, (2.0 * sigma).floor() as u32);
-        let g = c.edge_kernels().unwrap().run(c.context(), &img, w as u32, h as u32, &filter, false).unwrap();
+        let g = c.edge_kernels().unwrap().run(c.context().unwrap(), &img, w as u32, h as u32, &filter, false).unwrap();
         let (gx, gy) = straighten::edges::smooth_gradient(&img, w, h, &filter);
         assert!(max_diff(&g.gx, &gx) < 2e-3, "gx {w}x{h}");
         assert!(max_diff(&g.gy, &gy) < 2e-3, "gy {w}x{h}");
     }
-    let choose = |g| straighten::Corrector::new().unwrap().with_gradient(g).native_gradient();
+    let choose = |g| straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_gradient(g).native_gradient();
     assert!(choose(straighten::GradientChoice::Cpu) && !choose(straighten::GradientChoice::Gpu));
-    assert_eq!(choose(straighten::GradientChoice::Auto), c.context().is_cpu());
+    assert_eq!(choose(straighten::GradientChoice::Auto), c.context().unwrap().is_cpu());
 }
 
 fn random_points(n: usize, seed: u64, grid: &HoughGrid, spread: f32) -> Vec<VotePoint> {
@@ -272,8 +272,8 @@ fn read_rgba8(dev: &wgpu::Device, queue: &wgpu::Queue, t: &wgpu::Texture, w: u32
 #[test]
 fn texture_to_texture_matches_the_readback_path() {
     let Some(c) = gpu() else { return };
-    let dev = &c.context().device;
-    let queue = &c.context().queue;
+    let dev = &c.context().unwrap().device;
+    let queue = &c.context().unwrap().queue;
     let mut rng = Rng::new(12);
     let (w, h) = (83u32, 57u32);
     let rgba: Vec<u8> = (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect();
@@ -312,10 +312,10 @@ fn texture_to_texture_matches_the_readback_path() {
 fn a_ring_of_frames_reuses_its_bind_groups() {
     let Some(shared) = gpu() else { return };
     // A corrector of its own on the shared device: the other tests' remaps must not count here.
-    let c = straighten::Corrector::from_context(shared.context().clone()).unwrap();
+    let c = straighten::Corrector::from_context(shared.context().unwrap().clone()).unwrap();
     let c = &c;
-    let dev = &c.context().device;
-    let queue = &c.context().queue;
+    let dev = &c.context().unwrap().device;
+    let queue = &c.context().unwrap().queue;
     let mut rng = Rng::new(19);
     let (w, h) = (61u32, 45u32);
     let images: Vec<Vec<u8>> = (0..2).map(|_| (0..w * h * 4).map(|_| (rng.next_u64() % 256) as u8).collect()).collect();
@@ -420,10 +420,10 @@ fn the_corrector_takes_the_native_correction_on_a_cpu_adapter() {
     let img = crate::common::photo(5);
     let m = crate::common::photo_truth();
     let params = CorrectParams::default();
-    let native = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Cpu);
-    let kernel = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let native = straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Cpu);
+    let kernel = straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Gpu);
     assert!(native.native_remap() && !kernel.native_remap());
-    assert_eq!(c.native_remap(), c.context().is_cpu());
+    assert_eq!(c.native_remap(), c.context().unwrap().is_cpu());
     let (a, b) = (native.correct(&img, &m, &params).unwrap(), kernel.correct(&img, &m, &params).unwrap());
     assert_eq!(a.color(), img.color());
     assert_eq!(a.color(), b.color());
@@ -438,8 +438,8 @@ fn the_kernels_are_built_where_they_are_used() {
     // remap builds the remap kernels alone and gives the kernel's correction; the GPU voter
     // builds and warms every kernel.
     let Some(shared) = gpu() else { return };
-    let c = straighten::Corrector::new().unwrap();
-    if !shared.context().is_cpu() {
+    let c = straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap();
+    if !shared.context().unwrap().is_cpu() {
         assert_eq!(c.kernels_built(), [true; 3]);
         return;
     }
@@ -448,12 +448,12 @@ fn the_kernels_are_built_where_they_are_used() {
     let est = c.estimate(&img, &straighten::EstimateParams::default()).unwrap();
     let native = c.correct(&img, &est.model, &CorrectParams::default()).unwrap();
     assert_eq!(c.kernels_built(), [false; 3]);
-    let k = straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let k = straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Gpu);
     assert_eq!(k.kernels_built(), [false; 3]);
     let kernel = k.correct(&img, &est.model, &CorrectParams::default()).unwrap();
     assert_eq!(k.kernels_built(), [false, false, true]);
     assert!(native.as_bytes().iter().zip(kernel.as_bytes()).all(|(x, y)| x.abs_diff(*y) <= 1));
-    let v = straighten::Corrector::new().and_then(|c| c.with_voter(straighten::VoterChoice::Gpu)).unwrap();
+    let v = straighten::Corrector::on_device(straighten::BackendChoice::Auto).and_then(|c| c.with_voter(straighten::VoterChoice::Gpu)).unwrap();
     assert_eq!(v.kernels_built(), [true; 3]);
     assert_eq!(v.estimate(&img, &straighten::EstimateParams::default()).unwrap().model, est.model);
 }

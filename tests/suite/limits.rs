@@ -27,7 +27,7 @@ fn a_24_megapixel_image_is_estimated_and_corrected() {
 fn an_image_wider_than_the_texture_limit_is_corrected_through_buffers() {
     // Images from the CPU are remapped in storage buffers, which have no per-side limit.
     let Some(c) = gpu() else { return };
-    let limit = c.context().limits.max_texture_dimension_2d;
+    let limit = c.context().unwrap().limits.max_texture_dimension_2d;
     let (w, h) = (limit + 1, 16);
     let img = image::DynamicImage::ImageLuma8(image::GrayImage::from_fn(w, h, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8])));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 8.0);
@@ -43,9 +43,9 @@ fn an_image_beyond_the_buffer_and_texture_limits_is_refused_naming_the_limit() {
     if gpu().is_none() {
         return;
     }
-    let c = &straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
-    let limit = c.context().limits.max_texture_dimension_2d;
-    let binding = c.context().max_binding();
+    let c = &straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let limit = c.context().unwrap().limits.max_texture_dimension_2d;
+    let binding = c.context().unwrap().max_binding();
     let w = limit + 1;
     let h = u32::try_from(binding / (8 * u64::from(w)) + 1).unwrap();
     let img = image::DynamicImage::ImageRgba16(image::ImageBuffer::new(w, h));
@@ -63,8 +63,8 @@ fn an_image_beyond_the_dispatch_limit_is_refused_naming_the_limit() {
     if gpu().is_none() {
         return;
     }
-    let c = &straighten::Corrector::new().unwrap().with_remap(straighten::RemapChoice::Gpu);
-    let groups = c.context().limits.max_compute_workgroups_per_dimension;
+    let c = &straighten::Corrector::on_device(straighten::BackendChoice::Auto).unwrap().with_remap(straighten::RemapChoice::Gpu);
+    let groups = c.context().unwrap().limits.max_compute_workgroups_per_dimension;
     let (w, h) = (16 * groups + 1, 8);
     let img = image::DynamicImage::ImageLuma8(image::GrayImage::new(w, h));
     let m = DistortionModel::identity(ModelKind::Division, f64::from(w) / 2.0, 4.0);

@@ -92,8 +92,43 @@ fn a_corrector_on_the_hosts_device_knows_its_adapter() {
     let info = adapter.get_info();
     let (device, queue) = pollster::block_on(adapter.request_device(&Default::default())).unwrap();
     let c = straighten::Corrector::from_device(device, queue).unwrap();
-    assert_eq!(c.context().is_cpu(), info.device_type == wgpu::DeviceType::Cpu);
-    assert!(c.context().describe().starts_with(&info.name), "{}", c.context().describe());
+    assert_eq!(c.context().unwrap().is_cpu(), info.device_type == wgpu::DeviceType::Cpu);
+    assert!(c.context().unwrap().describe().starts_with(&info.name), "{}", c.context().unwrap().describe());
     // Choosing the GPU voter warms its kernels up and reports how that went.
     assert!(c.with_voter(straighten::VoterChoice::Gpu).is_ok());
+}
+
+/// The corrector without a device (what `auto` takes on a machine without a GPU) gives what a
+/// device's corrector with every stage on the CPU gives, bit for bit: the same model, lines and
+/// corrected pixels. A GPU stage asked of it is refused with a reason, not a panic.
+#[test]
+fn the_corrector_without_a_device_is_the_cpu_stages_of_one_with_a_device() {
+    use straighten::{BackendChoice, Corrector, GradientChoice, RemapChoice, VoterChoice};
+    let Some(_) = crate::common::gpu() else { return };
+    let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
+    let small = img.resize_exact(img.width() / 2, img.height() / 2, image::imageops::FilterType::Triangle);
+    let native = Corrector::with_backend(BackendChoice::Cpu).unwrap();
+    assert!(native.context().is_none() && native.is_cpu() && native.native_gradient() && native.native_remap());
+    assert!(native.describe().contains("no device"), "{}", native.describe());
+    let device = Corrector::on_device(BackendChoice::Auto).unwrap().with_voter(VoterChoice::Cpu).unwrap().with_remap(RemapChoice::Cpu).with_gradient(GradientChoice::Cpu);
+    let mut p = straighten::EstimateParams::default();
+    p.max_uncertainty_px = Some(f64::INFINITY);
+    let (a, b) = (native.estimate(&small, &p).unwrap(), device.estimate(&small, &p).unwrap());
+    assert_eq!(a.model, b.model);
+    assert_eq!(a.lines.len(), b.lines.len());
+    assert!(a.lines.len() > 10, "{} lines", a.lines.len());
+    let params = straighten::CorrectParams::default();
+    let (x, y) = (native.correct(&small, &a.model, &params).unwrap(), device.correct(&small, &b.model, &params).unwrap());
+    assert_eq!(x.as_bytes(), y.as_bytes());
+    // The GPU stages need the device it does not have.
+    for err in [
+        Corrector::native().with_voter(VoterChoice::Gpu).err(),
+        Corrector::native().with_remap(RemapChoice::Gpu).correct(&small, &a.model, &params).err(),
+        Corrector::native().with_gradient(GradientChoice::Gpu).estimate(&small, &p).err(),
+    ] {
+        assert!(matches!(err, Some(straighten::Error::NoDevice { .. })), "{err:?}");
+    }
+    // A stage asked of the GPU keeps the adapter search of `auto`.
+    let asked = Corrector::with_choices(BackendChoice::Auto, VoterChoice::Auto, RemapChoice::Gpu, GradientChoice::Auto).unwrap();
+    assert!(asked.context().is_some() && !asked.native_remap());
 }

@@ -66,7 +66,7 @@ fn the_same_input_gives_the_same_estimate() {
     let b = straighten::summary::EstimateSummary::new("b", &c.estimate(&img, &p).unwrap());
     assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
     // And the GPU kernels give the same as the native CPU voter, to the bit.
-    let gpu_voter = straighten::Corrector::new().and_then(|c| c.with_voter(straighten::VoterChoice::Gpu)).unwrap();
+    let gpu_voter = straighten::Corrector::on_device(straighten::BackendChoice::Auto).and_then(|c| c.with_voter(straighten::VoterChoice::Gpu)).unwrap();
     let g = straighten::summary::EstimateSummary::new("b", &gpu_voter.estimate(&img, &p).unwrap());
     assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&g).unwrap());
 }
