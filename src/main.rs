@@ -207,6 +207,10 @@ struct EstimationArgs {
     /// and lines that model does not straighten are then dropped and E minimised once more).
     #[arg(long)]
     no_trim: bool,
+    /// Refine only from the first Hough call's best slice, as the paper (default: also from the
+    /// top of its range when the lines are as straight there, keeping the straighter model).
+    #[arg(long)]
+    no_top_start: bool,
     /// In that last minimisation, keep the points at their pixel centres (default: each at the
     /// sub-pixel position of its edge; the lines are the same).
     #[arg(long)]
@@ -364,6 +368,9 @@ impl EstimationArgs {
         }
         if self.no_trim {
             p.solver.trim = false;
+        }
+        if self.no_top_start {
+            p.solver.top_start = false;
         }
         if self.no_subpixel_refinement {
             p.solver.subpixel_refinement = false;

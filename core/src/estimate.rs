@@ -61,6 +61,9 @@ pub struct EstimateReport {
     /// The line evidence far beyond the searched range, when the default gate voted it
     /// ([`BeyondRange`]).
     pub beyond_range: Option<BeyondRange>,
+    /// Alg. 5 run from the top of the range as well, when the first call's v_i is as high there
+    /// as at its best slice ([`TopStart`]).
+    pub top_start: Option<TopStart>,
     /// Each round of Alg. 5 in detail.
     pub round_details: Vec<RoundDetail>,
     /// Newton iterations over all minimisations.
@@ -85,6 +88,34 @@ pub struct BeyondRange {
     /// The top of the range, `p_max`.
     pub p_max: f64,
 }
+
+/// Alg. 5 from a second start (not in the paper; issue 17): when the first Hough call's v_i at the
+/// top of the range is within [`FLAT_TO_TOP`] of its best slice's, far from it (at least
+/// [`MIN_START_GAP`] of the range), the lines do not tell the two apart, and the best slice is the
+/// line selection's noise on a plateau. Alg. 5 refines towards the nearest minimum of E from where
+/// it starts, so it runs from both, and the model that makes the lines of both runs together the
+/// straighter (the lower E of eq. 5 on their union) is kept.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TopStart {
+    /// The top slice, the second start.
+    pub p: f64,
+    /// E over the union of both runs' lines, with the model from the best slice.
+    pub energy_best_start: f64,
+    /// The same with the model from the top slice.
+    pub energy_top_start: f64,
+    /// Whether the top slice's model was kept.
+    pub taken: bool,
+}
+
+/// How close to the best slice's v_i the top of the range must be for Alg. 5 to start from it as
+/// well ([`TopStart`]): v_i of neighbouring slices differ by up to 10 % on real views, so within 5 %
+/// the lines do not choose. Measured: the real lenses under 180° other than the fisheye webcam
+/// reach at most 0.88 at the top (`wide1280`), the rendered scenes at most 0.40; the fisheye
+/// webcam's lens lies at the top of the range, where 11 of its 15 views are within 5 %.
+pub const FLAT_TO_TOP: f64 = 0.95;
+/// The least distance from the best slice to the top, as a fraction of the range (0.5 for the
+/// paper's 0–3), for the second start: nearer, both starts reach the same minimum.
+pub const MIN_START_GAP: f64 = 1.0 / 6.0;
 
 /// The slices the default gate votes beyond the range, as multiples of `p_max`: three to ten times
 /// the range, where a lens the range was made for has its lines bent the other way (measured on
@@ -241,6 +272,14 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     }
     let best = hough::best_of(&total);
     let firsts: Vec<HoughResult> = votes.iter().map(|v| v.lines(best, &params.hough)).collect();
+    // The second start (`TopStart`): the top of the paper's range, as high as the best slice.
+    let top = slices.len().saturating_sub(1);
+    let range = params.hough.p_max - params.hough.p_min;
+    let flat_to_top = params.solver.top_start && slices.get(top).zip(slices.get(best)).is_some_and(|(&pt, &pb)| {
+        pt == params.hough.p_max && range > 0.0 && pt - pb >= MIN_START_GAP * range && total[top] >= FLAT_TO_TOP * total[best]
+    });
+    let tops: Option<Vec<HoughResult>> = flat_to_top.then(|| votes.iter().map(|v| v.lines(top, &params.hough)).collect());
+    let top_p = slices.get(top).copied().unwrap_or(params.hough.p_max);
     drop(votes);
     // The slices far beyond the range, for the default gate only (it alone tests them), and only
     // when the range's best is a barrel slice of a range that has a top. A probe that cannot be
@@ -263,8 +302,20 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
 
     // Stage 3: Alg. 5.
     let t = Instant::now();
-    let optimise::Optimised { model, lines, rounds, energy: final_error } =
-        optimise::iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
+    let mut top_report = tops.as_ref().map(|_| report.clone());
+    let mut from_best = optimise::iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
+    if let (Some(tops), Some(mut top_report)) = (tops, top_report.take()) {
+        let from_top = optimise::iterative_optimisation(sets, tops, params, voter, &mut top_report, &mut timings)?;
+        let union: Vec<LinePoints> = from_best.lines.iter().flatten().chain(from_top.lines.iter().flatten()).cloned().collect();
+        let (energy_best_start, energy_top_start) = (solver::energy(&union, &from_best.model), solver::energy(&union, &from_top.model));
+        let taken = energy_top_start < energy_best_start;
+        if taken {
+            from_best = from_top;
+            report = top_report;
+        }
+        report.top_start = Some(TopStart { p: top_p, energy_best_start, energy_top_start, taken });
+    }
+    let optimise::Optimised { model, lines, rounds, energy: final_error } = from_best;
     timings.optimisation = t.elapsed();
     report.rounds = rounds;
     let points: usize = lines.iter().map(|l| solver::count_points(l)).sum();

@@ -258,6 +258,13 @@ pub struct SolverParams {
     /// (8.92 px), the grids' and fisheyes' lower (2.84 -> 2.10, 8.33 -> 6.85 px)
     /// (`docs/accuracy.md`). 1 to 100.
     pub trim_passes: u32,
+    /// When the first Hough call's v_i at the top of its range is within 5 % of its best slice's
+    /// (far from it), run Alg. 5 from the top as well and keep the model that makes both runs'
+    /// lines the straighter ([`crate::estimate::TopStart`]). Not in the paper. Default on: on the
+    /// real-camera benchmark it changes four views of the fisheye webcam (5.93 -> 1.87, 3.49 ->
+    /// 1.22, 5.34 -> 4.10, 2.17 -> 3.24 px; strengths from 15–29 % to within 6 % of the truth),
+    /// no view of the other lenses and no rendered scene (`docs/accuracy.md`).
+    pub top_start: bool,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -277,6 +284,7 @@ impl Default for SolverParams {
             trim: true,
             subpixel_refinement: true,
             trim_passes: 3,
+            top_start: true,
             max_rounds: 50,
         }
     }

@@ -68,6 +68,10 @@ pub struct EstimateSummary {
     pub uncertainty: Option<Uncertainty>,
     /// Normalised distortion parameter of the best slice of the first Hough call.
     pub hough_p: f64,
+    /// The slice Alg. 5's model was refined from, when it is not `hough_p`: the top of the range,
+    /// where the first call's v_i was as high ([`crate::estimate::TopStart`]).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub start_p: Option<f64>,
     /// Rounds of the iterative optimisation.
     pub rounds: u32,
     /// Files written for this image, if any.
@@ -88,6 +92,7 @@ impl EstimateSummary {
             error: e.error,
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
+            start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
             rounds: e.report.rounds,
             outputs: Vec::new(),
         }

@@ -224,6 +224,20 @@ def test_the_default_gate_keeps_a_right_fisheye_view(cams):
     assert score.score_model(cams["fisheye640"], obj, [FISHEYE_VIEW])["board_rms"] < 2.0
 
 
+@pytest.mark.parametrize("view", ["04E6768321D0_07-27-2015_10-46-33.jpg", "04E6768321D0_07-27-2015_11-02-33.jpg"])
+def test_a_hough_flat_to_the_top_of_the_range_starts_the_optimisation_there_too(cams, view):
+    """fisheye640/10-46-33 and 11-02-33: the first Hough call's v_i is flat from p = 1 to the top
+    of the range (within 5 % at p = 3), so its best slice (1.5, 1.9) is the line selection's noise,
+    and Alg. 5 refined from there to a lens 29 % and 26 % too weak at the board (5.9 and 5.3 px).
+    Alg. 5 now also starts from the top and keeps the model that straightens both runs' lines
+    best: the top's, strength within 20 % of the truth (-0.00, +0.06), 1.9 and 4.1 px."""
+    obj = estimate("fisheye640", view, "--max-uncertainty", "inf")
+    assert obj.get("start_p") == 3.0 and obj["hough_p"] < 2.5, obj
+    s = score.score_model(cams["fisheye640"], obj, [view])
+    assert 0.8 < s["strength_est"] / s["strength_truth"] < 1.2, s
+    assert s["board_rms"] < 5.0, s
+
+
 @pytest.mark.parametrize(
     "view,test",
     [

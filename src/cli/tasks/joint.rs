@@ -32,6 +32,8 @@ struct JointSummary<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     uncertainty: Option<straighten::Uncertainty>,
     hough_p: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    start_p: Option<f64>,
     rounds: u32,
     images: Vec<JointImage<'a>>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -160,6 +162,7 @@ impl JointTask<'_> {
             error: e.error,
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
+            start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
             rounds: e.report.rounds,
             images,
             outputs,
