@@ -220,6 +220,12 @@ impl Estimate {
     fn hough_p(&self) -> f64 {
         self.inner.report.first_p
     }
+    /// The slice the model was refined from when it is not `hough_p` (the top of the range, where
+    /// the first call's v_i was as high), else None: the JSON's `start_p`.
+    #[getter]
+    fn start_p(&self) -> Option<f64> {
+        self.inner.report.top_start.filter(|t| t.taken).map(|t| t.p)
+    }
     /// Rounds of the iterative optimisation.
     #[getter]
     fn rounds(&self) -> u32 {

@@ -169,3 +169,17 @@ def test_a_fisheye_model_keeps_its_image_circle(tmp_path):
     assert (tmp_path / "out" / "fish_corrected.png").is_file()
     (tmp_path / "f.json").write_text(frame.to_json())
     assert run_cli("apply", "--model", tmp_path / "f.json", "-o", tmp_path / "out2", tmp_path / "fish.png", check=False).returncode != 0
+
+
+def test_the_cpu_backend_has_no_device_and_the_cpu_stages_results():
+    """backend="cpu" (what "auto" takes on a Linux machine without a GPU): no device, every stage
+    natively on the CPU, the same estimate as the CPU stages on a device; a stage asked of the
+    GPU with it raises NoAdapter, naming the cause."""
+    none = straighten.Corrector(backend="cpu")
+    assert none.adapter.startswith("none (no device") and none.is_cpu and none.native_remap and none.native_gradient
+    stages = straighten.Corrector(voter="cpu", remap="cpu", gradient="cpu")
+    a, b = none.estimate(EXAMPLE), stages.estimate(EXAMPLE)
+    assert a.to_dict() == b.to_dict()
+    assert a.start_p is None and "start_p" not in a.to_dict()
+    with pytest.raises(straighten.NoAdapter, match="needs a device"):
+        straighten.Corrector(backend="cpu", voter="gpu")

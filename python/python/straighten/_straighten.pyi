@@ -171,6 +171,10 @@ class Estimate:
     def hough_p(self) -> float:
         """Normalised distortion parameter of the best slice of the first Hough call."""
     @property
+    def start_p(self) -> Optional[float]:
+        """The slice the model was refined from when it is not hough_p (the top of the range,
+        where the first call's v_i was as high), else None."""
+    @property
     def rounds(self) -> int:
         """Rounds of the iterative optimisation."""
     @property
@@ -194,22 +198,24 @@ class Corrector:
 
     def __init__(
         self,
-        backend: Literal["auto", "vulkan", "gl", "metal", "dx12"] = "auto",
+        backend: Literal["auto", "vulkan", "gl", "metal", "dx12", "cpu"] = "auto",
         voter: Literal["auto", "gpu", "cpu"] = "auto",
         remap: Literal["auto", "gpu", "cpu"] = "auto",
         gradient: Literal["auto", "gpu", "cpu"] = "auto",
     ) -> None:
         """backend "auto" tries Vulkan/Metal/DX12, then GL (WGPU_BACKEND, when set, chooses, as
-        for the CLI); voter is the CLI's --voter, remap its --remap (where the correction runs:
+        for the CLI); on a Linux machine without a GPU it opens no device and every stage runs
+        natively on the CPU, as "cpu" does anywhere; voter is the CLI's --voter, remap its --remap (where the correction runs:
         the kernel on a GPU, natively on a CPU adapter), gradient its --gradient (where the
         Gaussian and the gradient run, likewise). Raises NoAdapter, DeviceError,
         InvalidParameter."""
     @property
     def adapter(self) -> str:
-        """The adapter, as `straighten -v` prints it."""
+        """The adapter, as `straighten -v` prints it ("none (no device: ...)" without one)."""
     @property
     def is_cpu(self) -> bool:
-        """True on a CPU adapter (lavapipe, llvmpipe, WARP)."""
+        """True on a CPU adapter (lavapipe, llvmpipe, WARP), or without a device (backend "cpu",
+        or "auto" on a machine without a GPU)."""
     @property
     def native_remap(self) -> bool:
         """True when the correction runs natively on the CPU (remap "auto" on a CPU adapter, or
