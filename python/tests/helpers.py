@@ -21,6 +21,17 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "building.png"
 
 
+def device_corrector(**choices):
+    """A Corrector with a stage on the GPU (`remap="gpu"`, ...), which needs an adapter even
+    where `auto` runs without a device: skipped without one, unless STRAIGHTEN_REQUIRE_GPU=1."""
+    try:
+        return straighten.Corrector(**choices)
+    except straighten.NoAdapter as e:
+        if os.environ.get("STRAIGHTEN_REQUIRE_GPU") == "1":
+            pytest.fail(f"STRAIGHTEN_REQUIRE_GPU=1 but no adapter: {e}")
+        pytest.skip(f"no GPU adapter ({e})")
+
+
 def cli_path() -> Path:
     p = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "straighten"))
     if not p.is_file():
@@ -30,8 +41,8 @@ def cli_path() -> Path:
 
 def run_cli(*args, check=True):
     """Run the CLI; returns the completed process (stdout as text). Its `--backend auto` and the
-    package's `backend="auto"` are one choice (the library's `GpuContext::new`), so both run on
-    the same adapter (tested in test_errors.py)."""
+    package's `backend="auto"` are one choice (the library's `Corrector::with_choices`), so both
+    run on the same adapter, or both without one (tested in test_errors.py)."""
     r = subprocess.run([str(cli_path()), "-q", *map(str, args)], capture_output=True, text=True)
     if check and r.returncode != 0:
         raise AssertionError(f"straighten {' '.join(map(str, args))} exited {r.returncode}: {r.stderr}")

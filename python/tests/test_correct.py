@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import straighten
-from helpers import EXAMPLE, run_cli, variants, write_png
+from helpers import EXAMPLE, device_corrector, run_cli, variants, write_png
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_the_native_and_kernel_corrections_agree_to_one_level(corrector, example
     one grey level, in the input's dtype and shape."""
     model = straighten.Model.load(example_model_file)
     a = straighten.read_image(EXAMPLE)
-    native, kernel = straighten.Corrector(remap="cpu"), straighten.Corrector(remap="gpu")
+    native, kernel = straighten.Corrector(remap="cpu"), device_corrector(remap="gpu")
     assert native.native_remap and not kernel.native_remap
     assert corrector.native_remap == corrector.is_cpu
     x, y = native.correct(a, model), kernel.correct(a, model)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import straighten
-from helpers import EXAMPLE, run_cli, variants, write_png
+from helpers import EXAMPLE, device_corrector, run_cli, variants, write_png
 
 
 def test_estimate_of_a_path_is_the_cli_json_to_the_last_digit(corrector, example_json):
@@ -31,7 +31,7 @@ def test_the_native_and_kernel_gradients_give_the_same_estimate(corrector):
     """gradient="cpu" (the default on a CPU adapter) and gradient="gpu" (the kernels) agree to
     about 1e-3 grey level, so the same edges and the same model on the example, to a small
     fraction of a pixel."""
-    native, kernel = straighten.Corrector(gradient="cpu"), straighten.Corrector(gradient="gpu")
+    native, kernel = straighten.Corrector(gradient="cpu"), device_corrector(gradient="gpu")
     assert native.native_gradient and not kernel.native_gradient
     assert corrector.native_gradient == corrector.is_cpu
     a, b = native.estimate(str(EXAMPLE)), kernel.estimate(str(EXAMPLE))
