@@ -9,10 +9,10 @@ use super::HoughVoter;
 use crate::error::Result;
 
 /// The native CPU voter (used on CPU adapters, where it beats emulated atomics): a column
-/// gather. Each angle column is summed on its own from the points whose vote window covers it
-/// (the points are sorted by angle, so they form at most two runs), in a buffer that stays in the
-/// L1 cache, and the candidates of a column are found as soon as its two neighbours are done.
-/// No accumulator larger than three columns is ever held. The sums are the same integers as
+/// gather. Angle columns are summed two at a time from the points whose vote window covers
+/// either (the points are sorted by angle, so they form at most two runs), in buffers that stay
+/// in the L1 cache, and the candidates of a column are found as soon as its two neighbours are
+/// done. No accumulator larger than four columns is ever held. The sums are the same integers as
 /// [`super::vote_chunk`]'s, so the peaks equal [`super::peaks_chunk`]'s.
 ///
 /// `first_angle`/`angles` is the range of interior columns. Points are best passed sorted by
@@ -53,16 +53,41 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
     }
     let angle_of = |j: u32| (first_angle + a_cells - 1 + j) % a_cells;
     let reach_span = reach_span(grid, points);
-    let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d]];
-    let mut spans = [(0usize, 0usize); 3];
-    fill_angle(grid, points, &start, angle_of(0), reach_span, &mut cols[0], &mut spans[0]);
-    fill_angle(grid, points, &start, angle_of(1), reach_span, &mut cols[1], &mut spans[1]);
+    // A ring of four columns, filled two at a time (one pass over the points for both: their
+    // loads and the loop shared, and the votes of a point go to two buffers, so that one vote's
+    // read of its cells waits less often on the store of the vote before it; the first call on
+    // the example 137–149 → 123–136 ms, while four at a time was slower than one). Column j + 2
+    // is the furthest filled while column j is scanned, and takes the place of j − 2; a column
+    // whose neighbour is across the seam of the angles is filled alone.
+    let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d], vec![0u32; d]];
+    let mut spans = [(0usize, 0usize); 4];
+    let mut filled = 0u32;
     let mut out = Vec::new();
     for j in 1..=angles {
-        let k = ((j + 1) % 3) as usize;
-        fill_angle(grid, points, &start, angle_of(j + 1), reach_span, &mut cols[k], &mut spans[k]);
-        let (prev, cur, next) = (&cols[((j - 1) % 3) as usize], &cols[(j % 3) as usize], &cols[((j + 1) % 3) as usize]);
-        let (s0, s1) = spans[(j % 3) as usize];
+        while filled <= j + 1 {
+            let (f, k) = (filled, (filled % 4) as usize);
+            let la = angle_of(f);
+            if f < angles + 1 && la + 1 < a_cells {
+                let [c0, c1, c2, c3] = &mut cols;
+                let (a, b) = match k {
+                    0 => (c0, c1),
+                    1 => (c1, c2),
+                    2 => (c2, c3),
+                    _ => (c3, c0),
+                };
+                let (sa, sb) = (spans[k], spans[(k + 1) % 4]);
+                let (mut sa, mut sb) = (sa, sb);
+                fill_pair(grid, points, &start, la, reach_span, a, &mut sa, b, &mut sb);
+                spans[k] = sa;
+                spans[(k + 1) % 4] = sb;
+                filled += 2;
+            } else {
+                fill_angle(grid, points, &start, la, reach_span, &mut cols[k], &mut spans[k]);
+                filled += 1;
+            }
+        }
+        let (prev, cur, next) = (&cols[((j - 1) % 4) as usize], &cols[(j % 4) as usize], &cols[((j + 1) % 4) as usize]);
+        let (s0, s1) = spans[(j % 4) as usize];
         let la = angle_of(j);
         // Blocks of 16 cells with nothing above the minimum are skipped at once.
         let mut b = s0;
@@ -132,6 +157,121 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
                 *span = reach;
             }
         }
+    }
+}
+
+/// [`fill_angle`] for the columns of angles `la` and `la + 1` (< the number of angle cells) at
+/// once, into `a` and `b`: the points of the union of their windows, each voting in the column
+/// whose window covers it (a weight row past the window is none).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn fill_pair(
+    grid: &HoughGrid,
+    points: &[VotePoint],
+    start: &[usize],
+    la: u32,
+    reach: (usize, usize),
+    a: &mut [u32],
+    span_a: &mut (usize, usize),
+    b: &mut [u32],
+    span_b: &mut (usize, usize),
+) {
+    let a_cells = grid.angle_cells;
+    let window = i64::from(grid.window);
+    a[span_a.0..span_a.1].fill(0);
+    b[span_b.0..span_b.1].fill(0);
+    *span_a = (0, 0);
+    *span_b = (0, 0);
+    let lo = i64::from(la) - window;
+    let hi = i64::from(la) + 1 + window;
+    let n = i64::from(a_cells);
+    let mut runs: [(i64, i64, i32); 2] = [(lo, hi, 0), (1, 0, 0)];
+    if lo < 0 {
+        runs = [(0, hi, 0), (lo + n, n - 1, -(a_cells as i32))];
+    } else if hi >= n {
+        runs = [(lo, n - 1, 0), (0, hi - n, a_cells as i32)];
+    }
+    for (r0, r1, offset) in runs {
+        if r0 <= r1 {
+            let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+            if !run.is_empty() {
+                if grid.resolution == 1.0 {
+                    fill_column_pair::<true>(grid, run, la, offset, a, b);
+                } else {
+                    fill_column_pair::<false>(grid, run, la, offset, a, b);
+                }
+                *span_a = reach;
+                *span_b = reach;
+            }
+        }
+    }
+}
+
+/// [`fill_column`] for the columns `la` (into `a`) and `la + 1` (into `b`) in one pass: the same
+/// votes, each column's in the order of [`fill_column`].
+#[inline(always)]
+fn fill_column_pair<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, a: &mut [u32], b: &mut [u32]) {
+    let inv = 1.0 / grid.resolution as f32;
+    let [ca, sa] = grid.trig[la as usize];
+    let [cb, sb] = grid.trig[la as usize + 1];
+    let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
+    let base_a = offset - la as i32;
+    let base_b = base_a - 1;
+    let cell = |p: &VotePoint, c: f32, s: f32| {
+        let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
+        round_to_cell(rho).wrapping_add(first)
+    };
+    macro_rules! vote {
+        ($p:expr) => {{
+            let p: &VotePoint = $p;
+            if let Some(w) = grid.weights8.get((p.angle as i32 + base_a).unsigned_abs() as usize) {
+                add_vote(a, cell(p, ca, sa), w);
+            }
+            if let Some(w) = grid.weights8.get((p.angle as i32 + base_b).unsigned_abs() as usize) {
+                add_vote(b, cell(p, cb, sb), w);
+            }
+        }};
+    }
+    let quarter = run.len() / 4;
+    let (s0, rest) = run.split_at(quarter);
+    let (s1, rest) = rest.split_at(quarter);
+    let (s2, rest) = rest.split_at(quarter);
+    let (s3, tail) = rest.split_at(quarter);
+    const K: usize = 16;
+    let mut starts_a = [0i32; 4 * K];
+    let mut rows_a = [0u32; 4 * K];
+    let mut starts_b = [0i32; 4 * K];
+    let mut rows_b = [0u32; 4 * K];
+    let batches = quarter / K;
+    for bi in 0..batches {
+        for (si, stream) in [s0, s1, s2, s3].iter().enumerate() {
+            let pts = &stream[bi * K..bi * K + K];
+            for (j, p) in pts.iter().enumerate() {
+                starts_a[si * K + j] = cell(p, ca, sa);
+                rows_a[si * K + j] = (p.angle as i32 + base_a).unsigned_abs();
+                starts_b[si * K + j] = cell(p, cb, sb);
+                rows_b[si * K + j] = (p.angle as i32 + base_b).unsigned_abs();
+            }
+        }
+        for j in 0..K {
+            for si in 0..4 {
+                if let Some(w) = grid.weights8.get(rows_a[si * K + j] as usize) {
+                    add_vote(a, starts_a[si * K + j], w);
+                }
+                if let Some(w) = grid.weights8.get(rows_b[si * K + j] as usize) {
+                    add_vote(b, starts_b[si * K + j], w);
+                }
+            }
+        }
+    }
+    for i in batches * K..quarter {
+        vote!(&s0[i]);
+        vote!(&s1[i]);
+        vote!(&s2[i]);
+        vote!(&s3[i]);
+    }
+    for p in tail {
+        vote!(p);
     }
 }
 
@@ -394,6 +534,14 @@ mod tests {
         for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
             fill_angle(g, &pts, &start, la, span, &mut buf, &mut last);
             assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "angle {la}");
+        }
+        // Two columns in one pass, refilled pair after pair, at and near the seam too.
+        let (mut other, mut last_other) = (vec![0u32; stride], (0, 0));
+        let last_pair = g.angle_cells - 2;
+        for la in [5u32, 900, last_pair, 0, 450, 1250, g.window - 1, g.window, last_pair - g.window, 600] {
+            fill_pair(g, &pts, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+            assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "pair at {la}, first");
+            assert_eq!(other, acc[(la as usize + 2) * stride..][..stride], "pair at {la}, second");
         }
     }
 
