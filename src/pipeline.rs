@@ -215,6 +215,7 @@ impl Corrector {
     pub fn with_voter(mut self, voter: VoterChoice) -> Result<Self> {
         self.voter = voter;
         if voter == VoterChoice::Gpu {
+            self.device("the GPU voter")?;
             self.warm_up(true)?;
         }
         Ok(self)
