@@ -276,7 +276,7 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let top = slices.len().saturating_sub(1);
     let range = params.hough.p_max - params.hough.p_min;
     let flat_to_top = params.solver.top_start && slices.get(top).zip(slices.get(best)).is_some_and(|(&pt, &pb)| {
-        pt == params.hough.p_max && range > 0.0 && pt - pb >= MIN_START_GAP * range && total[top] >= FLAT_TO_TOP * total[best]
+        (pt - params.hough.p_max).abs() <= 0.5 * params.hough.p_step && range > 0.0 && pt - pb >= MIN_START_GAP * range && total[top] >= FLAT_TO_TOP * total[best]
     });
     let tops: Option<Vec<HoughResult>> = flat_to_top.then(|| votes.iter().map(|v| v.lines(top, &params.hough)).collect());
     let top_p = slices.get(top).copied().unwrap_or(params.hough.p_max);
@@ -302,9 +302,9 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
 
     // Stage 3: Alg. 5.
     let t = Instant::now();
-    let mut top_report = tops.as_ref().map(|_| report.clone());
+    let top_report = tops.as_ref().map(|_| report.clone());
     let mut from_best = optimise::iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
-    if let (Some(tops), Some(mut top_report)) = (tops, top_report.take()) {
+    if let (Some(tops), Some(mut top_report)) = (tops, top_report) {
         let from_top = optimise::iterative_optimisation(sets, tops, params, voter, &mut top_report, &mut timings)?;
         let union: Vec<LinePoints> = from_best.lines.iter().flatten().chain(from_top.lines.iter().flatten()).cloned().collect();
         let (energy_best_start, energy_top_start) = (solver::energy(&union, &from_best.model), solver::energy(&union, &from_top.model));

@@ -75,8 +75,7 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
                     2 => (c2, c3),
                     _ => (c3, c0),
                 };
-                let (sa, sb) = (spans[k], spans[(k + 1) % 4]);
-                let (mut sa, mut sb) = (sa, sb);
+                let (mut sa, mut sb) = (spans[k], spans[(k + 1) % 4]);
                 fill_pair(grid, points, &start, la, reach_span, a, &mut sa, b, &mut sb);
                 spans[k] = sa;
                 spans[(k + 1) % 4] = sb;
@@ -135,16 +134,7 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
     *span = (0, 0);
     let lo = i64::from(la) - window;
     let hi = i64::from(la) + window;
-    // The window [lo, hi] of point angles, split at the seam; the angles of the second run
-    // are `offset` away from the window's.
-    let a = i64::from(a_cells);
-    let mut runs: [(i64, i64, i32); 2] = [(lo, hi, 0), (1, 0, 0)];
-    if lo < 0 {
-        runs = [(0, hi, 0), (lo + a, a - 1, -(a_cells as i32))];
-    } else if hi >= a {
-        runs = [(lo, a - 1, 0), (0, hi - a, a_cells as i32)];
-    }
-    for (r0, r1, offset) in runs {
+    for (r0, r1, offset) in seam_runs(lo, hi, a_cells) {
         if r0 <= r1 {
             let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
             if !run.is_empty() {
@@ -158,6 +148,34 @@ fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, 
             }
         }
     }
+}
+
+/// The window [lo, hi] of point angles (it may reach past either end of the `a_cells` angle
+/// cells), split at the seam into at most two runs of cells `(first, last, offset)`: the angles
+/// of a run's points are `offset` away from the window's. An empty run has first > last.
+#[inline(always)]
+fn seam_runs(lo: i64, hi: i64, a_cells: u32) -> [(i64, i64, i32); 2] {
+    let a = i64::from(a_cells);
+    if lo < 0 {
+        [(0, hi, 0), (lo + a, a - 1, -(a_cells as i32))]
+    } else if hi >= a {
+        [(lo, a - 1, 0), (0, hi - a, a_cells as i32)]
+    } else {
+        [(lo, hi, 0), (1, 0, 0)]
+    }
+}
+
+/// A run of points in four far-apart streams of equal length, and the rest: consecutive points of
+/// one line hit the same or neighbouring cells, and a read of cells still being written by the
+/// previous vote stalls, so the votes of the four streams are made in turn.
+#[inline(always)]
+fn four_streams(run: &[VotePoint]) -> ([&[VotePoint]; 4], &[VotePoint]) {
+    let quarter = run.len() / 4;
+    let (s0, rest) = run.split_at(quarter);
+    let (s1, rest) = rest.split_at(quarter);
+    let (s2, rest) = rest.split_at(quarter);
+    let (s3, tail) = rest.split_at(quarter);
+    ([s0, s1, s2, s3], tail)
 }
 
 /// [`fill_angle`] for the columns of angles `la` and `la + 1` (< the number of angle cells) at
@@ -184,14 +202,7 @@ fn fill_pair(
     *span_b = (0, 0);
     let lo = i64::from(la) - window;
     let hi = i64::from(la) + 1 + window;
-    let n = i64::from(a_cells);
-    let mut runs: [(i64, i64, i32); 2] = [(lo, hi, 0), (1, 0, 0)];
-    if lo < 0 {
-        runs = [(0, hi, 0), (lo + n, n - 1, -(a_cells as i32))];
-    } else if hi >= n {
-        runs = [(lo, n - 1, 0), (0, hi - n, a_cells as i32)];
-    }
-    for (r0, r1, offset) in runs {
+    for (r0, r1, offset) in seam_runs(lo, hi, a_cells) {
         if r0 <= r1 {
             let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
             if !run.is_empty() {
@@ -232,11 +243,8 @@ fn fill_column_pair<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePo
             }
         }};
     }
-    let quarter = run.len() / 4;
-    let (s0, rest) = run.split_at(quarter);
-    let (s1, rest) = rest.split_at(quarter);
-    let (s2, rest) = rest.split_at(quarter);
-    let (s3, tail) = rest.split_at(quarter);
+    let ([s0, s1, s2, s3], tail) = four_streams(run);
+    let quarter = s0.len();
     const K: usize = 16;
     let mut starts_a = [0i32; 4 * K];
     let mut rows_a = [0u32; 4 * K];
@@ -308,13 +316,8 @@ fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint],
             }
         }};
     }
-    // Four far-apart streams of points in turn: consecutive points of one line hit the same or
-    // neighbouring cells, and a read of cells still being written by the previous vote stalls.
-    let quarter = run.len() / 4;
-    let (a, rest) = run.split_at(quarter);
-    let (b, rest) = rest.split_at(quarter);
-    let (cc, rest) = rest.split_at(quarter);
-    let (dd, tail) = rest.split_at(quarter);
+    let ([a, b, cc, dd], tail) = four_streams(run);
+    let quarter = a.len();
     // Batches of K points of each stream in two phases: first the first cell and the weight row
     // of each of the 4·K votes (no memory written, so the compiler vectorises it over the
     // points), then the additions, the four streams in turn. The additions' loop then keeps its
