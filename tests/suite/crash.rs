@@ -26,14 +26,24 @@ fn a_batch_killed_at_any_moment_resumes_to_the_uninterrupted_outputs() {
         args.push(format!("c{i}.png"));
     }
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    // The uninterrupted run, and how long it takes.
+    // The uninterrupted run, twice, and how long it takes: the shorter of the two (the first
+    // may pay for cold caches, or share the machine with other tests, and reads the output
+    // through pipes), so that the kill moments below fall inside a run rather than after it:
+    // since no device is opened on a machine without a GPU, a run is short (0.4–0.6 s), and
+    // the first one's time spread the moments past the end of a third of the runs.
     let start = Instant::now();
     let r = run(p, &args);
-    let took = start.elapsed();
+    let first = start.elapsed();
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     std::fs::rename(p.join("out"), p.join("reference")).unwrap();
     let reference = bytes_of(&p.join("reference"));
     assert_eq!(reference.len(), 8 * 5);
+    // The second as the killed runs below are started (no pipes to read).
+    let start = Instant::now();
+    let status = Command::new(BIN).current_dir(p).args(crate::common::ungated(&args)).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap();
+    let took = start.elapsed().min(first);
+    assert!(status.success(), "{status:?}");
+    assert!(bytes_of(&p.join("out")) == reference, "a second uninterrupted run gives the same outputs");
     let mut resume = args.clone();
     resume.push("--skip-existing");
     let moments = 32;
