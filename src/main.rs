@@ -225,8 +225,9 @@ struct EstimationArgs {
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
     /// (default: refuse a correction whose uncertainty over the picture is over three quarters of
     /// the correction and over 1.5 % of the diagonal, a lens whose lines straighten only far beyond the
-    /// Hough range, a pincushion that pulls points in to under half their radius, or a
-    /// pincushion circular fisheye; `inf` disables the gate).
+    /// Hough range, a pincushion that pulls points in to under half their radius, a pincushion
+    /// near the centre inside a barrel of over 10 % at the rim, or a pincushion circular fisheye;
+    /// `inf` disables the gate).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
     max_uncertainty: Option<f64>,
 }

@@ -37,6 +37,15 @@
 //!   pincushions reach −0.3, real lenses a few per cent) is refused: on a real > 180° fisheye such
 //!   estimates were 360–400 px from the truth, among them a joint estimate pincushion at the
 //!   boards (0.25 of the radius) and barrel at the rim;
+//! * by default, **a pincushion inside a strong barrel**: a correction that is pincushion anywhere
+//!   in its domain (the same 64 radii) and a barrel of more than [`STRONG_BARREL`] at the rim is
+//!   refused. A lens that barrels strongly is barrel from its centre (the third-order term of every
+//!   fisheye projection and of a wide angle is barrel; distortion that changes sign across the field,
+//!   a moustache or its reverse, is a matter of a few per cent); a division model with k1 > 0 and
+//!   k2 < 0 so bent has followed a few lines at the rim. On real views (a fisheye webcam, a > 180°
+//!   fisheye) such estimates were 16 and 251 px wrong over the boards, strength 90 % short; the
+//!   pincushion-cored models of the seven cameras' right estimates are a DSLR's, under 1 % at the
+//!   rim;
 //! * with a bound given (`max_uncertainty_px`, `--max-uncertainty PX`): the centre's and the
 //!   edge's standard errors (`centre_px`, `edge_px`) each within it, as documented for that option.
 
@@ -54,6 +63,9 @@ pub const MIN_REFUSED_FIELD_UNCERTAINTY: f64 = 0.005 * INFLATION;
 /// The default gate refuses a correction that moves points of its domain to less than this
 /// fraction of their radius (the pincushion search votes down to p = −0.5).
 pub const MIN_PINCUSHION_RATIO: f64 = 0.5;
+/// The default gate refuses a correction that is pincushion anywhere inside a barrel of more than
+/// this fraction at the rim (the rim moved out to more than 1.1 times its radius).
+pub const STRONG_BARREL: f64 = 0.1;
 /// The default gate refuses an estimate when a slice far beyond the range is more reliable than
 /// the range's best by more than this factor (15 % more line evidence; v_i of neighbouring slices
 /// differ by up to 10 % on real views).
@@ -128,6 +140,26 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
                         "pincushion correction pulls the points at {:.0} px from the centre ({:.0} % of the farthest) in to {ratio:.2} of their radius (limit {MIN_PINCUSHION_RATIO}): no lens has such a pincushion, the lines ask for something else",
                         r,
                         100.0 * r / rim
+                    ),
+                );
+            }
+            // A lens that barrels strongly is barrel from its centre: the third-order term of
+            // every fisheye projection (r = fθ, 2f·tan(θ/2), 2f·sin(θ/2), …) and of a wide angle
+            // is barrel, and the shapes where distortion changes sign across the field (a
+            // moustache, or its reverse) are corrections of a few per cent. A two-parameter model
+            // that is pincushion near the centre and a strong barrel at the rim has bent its rim
+            // to a few lines while its inside follows none (real views: 16 and 251 px wrong).
+            let rim_ratio = model.radial(rim) / rim;
+            if let Some((r, ratio)) = strongest_pincushion(model, rim).filter(|&(_, ratio)| ratio < 1.0 && rim_ratio > 1.0 + STRONG_BARREL) {
+                return refuse(
+                    "pincushion inside a barrel",
+                    rim_ratio,
+                    format!(
+                        "the correction is pincushion near the centre (the points at {:.0} px, {:.0} % of the farthest, pulled in to {ratio:.4} of their radius) and a barrel of {:+.0} % at the rim (limit: pincushion nowhere inside a barrel of over {:.0} %): a lens that barrels strongly is barrel from its centre, the model bent its rim to a few lines",
+                        r,
+                        100.0 * r / rim,
+                        100.0 * (rim_ratio - 1.0),
+                        100.0 * STRONG_BARREL
                     ),
                 );
             }
@@ -261,6 +293,39 @@ mod tests {
         assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(520.0)), W, H, &off)), None);
         off.max_uncertainty_px = Some(1000.0);
         assert_eq!(test_of(check(&m, Some(&u(5.0, 100.0)), Some(&beyond(520.0)), W, H, &off)), None);
+    }
+
+    #[test]
+    fn a_pincushion_inside_a_strong_barrel_is_refused() {
+        let p = EstimateParams::default();
+        let base = barrel();
+        let r1 = base.r_max(W, H);
+        // radial(r)/r = 1 / (1 + a·t² + b·t⁴), t = r / r1.
+        let shaped = |a: f64, b: f64| DistortionModel { k1: a / (r1 * r1), k2: b / (r1 * r1 * r1 * r1), ..base };
+        // Pincushion out to a seventh of the radius (at most 0.02 %), +92 % at the rim: refused,
+        // the rim's ratio as the figure.
+        let bent = shaped(0.02, -0.5);
+        let core = strongest_pincushion(&bent, r1).map(|(_, ratio)| ratio).unwrap_or(1.0);
+        assert!(core < 1.0 && core > 0.999, "{core}");
+        match check(&bent, Some(&u(5.0, 100.0)), None, W, H, &p) {
+            Err(Error::Unreliable { test, figure, reason, .. }) => {
+                assert_eq!(test, "pincushion inside a barrel");
+                assert!((figure - bent.radial(r1) / r1).abs() < 1e-12 && (figure - 1.0 / 0.52).abs() < 1e-9, "{figure}");
+                assert!(reason.contains("a barrel of +92 % at the rim") && reason.contains("over 10 %"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // The same core under a barrel of +6 % (a mild lens's wave), a barrel everywhere, and a
+        // moustache (barrel inside, pincushion at the rim): kept.
+        for kept in [shaped(0.02, -0.08), shaped(-0.3, 0.0), shaped(-0.5, -0.2), shaped(-0.1, 0.3)] {
+            assert_eq!(test_of(check(&kept, Some(&u(5.0, 100.0)), None, W, H, &p)), None, "{kept:?}");
+        }
+        // Just over and just under the limit at the rim.
+        assert_eq!(test_of(check(&shaped(0.02, -0.02 - 0.1 / 1.1 - 1e-6), Some(&u(5.0, 100.0)), None, W, H, &p)), Some("pincushion inside a barrel"));
+        assert_eq!(test_of(check(&shaped(0.02, -0.02 - 0.1 / 1.1 + 1e-6), Some(&u(5.0, 100.0)), None, W, H, &p)), None);
+        // The gate off: kept.
+        let off = EstimateParams { max_uncertainty_px: Some(f64::INFINITY), ..Default::default() };
+        assert_eq!(test_of(check(&bent, Some(&u(5.0, 100.0)), None, W, H, &off)), None);
     }
 
     #[test]

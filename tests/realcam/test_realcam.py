@@ -238,6 +238,27 @@ def test_a_hough_flat_to_the_top_of_the_range_starts_the_optimisation_there_too(
     assert s["board_rms"] < 5.0, s
 
 
+def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
+    """fisheye640/10-39-34: Alg. 5 leaves the first call's barrel (p = 0.9) for a model that is
+    pincushion out to 220 px from the centre and a barrel of +229 % at the rim (k1 > 0, k2 < 0;
+    p2 1 % where the camera's other 14 views have 22-26 %), its centre 56 px off: strength at the
+    board 90 % short of the truth's, 16 px over the boards, accepted before. A lens that barrels
+    strongly is barrel from its centre: refused, with the test in the reason, exit 1, no image.
+    The camera's right views (barrel everywhere) are kept (test_view, the subset)."""
+    view = "04E6768321D0_07-27-2015_10-39-34.jpg"
+    entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
+    src = ROOT / entries["fisheye640"]["folder"] / view
+    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
+    assert p.returncode == 1, p.stdout + p.stderr
+    obj = json.loads(p.stdout.splitlines()[0])
+    assert obj.get("failed") and obj["reason"].startswith("unreliable estimate: the correction is pincushion near the centre"), obj
+    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
+    ungated = estimate("fisheye640", view, "--max-uncertainty", "inf")
+    s = score.score_model(cams["fisheye640"], ungated, [view])
+    assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
+    assert s["strength_est"] < 0.5 * s["strength_truth"] and s["board_rms"] > 5.0, s
+
+
 @pytest.mark.parametrize(
     "view,test",
     [
@@ -245,6 +266,7 @@ def test_a_hough_flat_to_the_top_of_the_range_starts_the_optimisation_there_too(
         ("22.jpg", "unreliable estimate: pincushion correction ("),
         ("11.jpg", "unreliable estimate: lens beyond the searched range"),
         ("5.jpg", "unreliable estimate: pincushion correction pulls the points at"),
+        ("8.jpg", "unreliable estimate: the correction is pincushion near the centre"),
     ],
 )
 def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, view, test):
@@ -254,8 +276,10 @@ def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, 
     straighter at p = 30 than anywhere in the Hough range (v_i 1.55 times the range's best), and
     its estimate, accepted before, corrects the lens a fraction (strength 0.87 at the board against
     the truth's 25.7); 5.jpg's correction, over the whole frame, pulls the corner in to a third of
-    its radius (p1 −0.67), accepted before too. Ungated they are 280, 330, 227 and 364 px from the
-    truth. Refused: exit 1, the reason in the JSON, no corrected image."""
+    its radius (p1 −0.67), accepted before too; 8.jpg's is pincushion near the centre (0.97 of the
+    radius at 129 px) under a barrel of +765 % at the rim, accepted before. Ungated they are 280,
+    330, 227, 364 and 251 px from the truth. Refused: exit 1, the reason in the JSON, no corrected
+    image."""
     src = ROOT / "tests/realcam/data/fisheye_circ_boofcv" / view
     p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
     assert p.returncode == 1, p.stdout + p.stderr
