@@ -58,7 +58,15 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
         }};
     }
     match format {
-        ImageFormat::Png => with_meta!(image::codecs::png::PngEncoder::new(&mut bytes), true, true),
+        // fdeflate's fast deflate (the encoder's default) after the Paeth filter on every row, not
+        // the adaptive choice among the five filters (which filters each row five times): 6–15 %
+        // less time to encode, within 0.4 % of the size on photographs, renders and fisheyes
+        // (benches/README.md, stop 30).
+        ImageFormat::Png => with_meta!(
+            image::codecs::png::PngEncoder::new_with_quality(&mut bytes, image::codecs::png::CompressionType::Fast, image::codecs::png::FilterType::Paeth),
+            true,
+            true
+        ),
         ImageFormat::Jpeg => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
         ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,
