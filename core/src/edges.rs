@@ -113,6 +113,22 @@ pub struct Edges {
     pub rim_points: usize,
 }
 
+/// The `lo`- and `hi`-quantiles of `values` (`lo` ≤ `hi`), each as [`percentile`] gives it, from
+/// one copy: the `hi` selection leaves every smaller value before it, among which the `lo`
+/// element is the same.
+fn percentile_pair(values: &[f32], lo: f64, hi: f64) -> (f32, f32) {
+    if values.is_empty() || !(lo <= hi) {
+        return (percentile(values, lo), percentile(values, hi));
+    }
+    let mut v = values.to_vec();
+    let n = values.len();
+    let (kl, kh) = (((lo * n as f64).floor() as usize).min(n - 1), ((hi * n as f64).floor() as usize).min(n - 1));
+    let (below, x, _) = v.select_nth_unstable_by(kh, |a, b| a.total_cmp(b));
+    let high = *x;
+    let low = if kl == kh { high } else { *below.select_nth_unstable_by(kl, |a, b| a.total_cmp(b)).1 };
+    (low, high)
+}
+
 /// The value of rank ⌊q·N⌋ of `values` in increasing order (the paper's `nth_element`).
 pub fn percentile(values: &[f32], q: f64) -> f32 {
     if values.is_empty() {
@@ -154,9 +170,19 @@ const WEAK: u8 = 1;
 /// neighbours. The outer one-pixel frame is never an edge. With `params.subpixel`, each point
 /// also gets the sub-pixel position of its edge ([`subpixel_offset`]).
 pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeParams) -> Edges {
-    let norm: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
-    let mut low = percentile(&norm, params.canny_low);
-    let mut high = percentile(&norm, params.canny_high);
+    use rayon::prelude::*;
+    // Rows in parallel where each row's result depends on its neighbours only (the norm, the
+    // suppression, the points): the same values as in one pass. The hysteresis is one pass.
+    let rows = width.max(1) * 64;
+    let mut norm = vec![0.0f32; gx.len().min(gy.len())];
+    norm.par_chunks_mut(rows).enumerate().for_each(|(c, out)| {
+        let at = c * rows;
+        for (i, n) in out.iter_mut().enumerate() {
+            let (a, b) = (gx[at + i], gy[at + i]);
+            *n = (a * a + b * b).sqrt();
+        }
+    });
+    let (mut low, mut high) = percentile_pair(&norm, params.canny_low, params.canny_high);
     low = low.max(params.min_low_threshold as f32);
     high = high.max(params.min_high_threshold as f32);
     let mut edges = Edges { width: width as u32, height: height as u32, thresholds: (low, high), ..Default::default() };
@@ -167,7 +193,10 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     // Non-maximum suppression: mark strong and weak local maxima.
     let mut class = vec![0u8; width * height];
     let diag = std::f32::consts::FRAC_1_SQRT_2;
-    for y in 1..height - 1 {
+    class.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
+        if y == 0 || y == height - 1 {
+            return;
+        }
         for x in 1..width - 1 {
             let k = y * width + x;
             let n = norm[k];
@@ -189,10 +218,10 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
                 _ => (norm[k - width + 1], norm[k + width - 1]),
             };
             if n > n1 && n > n2 {
-                class[k] = if n >= high { STRONG } else { WEAK };
+                row[x] = if n >= high { STRONG } else { WEAK };
             }
         }
-    }
+    });
 
     // Hysteresis: grow every strong point through connected weak local maxima.
     let mut stack: Vec<usize> = Vec::new();
@@ -219,18 +248,28 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
         }
     }
 
-    for (k, &c) in class.iter().enumerate() {
-        if c == STRONG {
-            let inv = 1.0 / norm[k];
-            let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
-            let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
-            p.offset = [ox, oy];
-            if params.subpixel {
-                (p.dx, p.dy) = (ox, oy);
+    let found: Vec<Vec<EdgePoint>> = class
+        .par_chunks(rows)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut out = Vec::new();
+            for (i, &cl) in chunk.iter().enumerate() {
+                if cl == STRONG {
+                    let k = c * rows + i;
+                    let inv = 1.0 / norm[k];
+                    let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
+                    let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
+                    p.offset = [ox, oy];
+                    if params.subpixel {
+                        (p.dx, p.dy) = (ox, oy);
+                    }
+                    out.push(p);
+                }
             }
-            edges.points.push(p);
-        }
-    }
+            out
+        })
+        .collect();
+    edges.points = found.concat();
     edges.canny_count = edges.points.len();
     edges
 }
@@ -263,23 +302,24 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         }
     };
 
+    use rayon::prelude::*;
+    // Every point's test reads the index as the pass before left it, so the points of a pass are
+    // judged in parallel and the results applied after: the same as one point after another.
     // EOSM(p) and the neighbour count over the whole Canny set.
     let pts = edges.points.clone();
-    let mut alive = vec![true; pts.len()];
-    let mut eosm = vec![0.0f64; pts.len()];
-    for (i, p) in pts.iter().enumerate() {
-        let mut sum = 0.0f64;
-        let mut count = 0u32;
-        neighbours(&index, p, &mut |q| {
-            let o = &pts[q as usize];
-            sum += f64::from(p.tx) * f64::from(o.tx) + f64::from(p.ty) * f64::from(o.ty);
-            count += 1;
-        });
-        eosm[i] = sum;
-        if count < params.min_neighbor_points || sum < f64::from(count) * params.min_orientation_value {
-            alive[i] = false;
-        }
-    }
+    let (eosm, mut alive): (Vec<f64>, Vec<bool>) = pts
+        .par_iter()
+        .map(|p| {
+            let mut sum = 0.0f64;
+            let mut count = 0u32;
+            neighbours(&index, p, &mut |q| {
+                let o = &pts[q as usize];
+                sum += f64::from(p.tx) * f64::from(o.tx) + f64::from(p.ty) * f64::from(o.ty);
+                count += 1;
+            });
+            (sum, !(count < params.min_neighbor_points || sum < f64::from(count) * params.min_orientation_value))
+        })
+        .unzip();
     let sync = |index: &mut [u32], alive: &[bool]| {
         for (i, p) in pts.iter().enumerate() {
             if !alive[i] {
@@ -291,17 +331,19 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
 
     // Isolated points, a few passes.
     for _ in 0..params.isolated_passes {
-        let mut removed = Vec::new();
-        for (i, p) in pts.iter().enumerate() {
-            if !alive[i] {
-                continue;
-            }
-            let mut count = 0u32;
-            neighbours(&index, p, &mut |_| count += 1);
-            if count < params.isolated_min_neighbors {
-                removed.push(i);
-            }
-        }
+        let removed: Vec<usize> = pts
+            .par_iter()
+            .enumerate()
+            .filter(|&(i, p)| {
+                if !alive[i] {
+                    return false;
+                }
+                let mut count = 0u32;
+                neighbours(&index, p, &mut |_| count += 1);
+                count < params.isolated_min_neighbors
+            })
+            .map(|(i, _)| i)
+            .collect();
         if removed.is_empty() {
             break;
         }
@@ -313,28 +355,38 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
 
     // One point per window: the one with the largest EOSM (the first in raster order on ties).
     if params.min_point_distance_px > 0 {
+        // Each window on its own (rows of windows in parallel): its points but the best lose.
         let win = 2 * params.min_point_distance_px as usize + 1;
-        for ty in (0..h).step_by(win) {
-            for tx in (0..w).step_by(win) {
-                let mut best: Option<usize> = None;
-                for y in ty..(ty + win).min(h) {
-                    for x in tx..(tx + win).min(w) {
-                        let q = index[y * w + x];
-                        if q == u32::MAX {
-                            continue;
-                        }
-                        let q = q as usize;
-                        match best {
-                            Some(b) if eosm[q] <= eosm[b] => alive[q] = false,
-                            Some(b) => {
-                                alive[b] = false;
-                                best = Some(q);
+        let losers: Vec<Vec<usize>> = (0..h.div_ceil(win))
+            .into_par_iter()
+            .map(|band| {
+                let ty = band * win;
+                let mut lost = Vec::new();
+                for tx in (0..w).step_by(win) {
+                    let mut best: Option<usize> = None;
+                    for y in ty..(ty + win).min(h) {
+                        for x in tx..(tx + win).min(w) {
+                            let q = index[y * w + x];
+                            if q == u32::MAX {
+                                continue;
                             }
-                            None => best = Some(q),
+                            let q = q as usize;
+                            match best {
+                                Some(b) if eosm[q] <= eosm[b] => lost.push(q),
+                                Some(b) => {
+                                    lost.push(b);
+                                    best = Some(q);
+                                }
+                                None => best = Some(q),
+                            }
                         }
                     }
                 }
-            }
+                lost
+            })
+            .collect();
+        for q in losers.into_iter().flatten() {
+            alive[q] = false;
         }
     }
 
