@@ -10,8 +10,6 @@
 //! anything else (a uniform sky or wall touching the border) is left alone, so that scenes
 //! without a surround are unaffected.
 
-use std::collections::VecDeque;
-
 use crate::edges::{EdgePoint, GreyImage};
 use crate::model::ImageCircle;
 use crate::solver::solve;
@@ -94,37 +92,8 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
     }
 
     // Flood fill of the surround from the border.
-    let mut mask = vec![false; w * h];
-    let mut queue: VecDeque<usize> = VecDeque::new();
-    for &i in &perimeter {
-        if close(i) && !mask[i] {
-            mask[i] = true;
-            queue.push_back(i);
-        }
-    }
-    let mut area = 0usize;
-    while let Some(i) = queue.pop_front() {
-        area += 1;
-        let (x, y) = (i % w, i / w);
-        let mut visit = |j: usize| {
-            if !mask[j] && close(j) {
-                mask[j] = true;
-                queue.push_back(j);
-            }
-        };
-        if x > 0 {
-            visit(i - 1);
-        }
-        if x + 1 < w {
-            visit(i + 1);
-        }
-        if y > 0 {
-            visit(i - w);
-        }
-        if y + 1 < h {
-            visit(i + w);
-        }
-    }
+    let seeds: Vec<usize> = perimeter.iter().copied().filter(|&i| close(i)).collect();
+    let (mask, area) = flood_from(w, h, &seeds, &close);
     if (area as f64) < MIN_SURROUND_SHARE * (w * h) as f64 || area == w * h {
         return thin_frame(grey, median);
     }
@@ -201,31 +170,83 @@ fn thin_frame(grey: &GreyImage, median: f32) -> ImageArea {
 fn largest_component(surround: &[bool], w: usize, h: usize) -> Vec<bool> {
     let mut label = vec![0u32; w * h];
     let (mut best, mut best_size, mut next) = (0u32, 0usize, 0u32);
-    let mut queue: VecDeque<usize> = VecDeque::new();
+    let mut stack = Vec::new();
     for start in 0..w * h {
         if surround[start] || label[start] != 0 {
             continue;
         }
         next += 1;
-        label[start] = next;
-        queue.push_back(start);
-        let mut size = 0usize;
-        while let Some(i) = queue.pop_front() {
-            size += 1;
-            let (x, y) = (i % w, i / w);
-            let neighbours = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
-            for j in neighbours.into_iter().flatten() {
-                if !surround[j] && label[j] == 0 {
-                    label[j] = next;
-                    queue.push_back(j);
-                }
-            }
-        }
+        let id = next;
+        let size = scan_fill(w, h, start, &mut label, |l, j| !surround[j] && l[j] == 0, |l, j| l[j] = id, &mut stack);
         if size > best_size {
             (best, best_size) = (next, size);
         }
     }
     label.iter().map(|&l| l != 0 && l == best).collect()
+}
+
+/// The pixels 4-connected to any of `seeds` through pixels that are `inside` (the seeds that are
+/// inside included), as a mask, and their number.
+fn flood_from(w: usize, h: usize, seeds: &[usize], inside: &dyn Fn(usize) -> bool) -> (Vec<bool>, usize) {
+    let mut mask = vec![false; w * h];
+    let mut stack = Vec::new();
+    let mut area = 0;
+    for &s in seeds {
+        area += scan_fill(w, h, s, &mut mask, |m, j| !m[j] && inside(j), |m, j| m[j] = true, &mut stack);
+    }
+    (mask, area)
+}
+
+/// A scanline fill of the 4-connected pixels reachable from `seed` through pixels that are
+/// `open` (inside and not taken yet), each taken with `take`; the number taken. The same set a
+/// fill pixel by pixel takes, in another order: each pixel taken extends left and right as far
+/// as it can, and each open run of the rows above and below that span is taken from its first
+/// pixel on (about four times faster than a queue of pixels on a 24-megapixel surround).
+fn scan_fill<S: ?Sized>(w: usize, h: usize, seed: usize, state: &mut S, open: impl Fn(&S, usize) -> bool, take: impl Fn(&mut S, usize), stack: &mut Vec<usize>) -> usize {
+    if seed >= w * h || !open(state, seed) {
+        return 0;
+    }
+    take(state, seed);
+    stack.clear();
+    stack.push(seed);
+    let mut taken = 1;
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let row = y * w;
+        let (mut l, mut r) = (x, x);
+        while l > 0 && open(state, row + l - 1) {
+            l -= 1;
+            take(state, row + l);
+            taken += 1;
+        }
+        while r + 1 < w && open(state, row + r + 1) {
+            r += 1;
+            take(state, row + r);
+            taken += 1;
+        }
+        for ny in [y.wrapping_sub(1), y + 1] {
+            if ny >= h {
+                continue;
+            }
+            let next = ny * w;
+            let mut nx = l;
+            while nx <= r {
+                if open(state, next + nx) {
+                    take(state, next + nx);
+                    taken += 1;
+                    stack.push(next + nx);
+                    nx += 1;
+                    // The rest of this run is taken when the pixel just pushed extends.
+                    while nx <= r && open(state, next + nx) {
+                        nx += 1;
+                    }
+                } else {
+                    nx += 1;
+                }
+            }
+        }
+    }
+    taken
 }
 
 /// An algebraic (Kåsa) circle through the boundary points, refitted on its inliers (the flood
@@ -311,4 +332,82 @@ pub fn drop_rim_points(points: &mut Vec<EdgePoint>, area: &ImageArea, margin: f6
     let before = points.len();
     points.retain(|p| !area.near_rim(f64::from(p.x), f64::from(p.y), margin));
     before - points.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::VecDeque;
+
+    /// The fill pixel by pixel (a queue), as the scanline fill's twin.
+    fn queue_fill(w: usize, h: usize, seeds: &[usize], inside: &dyn Fn(usize) -> bool, label: &mut [u32], id: u32) -> usize {
+        let mut queue: VecDeque<usize> = VecDeque::new();
+        let mut n = 0;
+        for &s in seeds {
+            if label[s] != 0 || !inside(s) {
+                continue;
+            }
+            label[s] = id;
+            queue.push_back(s);
+            while let Some(i) = queue.pop_front() {
+                n += 1;
+                let (x, y) = (i % w, i / w);
+                for j in [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)].into_iter().flatten() {
+                    if label[j] == 0 && inside(j) {
+                        label[j] = id;
+                        queue.push_back(j);
+                    }
+                }
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn the_scanline_fill_takes_what_a_queue_fill_takes() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        // Random masks of every density (mazes, specks, large blobs), odd sizes, one-pixel rows.
+        for (case, &(w, h)) in [(37usize, 23usize), (64, 64), (1, 40), (40, 1), (101, 57), (5, 5)].iter().cycle().take(60).enumerate() {
+            let density = (case % 10) as u64 * 11;
+            let blob = case % 3 == 0;
+            let inside: Vec<bool> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    if blob {
+                        ((x / 4 + y / 3) % 3 != 0) ^ (rnd() % 100 < 5)
+                    } else {
+                        rnd() % 100 < density
+                    }
+                })
+                .collect();
+            let perimeter: Vec<usize> = (0..w * h).filter(|&i| i % w == 0 || i % w == w - 1 || i / w == 0 || i / w == h - 1).collect();
+            let (mask, area) = flood_from(w, h, &perimeter, &|i| inside[i]);
+            let mut label = vec![0u32; w * h];
+            let n = queue_fill(w, h, &perimeter, &|i| inside[i], &mut label, 1);
+            assert_eq!(area, n, "case {case}");
+            assert_eq!(mask, label.iter().map(|&l| l == 1).collect::<Vec<_>>(), "case {case}");
+            // The largest component outside the mask, and its tie rule (the first in raster order).
+            let outside: Vec<bool> = inside.iter().map(|&v| !v).collect();
+            let mut label = vec![0u32; w * h];
+            let (mut best, mut best_size, mut next) = (0u32, 0usize, 0u32);
+            for s in 0..w * h {
+                if outside[s] || label[s] != 0 {
+                    continue;
+                }
+                next += 1;
+                let size = queue_fill(w, h, &[s], &|i| !outside[i], &mut label, next);
+                if size > best_size {
+                    (best, best_size) = (next, size);
+                }
+            }
+            let twin: Vec<bool> = label.iter().map(|&l| l != 0 && l == best).collect();
+            assert_eq!(largest_component(&outside, w, h), twin, "case {case}");
+        }
+    }
 }
