@@ -190,6 +190,30 @@ pub fn hough(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) 
     Ok(votes.lines(votes.best(), call.params))
 }
 
+/// `points` in increasing angle, those of one angle in their order (a stable sort, as
+/// `sort_by_key` gives it), by counting: the angles are cells below `cells`.
+fn sort_by_angle(points: Vec<VotePoint>, cells: u32) -> Vec<VotePoint> {
+    if points.iter().any(|p| p.angle >= cells) {
+        let mut points = points;
+        points.sort_by_key(|p| p.angle);
+        return points;
+    }
+    let mut next = vec![0usize; cells as usize + 1];
+    for p in &points {
+        next[p.angle as usize + 1] += 1;
+    }
+    for a in 0..cells as usize {
+        next[a + 1] += next[a];
+    }
+    let mut out = vec![VotePoint { x: 0.0, y: 0.0, angle: 0, _pad: 0 }; points.len()];
+    for p in points {
+        let slot = &mut next[p.angle as usize];
+        out[*slot] = p;
+        *slot += 1;
+    }
+    out
+}
+
 /// The voting half of [`hough`].
 pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) -> Result<HoughVotes> {
     let HoughCall { initial, kind, slices, params, width, height } = *call;
@@ -248,9 +272,7 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
             if !ok {
                 return Vec::new();
             }
-            let mut v = slice_points(m);
-            v.sort_by_key(|p| p.angle);
-            v
+            sort_by_angle(slice_points(m), grid.angle_cells)
         })
         .collect();
 
@@ -259,4 +281,30 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
     let selections: Vec<(Vec<SelectedLine>, f64)> =
         candidates.par_iter().zip(all_points.par_iter()).map(|(c, pts)| select_lines(&grid, pts, c, params)).collect();
     Ok(HoughVotes { prepared, grid, centre, slices: slices.to_vec(), slice_models, selections, kind })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sorting_by_angle_is_the_stable_sort() {
+        let mut seed = 2024u64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (n, cells) in [(0usize, 1800u32), (1, 1800), (5000, 1800), (3000, 7), (200, 1)] {
+            // Many points share an angle; their x tells them apart, so the order within one is checked.
+            let pts: Vec<VotePoint> = (0..n).map(|i| VotePoint { x: i as f32, y: 0.0, angle: (rnd() % u64::from(cells)) as u32, _pad: 0 }).collect();
+            let mut want = pts.clone();
+            want.sort_by_key(|p| p.angle);
+            assert_eq!(sort_by_angle(pts, cells), want, "{n} points, {cells} cells");
+        }
+        // An angle outside the cells: the comparison sort, the same order.
+        let pts = vec![VotePoint { x: 0.0, y: 0.0, angle: 9, _pad: 0 }, VotePoint { x: 1.0, y: 0.0, angle: 2, _pad: 0 }];
+        assert_eq!(sort_by_angle(pts, 5).iter().map(|p| p.angle).collect::<Vec<_>>(), [2, 9]);
+    }
 }
