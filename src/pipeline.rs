@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use image::DynamicImage;
 use serde::{Deserialize, Serialize};
 
-use crate::correct::{remap_native, RemapPlan, SourceMap};
+use crate::correct::{remap_banded, remap_native, RemapPlan, SourceMap};
 pub use crate::edges::GreyImage;
 use crate::edges::{self, Edges, RecursiveGaussian};
 use crate::error::{Error, Result};
@@ -23,8 +23,9 @@ use crate::hough::{self, HoughVoter};
 use crate::model::DistortionModel;
 use crate::params::{CorrectParams, EstimateParams};
 
-/// How many plans' source maps a [`Corrector`] keeps for the native correction, and how many
-/// sources (8 bytes each) they may hold together beyond the latest map.
+/// How many plans a [`Corrector`] remembers for the native correction (the source maps of those
+/// that came back), and how many sources (8 bytes each) the maps may hold together beyond the
+/// latest one.
 const SOURCE_MAPS: usize = 4;
 const SOURCE_MAP_POINTS: usize = 16 << 20;
 
@@ -57,9 +58,9 @@ pub struct Corrector {
     voter: VoterChoice,
     remap_choice: RemapChoice,
     gradient_choice: GradientChoice,
-    /// The native correction's source maps of the last few plans, the latest first (a batch
-    /// reuses one; a clip's frames, a luma and a chroma plan).
-    source_maps: std::sync::Mutex<Vec<(RemapPlan, std::sync::Arc<SourceMap>)>>,
+    /// The last few plans of the native correction, the latest first, with the source maps of
+    /// those used more than once (a batch reuses one; a clip's frames, a luma and a chroma plan).
+    source_maps: std::sync::Mutex<Vec<(RemapPlan, Option<std::sync::Arc<SourceMap>>)>>,
 }
 
 /// Where the correction (stage 4) runs.
@@ -252,22 +253,32 @@ impl Corrector {
         }
     }
 
-    /// The source map of `plan`, made once for the plans that come back (the last
-    /// [`SOURCE_MAPS`] are kept).
-    fn source_map(&self, plan: &RemapPlan) -> Result<std::sync::Arc<SourceMap>> {
+    /// The source map of `plan` when the plan has been used before (made on its second use, then
+    /// kept while it is among the last [`SOURCE_MAPS`]); `None` on its first use, when the
+    /// correction maps a band of rows at a time instead ([`remap_banded`]: an estimate's own
+    /// plan is used once, and its whole map, 16 bytes a pixel with the 8-bit taps, would be
+    /// written and read once).
+    fn source_map(&self, plan: &RemapPlan) -> Result<Option<std::sync::Arc<SourceMap>>> {
         let mut cache = self.source_maps.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(i) = cache.iter().position(|(p, _)| p == plan) {
-            let hit = cache.remove(i);
-            let map = hit.1.clone();
-            cache.insert(0, hit);
-            return Ok(map);
-        }
-        let map = std::sync::Arc::new(SourceMap::new(plan)?);
-        cache.insert(0, (plan.clone(), map.clone()));
-        // The latest is always kept; older ones while they are few and small together.
+        let map = match cache.iter().position(|(p, _)| p == plan) {
+            Some(i) => {
+                let (p, map) = cache.remove(i);
+                let map = match map {
+                    Some(map) => map,
+                    None => std::sync::Arc::new(SourceMap::new(plan)?),
+                };
+                cache.insert(0, (p, Some(map.clone())));
+                Some(map)
+            }
+            None => {
+                cache.insert(0, (plan.clone(), None));
+                None
+            }
+        };
+        // The latest is always kept; older ones while they are few and their maps small together.
         let mut held = 0;
         let keep = cache.iter().take(SOURCE_MAPS).take_while(|(_, m)| {
-            held += m.source.len();
+            held += m.as_ref().map_or(0, |m| m.source.len());
             held <= SOURCE_MAP_POINTS
         });
         let keep = keep.count().max(1);
@@ -284,7 +295,17 @@ impl Corrector {
         let wrong = || Error::InvalidParameter { name: "image data", value: "a buffer".into(), reason: "has the wrong size for the plan" };
         macro_rules! native {
             ($buf:expr, $channels:expr, $variant:ident) => {
-                DynamicImage::$variant(ImageBuffer::from_raw(ow, oh, remap_native(plan, &map, $buf.as_raw(), $channels)?).ok_or_else(wrong)?)
+                DynamicImage::$variant(
+                    ImageBuffer::from_raw(
+                        ow,
+                        oh,
+                        match &map {
+                            Some(map) => remap_native(plan, map, $buf.as_raw(), $channels)?,
+                            None => remap_banded(plan, $buf.as_raw(), $channels)?,
+                        },
+                    )
+                    .ok_or_else(wrong)?,
+                )
             };
         }
         Ok(match image {

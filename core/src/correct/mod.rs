@@ -13,7 +13,7 @@ use crate::model::{DistortionModel, InverseLut, ModelKind};
 use crate::params::{CorrectParams, Framing, Interpolation};
 
 mod native;
-pub use native::{nearest, remap_native, Sample, SourceMap};
+pub use native::{nearest, remap_banded, remap_native, Sample, SourceMap};
 
 /// Everything the remap kernel needs for one image.
 #[derive(Clone, Debug, PartialEq)]

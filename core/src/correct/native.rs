@@ -49,16 +49,23 @@ impl Tap {
 impl SourceMap {
     /// The sources of `plan`'s output pixels (rows in parallel).
     pub fn new(plan: &RemapPlan) -> Result<Self> {
+        Self::rows(plan, 0, plan.out_size.1 as usize)
+    }
+
+    /// The sources of the output rows `first..first + rows` of `plan` (its first row is the
+    /// output's row `first`): the same values as those rows of [`SourceMap::new`].
+    fn rows(plan: &RemapPlan, first: usize, rows: usize) -> Result<Self> {
         use rayon::prelude::*;
         let (iw, ih) = (plan.in_size.0, plan.in_size.1);
-        let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
+        let (ow, oh) = (plan.out_size.0 as usize, rows);
         let lut: Vec<f32> = plan.lut.to_f32();
         let c = [plan.centre.x as f32, plan.centre.y as f32];
         let oc = [plan.out_centre.x as f32, plan.out_centre.y as f32];
         let s = plan.scale as f32;
         let (xmax, ymax) = ((iw.max(1) - 1) as f32, (ih.max(1) - 1) as f32);
         let mut source = crate::limits::try_filled("the correction's source map", ow * oh, [f32::NAN; 2])?;
-        source.par_chunks_mut(ow.max(1)).enumerate().for_each(|(y, row)| {
+        source.par_chunks_mut(ow.max(1)).enumerate().for_each(|(local, row)| {
+            let y = first + local;
             for (x, out) in row.iter_mut().enumerate() {
                 let t = [c[0] + (x as f32 - oc[0]) * s, c[1] + (y as f32 - oc[1]) * s];
                 let dv = [t[0] - c[0], t[1] - c[1]];
@@ -254,6 +261,38 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
         3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out, true),
         _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out, true),
     }
+    Ok(out)
+}
+
+/// Rows of output a band of [`remap_banded`] maps and fills at a time.
+const BAND_ROWS: usize = 16;
+
+/// [`remap_native`] for a plan used once: the sources (and the 8-bit taps) made for a band of
+/// [`BAND_ROWS`] output rows at a time and dropped after it, instead of for the whole picture
+/// (16 bytes a pixel: 384 MB at 24 megapixels, written and read once); bands in parallel. The same
+/// values as [`remap_native`] with [`SourceMap::new`] (each band's sources are that map's rows).
+pub fn remap_banded<T: Sample>(plan: &RemapPlan, data: &[T], channels: usize) -> Result<Vec<T>> {
+    use rayon::prelude::*;
+    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
+    let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
+    if !(1..=4).contains(&channels) || data.len() != iw * ih * channels {
+        return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels" });
+    }
+    let mut out = crate::limits::try_filled("the corrected image", ow * oh * channels, T::default())?;
+    if out.is_empty() {
+        return Ok(out);
+    }
+    let band = BAND_ROWS * ow * channels;
+    out.par_chunks_mut(band).enumerate().try_for_each(|(b, chunk)| -> Result<()> {
+        let map = SourceMap::rows(plan, b * BAND_ROWS, chunk.len() / (ow * channels))?;
+        match channels {
+            1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, &map, data, chunk, true),
+            2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, &map, data, chunk, true),
+            3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, &map, data, chunk, true),
+            _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, &map, data, chunk, true),
+        }
+        Ok(())
+    })?;
     Ok(out)
 }
 
@@ -492,6 +531,40 @@ mod tests {
             2 => both(run::<2>),
             3 => both(run::<3>),
             _ => both(run::<4>),
+        }
+    }
+
+    /// The banded correction of a plan used once gives the whole map's values exactly: every
+    /// filter, 8 and 16 bits, 1 to 4 channels, heights that are and are not a multiple of the band.
+    #[test]
+    fn the_banded_correction_equals_the_whole_map() {
+        let mut seed = 11u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h) in [(97u32, 61u32), (40, 2 * BAND_ROWS as u32), (33, 1)] {
+            let model = DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 0.45 * f64::from(w), 0.55 * f64::from(h), w, h);
+            for interpolation in [Interpolation::Bilinear, Interpolation::Nearest, Interpolation::Bicubic, Interpolation::Lanczos3] {
+                for framing in [Framing::Authors, Framing::Fit] {
+                    let mut params = CorrectParams::default();
+                    params.framing = framing;
+                    params.interpolation = interpolation;
+                    let plan = RemapPlan::new(&model, w, h, &params).unwrap();
+                    let map = SourceMap::new(&plan).unwrap();
+                    for c in 1..=4usize {
+                        let bytes: Vec<u8> = (0..(w * h) as usize * c).map(|_| (next() >> 24) as u8).collect();
+                        let whole = remap_native(&plan, &map, &bytes, c).unwrap();
+                        assert!(h == 1 || whole.iter().any(|&v| v != 0));
+                        assert_eq!(remap_banded(&plan, &bytes, c).unwrap(), whole, "{w}x{h}, {interpolation:?}, {framing:?}, {c} channels, 8 bits");
+                        let words: Vec<u16> = (0..(w * h) as usize * c).map(|_| (next() >> 16) as u16).collect();
+                        assert_eq!(remap_banded(&plan, &words, c).unwrap(), remap_native(&plan, &map, &words, c).unwrap(), "{w}x{h}, {interpolation:?}, {c} channels, 16 bits");
+                    }
+                    assert!(remap_banded(&plan, &[0u8; 5], 1).is_err() && remap_banded(&plan, &vec![0u8; (w * h) as usize * 5], 5).is_err());
+                }
+            }
         }
     }
 
