@@ -173,10 +173,11 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     use rayon::prelude::*;
     // Rows in parallel where each row's result depends on its neighbours only (the norm, the
     // suppression, the points): the same values as in one pass. The hysteresis is one pass.
-    let rows = width.max(1) * 64;
+    // Pixels of a band of 64 rows, the parallel unit of the per-pixel passes.
+    let band = width.max(1) * 64;
     let mut norm = vec![0.0f32; gx.len().min(gy.len())];
-    norm.par_chunks_mut(rows).enumerate().for_each(|(c, out)| {
-        let at = c * rows;
+    norm.par_chunks_mut(band).enumerate().for_each(|(c, out)| {
+        let at = c * band;
         for (i, n) in out.iter_mut().enumerate() {
             let (a, b) = (gx[at + i], gy[at + i]);
             *n = (a * a + b * b).sqrt();
@@ -249,13 +250,13 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     }
 
     let found: Vec<Vec<EdgePoint>> = class
-        .par_chunks(rows)
+        .par_chunks(band)
         .enumerate()
         .map(|(c, chunk)| {
             let mut out = Vec::new();
             for (i, &cl) in chunk.iter().enumerate() {
                 if cl == STRONG {
-                    let k = c * rows + i;
+                    let k = c * band + i;
                     let inv = 1.0 / norm[k];
                     let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
                     let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);

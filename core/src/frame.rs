@@ -365,13 +365,7 @@ mod tests {
 
     #[test]
     fn the_scanline_fill_takes_what_a_queue_fill_takes() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut rnd = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
         // Random masks of every density (mazes, specks, large blobs), odd sizes, one-pixel rows.
         for (case, &(w, h)) in [(37usize, 23usize), (64, 64), (1, 40), (40, 1), (101, 57), (5, 5)].iter().cycle().take(60).enumerate() {
             let density = (case % 10) as u64 * 11;

@@ -51,6 +51,9 @@ pub mod solver;
 pub mod summary;
 pub mod uncertainty;
 
+#[cfg(test)]
+mod testing;
+
 /// The `image` crate this library takes and returns images of (the same version, re-exported).
 pub use image;
 

@@ -370,13 +370,8 @@ mod tests {
     fn points_trimmed_by_a_poor_model_come_back_in_the_next_pass() {
         let (w, h) = (1000u32, 800u32);
         let truth = DistortionModel { k1: -8e-7, ..DistortionModel::identity(ModelKind::Division, 500.0, 400.0) };
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut noise = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2
-        };
+        let mut seed = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut noise = || ((seed() >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2;
         let r_max = truth.r_max(w, h);
         let mut lines = Vec::new();
         for k in 0..12 {

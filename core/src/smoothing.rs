@@ -252,13 +252,8 @@ mod tests {
     /// strip, a column or a row alone, and with several filters.
     #[test]
     fn smooth_gradient_is_the_twins_bit_for_bit() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32 * 255.0
-        };
+        let mut state = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut next = move || (state() >> 40) as f32 / (1u64 << 24) as f32 * 255.0;
         for (w, h, sigma, iterations) in [(1usize, 1usize, 2.0, 4), (1, 37, 2.0, 4), (29, 1, 1.0, 2), (64, 5, 2.0, 4), (65, 33, 2.0, 4), (130, 71, 3.5, 7), (200, 3, 0.5, 1)] {
             let img: Vec<f32> = (0..w * h).map(|_| next()).collect();
             let filter = RecursiveGaussian::new(sigma, iterations);

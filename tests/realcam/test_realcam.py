@@ -154,6 +154,16 @@ def estimate(camera, view, *extra):
     return json.loads(p.stdout.splitlines()[0])
 
 
+def refused_by_correct(src, out, reason):
+    """`correct` on `src` into `out` (default gate) is a refusal: exit 1, a JSON line whose reason
+    starts with `reason`, and nothing written."""
+    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(out), str(src)], capture_output=True, text=True, check=False)
+    assert p.returncode == 1, p.stdout + p.stderr
+    obj = json.loads(p.stdout.splitlines()[0])
+    assert obj.get("failed") and obj["reason"].startswith(reason), obj
+    assert not any(out.iterdir()), list(out.iterdir())
+
+
 def test_a_one_pixel_black_frame_keeps_the_edges(cams):
     """left06.jpg (every opencv_left view has a one-pixel black frame): was "no edges found"
     (a circle of radius 8231 px fitted to the frame's dark band); now estimated, near the truth
@@ -248,11 +258,7 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
     view = "04E6768321D0_07-27-2015_10-39-34.jpg"
     entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
     src = ROOT / entries["fisheye640"]["folder"] / view
-    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
-    assert p.returncode == 1, p.stdout + p.stderr
-    obj = json.loads(p.stdout.splitlines()[0])
-    assert obj.get("failed") and obj["reason"].startswith("unreliable estimate: the correction is pincushion near the centre"), obj
-    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
+    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre")
     ungated = estimate("fisheye640", view, "--max-uncertainty", "inf")
     s = score.score_model(cams["fisheye640"], ungated, [view])
     assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
@@ -281,10 +287,6 @@ def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, 
     330, 227, 364 and 251 px from the truth. Refused: exit 1, the reason in the JSON, no corrected
     image."""
     src = ROOT / "tests/realcam/data/fisheye_circ_boofcv" / view
-    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
-    assert p.returncode == 1, p.stdout + p.stderr
-    obj = json.loads(p.stdout.splitlines()[0])
-    assert obj.get("failed") and obj["reason"].startswith(test), obj
-    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
+    refused_by_correct(src, tmp_path, test)
     ungated = estimate("fisheye_circ_boofcv", view, "--max-uncertainty", "inf")
     assert score.score_model(cams["fisheye_circ_boofcv"], ungated, [view])["board_rms"] > 100

@@ -250,7 +250,7 @@ fn lanczos3(x: f32) -> f32 {
 /// values scaled to [0, 1] and may round differently), tested against it on lavapipe.
 pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
     let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
-    if !(1..=4).contains(&channels) || data.len() != iw * ih * channels || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
+    if !holds_input(plan, data.len(), channels) || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
         return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels, and the map the plan's" });
     }
     let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
@@ -264,6 +264,11 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
     Ok(out)
 }
 
+/// Whether `len` values are `plan`'s input in 1 to 4 interleaved channels.
+fn holds_input(plan: &RemapPlan, len: usize, channels: usize) -> bool {
+    (1..=4).contains(&channels) && len == plan.in_size.0 as usize * plan.in_size.1 as usize * channels
+}
+
 /// Rows of output a band of [`remap_banded`] maps and fills at a time.
 const BAND_ROWS: usize = 16;
 
@@ -275,7 +280,7 @@ pub fn remap_banded<T: Sample>(plan: &RemapPlan, data: &[T], channels: usize) ->
     use rayon::prelude::*;
     let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
-    if !(1..=4).contains(&channels) || data.len() != iw * ih * channels {
+    if !holds_input(plan, data.len(), channels) {
         return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels" });
     }
     let mut out = crate::limits::try_filled("the corrected image", ow * oh * channels, T::default())?;
@@ -538,13 +543,7 @@ mod tests {
     /// filter, 8 and 16 bits, 1 to 4 channels, heights that are and are not a multiple of the band.
     #[test]
     fn the_banded_correction_equals_the_whole_map() {
-        let mut seed = 11u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::testing::xorshift(11);
         for (w, h) in [(97u32, 61u32), (40, 2 * BAND_ROWS as u32), (33, 1)] {
             let model = DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 0.45 * f64::from(w), 0.55 * f64::from(h), w, h);
             for interpolation in [Interpolation::Bilinear, Interpolation::Nearest, Interpolation::Bicubic, Interpolation::Lanczos3] {
@@ -576,13 +575,8 @@ mod tests {
         let (w, h) = (97u32, 61u32);
         #[cfg(target_arch = "x86_64")]
         assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4).is_some(), "the test machine runs the vector path");
-        let mut seed = 7u64;
-        let mut byte = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 24) as u8
-        };
+        let mut seed = crate::testing::xorshift(7);
+        let mut byte = || (seed() >> 24) as u8;
         let (mut edges, mut ends) = (0, 0);
         for (p1, p2) in [(0.6, 0.1), (-0.2, 0.0), (2.5, 0.4)] {
             let model = DistortionModel::from_normalized(ModelKind::Division, p1, p2, 50.3, 29.1, w, h);

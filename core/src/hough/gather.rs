@@ -429,13 +429,9 @@ mod tests {
     }
 
     /// A seeded xorshift stream of values in [0, 1), `steps` apart.
-    fn uniform(mut seed: u64, steps: u64) -> impl FnMut() -> f32 {
-        move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % steps) as f32 / steps as f32
-        }
+    fn uniform(seed: u64, steps: u64) -> impl FnMut() -> f32 {
+        let mut next = crate::testing::xorshift(seed);
+        move || (next() % steps) as f32 / steps as f32
     }
 
     #[test]

@@ -289,13 +289,7 @@ mod tests {
 
     #[test]
     fn sorting_by_angle_is_the_stable_sort() {
-        let mut seed = 2024u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut rnd = crate::testing::xorshift(2024);
         for (n, cells) in [(0usize, 1800u32), (1, 1800), (5000, 1800), (3000, 7), (200, 1)] {
             // Many points share an angle; their x tells them apart, so the order within one is checked.
             let pts: Vec<VotePoint> = (0..n).map(|i| VotePoint { x: i as f32, y: 0.0, angle: (rnd() % u64::from(cells)) as u32, _pad: 0 }).collect();
