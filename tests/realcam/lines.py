@@ -17,6 +17,15 @@ It also gives the median RMS residual of straighten's lines under the truth map 
 truth makes them). A scene fit far from the board fit, with the board fit near the truth, says
 that the scene's lines, not the edge points or the solver, carry the error.
 
+And it gives the **reach** of the model family: the division model nearest the truth's *field*
+at the points of straighten's lines (|s E(x) + t - T(x)| least squares there, k1, k2, the centre,
+s and t free), scored over the boards like the rest, with how far the lines reach (their farthest
+point from the true centre over R, the farthest board corner's). Where this fit is far off over
+the boards, no two-parameter division model can be right both where the lines are and on the
+boards: the model family is the limit, not the lines. Beyond the boards the truth is an
+extrapolation (sane for a fisheye model's angles a little past the boards', not for the
+standard model's k3 polynomial far beyond them), so read it with the reach.
+
     cargo build --release --example rounds
     /tmp/realcam-venv/bin/python tests/realcam/lines.py --cameras wide1280 -o /tmp/lines
 """
@@ -28,11 +37,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from matplotlib.path import Path as Polygon
 from scipy.optimize import least_squares
-from scipy.spatial import ConvexHull
 
-from field import ROOT, TRUTH_JSON, Camera
+from field import ROOT, TRUTH_JSON, Camera, ModelMap, in_hull
 
 ROUNDS = ROOT / "target" / "release" / "examples" / "rounds"
 
@@ -66,6 +73,25 @@ def fit(lines, start):
     return Division(*(least_squares(residuals, np.asarray(start) / scale).x * scale))
 
 
+def fit_field(cam, pts):
+    """The division model nearest the truth's field at `pts` (k1, k2, the centre, a scale and a
+    shift free; k1, k2 scaled by the camera's radius R), as truth.py's division floor is fitted
+    over the boards."""
+    T = cam.truth.undistort(pts)
+    ok = np.all(np.isfinite(T), axis=1)
+    x, T, R = pts[ok], T[ok], cam.radius
+
+    def model(p):
+        return ModelMap("division", p[0] / R**2, p[1] / R**4, p[2], p[3])
+
+    def residual(p):
+        return (p[4] * model(p).undistort(x) + p[5:7] - T).ravel()
+
+    start = np.array([0.0, 0.0, *cam.truth.centre, 1.0, 0.0, 0.0])
+    scale = np.array([0.1, 0.1, 10.0, 10.0, 0.1, 10.0, 10.0])
+    return model(least_squares(residual, start, x_scale=scale, xtol=1e-12, ftol=1e-12).x)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--truth", default=str(TRUTH_JSON))
@@ -79,14 +105,13 @@ def main():
     for name in args.cameras.split(","):
         entry = truth[name]
         cam = Camera.from_truth(name, entry)
-        hull = Polygon(cam.corners[ConvexHull(cam.corners).vertices])
         floor = entry["division_floor"]["model"]
         w, h = entry["image_size"]
         start = (floor["k1"], floor["k2"], (w - 1) / 2, (h - 1) / 2)
         cols, rows = entry["pattern"]
         print(f"{name}: truth centre ({cam.truth.centre[0]:.1f}, {cam.truth.centre[1]:.1f})")
-        print(f"{'view':>40}  {'board fit':>26}  {'scene fit':>30}  {'our lines':>30}  truth rms")
-        sums = {"board": [], "scene": [], "ours": []}
+        print(f"{'view':>40}  {'board fit':>26}  {'scene fit':>30}  {'our lines':>30}  truth rms  {'field at our lines (reach)':>27}")
+        sums = {"board": [], "scene": [], "ours": [], "reach": []}
         for view, data in entry["views"].items():
             if not data:
                 continue
@@ -99,7 +124,7 @@ def main():
             ours = [np.c_[l["x"], l["y"]] for l in json.loads(dump.read_text())]
             corners = np.asarray(data["corners"], dtype=np.float64).reshape(rows, cols, 2)
             board = [corners[i] for i in range(rows)] + [corners[:, j] for j in range(cols)]
-            scene = [l for l in ours if hull.contains_points(l).mean() <= 0.5]
+            scene = [l for l in ours if in_hull(l, cam.corners).mean() <= 0.5]
             cells = []
             for key, lines in (("board", board), ("scene", scene), ("ours", ours)):
                 if len(lines) < 3:
@@ -110,9 +135,16 @@ def main():
                 sums[key].append(err)
                 cells.append(f"{len(lines):3d} c ({m.c[0]:6.1f},{m.c[1]:6.1f}) {err:6.2f} px")
             straight = np.median([np.sqrt(np.mean(tls_residuals(cam.truth.undistort(l)) ** 2)) for l in ours])
-            print(f"{view:>40}  {'  '.join(cells)}  {straight:6.2f}")
+            points = np.vstack(ours)
+            reach = float(np.max(np.linalg.norm(points - cam.truth.centre, axis=1))) / cam.radius
+            reach_err = cam.field_error(fit_field(cam, points))["board_rms"]
+            sums["reach"].append(reach_err)
+            print(f"{view:>40}  {'  '.join(cells)}  {straight:9.2f}  {reach_err:13.2f} px ({reach:.2f} R)")
         med = {k: (np.median(v) if v else float("nan")) for k, v in sums.items()}
-        print(f"{'median board RMS':>40}  board {med['board']:.2f} px, scene {med['scene']:.2f} px, ours {med['ours']:.2f} px\n")
+        print(
+            f"{'median board RMS':>40}  board {med['board']:.2f} px, scene {med['scene']:.2f} px, ours {med['ours']:.2f} px, "
+            f"the field at our lines {med['reach']:.2f} px\n"
+        )
     return 0
 
 
