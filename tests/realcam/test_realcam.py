@@ -1,4 +1,4 @@
-"""CI check of the real-camera benchmark: straighten on three views of each camera, scored against
+"""CI check of the real-camera benchmark: straighten on three views of four cameras, scored against
 truth.json, and the scorer's own self-test.
 
     STRAIGHTEN_BIN=target/release/straighten /tmp/realcam-venv/bin/python -m pytest tests/realcam -q
@@ -23,7 +23,9 @@ from field import ROOT, ModelMap
 BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "straighten"))
 # camera: (views, bound on board_rms px). Today: opencv_left 0.21, 0.28, 0.16 px (0.71, 0.55,
 # 0.49 px with the points at pixel centres, `--no-subpixel-refinement`: the bound of 0.55 px
-# needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px.
+# needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px;
+# bumblebee2_right (a strong barrel, added after the estimator and the gate were made) 0.42, 0.19,
+# 0.13 px.
 SUBSET = {
     "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 0.55),
     "wide1280": (["012.jpg", "017.jpg", "018.jpg"], 4.0),
@@ -31,6 +33,7 @@ SUBSET = {
         ["04E6768321D0_07-27-2015_10-59-57.jpg", "04E6768321D0_07-27-2015_11-10-18.jpg", "04E6768321D0_07-27-2015_11-11-47.jpg"],
         4.0,
     ),
+    "bumblebee2_right": (["right02.jpg", "right10.jpg", "right11.jpg"], 0.85),
 }
 FLOOR_PX = 0.05  # the best division model scores at most this
 IDENTITY_PX = 2.0  # no correction scores at least this (today 2.8, 11.8, 18.0 px)
@@ -73,10 +76,11 @@ def test_view(cams, estimates, camera, view):
 
 def test_the_uncertainty_covers_the_error_on_the_subset(cams, estimates):
     """The calibration of `edge_px` (issue 17, item 5) on the subset: the true error at the board
-    corner farthest from the estimate's centre lies within 3 σe on every one of the nine views (on
-    all 82 views the default gate accepts of seven cameras, 82 within 3 σe), and σe is no blanket:
+    corner farthest from the estimate's centre lies within 3 σe on every one of the twelve views (on
+    the 101 views the default gate accepts of nine cameras, 98 within 3 σe), and σe is no blanket:
     under half the image diagonal on every view (today 10–63 px on the two weak lenses,
-    132–300 px, 15–33 % of the diagonal, on the fisheye webcam), so that a σ inflated to cover
+    132–300 px, 15–33 % of the diagonal, on the fisheye webcam, 6–15 px on the stereo lens), so
+    that a σ inflated to cover
     anything fails here too. σe is conservative (today 15–60 times the error on most of these
     views): the rank correlation with the error is what issue 17 still asks of it."""
     for (camera, view), obj in estimates.items():
@@ -263,6 +267,21 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
     s = score.score_model(cams["fisheye640"], ungated, [view])
     assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
     assert s["strength_est"] < 0.5 * s["strength_truth"] and s["board_rms"] > 5.0, s
+
+
+def test_the_strong_barrel_rule_holds_on_a_camera_it_was_not_made_on(cams, tmp_path):
+    """bumblebee2_left/left07.jpg (a Bumblebee2 stereo camera's left lens, k1 -0.36: a strong
+    barrel; its set was added after the rule was made on fisheye640 and the circular fisheye):
+    ungated, Alg. 5 ends at k1 > 0 > k2, pincushion near a centre 143 px off the truth's, the
+    strength at the board 75 % short (0.031 against 0.122), 3.2 px over the boards where the
+    camera's ten other views give a median of 0.52 px. The default gate refuses it by the same
+    test (exit 1, the reason in the JSON, no image); the other ten are accepted."""
+    src = ROOT / "tests/realcam/data/bumblebee2_left/left07.jpg"
+    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre")
+    ungated = estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf")
+    s = score.score_model(cams["bumblebee2_left"], ungated, ["left07.jpg"])
+    assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
+    assert s["strength_est"] < 0.5 * s["strength_truth"] and s["board_rms"] > 2.0, s
 
 
 @pytest.mark.parametrize(
