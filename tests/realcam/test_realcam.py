@@ -1,4 +1,4 @@
-"""CI check of the real-camera benchmark: straighten on three views of four cameras, scored against
+"""CI check of the real-camera benchmark: straighten on three views of five cameras, scored against
 truth.json, and the scorer's own self-test.
 
     STRAIGHTEN_BIN=target/release/straighten /tmp/realcam-venv/bin/python -m pytest tests/realcam -q
@@ -25,7 +25,8 @@ BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "strai
 # 0.49 px with the points at pixel centres, `--no-subpixel-refinement`: the bound of 0.55 px
 # needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px;
 # bumblebee2_right (a strong barrel, added after the estimator and the gate were made) 0.42, 0.19,
-# 0.13 px.
+# 0.13 px; trinocular_middle (a narrow lens, 1224x1024, added then too) 0.30, 0.31, 0.32 px, its
+# bound no correction's 0.62 px: the correction must do better than none.
 SUBSET = {
     "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 0.55),
     "wide1280": (["012.jpg", "017.jpg", "018.jpg"], 4.0),
@@ -34,9 +35,17 @@ SUBSET = {
         4.0,
     ),
     "bumblebee2_right": (["right02.jpg", "right10.jpg", "right11.jpg"], 0.85),
+    "trinocular_middle": (["middle6.jpg", "middle9.jpg", "middle10.jpg"], 0.6),
 }
-FLOOR_PX = 0.05  # the best division model scores at most this
-IDENTITY_PX = 2.0  # no correction scores at least this (today 2.8, 11.8, 18.0 px)
+# The best division model scores at most this (today 0.006-0.036 px), but on the narrow lens
+# (0.17 px RMS, 2.1 px max: a field of 0.4 % that the two division parameters follow less
+# closely than the other lenses').
+FLOOR_PX = {"trinocular_middle": 0.25}
+FLOOR_PX_DEFAULT = 0.05
+# No correction scores at least this (today 2.8, 11.8, 18.0 px; the strong barrel 3.1 px), but
+# on the narrow lens, whose correction is 0.4 % at the board's rim (0.62 px).
+IDENTITY_PX = {"trinocular_middle": 0.5}
+IDENTITY_PX_DEFAULT = 2.0
 
 
 @pytest.fixture(scope="module")
@@ -76,11 +85,11 @@ def test_view(cams, estimates, camera, view):
 
 def test_the_uncertainty_covers_the_error_on_the_subset(cams, estimates):
     """The calibration of `edge_px` (issue 17, item 5) on the subset: the true error at the board
-    corner farthest from the estimate's centre lies within 3 σe on every one of the twelve views (on
-    the 101 views the default gate accepts of nine cameras, 98 within 3 σe), and σe is no blanket:
+    corner farthest from the estimate's centre lies within 3 σe on every one of the fifteen views (on
+    the 131 views the default gate accepts of ten cameras, 128 within 3 σe), and σe is no blanket:
     under half the image diagonal on every view (today 10–63 px on the two weak lenses,
-    132–300 px, 15–33 % of the diagonal, on the fisheye webcam, 6–15 px on the stereo lens), so
-    that a σ inflated to cover
+    132–300 px, 15–33 % of the diagonal, on the fisheye webcam, 6–15 px on the stereo lens, 1–4 px
+    on the narrow one), so that a σ inflated to cover
     anything fails here too. σe is conservative (today 15–60 times the error on most of these
     views): the rank correlation with the error is what issue 17 still asks of it."""
     for (camera, view), obj in estimates.items():
@@ -97,7 +106,7 @@ def test_scorer_floor(cams, camera):
     cam = cams[camera]
     model, fit_rms, fit_max = truth.fit_division(cam)
     rec = score.score_model(cam, model, list(cam.views))
-    assert rec["board_rms"] <= FLOOR_PX
+    assert rec["board_rms"] <= FLOOR_PX.get(camera, FLOOR_PX_DEFAULT)
     assert rec["board_rms"] == pytest.approx(fit_rms, rel=1e-6, abs=1e-9)
     assert rec["board_max"] == pytest.approx(fit_max, rel=1e-6, abs=1e-9)
 
@@ -107,7 +116,7 @@ def test_scorer_identity(cams, camera):
     """No correction scores large, and a refused file is counted as refused."""
     cam = cams[camera]
     rec = score.score_model(cam, ModelMap.identity(cam.truth.centre), list(cam.views))
-    assert rec["board_rms"] >= IDENTITY_PX
+    assert rec["board_rms"] >= IDENTITY_PX.get(camera, IDENTITY_PX_DEFAULT)
     assert rec["strength_est"] == 0.0
 
 
