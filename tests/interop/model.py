@@ -99,9 +99,18 @@ class Model:
         return self.c + v * scale[:, None]
 
     def authors_scale(self):
-        """The README's `authors` framing: for division the middle of the top or bottom edge
-        stays on the frame (the one that moves less), for polynomial the left or right edge."""
+        """The README's `authors` framing, the authors' program's rule: for division the middle
+        of the top edge (a row above the first, y = -1) and of the bottom row, for polynomial of
+        the left column and of the right edge (a column beyond the last, x = W), the smaller of
+        their corrected radii over one distance, the centre's from the bottom row (division) or
+        from the left column (polynomial). Over an image circle, or where that distance is zero:
+        each edge's middle (of the first and last rows or columns) pulled onto the circle,
+        towards its centre, over its own radius."""
         w, h = self.width - 1, self.height - 1
+        base = h - self.cy if self.kind == "division" else self.cx
+        if self.circle is None and base > 0:
+            ends = [(self.cx, -1.0), (self.cx, h)] if self.kind == "division" else [(w + 1.0, self.cy), (0.0, self.cy)]
+            return min(np.linalg.norm(self.undistort(np.array([e]))[0] - self.c) / base for e in ends)
         ends = [(self.cx, 0.0), (self.cx, h)] if self.kind == "division" else [(0.0, self.cy), (w, self.cy)]
         s = []
         for e in ends:

@@ -190,30 +190,59 @@ fn boundary(w: f64, h: f64, n: usize) -> Vec<DVec2> {
     v
 }
 
-/// The authors' framing: the scale that keeps the middle of the top or bottom edge (division
-/// model) or of the left or right edge (polynomial model) on the frame, the one that moves less.
-/// For a model defined over an image circle, a point outside the circle (in the black surround)
-/// is first pulled onto it, towards its centre.
+/// The authors' framing: the scale (undistorted pixels per output pixel) of their program's
+/// corrected image, which fits the input's size by the middle of two opposite edges — the top
+/// and bottom ones for the division model (its "amplification factor" 3), the left and right ones
+/// for the polynomial model (2) — taking the smaller of the two ratios.
+///
+/// Their program reads a PNG with its rows reversed and measures both ratios against one
+/// distance: the centre's from the edge it takes as y = 0 (our bottom row, H − 1 − cy) for the
+/// division model, from x = 0 (cx) for the polynomial one; and it places the far edge one pixel
+/// beyond the last row or column (at y = −1 in our rows, x = W). So the division model's scale
+/// is min(R(cy + 1), R(H − 1 − cy)) / (H − 1 − cy) and the polynomial model's
+/// min(R(W − cx), R(cx)) / cx, R(r) the corrected radius at radius r along that axis. This is
+/// what their images show: checked by hand against their corrected images of the example and of
+/// 52 views of three real cameras (mean difference 0.46–0.79 grey levels, where the rule before
+/// stop 31, each ratio against its own distance, differed by up to 74 when the centre lay above
+/// the middle, or right of it); the closed form is this module's test.
+///
+/// For a model defined over an image circle (not theirs), each edge's middle is first pulled
+/// onto the circle, towards its centre, and each ratio is taken against that point's own radius;
+/// so too where their distance is zero (a centre on that row or column, where their program
+/// divides by zero).
 pub fn authors_scale(model: &DistortionModel, width: u32, height: u32) -> f64 {
     let c = DVec2::new(model.cx, model.cy);
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
-    let ends = match model.kind {
-        ModelKind::Division => [DVec2::new(c.x, 0.0), DVec2::new(c.x, h)],
-        ModelKind::Polynomial => [DVec2::new(0.0, c.y), DVec2::new(w, c.y)],
+    let radius = |e: DVec2| {
+        let (x, y) = model.undistort(e.x, e.y);
+        (DVec2::new(x, y) - c).length()
     };
-    ends.iter()
-        .filter_map(|&e| {
-            let e = into_domain(model, e);
-            let r = (e - c).length();
-            if r <= 0.0 {
-                return None;
-            }
-            let (x, y) = model.undistort(e.x, e.y);
-            let s = (DVec2::new(x, y) - c).length() / r;
-            (s.is_finite() && s > 0.0).then_some(s)
-        })
-        .fold(f64::INFINITY, f64::min)
-        .min(1e6)
+    let positive = |s: f64| (s.is_finite() && s > 0.0).then_some(s);
+    // Each edge's middle against its own radius (pulled onto the image circle first, if any):
+    // the rule over an image circle, and where the authors' distance is zero.
+    let local = || {
+        let ends = match model.kind {
+            ModelKind::Division => [DVec2::new(c.x, 0.0), DVec2::new(c.x, h)],
+            ModelKind::Polynomial => [DVec2::new(0.0, c.y), DVec2::new(w, c.y)],
+        };
+        ends.iter()
+            .filter_map(|&e| {
+                let e = into_domain(model, e);
+                let r = (e - c).length();
+                (r > 0.0).then(|| radius(e) / r).and_then(positive)
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (ends, base) = match model.kind {
+        ModelKind::Division => ([DVec2::new(c.x, -1.0), DVec2::new(c.x, h)], h - c.y),
+        ModelKind::Polynomial => ([DVec2::new(w + 1.0, c.y), DVec2::new(0.0, c.y)], c.x),
+    };
+    let scale = if model.circle.is_some() || !(base > 0.0) {
+        local()
+    } else {
+        ends.iter().filter_map(|&e| positive(radius(e) / base)).fold(f64::INFINITY, f64::min)
+    };
+    scale.min(1e6)
 }
 
 /// CPU twin of `shaders/remap.wgsl` (bilinear only) on an interleaved image with `channels`
@@ -262,4 +291,56 @@ pub fn remap_cpu(plan: &RemapPlan, src: &[f32], channels: usize) -> Vec<f32> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ImageCircle;
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-12 * b.abs()
+    }
+
+    #[test]
+    fn the_authors_framing_is_their_programs_formula() {
+        // R(r), the corrected radius, by the closed forms of the two models.
+        let (w, h) = (1072u32, 712u32);
+        let hl = f64::from(h - 1);
+        let division = |cx: f64, cy: f64| DistortionModel { kind: ModelKind::Division, k1: -1.5e-6, k2: -1.2e-12, cx, cy, circle: None };
+        let polynomial = |cx: f64, cy: f64| DistortionModel { kind: ModelKind::Polynomial, k1: 8.0e-7, k2: 8.8e-12, cx, cy, circle: None };
+        let r_div = |m: &DistortionModel, r: f64| r / (1.0 + m.k1 * r * r + m.k2 * r.powi(4));
+        let r_pol = |m: &DistortionModel, r: f64| r * (1.0 + m.k1 * r * r + m.k2 * r.powi(4));
+        // The division model, its centre above the middle (the example's: their scale is set by
+        // the top edge, one row beyond the first, over the centre's distance to the bottom row),
+        // and below it (the bottom edge over that same distance: the local ratio).
+        for cy in [349.222, 300.0, 400.0, 355.5] {
+            let m = division(523.31, cy);
+            let want = r_div(&m, cy + 1.0).min(r_div(&m, hl - cy)) / (hl - cy);
+            assert!(close(authors_scale(&m, w, h), want), "cy {cy}: {} against {want}", authors_scale(&m, w, h));
+        }
+        // Below the middle the bottom edge sets it: R(H − 1 − cy)/(H − 1 − cy), as a symmetric rule
+        // would give; above it the scale is smaller than that rule's (the picture zoomed in).
+        let low = division(523.31, 400.0);
+        assert!(close(authors_scale(&low, w, h), r_div(&low, hl - 400.0) / (hl - 400.0)));
+        let high = division(523.31, 300.0);
+        assert!(authors_scale(&high, w, h) < (r_div(&high, 300.0) / 300.0).min(r_div(&high, hl - 300.0) / (hl - 300.0)));
+        // The polynomial model: the left and right edges (the right one a column beyond the last),
+        // over the centre's distance to the left one.
+        for cx in [527.685, 480.0, 600.0] {
+            let m = polynomial(cx, 347.786);
+            let want = r_pol(&m, f64::from(w) - cx).min(r_pol(&m, cx)) / cx;
+            assert!(close(authors_scale(&m, w, h), want), "cx {cx}");
+        }
+        // A centre on the row their distances are taken from (they divide by zero): the top
+        // edge's own ratio.
+        let m = division(500.0, 399.0);
+        assert!(close(authors_scale(&m, w, 400), r_div(&m, 399.0) / 399.0));
+        // A model over an image circle (not the authors'): each edge's middle pulled onto the
+        // circle, each ratio against its own radius.
+        let circle = ImageCircle { x: 530.0, y: 350.0, r: 300.0 };
+        let m = DistortionModel { circle: Some(circle), ..division(530.0, 350.0) };
+        let want = (r_div(&m, 300.0) / 300.0).min(r_div(&m, 300.0) / 300.0);
+        assert!(close(authors_scale(&m, w, h), want));
+    }
 }
