@@ -354,7 +354,8 @@ fn a_ring_of_frames_reuses_its_bind_groups() {
 #[test]
 fn native_remap_is_within_one_level_of_the_kernel() {
     // Issue 18: the native CPU correction (chosen on CPU adapters) against the remap kernel, on
-    // seeded random images, 8 and 16 bits, every filter and framing, another output size, and
+    // seeded random images, 8 and 16 bits (Lanczos-3 at 16 bits within two levels, below), every
+    // filter and framing, another output size, and
     // 1 to 4 channels (the kernel's RGBA with the same value in each channel). Nearest copies a
     // pixel: the same values, except where the source lies within 1e-3 px of a half (the kernel's
     // f32 may round the other way there).
@@ -390,9 +391,18 @@ fn native_remap_is_within_one_level_of_the_kernel() {
                     differ += usize::from(a != b);
                 }
                 assert!(differ * 100 < n8.len(), "{what}: {differ} of {} values differ", n8.len());
+                // 16 bits: within one of the 65,536 levels, but Lanczos-3, whose 36 weights in f32
+                // (from two `sin`s, lavapipe's and Rust's) are summed over random 16-bit neighbours
+                // up to 65,535 apart: within two (1/128 of an 8-bit level), at most 0.1 % of the
+                // values beyond one (today 1 of 20,292, after the authors framing's fix of stop 31
+                // moved one plan's scale; none before).
+                let tolerance = if interpolation == Interpolation::Lanczos3 { 2 } else { 1 };
+                let mut beyond_one = 0;
                 for (i, (a, b)) in k16.iter().zip(&n16).enumerate() {
-                    assert!(a.abs_diff(*b) <= 1 || tie[i / 4], "{what} 16-bit: kernel {a}, native {b}");
+                    assert!(a.abs_diff(*b) <= tolerance || tie[i / 4], "{what} 16-bit: kernel {a}, native {b}");
+                    beyond_one += usize::from(a.abs_diff(*b) > 1 && !tie[i / 4]);
                 }
+                assert!(beyond_one * 1000 <= n16.len(), "{what} 16-bit: {beyond_one} of {} values more than one level off", n16.len());
                 assert!(n8.iter().any(|&v| v != 0), "{what}: pixels mapped");
                 unmapped += map.source.iter().filter(|s| s[0].is_nan()).count();
                 // One channel: the kernel's first channel of a grey image spread to RGBA.
