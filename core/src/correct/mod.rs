@@ -337,7 +337,7 @@ mod tests {
         let m = division(500.0, 399.0);
         assert!(close(authors_scale(&m, w, 400), r_div(&m, 399.0) / 399.0));
         // A model over an image circle (not the authors'): each edge's middle pulled onto the
-        // circle (both to 300 px from a centre at the circle's, one of them from 361 px), each
+        // circle (from 350 and 361 px to its 300, the centre at the circle's), each
         // ratio against its own radius.
         let circle = ImageCircle { x: 530.0, y: 350.0, r: 300.0 };
         let m = DistortionModel { circle: Some(circle), ..division(530.0, 350.0) };
