@@ -175,7 +175,10 @@ def test_the_command_line_exits_1_on_a_failure_and_0_when_all_are_done(batch, wo
     assert files_under(d / "cmd") == files_under(d / "cli")
 
     r = run("good", "-o", "cmd-good", "--workers", "2", "-q")
-    assert r.returncode == 0 and r.stderr.splitlines() == ["dask_batch.py: 1 corrected"], r.stderr
+    # The recipe's own lines: on a busy machine a LocalCluster worker may log (from its own
+    # process) a heartbeat that met the scheduler already closing, while the cluster shuts down.
+    recipe = [l for l in r.stderr.splitlines() if l.startswith("dask_batch.py:")]
+    assert r.returncode == 0 and recipe == ["dask_batch.py: 1 corrected"], r.stderr
     assert files_under(d / "cmd-good") == ["building.json", "building_corrected.png"]
 
     # The same on a running cluster (here the test's), as on Slurm or Kubernetes.
