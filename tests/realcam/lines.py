@@ -39,7 +39,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from field import ROOT, TRUTH_JSON, Camera, ModelMap, in_hull
+from field import ROOT, TRUTH_JSON, Camera, in_hull
+from truth import fit_division
 
 ROUNDS = ROOT / "target" / "release" / "examples" / "rounds"
 
@@ -71,25 +72,6 @@ def fit(lines, start):
         return np.concatenate([tls_residuals(m.undistort(l)) for l in lines])
 
     return Division(*(least_squares(residuals, np.asarray(start) / scale).x * scale))
-
-
-def fit_field(cam, pts):
-    """The division model nearest the truth's field at `pts` (k1, k2, the centre, a scale and a
-    shift free; k1, k2 scaled by the camera's radius R), as truth.py's division floor is fitted
-    over the boards."""
-    T = cam.truth.undistort(pts)
-    ok = np.all(np.isfinite(T), axis=1)
-    x, T, R = pts[ok], T[ok], cam.radius
-
-    def model(p):
-        return ModelMap("division", p[0] / R**2, p[1] / R**4, p[2], p[3])
-
-    def residual(p):
-        return (p[4] * model(p).undistort(x) + p[5:7] - T).ravel()
-
-    start = np.array([0.0, 0.0, *cam.truth.centre, 1.0, 0.0, 0.0])
-    scale = np.array([0.1, 0.1, 10.0, 10.0, 0.1, 10.0, 10.0])
-    return model(least_squares(residual, start, x_scale=scale, xtol=1e-12, ftol=1e-12).x)
 
 
 def main():
@@ -137,7 +119,7 @@ def main():
             straight = np.median([np.sqrt(np.mean(tls_residuals(cam.truth.undistort(l)) ** 2)) for l in ours])
             points = np.vstack(ours)
             reach = float(np.max(np.linalg.norm(points - cam.truth.centre, axis=1))) / cam.radius
-            reach_err = cam.field_error(fit_field(cam, points))["board_rms"]
+            reach_err = cam.field_error(fit_division(cam, points)[0])["board_rms"]
             sums["reach"].append(reach_err)
             print(f"{view:>40}  {'  '.join(cells)}  {straight:9.2f}  {reach_err:13.2f} px ({reach:.2f} R)")
         med = {k: (np.median(v) if v else float("nan")) for k, v in sums.items()}

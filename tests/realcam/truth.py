@@ -112,12 +112,18 @@ def calibrate(model, views, size, pattern, guess=None):
     return float(rms), K, dist.ravel(), sd.ravel()[4 : 4 + dist.size]  # sd: fx, fy, cx, cy, then dist's
 
 
-def fit_division(camera):
-    """The two-parameter division model nearest the truth over the board area: least squares on
-    |s E(x) + t - T(x)| with k1, k2, the centre, s and t all free (k1, k2 scaled by the
-    farthest corner's radius R). Returns (ModelMap, RMS px, max px) of that fit."""
+def fit_division(camera, points=None):
+    """The two-parameter division model nearest the truth over the board area (or at `points`,
+    those where the truth is defined): least squares on |s E(x) + t - T(x)| with k1, k2, the
+    centre, s and t all free (k1, k2 scaled by the farthest corner's radius R). Returns
+    (ModelMap, RMS px, max px) of that fit."""
     R = camera.radius
-    x, T = camera.board, camera.T_board
+    if points is None:
+        x, T = camera.board, camera.T_board
+    else:
+        T = camera.truth.undistort(points)
+        ok = np.all(np.isfinite(T), axis=1)
+        x, T = points[ok], T[ok]
 
     def model(p):
         return ModelMap("division", p[0] / R**2, p[1] / R**4, p[2], p[3])

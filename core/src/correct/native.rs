@@ -249,19 +249,24 @@ fn lanczos3(x: f32) -> f32 {
 /// is 0 in every channel, as the kernel's. Within one grey level of the kernel (which works on
 /// values scaled to [0, 1] and may round differently), tested against it on lavapipe.
 pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], channels: usize) -> Result<Vec<T>> {
-    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     if !holds_input(plan, data.len(), channels) || (map.width, map.height) != (plan.out_size.0 as usize, plan.out_size.1 as usize) {
         return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels, and the map the plan's" });
     }
     let mut out = crate::limits::try_filled("the corrected image", map.width * map.height * channels, T::default())?;
-    // One loop per channel count and filter, so that each is compiled for its own case.
-    match channels {
-        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, &mut out, true),
-        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, &mut out, true),
-        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, &mut out, true),
-        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, &mut out, true),
-    }
+    remap_channels(plan, map, data, &mut out, channels);
     Ok(out)
+}
+
+/// The rows of `map` into `out` (`channels` interleaved channels, 1–4, checked by the caller): one
+/// loop per channel count and filter, so that each is compiled for its own case.
+fn remap_channels<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], out: &mut [T], channels: usize) {
+    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
+    match channels {
+        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, out, true),
+        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, out, true),
+        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, out, true),
+        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, out, true),
+    }
 }
 
 /// Whether `len` values are `plan`'s input in 1 to 4 interleaved channels.
@@ -278,7 +283,6 @@ const BAND_ROWS: usize = 16;
 /// values as [`remap_native`] with [`SourceMap::new`] (each band's sources are that map's rows).
 pub fn remap_banded<T: Sample>(plan: &RemapPlan, data: &[T], channels: usize) -> Result<Vec<T>> {
     use rayon::prelude::*;
-    let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     let (ow, oh) = (plan.out_size.0 as usize, plan.out_size.1 as usize);
     if !holds_input(plan, data.len(), channels) {
         return Err(Error::InvalidParameter { name: "image data", value: format!("{} values", data.len()), reason: "must hold the plan's input size times 1 to 4 channels" });
@@ -290,12 +294,7 @@ pub fn remap_banded<T: Sample>(plan: &RemapPlan, data: &[T], channels: usize) ->
     let band = BAND_ROWS * ow * channels;
     out.par_chunks_mut(band).enumerate().try_for_each(|(b, chunk)| -> Result<()> {
         let map = SourceMap::rows(plan, b * BAND_ROWS, chunk.len() / (ow * channels))?;
-        match channels {
-            1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, &map, data, chunk, true),
-            2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, &map, data, chunk, true),
-            3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, &map, data, chunk, true),
-            _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, &map, data, chunk, true),
-        }
+        remap_channels(plan, &map, data, chunk, channels);
         Ok(())
     })?;
     Ok(out)
