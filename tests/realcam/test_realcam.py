@@ -318,3 +318,23 @@ def test_the_default_gate_refuses_a_wrong_circular_fisheye_view(cams, tmp_path, 
     refused_by_correct(src, tmp_path, test)
     ungated = estimate("fisheye_circ_boofcv", view, "--max-uncertainty", "inf")
     assert score.score_model(cams["fisheye_circ_boofcv"], ungated, [view])["board_rms"] > 100
+
+
+@pytest.mark.parametrize("camera", ["opencv_left", "bumblebee2_right"])
+def test_the_halves_tool_calibrates_the_halves_of_the_truth(camera):
+    """halves.py's even and odd truths are truth.py's halves check: their fields differ by the
+    figure truth.json records for the camera (the same views in the same halves, the same
+    calibration; to 0.1 %, since truth.json keeps the corners to a thousandth of a pixel), and
+    each is a different calibration from the full truth's."""
+    import halves
+    from field import Camera, TruthMap
+
+    entry = json.loads(score.TRUTH_JSON.read_text())["cameras"][camera]
+    even, odd = halves.half_entries(entry)
+    full = Camera.from_truth(camera, entry)
+    maps = [TruthMap(e["model"], e["K"], e["dist"]) for e in (even, odd)]
+    diff = full.field_error(maps[0], reference=maps[1])
+    assert diff["board_rms"] == pytest.approx(entry["halves"]["board_rms"], rel=1e-3)
+    assert diff["board_max"] == pytest.approx(entry["halves"]["board_max"], rel=1e-3)
+    for e in (even, odd):
+        assert e["views"] == entry["views"] and e["dist"] != entry["dist"]
