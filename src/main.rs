@@ -211,6 +211,12 @@ struct EstimationArgs {
     /// top of its range when the lines are as straight there, keeping the straighter model).
     #[arg(long)]
     no_top_start: bool,
+    /// Keep the optimised distortion centre however near the image centre it lies (default:
+    /// where it is within 2 sigma of it and holding it there changes the correction by less than
+    /// its uncertainty, the lines do not tell the two apart, and the centre is held at the image
+    /// centre; the JSON's `centre_fallback` says so).
+    #[arg(long, alias = "no-center-fallback")]
+    no_centre_fallback: bool,
     /// In that last minimisation, keep the points at their pixel centres (default: each at the
     /// sub-pixel position of its edge; the lines are the same).
     #[arg(long)]
@@ -372,6 +378,9 @@ impl EstimationArgs {
         }
         if self.no_top_start {
             p.solver.top_start = false;
+        }
+        if self.no_centre_fallback {
+            p.solver.centre_fallback = false;
         }
         if self.no_subpixel_refinement {
             p.solver.subpixel_refinement = false;

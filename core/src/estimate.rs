@@ -4,6 +4,7 @@
 
 use std::time::{Duration, Instant};
 
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::edges::{EdgePoint, Edges};
@@ -64,6 +65,9 @@ pub struct EstimateReport {
     /// Alg. 5 run from the top of the range as well, when the first call's v_i is as high there
     /// as at its best slice ([`TopStart`]).
     pub top_start: Option<TopStart>,
+    /// The centre held at Alg. 5's start because the optimised one was not significantly
+    /// elsewhere ([`CentreFallback`]); `None` when the optimised centre was kept.
+    pub centre_fallback: Option<CentreFallback>,
     /// Each round of Alg. 5 in detail.
     pub round_details: Vec<RoundDetail>,
     /// Newton iterations over all minimisations.
@@ -124,6 +128,32 @@ pub const MIN_START_GAP: f64 = 1.0 / 6.0;
 /// lies at the range's top; 1.18–1.55 on seven accepted views of a > 180° circular fisheye,
 /// 220–400 px from its truth; `docs/accuracy.md`).
 pub const BEYOND_RANGE_FACTORS: [f64; 3] = [3.0, 6.0, 10.0];
+
+/// The least significance ([`centre_significance`], in σ) of an optimised centre's distance from
+/// its start for it to be kept as it is: nearer, the lines do not tell the centre from the start,
+/// and the centre is held at the start where that changes the correction by less than its own σ
+/// ([`CentreFallback`]). 2 σ: the start lies outside the centre's 86 % confidence ellipse (χ² of
+/// two degrees of freedom). Measured on both benchmarks (`docs/accuracy.md`, stop 32).
+pub const CENTRE_SIGNIFICANCE: f64 = 2.0;
+
+/// The centre held where Alg. 5 starts it (not in the paper; issue 17): the optimised centre was
+/// within [`CENTRE_SIGNIFICANCE`] σ of the start (the image centre, or the image circle's), so E
+/// was minimised again over the same lines with the centre held there (p1, p2 free), and that
+/// model was kept because it corrects the picture within the optimised model's field σ
+/// ([`crate::uncertainty::Uncertainty::field_px`]) of it: two corrections the lines cannot tell
+/// apart, of which the one with the centre the data supports. Its uncertainty is still over the
+/// four unknowns: the centre is as uncertain as the lines leave it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CentreFallback {
+    /// The optimised centre, x (pixels).
+    pub cx: f64,
+    /// The optimised centre, y (pixels).
+    pub cy: f64,
+    /// Its distance from the start in σ ([`centre_significance`]).
+    pub significance: f64,
+    /// The least significance kept, [`CENTRE_SIGNIFICANCE`].
+    pub limit: f64,
+}
 
 /// One round of Alg. 5: the minimisation, then the one-slice Hough call with its model.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -315,22 +345,58 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         }
         report.top_start = Some(TopStart { p: top_p, energy_best_start, energy_top_start, taken });
     }
-    let optimise::Optimised { model, lines, rounds, energy: final_error } = from_best;
-    timings.optimisation = t.elapsed();
-    report.rounds = rounds;
-    let points: usize = lines.iter().map(|l| solver::count_points(l)).sum();
+    report.rounds = from_best.rounds;
+    // E per point (Alg. 5: the energy reached by the minimisation that gave the best model, over
+    // the number of points of its lines) and the uncertainty of a model of these lines.
+    let unknowns = if params.solver.centre == CentreStrategy::Fixed { Unknowns::Distortion } else { Unknowns::DistortionAndCentre };
+    let all: Vec<LinePoints> = from_best.lines.iter().flatten().cloned().collect();
+    let points = all.iter().map(|l| l.len()).sum::<usize>();
     if points == 0 {
         return Err(Error::failed("too few points to estimate"));
     }
-    // Alg. 5: the energy reached by the minimisation that gave the best model, over the number
-    // of points of its lines.
-    let error = final_error / points as f64;
-    let unknowns = if params.solver.centre == CentreStrategy::Fixed { Unknowns::Distortion } else { Unknowns::DistortionAndCentre };
-    let all: Vec<LinePoints> = lines.iter().flatten().cloned().collect();
-    let uncertainty = uncertainty::uncertainty(&model, &all, width, height, &first_set.area, unknowns);
+    let figures = |model: &DistortionModel, energy: f64| (energy / points as f64, uncertainty::uncertainty(model, &all, width, height, &first_set.area, unknowns));
+    let optimise::Optimised { mut model, lines, energy, .. } = from_best;
+    let (mut error, mut uncertainty) = figures(&model, energy);
+    // The centre the data supports (not in the paper; issue 17): where the optimised centre lies
+    // within CENTRE_SIGNIFICANCE σ of Alg. 5's start, the lines do not tell it from the start; E
+    // is minimised again over the same lines with the centre held there, and that model is kept
+    // where it corrects the picture within the optimised model's own σ of it. Not where the
+    // gate refuses the optimised model for what the lines tell ([`gate::EVIDENCE_TESTS`]): that
+    // refusal stands for any model of them.
+    if let (true, Some(u)) = (params.solver.centre == CentreStrategy::Guarded && params.solver.centre_fallback, uncertainty) {
+        let significance = centre_significance(&model, &u, DVec2::new(cx, cy));
+        let refused_for_the_lines = matches!(
+            gate::check(&model, Some(&u), report.beyond_range.as_ref(), width, height, params),
+            Err(Error::Unreliable { test, .. }) if gate::EVIDENCE_TESTS.contains(&test)
+        );
+        if significance < CENTRE_SIGNIFICANCE && !refused_for_the_lines {
+            let held = solver::minimise(&DistortionModel { cx, cy, ..model }, &all, width, height, Unknowns::Distortion, &params.solver);
+            if uncertainty::field_difference(&model, &held.model, width, height, &first_set.area).is_some_and(|d| d <= u.field_px) {
+                report.centre_fallback = Some(CentreFallback { cx: model.cx, cy: model.cy, significance, limit: CENTRE_SIGNIFICANCE });
+                model = held.model;
+                (error, uncertainty) = figures(&model, held.energy);
+            }
+        }
+    }
+    timings.optimisation = t.elapsed();
     gate::check(&model, uncertainty.as_ref(), report.beyond_range.as_ref(), width, height, params)?;
     report.timings = timings;
     Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })
+}
+
+/// How far the optimised centre lies from where Alg. 5 started it (the image centre, or the
+/// image circle's), in units of its uncertainty: the Mahalanobis distance √(Δᵀ C⁻¹ Δ), C the
+/// centre's 2×2 block of the (inflated) covariance. Under the hypothesis that the centre is at
+/// the start, its square follows a χ² law of two degrees of freedom. Infinite where C is not
+/// positive definite.
+pub fn centre_significance(model: &DistortionModel, u: &Uncertainty, start: DVec2) -> f64 {
+    let (a, b, d) = (u.covariance[2][2], u.covariance[2][3], u.covariance[3][3]);
+    let det = a * d - b * b;
+    if !(a > 0.0 && det > 0.0) {
+        return f64::INFINITY;
+    }
+    let (x, y) = (model.cx - start.x, model.cy - start.y);
+    ((d * x * x - 2.0 * b * x * y + a * y * y) / det).sqrt()
 }
 
 /// Stages 1–3 of Alg. 1 on the CPU alone, no device: [`crate::edges::detect`] (the CPU twins of
@@ -342,4 +408,46 @@ pub fn estimate_cpu(grey: &crate::edges::GreyImage, params: &EstimateParams) -> 
     let mut timings = Timings::default();
     let edges = crate::edges::detect(grey, params, &mut timings)?;
     estimate_from_edges(&edges, params, &hough::CpuVoter::default(), timings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ModelKind;
+
+    fn with_centre_covariance(a: f64, b: f64, d: f64) -> Uncertainty {
+        let mut covariance = [[0.0; 4]; 4];
+        covariance[0][0] = 1e-14;
+        covariance[1][1] = 1e-26;
+        (covariance[2][2], covariance[2][3], covariance[3][2], covariance[3][3]) = (a, b, b, d);
+        Uncertainty { covariance, correction_px: 10.0, centre_px: a.max(d).sqrt(), edge_px: 5.0, centre_field_px: 1.0, field_px: 1.0 }
+    }
+
+    #[test]
+    fn the_centre_significance_is_the_mahalanobis_distance() {
+        let m = |cx, cy| DistortionModel { kind: ModelKind::Division, k1: -1e-7, k2: 0.0, cx, cy, circle: None };
+        let start = DVec2::new(100.0, 80.0);
+        // Uncorrelated: (dx/σx)² + (dy/σy)².
+        let u = with_centre_covariance(4.0, 0.0, 25.0);
+        assert!((centre_significance(&m(106.0, 80.0), &u, start) - 3.0).abs() < 1e-12);
+        assert!((centre_significance(&m(100.0, 70.0), &u, start) - 2.0).abs() < 1e-12);
+        assert!((centre_significance(&m(106.0, 70.0), &u, start) - 13f64.sqrt()).abs() < 1e-12);
+        assert_eq!(centre_significance(&m(100.0, 80.0), &u, start), 0.0);
+        // Correlated: against Δᵀ C⁻¹ Δ with the inverse written out, on seeded random draws.
+        let mut next = crate::testing::xorshift(17);
+        let mut uniform = || (next() % 1_000_000) as f64 / 1e6;
+        for _ in 0..200 {
+            let (sx, sy, rho) = (0.5 + 20.0 * uniform(), 0.5 + 20.0 * uniform(), 1.8 * uniform() - 0.9);
+            let (a, b, d) = (sx * sx, rho * sx * sy, sy * sy);
+            let (dx, dy) = (60.0 * uniform() - 30.0, 60.0 * uniform() - 30.0);
+            let det = a * d - b * b;
+            let inv = [[d / det, -b / det], [-b / det, a / det]];
+            let want = (dx * (inv[0][0] * dx + inv[0][1] * dy) + dy * (inv[1][0] * dx + inv[1][1] * dy)).sqrt();
+            let got = centre_significance(&m(start.x + dx, start.y + dy), &with_centre_covariance(a, b, d), start);
+            assert!((got - want).abs() <= 1e-9 * want.max(1.0), "{got} {want}");
+        }
+        // A covariance that is not positive definite gives no significance to hold the centre.
+        assert_eq!(centre_significance(&m(101.0, 80.0), &with_centre_covariance(4.0, 4.0, 4.0), start), f64::INFINITY);
+        assert_eq!(centre_significance(&m(101.0, 80.0), &with_centre_covariance(0.0, 0.0, 4.0), start), f64::INFINITY);
+    }
 }

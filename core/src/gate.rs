@@ -83,6 +83,12 @@ fn strongest_pincushion(model: &DistortionModel, rim: f64) -> Option<(f64, f64)>
     (1..=PINCUSHION_SAMPLES).map(|i| rim * i as f64 / PINCUSHION_SAMPLES as f64).map(|r| (r, model.radial(r) / r)).min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// The tests of [`check`] that judge what the lines tell (whether they determine the model, and
+/// within the searched range), not the shape of the model: a refusal by one of them stands for any
+/// model of the same lines, so no other model of them (the fixed-centre one of
+/// [`crate::estimate::CentreFallback`]) is tried in its place.
+pub const EVIDENCE_TESTS: [&str; 5] = ["uncertainty undefined", "field uncertainty", "centre uncertainty", "edge uncertainty", "beyond the range"];
+
 /// Refuse `model` (with its `uncertainty`, and the first call's evidence `beyond` its range) if
 /// it fails a test of the gate.
 pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond: Option<&BeyondRange>, width: u32, height: u32, params: &EstimateParams) -> Result<()> {

@@ -265,6 +265,15 @@ pub struct SolverParams {
     /// 1.22, 5.34 -> 4.10, 2.17 -> 3.24 px; strengths from 15–29 % to within 6 % of the truth),
     /// no view of the other lenses and no rendered scene (`docs/accuracy.md`).
     pub top_start: bool,
+    /// With the [`CentreStrategy::Guarded`] centre: when the optimised centre lies within
+    /// [`crate::estimate::CENTRE_SIGNIFICANCE`] σ of where Alg. 5 started it, minimise E again
+    /// over the same lines with the centre held there, and keep that model where it corrects the
+    /// picture within the optimised model's field σ of it ([`crate::estimate::CentreFallback`]).
+    /// Not in the paper. Default on: on the real-camera benchmark the median board RMS goes
+    /// from 0.732 to 0.702 px (the compact camera's 0.32 to 0.13 px), on the rendered one no
+    /// category is worse and the worst fisheye's field RMS goes from 1.96 to 0.11 px
+    /// (`docs/accuracy.md`, stop 32).
+    pub centre_fallback: bool,
     /// Safety cap on the number of rounds of Alg. 5 (not in the paper, which always converges).
     pub max_rounds: u32,
 }
@@ -285,6 +294,7 @@ impl Default for SolverParams {
             subpixel_refinement: true,
             trim_passes: 3,
             top_start: true,
+            centre_fallback: true,
             max_rounds: 50,
         }
     }

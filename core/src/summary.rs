@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::estimate::Estimate;
+use crate::estimate::{CentreFallback, Estimate};
 use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::uncertainty::Uncertainty;
 
@@ -72,6 +72,12 @@ pub struct EstimateSummary {
     /// where the first call's v_i was as high ([`crate::estimate::TopStart`]).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub start_p: Option<f64>,
+    /// Where the model's centre was held at the start of Alg. 5 (the image centre, or the image
+    /// circle's) because the optimised centre was not significantly elsewhere: that centre and
+    /// its significance ([`crate::estimate::CentreFallback`]); absent when the optimised centre
+    /// was kept.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub centre_fallback: Option<CentreFallback>,
     /// Rounds of the iterative optimisation.
     pub rounds: u32,
     /// Files written for this image, if any.
@@ -93,6 +99,7 @@ impl EstimateSummary {
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
             start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
+            centre_fallback: e.report.centre_fallback,
             rounds: e.report.rounds,
             outputs: Vec::new(),
         }

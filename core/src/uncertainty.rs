@@ -199,13 +199,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
     let c = DVec2::new(model.cx, model.cy);
     let corner = edge_point(area, w, h, c);
-    let grid: Vec<DVec2> = (0..FIELD_GRID)
-        .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(w * i as f64 / (FIELD_GRID - 1) as f64, h * j as f64 / (FIELD_GRID - 1) as f64)))
-        .filter(|p| !area.near_rim(p.x, p.y, 0.0))
-        .collect();
-    if grid.len() < 4 {
-        return None;
-    }
+    let grid = picture_grid(w, h, area)?;
     let field = |m: &DistortionModel, p: DVec2| DVec2::from(m.undistort(p.x, p.y));
     let base: Vec<DVec2> = grid.iter().map(|&p| field(model, p)).collect();
     let mut aligned: Vec<DVec2> = Vec::with_capacity(n);
@@ -311,6 +305,29 @@ fn edge_point(area: &ImageArea, w: f64, h: f64, centre: DVec2) -> DVec2 {
 
 /// The scale s and shift t that best explain a perturbation `d` of the field `base` as
 /// `s·base + t` (least squares): the part of a perturbation that reframing removes.
+/// How far apart two corrections of the same picture are: the RMS over the grid of
+/// [`uncertainty`]'s `field_px` of |s·A(p) + t − B(p)|, with the best scale s and shift t; in the
+/// same units as `field_px` (input pixels). `None` where the grid is too small or the fields
+/// are not finite.
+pub fn field_difference(a: &DistortionModel, b: &DistortionModel, width: u32, height: u32, area: &ImageArea) -> Option<f64> {
+    let grid = picture_grid(f64::from(width.max(1) - 1), f64::from(height.max(1) - 1), area)?;
+    let fa: Vec<DVec2> = grid.iter().map(|p| DVec2::from(a.undistort(p.x, p.y))).collect();
+    let fb: Vec<DVec2> = grid.iter().map(|p| DVec2::from(b.undistort(p.x, p.y))).collect();
+    let (s, t) = best_scale_shift(&fa, &fb)?;
+    let d = (fa.iter().zip(&fb).map(|(&x, &y)| (y - (x * s + t)).length_squared()).sum::<f64>() / grid.len() as f64).sqrt();
+    d.is_finite().then_some(d)
+}
+
+/// The FIELD_GRID × FIELD_GRID points spread over [0, w] × [0, h] (corners included) that lie
+/// inside the image area, where the field's figures are taken; `None` if fewer than four.
+fn picture_grid(w: f64, h: f64, area: &ImageArea) -> Option<Vec<DVec2>> {
+    let grid: Vec<DVec2> = (0..FIELD_GRID)
+        .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(w * i as f64 / (FIELD_GRID - 1) as f64, h * j as f64 / (FIELD_GRID - 1) as f64)))
+        .filter(|p| !area.near_rim(p.x, p.y, 0.0))
+        .collect();
+    (grid.len() >= 4).then_some(grid)
+}
+
 fn best_scale_shift(base: &[DVec2], d: &[DVec2]) -> Option<(f64, DVec2)> {
     let n = base.len() as f64;
     let mean_b = base.iter().copied().sum::<DVec2>() / n;
@@ -326,4 +343,40 @@ fn best_scale_shift(base: &[DVec2], d: &[DVec2]) -> Option<(f64, DVec2)> {
     }
     let s = num / den;
     Some((s, mean_d - mean_b * s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ModelKind;
+
+    fn division(k1: f64, cx: f64, cy: f64) -> DistortionModel {
+        DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None }
+    }
+
+    #[test]
+    fn the_field_difference_is_zero_up_to_scale_and_shift_and_measures_a_correction() {
+        let (w, h) = (640, 480);
+        let area = ImageArea::Whole;
+        // No correction is no correction, wherever its centre.
+        assert!(field_difference(&division(0.0, 100.0, 50.0), &division(0.0, 400.0, 300.0), w, h, &area).is_some_and(|d| d < 1e-9));
+        let m = division(-1e-6, 330.0, 230.0);
+        assert_eq!(field_difference(&m, &m, w, h, &area), Some(0.0));
+        // Against no correction: the size of the correction after the best scale and shift, by
+        // brute force over the same grid.
+        let grid: Vec<DVec2> = (0..FIELD_GRID)
+            .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(639.0 * i as f64 / (FIELD_GRID - 1) as f64, 479.0 * j as f64 / (FIELD_GRID - 1) as f64)))
+            .collect();
+        let f: Vec<DVec2> = grid.iter().map(|p| DVec2::from(m.undistort(p.x, p.y))).collect();
+        let n = grid.len() as f64;
+        let (mf, mg) = (f.iter().sum::<DVec2>() / n, grid.iter().sum::<DVec2>() / n);
+        let s = f.iter().zip(&grid).map(|(&a, &b)| (a - mf).dot(b - mg)).sum::<f64>() / f.iter().map(|&a| (a - mf).length_squared()).sum::<f64>();
+        let want = (f.iter().zip(&grid).map(|(&a, &b)| (b - (mg + (a - mf) * s)).length_squared()).sum::<f64>() / n).sqrt();
+        let got = field_difference(&m, &division(0.0, 0.0, 0.0), w, h, &area).unwrap_or(f64::NAN);
+        assert!(want > 1.0 && (got - want).abs() < 1e-9 * want, "{got} {want}");
+        // A centre moved by 20 px moves this correction by a few pixels, and more for a stronger one.
+        let moved = field_difference(&m, &division(-1e-6, 350.0, 230.0), w, h, &area).unwrap_or(f64::NAN);
+        let stronger = field_difference(&division(-2e-6, 330.0, 230.0), &division(-2e-6, 350.0, 230.0), w, h, &area).unwrap_or(f64::NAN);
+        assert!(moved > 0.1 && moved < want && stronger > 1.5 * moved, "{moved} {stronger}");
+    }
 }

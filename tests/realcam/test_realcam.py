@@ -338,3 +338,22 @@ def test_the_halves_tool_calibrates_the_halves_of_the_truth(camera):
     assert diff["board_max"] == pytest.approx(entry["halves"]["board_max"], rel=1e-3)
     for e in (even, odd):
         assert e["views"] == entry["views"] and e["dist"] != entry["dist"]
+
+
+def test_the_centre_is_held_where_the_lines_do_not_place_it(cams):
+    """compact_sony_hx5v/frame07.jpg, a weak barrel (strength 0.03 at the boards): the optimised
+    centre lies 1.2 sigma (10 px) from the image centre, where holding it changes the correction by
+    less than its sigma, so the centre is held there (issue 17, item 4) and the JSON says so: board
+    RMS 0.29 -> 0.11 px (the truth's principal point is 13 px from the image centre)."""
+    held = estimate("compact_sony_hx5v", "frame07.jpg")
+    assert not held.get("failed"), held.get("reason")
+    fallback = held["centre_fallback"]
+    assert fallback["significance"] < fallback["limit"] == 2.0
+    assert (held["model"]["cx"], held["model"]["cy"]) == (319.5, 239.5)
+    assert held["uncertainty"]["centre_px"] > 0, "the centre's sigma is still reported"
+    free = estimate("compact_sony_hx5v", "frame07.jpg", "--no-centre-fallback")
+    assert "centre_fallback" not in free
+    assert (free["model"]["cx"], free["model"]["cy"]) == pytest.approx((fallback["cx"], fallback["cy"]))
+    cam = cams["compact_sony_hx5v"]
+    held_rms, free_rms = (score.score_model(cam, o, ["frame07.jpg"])["board_rms"] for o in (held, free))
+    assert held_rms < 0.2 < free_rms, (held_rms, free_rms)

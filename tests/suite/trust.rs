@@ -316,3 +316,46 @@ fn a_refused_estimate_keeps_its_model_and_uncertainty_in_the_error() {
         other => panic!("expected a refusal, got {:?}", other.map(|e| e.model)),
     }
 }
+
+/// Issue 17, item 4: where the optimised centre is not significantly away from where Alg. 5
+/// starts it, and holding it there changes the correction by less than its own σ, the centre the
+/// data supports is kept and the report says so. A rendered circular fisheye whose centre the
+/// grid's lines leave loose (free: 1.0 px off, field RMS 1.96 px, docs/accuracy.md stop 32), and
+/// a sparse scene whose centre is as loose but whose correction would change beyond its σ.
+#[test]
+fn the_centre_is_held_where_the_lines_do_not_place_it() {
+    use straighten::estimate::{centre_significance, estimate_cpu, CENTRE_SIGNIFICANCE};
+    let p = EstimateParams::default();
+    let free = {
+        let mut q = p;
+        q.solver.centre_fallback = false;
+        q
+    };
+    let r = scene("fisheye-circle-div-grid-1024");
+    let grey = GreyImage::from_image(&r.image);
+    let lines = r.built.scene.lines();
+    let held = estimate_cpu(&grey, &p).unwrap_or_else(|e| panic!("{e}"));
+    let fallback = held.report.centre_fallback.unwrap_or_else(|| panic!("the centre is held: {:?}", held.model));
+    assert!(fallback.significance < CENTRE_SIGNIFICANCE && fallback.limit == CENTRE_SIGNIFICANCE, "{fallback:?}");
+    let circle = held.model.circle.unwrap_or_else(|| panic!("a circle is found"));
+    assert_eq!((held.model.cx, held.model.cy), (circle.x, circle.y), "held at the circle's centre, where Alg. 5 starts");
+    let held_score = bench::score::score(lines, &r.truth, &held.model);
+    assert!(held_score.field_rms < 0.3, "{held_score:?}");
+    let loose = estimate_cpu(&grey, &free).unwrap_or_else(|e| panic!("{e}"));
+    assert!(loose.report.centre_fallback.is_none());
+    assert_eq!((loose.model.cx, loose.model.cy), (fallback.cx, fallback.cy), "the report keeps the optimised centre");
+    assert!(bench::score::score(lines, &r.truth, &loose.model).field_rms > 3.0 * held_score.field_rms);
+    // The uncertainty is still over the four unknowns: the centre's σ is not zero.
+    assert!(held.uncertainty.is_some_and(|u| u.centre_px > 0.0));
+
+    // As loose a centre, but holding it would change the correction beyond its σ: kept.
+    let r = scene("sparse-div-mild-640");
+    let grey = GreyImage::from_image(&r.image);
+    let e = estimate_cpu(&grey, &p).unwrap_or_else(|e| panic!("{e}"));
+    let u = e.uncertainty.unwrap_or_else(|| panic!("an uncertainty"));
+    let (cx, cy) = straighten::model::image_centre(r.image.width(), r.image.height());
+    assert!(centre_significance(&e.model, &u, glam::DVec2::new(cx, cy)) < CENTRE_SIGNIFICANCE);
+    assert!(e.report.centre_fallback.is_none(), "{:?}", e.report.centre_fallback);
+    assert_eq!(e.model, estimate_cpu(&grey, &free).unwrap_or_else(|e| panic!("{e}")).model);
+    assert!(bench::score::score(r.built.scene.lines(), &r.truth, &e.model).field_rms < 0.3);
+}

@@ -34,6 +34,8 @@ struct JointSummary<'a> {
     hough_p: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     start_p: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    centre_fallback: Option<straighten::estimate::CentreFallback>,
     rounds: u32,
     images: Vec<JointImage<'a>>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -163,6 +165,7 @@ impl JointTask<'_> {
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
             start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
+            centre_fallback: e.report.centre_fallback,
             rounds: e.report.rounds,
             images,
             outputs,
