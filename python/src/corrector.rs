@@ -226,6 +226,14 @@ impl Estimate {
     fn start_p(&self) -> Option<f64> {
         self.inner.report.top_start.filter(|t| t.taken).map(|t| t.p)
     }
+    /// Where the model's centre was held at the image centre (or the image circle's) because the
+    /// optimised one was not significantly elsewhere: the JSON's `centre_fallback` (the optimised
+    /// centre `cx`, `cy`, its distance `significance` in sigma and the `limit`), else None.
+    #[getter]
+    fn centre_fallback<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let d = self.dict(py, None)?;
+        Ok(d.get_item("centre_fallback").ok().filter(|v| !v.is_none()))
+    }
     /// Rounds of the iterative optimisation.
     #[getter]
     fn rounds(&self) -> u32 {

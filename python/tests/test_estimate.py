@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import straighten
-from helpers import EXAMPLE, device_corrector, run_cli, variants, write_png
+from helpers import EXAMPLE, ROOT, device_corrector, run_cli, variants, write_png
 
 
 def test_estimate_of_a_path_is_the_cli_json_to_the_last_digit(corrector, example_json):
@@ -181,5 +181,21 @@ def test_the_cpu_backend_has_no_device_and_the_cpu_stages_results():
     a, b = none.estimate(EXAMPLE), stages.estimate(EXAMPLE)
     assert a.to_dict() == b.to_dict()
     assert a.start_p is None and "start_p" not in a.to_dict()
+    assert a.centre_fallback is None and "centre_fallback" not in a.to_dict()
     with pytest.raises(straighten.NoAdapter, match="needs a device"):
         straighten.Corrector(backend="cpu", voter="gpu")
+
+
+def test_a_centre_held_at_the_image_centre_is_reported_as_the_cli_does():
+    """A weak barrel whose optimised centre is 1.2 sigma from the image centre (a real view of the
+    accuracy benchmark): the model's centre is held there, and `centre_fallback` says where the
+    optimised one was, as the CLI's JSON does."""
+    view = ROOT / "tests" / "realcam" / "data" / "compact_sony_hx5v" / "frame07.jpg"
+    e = straighten.Corrector(backend="cpu").estimate(view)
+    fb = e.centre_fallback
+    assert fb is not None and fb["significance"] < fb["limit"] == 2.0
+    model = e.to_dict()["model"]
+    assert (model["cx"], model["cy"]) == (319.5, 239.5)
+    cli = json.loads(run_cli("estimate", "--json", "-q", view).stdout.splitlines()[0])
+    assert cli["centre_fallback"] == fb and cli["model"] == model
+

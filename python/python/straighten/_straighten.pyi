@@ -175,6 +175,11 @@ class Estimate:
         """The slice the model was refined from when it is not hough_p (the top of the range,
         where the first call's v_i was as high), else None."""
     @property
+    def centre_fallback(self) -> Optional[Dict[str, float]]:
+        """Where the model's centre was held at the image centre (or the image circle's) because
+        the optimised one was not significantly elsewhere: the optimised centre cx, cy, its
+        distance in sigma (significance) and the limit; else None."""
+    @property
     def rounds(self) -> int:
         """Rounds of the iterative optimisation."""
     @property
