@@ -365,11 +365,13 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     // refusal stands for any model of them.
     if let (true, Some(u)) = (params.solver.centre == CentreStrategy::Guarded && params.solver.centre_fallback, uncertainty) {
         let significance = centre_significance(&model, &u, DVec2::new(cx, cy));
-        let refused_for_the_lines = matches!(
-            gate::check(&model, Some(&u), report.beyond_range.as_ref(), width, height, params),
-            Err(Error::Unreliable { test, .. }) if gate::EVIDENCE_TESTS.contains(&test)
-        );
-        if significance < CENTRE_SIGNIFICANCE && !refused_for_the_lines {
+        let refused_for_the_lines = || {
+            matches!(
+                gate::check(&model, Some(&u), report.beyond_range.as_ref(), width, height, params),
+                Err(Error::Unreliable { test, .. }) if gate::EVIDENCE_TESTS.contains(&test)
+            )
+        };
+        if significance < CENTRE_SIGNIFICANCE && !refused_for_the_lines() {
             let held = solver::minimise(&DistortionModel { cx, cy, ..model }, &all, width, height, Unknowns::Distortion, &params.solver);
             if uncertainty::field_difference(&model, &held.model, width, height, &first_set.area).is_some_and(|d| d <= u.field_px) {
                 report.centre_fallback = Some(CentreFallback { cx: model.cx, cy: model.cy, significance, limit: CENTRE_SIGNIFICANCE });

@@ -250,8 +250,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
     let (c1, e1, f1, g1) = spread(&classical);
     let (c2, e2, f2, g2) = spread(&sandwich);
     // How far the correction moves the picture, after the best scale and shift (input pixels).
-    let (s0, t0) = best_scale_shift(&base, &grid)?;
-    let correction_px = (grid.iter().zip(&base).map(|(&p, &b)| (p - (b * s0 + t0)).length_squared()).sum::<f64>() / grid.len() as f64).sqrt();
+    let correction_px = aligned_rms(&base, &grid)?;
     // The chosen covariance over d, in the model's (k1, k2, cx, cy): C_k = J C_d Jᵀ with J the
     // central differences of (k1, k2, cx, cy) over d (k1 and k2 depend on the centre through
     // the normalisation).
@@ -303,8 +302,6 @@ fn edge_point(area: &ImageArea, w: f64, h: f64, centre: DVec2) -> DVec2 {
     candidates.into_iter().max_by(|a, b| a.distance_squared(centre).total_cmp(&b.distance_squared(centre))).unwrap_or(DVec2::ZERO)
 }
 
-/// The scale s and shift t that best explain a perturbation `d` of the field `base` as
-/// `s·base + t` (least squares): the part of a perturbation that reframing removes.
 /// How far apart two corrections of the same picture are: the RMS over the grid of
 /// [`uncertainty`]'s `field_px` of |s·A(p) + t − B(p)|, with the best scale s and shift t; in the
 /// same units as `field_px` (input pixels). `None` where the grid is too small or the fields
@@ -313,9 +310,14 @@ pub fn field_difference(a: &DistortionModel, b: &DistortionModel, width: u32, he
     let grid = picture_grid(f64::from(width.max(1) - 1), f64::from(height.max(1) - 1), area)?;
     let fa: Vec<DVec2> = grid.iter().map(|p| DVec2::from(a.undistort(p.x, p.y))).collect();
     let fb: Vec<DVec2> = grid.iter().map(|p| DVec2::from(b.undistort(p.x, p.y))).collect();
-    let (s, t) = best_scale_shift(&fa, &fb)?;
-    let d = (fa.iter().zip(&fb).map(|(&x, &y)| (y - (x * s + t)).length_squared()).sum::<f64>() / grid.len() as f64).sqrt();
-    d.is_finite().then_some(d)
+    aligned_rms(&fa, &fb).filter(|d| d.is_finite())
+}
+
+/// The RMS of |s·a + t − b| over paired points, s and t the best scale and shift
+/// ([`best_scale_shift`]): what is left of b after the reframing of a nearest to it.
+fn aligned_rms(a: &[DVec2], b: &[DVec2]) -> Option<f64> {
+    let (s, t) = best_scale_shift(a, b)?;
+    Some((b.iter().zip(a).map(|(&y, &x)| (y - (x * s + t)).length_squared()).sum::<f64>() / a.len() as f64).sqrt())
 }
 
 /// The FIELD_GRID × FIELD_GRID points spread over [0, w] × [0, h] (corners included) that lie
@@ -328,6 +330,8 @@ fn picture_grid(w: f64, h: f64, area: &ImageArea) -> Option<Vec<DVec2>> {
     (grid.len() >= 4).then_some(grid)
 }
 
+/// The scale s and shift t that best explain a perturbation `d` of the field `base` as
+/// `s·base + t` (least squares): the part of a perturbation that reframing removes.
 fn best_scale_shift(base: &[DVec2], d: &[DVec2]) -> Option<(f64, DVec2)> {
     let n = base.len() as f64;
     let mean_b = base.iter().copied().sum::<DVec2>() / n;
