@@ -26,7 +26,8 @@ BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "strai
 # needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px;
 # bumblebee2_right (a strong barrel, added after the estimator and the gate were made) 0.42, 0.19,
 # 0.13 px; trinocular_middle (a narrow lens, 1224x1024, added then too) 0.30, 0.31, 0.32 px, its
-# bound no correction's 0.62 px: the correction must do better than none.
+# bound no correction's 0.62 px: the correction must do better than none; gopro_hero4_udacity (an
+# action camera, 1280x960, added in stop 33, the estimator not changed for it) 0.79, 0.70, 0.58 px.
 SUBSET = {
     "opencv_left": (["left02.jpg", "left03.jpg", "left14.jpg"], 0.55),
     "wide1280": (["012.jpg", "017.jpg", "018.jpg"], 4.0),
@@ -36,11 +37,12 @@ SUBSET = {
     ),
     "bumblebee2_right": (["right02.jpg", "right10.jpg", "right11.jpg"], 0.85),
     "trinocular_middle": (["middle6.jpg", "middle9.jpg", "middle10.jpg"], 0.6),
+    "gopro_hero4_udacity": (["GOPR0054.jpg", "GOPR0058.jpg", "GOPR0063.jpg"], 1.6),
 }
 # The best division model scores at most this (today 0.006-0.036 px), but on the narrow lens
 # (0.17 px RMS, 2.1 px max: a field of 0.4 % that the two division parameters follow less
-# closely than the other lenses').
-FLOOR_PX = {"trinocular_middle": 0.25}
+# closely than the other lenses') and the action camera (0.11 px: an equidistant-like lens).
+FLOOR_PX = {"trinocular_middle": 0.25, "gopro_hero4_udacity": 0.15}
 FLOOR_PX_DEFAULT = 0.05
 # No correction scores at least this (today 2.8, 11.8, 18.0 px; the strong barrel 3.1 px), but
 # on the narrow lens, whose correction is 0.4 % at the board's rim (0.62 px).
