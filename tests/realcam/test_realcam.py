@@ -342,6 +342,25 @@ def test_the_halves_tool_calibrates_the_halves_of_the_truth(camera):
         assert e["views"] == entry["views"] and e["dist"] != entry["dist"]
 
 
+def test_the_calibrations_tool_reproduces_the_truth_and_parts_from_it():
+    """calibrations.py's `standard` calibration is truth.json's (the same corners, the same
+    calibration, from the corners as truth.json stores them, to a thousandth of a pixel: its K to
+    1e-5 and its dist to 2e-4, its halves figure to 0.1 %, under 0.01 px from the truth), while
+    `board-refined` (cv2.calibrateCameraRO) is another truth of the same corners: a lower
+    reprojection error (0.183 against 0.231 px on opencv_left, whose board is not quite flat)
+    and a field that differs from the truth's over the boards (0.14 px)."""
+    import calibrations
+
+    entry = json.loads(score.TRUTH_JSON.read_text())["cameras"]["opencv_left"]
+    standard, refined = calibrations.camera_rows("opencv_left", entry, None, ["standard", "board-refined"])
+    assert standard["rms"] == pytest.approx(entry["rms"], abs=1e-4)
+    assert np.allclose(standard["K"], entry["K"], rtol=1e-5) and np.allclose(standard["dist"], entry["dist"], rtol=0, atol=2e-4)
+    assert standard["halves_board_rms"] == pytest.approx(entry["halves"]["board_rms"], rel=1e-3)
+    assert standard["vs_truth_board_rms"] < 0.01
+    assert refined["rms"] < 0.9 * entry["rms"]
+    assert 0.05 < refined["vs_truth_board_rms"] < 0.5
+
+
 def test_the_centre_is_held_where_the_lines_do_not_place_it(cams):
     """compact_sony_hx5v/frame07.jpg, a weak barrel (strength 0.03 at the boards): the optimised
     centre lies 1.2 sigma (10 px) from the image centre, where holding it changes the correction by
