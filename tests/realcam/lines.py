@@ -26,8 +26,17 @@ boards: the model family is the limit, not the lines. Beyond the boards the trut
 extrapolation (sane for a fisheye model's angles a little past the boards', not for the
 standard model's k3 polynomial far beyond them), so read it with the reach.
 
+And with `--joint-board` (no estimate needed), the **straightness floor** of each camera: the
+same division model fitted to the board rows and columns of *all* its views together (every
+corner OpenCV found, sub-pixel), scored over the boards, with the rows' RMS residual under that
+fit and under the division model nearest the truth (truth.json's `division_floor`). Where the two
+straighten the rows alike while their fields differ, straightness alone cannot find the truth's
+model, however good the lines: the limit of the paper's principle on that lens, not of the
+estimator.
+
     cargo build --release --example rounds
     /tmp/realcam-venv/bin/python tests/realcam/lines.py --cameras wide1280 -o /tmp/lines
+    /tmp/realcam-venv/bin/python tests/realcam/lines.py --cameras wide1280,opencv_left --joint-board
 """
 
 import argparse
@@ -74,14 +83,63 @@ def fit(lines, start):
     return Division(*(least_squares(residuals, np.asarray(start) / scale).x * scale))
 
 
+def board_lines(entry):
+    """The board rows and columns of every view of a truth.json entry (their corners)."""
+    cols, rows = entry["pattern"]
+    out = []
+    for data in entry["views"].values():
+        if data:
+            corners = np.asarray(data["corners"], dtype=np.float64).reshape(rows, cols, 2)
+            out += [corners[i] for i in range(rows)] + [corners[:, j] for j in range(cols)]
+    return out
+
+
+def rms_residual(model, lines):
+    """RMS distance of the corrected points of `lines` to their total-least-squares lines (px)."""
+    return float(np.sqrt(np.mean(np.concatenate([tls_residuals(model.undistort(l)) for l in lines]) ** 2)))
+
+
+def joint_board(name, entry):
+    """The straightness floor of one camera (see the module's doc): a dict of figures."""
+    cam = Camera.from_truth(name, entry)
+    floor = entry["division_floor"]["model"]
+    w, h = entry["image_size"]
+    lines = board_lines(entry)
+    m = fit(lines, (floor["k1"], floor["k2"], (w - 1) / 2, (h - 1) / 2))
+    nearest = Division(floor["k1"], floor["k2"], floor["cx"], floor["cy"])
+    return {
+        "camera": name,
+        "lines": len(lines),
+        "board_rms": cam.field_error(m)["board_rms"],
+        "centre": m.c.tolist(),
+        "truth_centre": cam.truth.centre.tolist(),
+        "residual_fit": rms_residual(m, lines),
+        "residual_nearest": rms_residual(nearest, lines),
+        "nearest_board_rms": entry["division_floor"]["board_rms"],
+    }
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--truth", default=str(TRUTH_JSON))
     parser.add_argument("--cameras", required=True, help="comma-separated cameras of the truth")
     parser.add_argument("--rounds", default=str(ROUNDS), help="the rounds example binary (default: %(default)s)")
-    parser.add_argument("-o", "--output", required=True, help="directory for the line dumps")
+    parser.add_argument("-o", "--output", help="directory for the line dumps (needed without --joint-board)")
+    parser.add_argument("--joint-board", action="store_true", help="only the straightness floor of each camera (all its views' board rows)")
     args = parser.parse_args()
     truth = json.loads(Path(args.truth).read_text())["cameras"]
+    if args.joint_board:
+        print("| camera | board lines | fit: board RMS (px) | fit's centre (truth's) | rows' RMS residual: fit / nearest the truth (px) | nearest the truth: board RMS (px) |")
+        print("|---|---|---|---|---|---|")
+        for name in args.cameras.split(","):
+            r = joint_board(name, truth[name])
+            print(
+                f"| {name} | {r['lines']} | {r['board_rms']:.3f} | ({r['centre'][0]:.1f}, {r['centre'][1]:.1f}) "
+                f"(({r['truth_centre'][0]:.1f}, {r['truth_centre'][1]:.1f})) | {r['residual_fit']:.3f} / {r['residual_nearest']:.3f} | {r['nearest_board_rms']:.3f} |"
+            )
+        return 0
+    if not args.output:
+        parser.error("-o is needed (or --joint-board)")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     for name in args.cameras.split(","):

@@ -361,6 +361,22 @@ def test_the_calibrations_tool_reproduces_the_truth_and_parts_from_it():
     assert 0.05 < refined["vs_truth_board_rms"] < 0.5
 
 
+def test_straightness_alone_cannot_find_the_strong_lenses_model():
+    """lines.py --joint-board: the division model fitted to every view's board rows together.
+    On opencv_left it lies within 0.3 px of the truth over the boards (0.20 today); on the GoPro
+    HERO4 it lies 1.8 px from it (more than 1 px), yet it straightens the same 490 rows only
+    0.02 px better than the division model nearest the truth (0.278 against 0.298 px today):
+    straightness cannot tell the two apart, whatever lines an estimate finds."""
+    import lines
+
+    entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
+    weak = lines.joint_board("opencv_left", entries["opencv_left"])
+    assert weak["board_rms"] < 0.3 and weak["residual_fit"] <= weak["residual_nearest"] + 1e-9, weak
+    strong = lines.joint_board("gopro_hero4_udacity", entries["gopro_hero4_udacity"])
+    assert strong["board_rms"] > 1.0 and strong["nearest_board_rms"] < 0.2, strong
+    assert 0 <= strong["residual_nearest"] - strong["residual_fit"] < 0.05, strong
+
+
 def test_the_centre_is_held_where_the_lines_do_not_place_it(cams):
     """compact_sony_hx5v/frame07.jpg, a weak barrel (strength 0.03 at the boards): the optimised
     centre lies 1.2 sigma (10 px) from the image centre, where holding it changes the correction by
