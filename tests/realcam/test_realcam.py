@@ -87,11 +87,11 @@ def test_view(cams, estimates, camera, view):
 
 def test_the_uncertainty_covers_the_error_on_the_subset(cams, estimates):
     """The calibration of `edge_px` (issue 17, item 5) on the subset: the true error at the board
-    corner farthest from the estimate's centre lies within 3 σe on every one of the fifteen views (on
-    the 131 views the default gate accepts of ten cameras, 128 within 3 σe), and σe is no blanket:
-    under half the image diagonal on every view (today 10–63 px on the two weak lenses,
+    corner farthest from the estimate's centre lies within 3 σe on every one of the eighteen views
+    (on the 167 views the default gate accepts of eleven cameras, 163 within 3 σe), and σe is no
+    blanket: under half the image diagonal on every view (today 10–63 px on the two weak lenses,
     132–300 px, 15–33 % of the diagonal, on the fisheye webcam, 6–15 px on the stereo lens, 1–4 px
-    on the narrow one), so that a σ inflated to cover
+    on the narrow one, 24–50 px on the action camera), so that a σ inflated to cover
     anything fails here too. σe is conservative (today 15–60 times the error on most of these
     views): the rank correlation with the error is what issue 17 still asks of it."""
     for (camera, view), obj in estimates.items():
