@@ -157,8 +157,8 @@ pub enum Error {
     /// [`crate::estimate`]): it is refused rather than returned.
     #[error("unreliable estimate: {reason}")]
     Unreliable {
-        /// The test that failed: `"non-finite model"`, `"centre outside the image"`,
-        /// `"uncertainty undefined"`, `"centre uncertainty"` or `"edge uncertainty"`.
+        /// The test that failed: one of the `TEST_*` names of [`crate::gate`] (`"non-finite
+        /// model"`, `"field uncertainty"`, `"beyond the range"`, `"centre uncertainty"`, …).
         test: &'static str,
         /// The figure that failed it (pixels for the uncertainties; NaN where there is none).
         figure: f64,

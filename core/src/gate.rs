@@ -83,35 +83,57 @@ fn strongest_pincushion(model: &DistortionModel, rim: f64) -> Option<(f64, f64)>
     (1..=PINCUSHION_SAMPLES).map(|i| rim * i as f64 / PINCUSHION_SAMPLES as f64).map(|r| (r, model.radial(r) / r)).min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// The names of the gate's tests, as [`Error::Unreliable`]'s `test` gives them.
+/// Refused because the model has a non-finite parameter.
+pub const TEST_NON_FINITE: &str = "non-finite model";
+/// Refused because its centre lies outside the image.
+pub const TEST_CENTRE_OUTSIDE: &str = "centre outside the image";
+/// Refused because the lines do not constrain the model.
+pub const TEST_UNCERTAINTY_UNDEFINED: &str = "uncertainty undefined";
+/// Refused because the correction is undetermined (default gate).
+pub const TEST_FIELD_UNCERTAINTY: &str = "field uncertainty";
+/// Refused because the lens lies beyond the searched range (default gate).
+pub const TEST_BEYOND_RANGE: &str = "beyond the range";
+/// Refused because a pincushion no lens has (default gate).
+pub const TEST_IMPLAUSIBLE_PINCUSHION: &str = "implausible pincushion";
+/// Refused because a pincushion inside a strong barrel (default gate).
+pub const TEST_PINCUSHION_IN_BARREL: &str = "pincushion inside a barrel";
+/// Refused because a circular fisheye corrected as a pincushion (default gate).
+pub const TEST_PINCUSHION_FISHEYE: &str = "pincushion fisheye";
+/// Refused because `centre_px` over `--max-uncertainty`.
+pub const TEST_CENTRE_UNCERTAINTY: &str = "centre uncertainty";
+/// Refused because `edge_px` over `--max-uncertainty`.
+pub const TEST_EDGE_UNCERTAINTY: &str = "edge uncertainty";
+
 /// The tests of [`check`] that judge what the lines tell (whether they determine the model, and
 /// within the searched range), not the shape of the model: a refusal by one of them stands for any
 /// model of the same lines, so no other model of them (the fixed-centre one of
 /// [`crate::estimate::CentreFallback`]) is tried in its place.
-pub const EVIDENCE_TESTS: [&str; 5] = ["uncertainty undefined", "field uncertainty", "centre uncertainty", "edge uncertainty", "beyond the range"];
+pub const EVIDENCE_TESTS: [&str; 5] = [TEST_UNCERTAINTY_UNDEFINED, TEST_FIELD_UNCERTAINTY, TEST_CENTRE_UNCERTAINTY, TEST_EDGE_UNCERTAINTY, TEST_BEYOND_RANGE];
 
 /// Refuse `model` (with its `uncertainty`, and the first call's evidence `beyond` its range) if
 /// it fails a test of the gate.
 pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond: Option<&BeyondRange>, width: u32, height: u32, params: &EstimateParams) -> Result<()> {
     let refuse = |test: &'static str, figure: f64, reason: String| Err(Error::Unreliable { test, figure, reason, model: Box::new(*model), uncertainty: uncertainty.copied() });
     if ![model.k1, model.k2, model.cx, model.cy].iter().all(|v| v.is_finite()) {
-        return refuse("non-finite model", f64::NAN, format!("non-finite model (k1 = {}, k2 = {}, centre ({}, {}))", model.k1, model.k2, model.cx, model.cy));
+        return refuse(TEST_NON_FINITE, f64::NAN, format!("non-finite model (k1 = {}, k2 = {}, centre ({}, {}))", model.k1, model.k2, model.cx, model.cy));
     }
     let (w, h) = (f64::from(width.max(1) - 1), f64::from(height.max(1) - 1));
     if !(0.0..=w).contains(&model.cx) || !(0.0..=h).contains(&model.cy) {
-        return refuse("centre outside the image", f64::NAN, format!("centre ({:.1}, {:.1}) outside the {width}x{height} image", model.cx, model.cy));
+        return refuse(TEST_CENTRE_OUTSIDE, f64::NAN, format!("centre ({:.1}, {:.1}) outside the {width}x{height} image", model.cx, model.cy));
     }
     if params.max_uncertainty_px.is_some_and(|b| b.is_infinite()) {
         return Ok(());
     }
     let Some(u) = uncertainty else {
-        return refuse("uncertainty undefined", f64::NAN, "uncertainty undefined (the lines do not constrain the model)".into());
+        return refuse(TEST_UNCERTAINTY_UNDEFINED, f64::NAN, "uncertainty undefined (the lines do not constrain the model)".into());
     };
     match params.max_uncertainty_px {
         None => {
             let floor = MIN_REFUSED_FIELD_UNCERTAINTY * f64::from(width).hypot(f64::from(height));
             if u.field_px > MAX_RELATIVE_FIELD_UNCERTAINTY * u.correction_px && u.field_px > floor {
                 return refuse(
-                    "field uncertainty",
+                    TEST_FIELD_UNCERTAINTY,
                     u.field_px,
                     format!(
                         "field uncertainty {:.1} px is {:.2} of the correction ({:.1} px; limit {MAX_RELATIVE_FIELD_UNCERTAINTY} of it, or {floor:.1} px, {:.1} % of the diagonal): the lines do not determine the correction",
@@ -124,7 +146,7 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
             }
             if let Some(b) = beyond.filter(|b| b.score > BEYOND_RANGE_MARGIN * b.range_score) {
                 return refuse(
-                    "beyond the range",
+                    TEST_BEYOND_RANGE,
                     b.score / b.range_score,
                     format!(
                         "lens beyond the searched range: the lines are straighter at p = {:.1} than anywhere in p ≤ {:.1} (v_i {:.0} against {:.0}, {:.2} times; limit {BEYOND_RANGE_MARGIN}), so the correction found within the range corrects a stronger lens only in part (a fisheye of 180° or more, which a two-parameter model does not follow to its rim)",
@@ -140,7 +162,7 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
             let rim = model.r_max(width, height);
             if let Some((r, ratio)) = strongest_pincushion(model, rim).filter(|&(_, ratio)| ratio < MIN_PINCUSHION_RATIO) {
                 return refuse(
-                    "implausible pincushion",
+                    TEST_IMPLAUSIBLE_PINCUSHION,
                     ratio,
                     format!(
                         "pincushion correction pulls the points at {:.0} px from the centre ({:.0} % of the farthest) in to {ratio:.2} of their radius (limit {MIN_PINCUSHION_RATIO}): no lens has such a pincushion, the lines ask for something else",
@@ -158,7 +180,7 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
             let rim_ratio = model.radial(rim) / rim;
             if let Some((r, ratio)) = strongest_pincushion(model, rim).filter(|&(_, ratio)| ratio < 1.0 && rim_ratio > 1.0 + STRONG_BARREL) {
                 return refuse(
-                    "pincushion inside a barrel",
+                    TEST_PINCUSHION_IN_BARREL,
                     rim_ratio,
                     format!(
                         "the correction is pincushion near the centre (the points at {:.0} px, {:.0} % of the farthest, pulled in to {ratio:.4} of their radius) and a barrel of {:+.0} % at the rim (limit: pincushion nowhere inside a barrel of over {:.0} %): a lens that barrels strongly is barrel from its centre, the model bent its rim to a few lines",
@@ -172,7 +194,7 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
             if let Some(circle) = model.circle {
                 if model.radial(rim) < rim {
                     return refuse(
-                        "pincushion fisheye",
+                        TEST_PINCUSHION_FISHEYE,
                         model.radial(rim) / rim,
                         format!(
                             "pincushion correction ({:.2} at the rim) of a circular fisheye (image circle of radius {:.0} px): a lens that draws an image circle is barrel",
@@ -185,10 +207,10 @@ pub fn check(model: &DistortionModel, uncertainty: Option<&Uncertainty>, beyond:
         }
         Some(bound) => {
             if u.centre_px > bound {
-                return refuse("centre uncertainty", u.centre_px, format!("centre uncertainty {:.1} px (limit {bound:.1} px)", u.centre_px));
+                return refuse(TEST_CENTRE_UNCERTAINTY, u.centre_px, format!("centre uncertainty {:.1} px (limit {bound:.1} px)", u.centre_px));
             }
             if u.edge_px > bound {
-                return refuse("edge uncertainty", u.edge_px, format!("edge uncertainty {:.1} px (limit {bound:.1} px)", u.edge_px));
+                return refuse(TEST_EDGE_UNCERTAINTY, u.edge_px, format!("edge uncertainty {:.1} px (limit {bound:.1} px)", u.edge_px));
             }
         }
     }
