@@ -48,26 +48,18 @@ CALIBRATIONS = ("standard", "fix-k3", "no-tangential", "rational", "board-refine
 FLAGS = {"standard": 0, "fix-k3": cv2.CALIB_FIX_K3, "no-tangential": cv2.CALIB_ZERO_TANGENT_DIST, "rational": cv2.CALIB_RATIONAL_MODEL}
 
 
-def board_points(pattern):
-    """The board's inner corners in squares, row-major as the detected corners."""
-    cols, rows = pattern
-    obj = np.zeros((rows * cols, 3), np.float64)
-    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)
-    return obj
-
-
 def calibrate(name, views, size, pattern, circle=None):
-    """(RMS reprojection px, K, dist, truth model kind) of one calibration of `views` (corners)."""
+    """(RMS reprojection px, K, dist, truth model kind) of one calibration of `views` (corners):
+    truth.py's own calibration for all but the board-refined one."""
     if name == "fisheye":
         rms, K, dist, _ = truth.calibrate("fisheye", views, size, pattern, truth.fisheye_guess(size, circle))
         return rms, K, dist, "fisheye"
-    obj = board_points(pattern).astype(np.float32)
-    objs, imgs = [obj] * len(views), [v.astype(np.float32) for v in views]
     if name == "board-refined":
-        out = cv2.calibrateCameraRO(objs, imgs, size, pattern[0] - 1, None, None, criteria=truth.CALIB_CRITERIA)
-    else:
-        out = cv2.calibrateCamera(objs, imgs, size, None, None, flags=FLAGS[name], criteria=truth.CALIB_CRITERIA)
-    return float(out[0]), out[1], out[2].ravel(), "standard"
+        objs = [truth.board_points(pattern).astype(np.float32)] * len(views)
+        out = cv2.calibrateCameraRO(objs, [v.astype(np.float32) for v in views], size, pattern[0] - 1, None, None, criteria=truth.CALIB_CRITERIA)
+        return float(out[0]), out[1], out[2].ravel(), "standard"
+    rms, K, dist, _ = truth.calibrate("standard", views, size, pattern, flags=FLAGS[name])
+    return rms, K, dist, "standard"
 
 
 def with_calibration(entry, K, dist, kind):

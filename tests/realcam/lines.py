@@ -83,15 +83,16 @@ def fit(lines, start):
     return Division(*(least_squares(residuals, np.asarray(start) / scale).x * scale))
 
 
+def view_board_lines(corners, pattern):
+    """A view's board rows and columns, through its corners (row-major, as truth.json's)."""
+    cols, rows = pattern
+    grid = np.asarray(corners, dtype=np.float64).reshape(rows, cols, 2)
+    return [grid[i] for i in range(rows)] + [grid[:, j] for j in range(cols)]
+
+
 def board_lines(entry):
-    """The board rows and columns of every view of a truth.json entry (their corners)."""
-    cols, rows = entry["pattern"]
-    out = []
-    for data in entry["views"].values():
-        if data:
-            corners = np.asarray(data["corners"], dtype=np.float64).reshape(rows, cols, 2)
-            out += [corners[i] for i in range(rows)] + [corners[:, j] for j in range(cols)]
-    return out
+    """The board rows and columns of every view of a truth.json entry."""
+    return [l for data in entry["views"].values() if data for l in view_board_lines(data["corners"], entry["pattern"])]
 
 
 def rms_residual(model, lines):
@@ -148,7 +149,6 @@ def main():
         floor = entry["division_floor"]["model"]
         w, h = entry["image_size"]
         start = (floor["k1"], floor["k2"], (w - 1) / 2, (h - 1) / 2)
-        cols, rows = entry["pattern"]
         print(f"{name}: truth centre ({cam.truth.centre[0]:.1f}, {cam.truth.centre[1]:.1f})")
         print(f"{'view':>40}  {'board fit':>26}  {'scene fit':>30}  {'our lines':>30}  truth rms  {'field at our lines (reach)':>27}")
         sums = {"board": [], "scene": [], "ours": [], "reach": []}
@@ -162,8 +162,7 @@ def main():
                 print(f"{view:>40}  rounds failed: {p.stderr.strip()}")
                 continue
             ours = [np.c_[l["x"], l["y"]] for l in json.loads(dump.read_text())]
-            corners = np.asarray(data["corners"], dtype=np.float64).reshape(rows, cols, 2)
-            board = [corners[i] for i in range(rows)] + [corners[:, j] for j in range(cols)]
+            board = view_board_lines(data["corners"], entry["pattern"])
             scene = [l for l in ours if in_hull(l, cam.corners).mean() <= 0.5]
             cells = []
             for key, lines in (("board", board), ("scene", scene), ("ours", ours)):

@@ -94,21 +94,28 @@ def fisheye_guess(size, circle):
     return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
 
-def calibrate(model, views, size, pattern, guess=None):
-    """(RMS reprojection error px, K, dist, standard deviations of dist or None) from the
-    corners of several views; a fisheye calibration starts from the camera matrix `guess`."""
+def board_points(pattern):
+    """The board's inner corners in squares, z = 0, row-major as the detected corners."""
     cols, rows = pattern
     obj = np.zeros((rows * cols, 3), np.float64)
-    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)  # row-major, as the corners
+    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)
+    return obj
+
+
+def calibrate(model, views, size, pattern, guess=None, flags=0):
+    """(RMS reprojection error px, K, dist, standard deviations of dist or None) from the
+    corners of several views; a fisheye calibration starts from the camera matrix `guess`; a
+    standard one takes cv2.calibrateCamera's `flags` (none for the truth)."""
+    obj = board_points(pattern)
     if model == "fisheye":
         objs = [obj.reshape(-1, 1, 3)] * len(views)
         imgs = [v.reshape(-1, 1, 2) for v in views]
-        flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
-        rms, K, dist, _, _ = cv2.fisheye.calibrate(objs, imgs, size, guess.copy(), np.zeros(4), flags=flags, criteria=CALIB_CRITERIA)
+        fisheye_flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
+        rms, K, dist, _, _ = cv2.fisheye.calibrate(objs, imgs, size, guess.copy(), np.zeros(4), flags=fisheye_flags, criteria=CALIB_CRITERIA)
         return float(rms), K, dist.ravel(), None
     objs = [obj.astype(np.float32)] * len(views)
     imgs = [v.astype(np.float32) for v in views]
-    rms, K, dist, _, _, sd, _, _ = cv2.calibrateCameraExtended(objs, imgs, size, None, None, criteria=CALIB_CRITERIA)
+    rms, K, dist, _, _, sd, _, _ = cv2.calibrateCameraExtended(objs, imgs, size, None, None, flags=flags, criteria=CALIB_CRITERIA)
     return float(rms), K, dist.ravel(), sd.ravel()[4 : 4 + dist.size]  # sd: fx, fy, cx, cy, then dist's
 
 
