@@ -211,6 +211,11 @@ struct EstimationArgs {
     /// top of its range when the lines are as straight there, keeping the straighter model).
     #[arg(long)]
     no_top_start: bool,
+    /// Refuse an estimate whose model from the best slice has a shape no lens has, as the gate
+    /// finds it (default: refine from the top of the range too, and keep that model where the
+    /// gate accepts it and it straightens its lines better; the JSON's `refused_start` says so).
+    #[arg(long)]
+    no_refused_start: bool,
     /// Keep the optimised distortion centre however near the image centre it lies (default:
     /// where it is within 2 sigma of it and holding it there changes the correction by less than
     /// its uncertainty, the lines do not tell the two apart, and the centre is held at the image
@@ -378,6 +383,9 @@ impl EstimationArgs {
         }
         if self.no_top_start {
             p.solver.top_start = false;
+        }
+        if self.no_refused_start {
+            p.solver.refused_start = false;
         }
         if self.no_centre_fallback {
             p.solver.centre_fallback = false;

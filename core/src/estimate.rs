@@ -65,6 +65,9 @@ pub struct EstimateReport {
     /// Alg. 5 run from the top of the range as well, when the first call's v_i is as high there
     /// as at its best slice ([`TopStart`]).
     pub top_start: Option<TopStart>,
+    /// The estimate from the best start was refused for its shape and Alg. 5's run from the top
+    /// of the range was kept ([`RefusedStart`]).
+    pub refused_start: Option<RefusedStart>,
     /// The centre held at Alg. 5's start because the optimised one was not significantly
     /// elsewhere ([`CentreFallback`]); `None` when the optimised centre was kept.
     pub centre_fallback: Option<CentreFallback>,
@@ -110,6 +113,42 @@ pub struct TopStart {
     /// Whether the top slice's model was kept.
     pub taken: bool,
 }
+
+/// The second start on refusal (not in the paper; issue 17): the model Alg. 5 reached from the
+/// first Hough call's best slice was refused by a test of its shape (a model no lens has: a
+/// pincushion near the centre inside a strong barrel, a pincushion that pulls points in to under
+/// half their radius, a pincushion circular fisheye, a centre outside the image, a non-finite
+/// model), not by one of what the lines determine ([`gate::EVIDENCE_TESTS`]). Such a model is
+/// where the minimisations went from that start, bending the rim to a few lines, so Alg. 5 was
+/// run from the top of the range (as [`TopStart`] does; or, where that run was the second
+/// start's choice and was refused, the best slice's run), and its model was kept: the gate
+/// accepts it, and it straightens its own lines better than the refused model did its (a lower
+/// E per point). Otherwise the first refusal stands. Measured on the real cameras (`docs/accuracy.md`,
+/// stop 34): of the two views under 180° that the gate refused for their shape, it corrects
+/// `bumblebee2_left/left07` (3.23 px ungated to 1.73 px); on `fisheye640`'s other one the second
+/// run is accepted by the gate but straightens its lines worse (E per point 0.283 against
+/// 0.246) and is 11 px wrong, so that refusal stands.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefusedStart {
+    /// The slice the kept run started from: the top of the range (or the best slice, where the
+    /// refused model was the top's).
+    pub p: f64,
+    /// The test that refused the model from the best slice ([`gate`]'s `TEST_*`).
+    pub test: String,
+    /// That test's figure.
+    pub figure: f64,
+}
+
+/// What Alg. 5 from one start ends with: the model (after the centre fallback), its lines and
+/// figures.
+struct Finished {
+    model: DistortionModel,
+    lines: Vec<Vec<LinePoints>>,
+    error: f64,
+    uncertainty: Option<Uncertainty>,
+    report: EstimateReport,
+}
+
 
 /// How close to the best slice's v_i the top of the range must be for Alg. 5 to start from it as
 /// well ([`TopStart`]): v_i of neighbouring slices differ by up to 10 % on real views, so within 5 %
@@ -191,6 +230,18 @@ pub struct Estimate {
     pub uncertainty: Option<Uncertainty>,
     /// How it went.
     pub report: EstimateReport,
+}
+
+impl EstimateReport {
+    /// The slice Alg. 5's kept model was refined from, when it is not the best slice
+    /// (`first_p`): the top of the range, as the second start ([`TopStart`]) or after a
+    /// refusal ([`RefusedStart`]).
+    pub fn start_p(&self) -> Option<f64> {
+        match &self.refused_start {
+            Some(r) => (r.p != self.first_p).then_some(r.p),
+            None => self.top_start.filter(|t| t.taken).map(|t| t.p),
+        }
+    }
 }
 
 impl Estimate {
@@ -310,7 +361,9 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     });
     let tops: Option<Vec<HoughResult>> = flat_to_top.then(|| votes.iter().map(|v| v.lines(top, &params.hough)).collect());
     let top_p = slices.get(top).copied().unwrap_or(params.hough.p_max);
-    drop(votes);
+    // Whether the top of the paper's range is another start than the best slice: for the second
+    // start on refusal ([`RefusedStart`]).
+    let top_is_another_start = top != best && slices.get(top).is_some_and(|&pt| (pt - params.hough.p_max).abs() <= 0.5 * params.hough.p_step);
     // The slices far beyond the range, for the default gate only (it alone tests them), and only
     // when the range's best is a barrel slice of a range that has a top. A probe that cannot be
     // voted (no far slice one-to-one for this image) tests nothing: it never fails the estimate.
@@ -332,56 +385,103 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
 
     // Stage 3: Alg. 5.
     let t = Instant::now();
+    let start_report = report.clone();
     let top_report = tops.as_ref().map(|_| report.clone());
     let mut from_best = optimise::iterative_optimisation(sets, firsts, params, voter, &mut report, &mut timings)?;
+    // The run of Alg. 5 that the second start did not keep, and the slice it started from, for
+    // the second start on refusal.
+    let mut not_taken: Option<(optimise::Optimised, EstimateReport, f64)> = None;
     if let (Some(tops), Some(mut top_report)) = (tops, top_report) {
-        let from_top = optimise::iterative_optimisation(sets, tops, params, voter, &mut top_report, &mut timings)?;
+        let mut from_top = optimise::iterative_optimisation(sets, tops, params, voter, &mut top_report, &mut timings)?;
         let union: Vec<LinePoints> = from_best.lines.iter().flatten().chain(from_top.lines.iter().flatten()).cloned().collect();
         let (energy_best_start, energy_top_start) = (solver::energy(&union, &from_best.model), solver::energy(&union, &from_top.model));
         let taken = energy_top_start < energy_best_start;
+        let mut other_p = top_p;
         if taken {
-            from_best = from_top;
-            report = top_report;
+            std::mem::swap(&mut from_best, &mut from_top);
+            std::mem::swap(&mut report, &mut top_report);
+            other_p = report.first_p;
         }
-        report.top_start = Some(TopStart { p: top_p, energy_best_start, energy_top_start, taken });
+        let top_start = TopStart { p: top_p, energy_best_start, energy_top_start, taken };
+        report.top_start = Some(top_start);
+        top_report.top_start = Some(TopStart { taken: !taken, ..top_start });
+        not_taken = Some((from_top, top_report, other_p));
     }
-    report.rounds = from_best.rounds;
-    // E per point (Alg. 5: the energy reached by the minimisation that gave the best model, over
-    // the number of points of its lines) and the uncertainty of a model of these lines.
     let unknowns = if params.solver.centre == CentreStrategy::Fixed { Unknowns::Distortion } else { Unknowns::DistortionAndCentre };
-    let all: Vec<LinePoints> = from_best.lines.iter().flatten().cloned().collect();
-    let points = all.iter().map(|l| l.len()).sum::<usize>();
-    if points == 0 {
-        return Err(Error::failed("too few points to estimate"));
-    }
-    let figures = |model: &DistortionModel, energy: f64| (energy / points as f64, uncertainty::uncertainty(model, &all, width, height, &first_set.area, unknowns));
-    let optimise::Optimised { mut model, lines, energy, .. } = from_best;
-    let (mut error, mut uncertainty) = figures(&model, energy);
-    // The centre the data supports (not in the paper; issue 17): where the optimised centre lies
-    // within CENTRE_SIGNIFICANCE σ of Alg. 5's start, the lines do not tell it from the start; E
-    // is minimised again over the same lines with the centre held there, and that model is kept
-    // where it corrects the picture within the optimised model's own σ of it. Not where the
-    // gate refuses the optimised model for what the lines tell ([`gate::EVIDENCE_TESTS`]): that
-    // refusal stands for any model of them.
-    if let (true, Some(u)) = (params.solver.centre == CentreStrategy::Guarded && params.solver.centre_fallback, uncertainty) {
-        let significance = centre_significance(&model, &u, DVec2::new(cx, cy));
-        let refused_for_the_lines = || {
-            matches!(
-                gate::check(&model, Some(&u), report.beyond_range.as_ref(), width, height, params),
-                Err(Error::Unreliable { test, .. }) if gate::EVIDENCE_TESTS.contains(&test)
-            )
+    let finish = |from: optimise::Optimised, mut report: EstimateReport| -> Result<Finished> {
+        report.rounds = from.rounds;
+        // E per point (Alg. 5: the energy reached by the minimisation that gave the best model,
+        // over the number of points of its lines) and the uncertainty of a model of these lines.
+        let all: Vec<LinePoints> = from.lines.iter().flatten().cloned().collect();
+        let points = all.iter().map(|l| l.len()).sum::<usize>();
+        if points == 0 {
+            return Err(Error::failed("too few points to estimate"));
+        }
+        let figures = |model: &DistortionModel, energy: f64| (energy / points as f64, uncertainty::uncertainty(model, &all, width, height, &first_set.area, unknowns));
+        let optimise::Optimised { mut model, lines, energy, .. } = from;
+        let (mut error, mut uncertainty) = figures(&model, energy);
+        // The centre the data supports (not in the paper; issue 17): where the optimised centre
+        // lies within CENTRE_SIGNIFICANCE σ of Alg. 5's start, the lines do not tell it from the
+        // start; E is minimised again over the same lines with the centre held there, and that
+        // model is kept where it corrects the picture within the optimised model's own σ of it.
+        // Not where the gate refuses the optimised model for what the lines tell
+        // ([`gate::EVIDENCE_TESTS`]): that refusal stands for any model of them.
+        if let (true, Some(u)) = (params.solver.centre == CentreStrategy::Guarded && params.solver.centre_fallback, uncertainty) {
+            let significance = centre_significance(&model, &u, DVec2::new(cx, cy));
+            let refused_for_the_lines = || {
+                matches!(
+                    gate::check(&model, Some(&u), report.beyond_range.as_ref(), width, height, params),
+                    Err(Error::Unreliable { test, .. }) if gate::EVIDENCE_TESTS.contains(&test)
+                )
+            };
+            if significance < CENTRE_SIGNIFICANCE && !refused_for_the_lines() {
+                let held = solver::minimise(&DistortionModel { cx, cy, ..model }, &all, width, height, Unknowns::Distortion, &params.solver);
+                if uncertainty::field_difference(&model, &held.model, width, height, &first_set.area).is_some_and(|d| d <= u.field_px) {
+                    report.centre_fallback = Some(CentreFallback { cx: model.cx, cy: model.cy, significance, limit: CENTRE_SIGNIFICANCE });
+                    model = held.model;
+                    (error, uncertainty) = figures(&model, held.energy);
+                }
+            }
+        }
+        Ok(Finished { model, lines, error, uncertainty, report })
+    };
+    let verdict = |f: &Finished, params: &EstimateParams| gate::check(&f.model, f.uncertainty.as_ref(), f.report.beyond_range.as_ref(), width, height, params);
+    let mut done = finish(from_best, report)?;
+    // The second start on refusal (not in the paper; issue 17): a model refused for its shape
+    // (one no lens has) is where Alg. 5 went from the best slice, not what the lines say; the
+    // run from the top of the range is tried, and kept if the gate accepts it and it straightens
+    // its own lines better (E per point) than the refused model did its.
+    // The default gate's tests of shape decide it whatever gate the caller asked for, so that
+    // turning the gate off or bounding the uncertainty never gives a model the default gate
+    // would have replaced.
+    let default_gate = EstimateParams { max_uncertainty_px: None, ..*params };
+    let refused_for_its_shape = match verdict(&done, &default_gate) {
+        Err(Error::Unreliable { test, figure, .. }) if params.solver.refused_start && !gate::EVIDENCE_TESTS.contains(&test) => Some((test, figure)),
+        _ => None,
+    };
+    if let Some((test, figure)) = refused_for_its_shape {
+        let other = match not_taken {
+            Some(run) => Some(run),
+            None if top_is_another_start => {
+                let tops: Vec<HoughResult> = votes.iter().map(|v| v.lines(top, &params.hough)).collect();
+                let mut top_report = start_report;
+                optimise::iterative_optimisation(sets, tops, params, voter, &mut top_report, &mut timings).ok().map(|run| (run, top_report, top_p))
+            }
+            None => None,
         };
-        if significance < CENTRE_SIGNIFICANCE && !refused_for_the_lines() {
-            let held = solver::minimise(&DistortionModel { cx, cy, ..model }, &all, width, height, Unknowns::Distortion, &params.solver);
-            if uncertainty::field_difference(&model, &held.model, width, height, &first_set.area).is_some_and(|d| d <= u.field_px) {
-                report.centre_fallback = Some(CentreFallback { cx: model.cx, cy: model.cy, significance, limit: CENTRE_SIGNIFICANCE });
-                model = held.model;
-                (error, uncertainty) = figures(&model, held.energy);
+        if let Some((run, mut other_report, p)) = other {
+            other_report.refused_start = Some(RefusedStart { p, test: test.to_string(), figure });
+            if let Ok(second) = finish(run, other_report) {
+                if verdict(&second, &default_gate).is_ok() && second.error < done.error {
+                    done = second;
+                }
             }
         }
     }
+    drop(votes);
     timings.optimisation = t.elapsed();
-    gate::check(&model, uncertainty.as_ref(), report.beyond_range.as_ref(), width, height, params)?;
+    verdict(&done, params)?;
+    let Finished { model, lines, error, uncertainty, mut report } = done;
     report.timings = timings;
     Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })
 }

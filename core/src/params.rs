@@ -265,6 +265,13 @@ pub struct SolverParams {
     /// 1.22, 5.34 -> 4.10, 2.17 -> 3.24 px; strengths from 15–29 % to within 6 % of the truth),
     /// no view of the other lenses and no rendered scene (`docs/accuracy.md`).
     pub top_start: bool,
+    /// When the model from the best slice is refused for its shape (a model no lens has, not one
+    /// the lines leave uncertain), run Alg. 5 from the top of the range and keep its model if the
+    /// gate accepts it and it straightens its own lines better ([`crate::estimate::RefusedStart`]).
+    /// Not in the paper. Default on: on the real-camera benchmark it changes one view,
+    /// `bumblebee2_left/left07` (refused; 1.73 px from the truth), and no rendered scene
+    /// (`docs/accuracy.md`, stop 34).
+    pub refused_start: bool,
     /// With the [`CentreStrategy::Guarded`] centre: when the optimised centre lies within
     /// [`crate::estimate::CENTRE_SIGNIFICANCE`] σ of where Alg. 5 started it, minimise E again
     /// over the same lines with the centre held there, and keep that model where it corrects the
@@ -294,6 +301,7 @@ impl Default for SolverParams {
             subpixel_refinement: true,
             trim_passes: 3,
             top_start: true,
+            refused_start: true,
             centre_fallback: true,
             max_rounds: 50,
         }

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::estimate::{CentreFallback, Estimate};
+use crate::estimate::{CentreFallback, Estimate, RefusedStart};
 use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::uncertainty::Uncertainty;
 
@@ -69,9 +69,14 @@ pub struct EstimateSummary {
     /// Normalised distortion parameter of the best slice of the first Hough call.
     pub hough_p: f64,
     /// The slice Alg. 5's model was refined from, when it is not `hough_p`: the top of the range,
-    /// where the first call's v_i was as high ([`crate::estimate::TopStart`]).
+    /// where the first call's v_i was as high ([`crate::estimate::TopStart`]), or where the model
+    /// from `hough_p` was refused (`refused_start`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub start_p: Option<f64>,
+    /// The model refined from `hough_p` was refused for its shape, and the one from `start_p`
+    /// kept: that refusal's test and figure ([`crate::estimate::RefusedStart`]); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub refused_start: Option<RefusedStart>,
     /// Where the model's centre was held at the start of Alg. 5 (the image centre, or the image
     /// circle's) because the optimised centre was not significantly elsewhere: that centre and
     /// its significance ([`crate::estimate::CentreFallback`]); absent when the optimised centre
@@ -98,7 +103,8 @@ impl EstimateSummary {
             error: e.error,
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
-            start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
+            start_p: e.report.start_p(),
+            refused_start: e.report.refused_start.clone(),
             centre_fallback: e.report.centre_fallback,
             rounds: e.report.rounds,
             outputs: Vec::new(),

@@ -224,7 +224,15 @@ impl Estimate {
     /// the first call's v_i was as high), else None: the JSON's `start_p`.
     #[getter]
     fn start_p(&self) -> Option<f64> {
-        self.inner.report.top_start.filter(|t| t.taken).map(|t| t.p)
+        self.inner.report.start_p()
+    }
+    /// Where the model from the best slice was refused for its shape and the one from `start_p`
+    /// kept: the JSON's `refused_start` (the first model's `test` and `figure`, and `p`), else
+    /// None.
+    #[getter]
+    fn refused_start<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let d = self.dict(py, None)?;
+        Ok(d.get_item("refused_start").ok().filter(|v| !v.is_none()))
     }
     /// Where the model's centre was held at the image centre (or the image circle's) because the
     /// optimised one was not significantly elsewhere: the JSON's `centre_fallback` (the optimised

@@ -182,6 +182,7 @@ def test_the_cpu_backend_has_no_device_and_the_cpu_stages_results():
     assert a.to_dict() == b.to_dict()
     assert a.start_p is None and "start_p" not in a.to_dict()
     assert a.centre_fallback is None and "centre_fallback" not in a.to_dict()
+    assert a.refused_start is None and "refused_start" not in a.to_dict()
     with pytest.raises(straighten.NoAdapter, match="needs a device"):
         straighten.Corrector(backend="cpu", voter="gpu")
 
@@ -199,3 +200,16 @@ def test_a_centre_held_at_the_image_centre_is_reported_as_the_cli_does():
     cli = json.loads(run_cli("estimate", "--json", "-q", view).stdout.splitlines()[0])
     assert cli["centre_fallback"] == fb and cli["model"] == model
 
+
+
+def test_a_model_refused_for_its_shape_is_refined_from_the_top_as_the_cli_does():
+    """bumblebee2_left/left07 (a real view of the accuracy benchmark): the model from the best
+    slice (p = 0.3) is a pincushion inside a strong barrel, which the gate refuses; Alg. 5 from the
+    top of the range gives the model kept, and `refused_start` and `start_p` say so, as the CLI's
+    JSON does."""
+    view = ROOT / "tests" / "realcam" / "data" / "bumblebee2_left" / "left07.jpg"
+    e = straighten.Corrector(backend="cpu").estimate(view)
+    rs = e.refused_start
+    assert rs is not None and rs["test"] == "pincushion inside a barrel" and rs["p"] == e.start_p == 3.0
+    cli = json.loads(run_cli("estimate", "--json", "-q", view).stdout.splitlines()[0])
+    assert cli["refused_start"] == rs and cli["model"] == e.to_dict()["model"]

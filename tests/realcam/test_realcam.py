@@ -169,10 +169,10 @@ def estimate(camera, view, *extra):
     return json.loads(p.stdout.splitlines()[0])
 
 
-def refused_by_correct(src, out, reason):
-    """`correct` on `src` into `out` (default gate) is a refusal: exit 1, a JSON line whose reason
-    starts with `reason`, and nothing written."""
-    p = subprocess.run([str(BIN), "correct", "--json", "-q", "-o", str(out), str(src)], capture_output=True, text=True, check=False)
+def refused_by_correct(src, out, reason, *extra):
+    """`correct` on `src` into `out` (default gate, and `extra`) is a refusal: exit 1, a JSON line
+    whose reason starts with `reason`, and nothing written."""
+    p = subprocess.run([str(BIN), "correct", "--json", "-q", *extra, "-o", str(out), str(src)], capture_output=True, text=True, check=False)
     assert p.returncode == 1, p.stdout + p.stderr
     obj = json.loads(p.stdout.splitlines()[0])
     assert obj.get("failed") and obj["reason"].startswith(reason), obj
@@ -269,7 +269,9 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
     p2 1 % where the camera's other 14 views have 22-26 %), its centre 56 px off: strength at the
     board 90 % short of the truth's, 16 px over the boards, accepted before. A lens that barrels
     strongly is barrel from its centre: refused, with the test in the reason, exit 1, no image.
-    The camera's right views (barrel everywhere) are kept (test_view, the subset)."""
+    Alg. 5 from the top of the range gives a model the gate accepts but that straightens its lines
+    worse (E per point 0.283 against 0.246 px²) and is 11 px wrong, so the refusal stands. The
+    camera's right views (barrel everywhere) are kept (test_view, the subset)."""
     view = "04E6768321D0_07-27-2015_10-39-34.jpg"
     entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
     src = ROOT / entries["fisheye640"]["folder"] / view
@@ -283,16 +285,40 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
 def test_the_strong_barrel_rule_holds_on_a_camera_it_was_not_made_on(cams, tmp_path):
     """bumblebee2_left/left07.jpg (a Bumblebee2 stereo camera's left lens, k1 -0.36: a strong
     barrel; its set was added after the rule was made on fisheye640 and the circular fisheye):
-    ungated, Alg. 5 ends at k1 > 0 > k2, pincushion near a centre 143 px off the truth's, the
-    strength at the board 75 % short (0.031 against 0.122), 3.2 px over the boards where the
-    camera's ten other views give a median of 0.52 px. The default gate refuses it by the same
-    test (exit 1, the reason in the JSON, no image); the other ten are accepted."""
+    ungated, Alg. 5 from the best slice ends at k1 > 0 > k2, pincushion near a centre 143 px off
+    the truth's, the strength at the board 75 % short (0.031 against 0.122), 3.2 px over the
+    boards where the camera's ten other views give a median of 0.52 px. The gate refuses that
+    model by the same test (exit 1, the reason in the JSON, no image), as it does with
+    --no-refused-start; by default Alg. 5 then runs from the top of the range, and that model is
+    kept (next test)."""
     src = ROOT / "tests/realcam/data/bumblebee2_left/left07.jpg"
-    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre")
-    ungated = estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf")
+    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre", "--no-refused-start")
+    ungated = estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf", "--no-refused-start")
     s = score.score_model(cams["bumblebee2_left"], ungated, ["left07.jpg"])
     assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
     assert s["strength_est"] < 0.5 * s["strength_truth"] and s["board_rms"] > 2.0, s
+
+
+def test_a_model_refused_for_its_shape_is_refined_again_from_the_top(cams, tmp_path):
+    """bumblebee2_left/left07.jpg (above): the model from the best slice (p = 0.3) is refused for
+    its shape, a pincushion inside a strong barrel, which is where Alg. 5 went from there, not what
+    the lines say. Alg. 5 from the top of the range (p = 3) gives a barrel that the gate accepts
+    and that straightens its lines far better (E per point 0.057 against 0.277 px²): kept, the
+    JSON says so (start_p, refused_start with the first model's test), the strength within 10 %
+    of the truth, 1.7 px over the boards, the true error within 3 sigma_board; `correct` writes
+    the image. The gate off gives the same model: the default gate's tests of shape choose the
+    start whatever gate is asked for."""
+    obj = estimate("bumblebee2_left", "left07.jpg")
+    assert estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf")["model"] == obj["model"]
+    assert not obj.get("failed"), obj.get("reason")
+    assert obj["hough_p"] < 1.0 and obj["start_p"] == 3.0, obj
+    assert obj["refused_start"]["test"] == "pincushion inside a barrel", obj
+    s = score.score_model(cams["bumblebee2_left"], obj, ["left07.jpg"])
+    assert 0.9 < s["strength_est"] / s["strength_truth"] < 1.1, s
+    assert s["board_rms"] < 2.0 and s["within_3sigma_board"], s
+    src = ROOT / "tests/realcam/data/bumblebee2_left/left07.jpg"
+    p = subprocess.run([str(BIN), "correct", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
+    assert p.returncode == 0 and (tmp_path / "left07_corrected.jpg").exists(), (p.stderr, list(tmp_path.iterdir()))
 
 
 @pytest.mark.parametrize(

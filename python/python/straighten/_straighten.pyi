@@ -173,7 +173,12 @@ class Estimate:
     @property
     def start_p(self) -> Optional[float]:
         """The slice the model was refined from when it is not hough_p (the top of the range,
-        where the first call's v_i was as high), else None."""
+        where the first call's v_i was as high, or where the model from hough_p was refused for
+        its shape), else None."""
+    @property
+    def refused_start(self) -> Optional[Dict[str, Any]]:
+        """Where the model from hough_p was refused for its shape and the one from start_p kept:
+        the first model's test and figure, and the start p; else None."""
     @property
     def centre_fallback(self) -> Optional[Dict[str, float]]:
         """Where the model's centre was held at the image centre (or the image circle's) because

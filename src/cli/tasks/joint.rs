@@ -35,6 +35,8 @@ struct JointSummary<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     start_p: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    refused_start: Option<straighten::estimate::RefusedStart>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     centre_fallback: Option<straighten::estimate::CentreFallback>,
     rounds: u32,
     images: Vec<JointImage<'a>>,
@@ -164,7 +166,8 @@ impl JointTask<'_> {
             error: e.error,
             uncertainty: e.uncertainty,
             hough_p: e.report.first_p,
-            start_p: e.report.top_start.filter(|t| t.taken).map(|t| t.p),
+            start_p: e.report.start_p(),
+            refused_start: e.report.refused_start.clone(),
             centre_fallback: e.report.centre_fallback,
             rounds: e.report.rounds,
             images,
