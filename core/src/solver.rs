@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::lines::{LineEquation, LinePoints};
 use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::params::SolverParams;
+use rayon::prelude::*;
 
 /// Eq. (5): the sum over lines of the squared distances from the corrected points to the
 /// total-least-squares line through them.
@@ -160,23 +161,39 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
             v[i] += s * step[i];
             v
         };
+        // The energies of the finite differences (Alg. 20 and 21): every shifted model at once,
+        // on rayon, each computed as alone and put back in its place, so the sums are the same
+        // bits in any order of their computation.
+        let n = active.len();
+        let mut probes: Vec<[f64; 4]> = Vec::with_capacity(2 * n + n * (n - 1) / 2);
+        for &i in &active {
+            probes.push(shifted(i, 1.0));
+            probes.push(shifted(i, -1.0));
+        }
+        for (a, &i) in active.iter().enumerate() {
+            for &j in active.iter().skip(a + 1) {
+                let mut v = d;
+                v[i] += step[i];
+                v[j] += step[j];
+                probes.push(v);
+            }
+        }
+        let energies: Vec<f64> = probes.par_iter().map(eval).collect();
         let mut e_plus = [0.0; 4];
         let mut e_minus = [0.0; 4];
-        for &i in &active {
-            e_plus[i] = eval(&shifted(i, 1.0));
-            e_minus[i] = eval(&shifted(i, -1.0));
+        for (a, &i) in active.iter().enumerate() {
+            e_plus[i] = energies[2 * a];
+            e_minus[i] = energies[2 * a + 1];
         }
-        let n = active.len();
         let mut hess = [[0.0f64; 4]; 4];
         let mut rhs = [0.0f64; 4];
+        let mut next_pair = 2 * n;
         for (a, &i) in active.iter().enumerate() {
             rhs[a] = -(e_plus[i] - e0) / step[i];
             hess[a][a] = (e_plus[i] + e_minus[i] - 2.0 * e0) / (step[i] * step[i]) + gamma;
             for (b, &j) in active.iter().enumerate().skip(a + 1) {
-                let mut v = d;
-                v[i] += step[i];
-                v[j] += step[j];
-                let e_ij = eval(&v);
+                let e_ij = energies[next_pair];
+                next_pair += 1;
                 let h = ((e_ij - e_plus[i]) / step[j] - (e_plus[j] - e0) / step[j]) / step[i];
                 hess[a][b] = h;
                 hess[b][a] = h;
