@@ -140,6 +140,12 @@ pub trait ImageTask: Sync {
     fn marker(&self, _item: &Planned) -> Option<PathBuf> {
         None
     }
+    /// `--force`: outputs that exist are replaced. Without it (and without `--skip-existing`) an
+    /// input whose marker exists fails at once, before it is read: its outputs could not be
+    /// written.
+    fn force(&self) -> bool {
+        false
+    }
 }
 
 /// Pixels the device stage may hold at once across its workers (about 1 GB of working memory):

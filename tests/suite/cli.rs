@@ -332,6 +332,32 @@ fn bad_model_files_are_rejected() {
 }
 
 #[test]
+fn a_rerun_over_finished_outputs_fails_before_reading_its_inputs() {
+    if gpu().is_none() {
+        return;
+    }
+    let d = tempdir();
+    let p = d.path();
+    save(&photo(10), &p.join("a.png"));
+    let r = run_in(p, &["correct", "a.png"], &[]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let before = std::fs::read(p.join("a_corrected.png")).unwrap();
+    // The input is now unreadable: a rerun that read (or estimated) it first would fail for that.
+    std::fs::write(p.join("a.png"), b"not a png").unwrap();
+    let r = run_in(p, &["correct", "--json", "a.png"], &[]);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(r.stdout.contains("a.json exists (use --force to overwrite, --skip-existing to skip)"), "{}", r.stdout);
+    assert_eq!(std::fs::read(p.join("a_corrected.png")).unwrap(), before);
+    // --skip-existing skips it, and --force reads it (and fails for what it is).
+    let r = run_in(p, &["correct", "--skip-existing", "a.png"], &[]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let r = run_in(p, &["correct", "--force", "a.png"], &[]);
+    assert_eq!(r.code, 1);
+    assert!(!r.stderr.contains("exists"), "{}", r.stderr);
+    assert_eq!(std::fs::read(p.join("a_corrected.png")).unwrap(), before);
+}
+
+#[test]
 fn outputs_are_atomic_never_clobbered_and_never_the_input() {
     if gpu().is_none() {
         return;

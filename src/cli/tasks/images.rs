@@ -84,6 +84,10 @@ impl ImageTask for CorrectTask {
     fn marker(&self, p: &Planned) -> Option<PathBuf> {
         Some(p.json())
     }
+
+    fn force(&self) -> bool {
+        self.force
+    }
 }
 
 /// `straighten estimate`.
@@ -201,5 +205,9 @@ impl ImageTask for ApplyTask {
 
     fn marker(&self, p: &Planned) -> Option<PathBuf> {
         Some(p.corrected())
+    }
+
+    fn force(&self) -> bool {
+        self.force
     }
 }

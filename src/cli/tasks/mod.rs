@@ -138,13 +138,20 @@ pub fn run_batch_with(task: &dyn ImageTask, batch: Batch, devices: &dyn Devices,
     collector.results_on_stdout = batch.results_on_stdout;
     // What a run killed while writing left in these directories.
     remove_stale_temporaries(batch.planned.iter().map(|p| p.dir.as_path()));
-    // Inputs that need no device: done before (their completion marker exists).
+    // Inputs that need no device: done before (their completion marker exists), skipped with
+    // --skip-existing; without it or --force, failed at once, as their outputs would be after
+    // the work (a rerun over a finished batch says so in a moment, not after estimating it all).
     let mut todo: Vec<usize> = Vec::new();
     for (i, p) in batch.planned.iter().enumerate() {
-        match task.marker(p).filter(|m| batch.skip_existing && m.exists()) {
+        match task.marker(p).filter(|m| (batch.skip_existing || !task.force()) && m.exists()) {
             Some(m) => {
                 let name = crate::cli::report::shown_path(&p.input);
-                collector.push(i, name.clone(), Outcome::skipped(&name, format!("{} exists", crate::cli::report::shown_path(&m))))
+                let outcome = if batch.skip_existing {
+                    Outcome::skipped(&name, format!("{} exists", crate::cli::report::shown_path(&m)))
+                } else {
+                    Outcome::failed(&name, &Cause::Exists { path: m, resumable: true })
+                };
+                collector.push(i, name.clone(), outcome)
             }
             None => todo.push(i),
         }
