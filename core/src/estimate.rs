@@ -65,8 +65,8 @@ pub struct EstimateReport {
     /// Alg. 5 run from the top of the range as well, when the first call's v_i is as high there
     /// as at its best slice ([`TopStart`]).
     pub top_start: Option<TopStart>,
-    /// The estimate from the best start was refused for its shape and Alg. 5's run from the top
-    /// of the range was kept ([`RefusedStart`]).
+    /// The model from the best slice was refused for its shape and Alg. 5's run from another
+    /// start (the top of the range) was kept ([`RefusedStart`]).
     pub refused_start: Option<RefusedStart>,
     /// The centre held at Alg. 5's start because the optimised one was not significantly
     /// elsewhere ([`CentreFallback`]); `None` when the optimised centre was kept.
@@ -123,8 +123,8 @@ pub struct TopStart {
 /// run from the top of the range (as [`TopStart`] does; or, where that run was the second
 /// start's choice and was refused, the best slice's run), and its model was kept: the gate
 /// accepts it, and it straightens its own lines better than the refused model did its (a lower
-/// E per point). Otherwise the first refusal stands. Measured on the real cameras (`docs/accuracy.md`,
-/// stop 34): of the two views under 180° that the gate refused for their shape, it corrects
+/// E per point). Otherwise the first refusal stands. Measured on the real cameras
+/// (`docs/accuracy.md`, stop 34): of the two views under 180° that the gate refused for their shape, it corrects
 /// `bumblebee2_left/left07` (3.23 px ungated to 1.73 px); on `fisheye640`'s other one the second
 /// run is accepted by the gate but straightens its lines worse (E per point 0.283 against
 /// 0.246) and is 11 px wrong, so that refusal stands.
@@ -148,7 +148,6 @@ struct Finished {
     uncertainty: Option<Uncertainty>,
     report: EstimateReport,
 }
-
 
 /// How close to the best slice's v_i the top of the range must be for Alg. 5 to start from it as
 /// well ([`TopStart`]): v_i of neighbouring slices differ by up to 10 % on real views, so within 5 %
