@@ -123,11 +123,12 @@ pub struct TopStart {
 /// run from the top of the range (as [`TopStart`] does; or, where that run was the second
 /// start's choice and was refused, the best slice's run), and its model was kept: the gate
 /// accepts it, and it straightens its own lines better than the refused model did its (a lower
-/// E per point). Otherwise the first refusal stands. Measured on the real cameras
-/// (`docs/accuracy.md`, stop 34): of the two views under 180° that the gate refused for their shape, it corrects
-/// `bumblebee2_left/left07` (3.23 px ungated to 1.73 px); on `fisheye640`'s other one the second
-/// run is accepted by the gate but straightens its lines worse (E per point 0.283 against
-/// 0.246) and is 11 px wrong, so that refusal stands.
+/// E per point). Otherwise the first refusal stands, its reason ending with what the second
+/// start gave (its E per point against the first's, or the test that refused it too). Measured
+/// on the real cameras (`docs/accuracy.md`, stop 34): of the two views under 180° that the gate
+/// refused for their shape, it corrects `bumblebee2_left/left07` (3.23 px ungated to 1.73 px);
+/// on `fisheye640`'s other one the second run is accepted by the gate but straightens its lines
+/// worse (E per point 0.283 against 0.246) and is 11 px wrong, so that refusal stands.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RefusedStart {
     /// The slice the kept run started from: the top of the range (or the best slice, where the
@@ -458,6 +459,8 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         Err(Error::Unreliable { test, figure, .. }) if params.solver.refused_start && !gate::EVIDENCE_TESTS.contains(&test) => Some((test, figure)),
         _ => None,
     };
+    // What the second start gave where it was not kept: the first refusal's test, and words.
+    let mut second_start: Option<(&'static str, String)> = None;
     if let Some((test, figure)) = refused_for_its_shape {
         let other = match not_taken {
             Some(run) => Some(run),
@@ -471,15 +474,26 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         if let Some((run, mut other_report, p)) = other {
             other_report.refused_start = Some(RefusedStart { p, test: test.to_string(), figure });
             if let Ok(second) = finish(run, other_report) {
-                if verdict(&second, &default_gate).is_ok() && second.error < done.error {
-                    done = second;
+                match verdict(&second, &default_gate) {
+                    Ok(()) if second.error < done.error => done = second,
+                    Ok(()) => {
+                        second_start = Some((test, format!("refined again from p = {p:.1}, the model straightens its own lines less (E per point {:.3} against {:.3} px²)", second.error, done.error)))
+                    }
+                    Err(Error::Unreliable { test: second_test, .. }) => second_start = Some((test, format!("refined again from p = {p:.1}, the model is refused too ({second_test})"))),
+                    Err(_) => {}
                 }
             }
         }
     }
     drop(votes);
     timings.optimisation = t.elapsed();
-    verdict(&done, params)?;
+    // A refusal that the second start did not lift says what that start gave.
+    match (verdict(&done, params), second_start) {
+        (Err(Error::Unreliable { test, figure, reason, model, uncertainty }), Some((first_test, gave))) if test == first_test => {
+            return Err(Error::Unreliable { test, figure, reason: format!("{reason}; {gave}"), model, uncertainty });
+        }
+        (v, _) => v?,
+    }
     let Finished { model, lines, error, uncertainty, mut report } = done;
     report.timings = timings;
     Ok(JointEstimate { model, width, height, lines, error, uncertainty, report })

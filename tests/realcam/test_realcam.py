@@ -270,12 +270,15 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
     board 90 % short of the truth's, 16 px over the boards, accepted before. A lens that barrels
     strongly is barrel from its centre: refused, with the test in the reason, exit 1, no image.
     Alg. 5 from the top of the range gives a model the gate accepts but that straightens its lines
-    worse (E per point 0.283 against 0.246 px²) and is 11 px wrong, so the refusal stands. The
-    camera's right views (barrel everywhere) are kept (test_view, the subset)."""
+    worse (E per point 0.283 against 0.246 px²) and is 11 px wrong, so the refusal stands, and its
+    reason says so. The camera's right views (barrel everywhere) are kept (test_view, the
+    subset)."""
     view = "04E6768321D0_07-27-2015_10-39-34.jpg"
     entries = json.loads(score.TRUTH_JSON.read_text())["cameras"]
     src = ROOT / entries["fisheye640"]["folder"] / view
     refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre")
+    reason = estimate("fisheye640", view)["reason"]
+    assert "; refined again from p = 3.0, the model straightens its own lines less (E per point" in reason, reason
     ungated = estimate("fisheye640", view, "--max-uncertainty", "inf")
     s = score.score_model(cams["fisheye640"], ungated, [view])
     assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
