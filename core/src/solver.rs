@@ -172,8 +172,7 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
         }
         for (a, &i) in active.iter().enumerate() {
             for &j in active.iter().skip(a + 1) {
-                let mut v = d;
-                v[i] += step[i];
+                let mut v = shifted(i, 1.0);
                 v[j] += step[j];
                 probes.push(v);
             }
