@@ -28,6 +28,9 @@ pub const MIN_SURROUND_SHARE: f64 = 0.01;
 pub const FRAME_LINE_SHARE: f64 = 0.9;
 /// Most rows or columns of a thin frame, per side.
 pub const MAX_FRAME_DEPTH: usize = 4;
+/// Largest share of the line inside a thin frame within the surround's tolerance: the picture
+/// begins there.
+pub const FRAME_END_SHARE: f64 = 0.5;
 
 /// Where the picture is inside the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -54,6 +57,10 @@ pub enum ImageArea {
         x1: f64,
         /// Bottom row.
         y1: f64,
+        /// Which sides (left, top, right, bottom) are a rim: the inner edge of a band or frame,
+        /// no line of the scene. A side without one is the image's own edge (a frame on some
+        /// sides only, as a rectified stereo camera's), where the edge points are kept.
+        rim: [bool; 4],
     },
 }
 
@@ -71,7 +78,10 @@ impl ImageArea {
         match *self {
             ImageArea::Whole => false,
             ImageArea::Circle { cx, cy, radius } => (x - cx).hypot(y - cy) >= radius - margin,
-            ImageArea::Rectangle { x0, y0, x1, y1 } => x <= x0 + margin || x >= x1 - margin || y <= y0 + margin || y >= y1 - margin,
+            ImageArea::Rectangle { x0, y0, x1, y1, rim: [left, top, right, bottom] } => {
+                let outside = x < x0 || x > x1 || y < y0 || y > y1;
+                outside || (left && x <= x0 + margin) || (right && x >= x1 - margin) || (top && y <= y0 + margin) || (bottom && y >= y1 - margin)
+            }
         }
     }
 }
@@ -136,32 +146,46 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
     }
 }
 
-/// A thin frame around the picture, when the surround's flood fill found no area: on each of
-/// the four sides the outermost rows or columns (at least one, at most [`MAX_FRAME_DEPTH`])
-/// whose pixels are nearly all ([`FRAME_LINE_SHARE`]) within [`SURROUND_TOLERANCE`] of the
-/// border's median. OpenCV's calibration views (`opencv_left/`) have one black pixel on every
-/// side, JPEG noise of up to 22 grey levels in it, and darker rows inside it at the top that
-/// let the fill leak into the scene: the fill finds no clean boundary there, but the frame's
-/// inner edge is a straight line the lens did not bend, at the border where the distortion is
-/// largest; kept, it pulls the model towards none (`left01.jpg`: p1 0.008 for a true 0.09). A
-/// scene whose border is uniform deeper than that (a sky, a backdrop) is no thin frame.
+/// A thin frame around the picture, when the surround's flood fill found no area: on each side
+/// the outermost rows or columns (at least one, at most [`MAX_FRAME_DEPTH`]) whose pixels are
+/// nearly all ([`FRAME_LINE_SHARE`]) within [`SURROUND_TOLERANCE`] of the border's median, the
+/// line inside them mostly not ([`FRAME_END_SHARE`]): the frame ends where the picture begins.
+/// OpenCV's calibration views (`opencv_left/`) have one black pixel on every side, JPEG noise of
+/// up to 22 grey levels in it, and darker rows inside it at the top that let the fill leak into
+/// the scene: the fill finds no clean boundary there, but the frame's inner edge is a straight
+/// line the lens did not bend, at the border where the distortion is largest; kept, it pulls the
+/// model towards none (`left01.jpg`: p1 0.008 for a true 0.09). A rectified stereo camera's
+/// views have the frame on three sides only (`bumblebee2_left/`: two black rows at the top and
+/// two columns at the left and right; kept, they pulled `left02.jpg` to a strength of 0.011
+/// for a true 0.12); the sides without one are the image's own edges. A scene whose border is
+/// uniform deeper than that (a sky, a backdrop), or whose dark border fades into the picture
+/// (the black corners of a circular fisheye whose circle was not found), is no thin frame.
 fn thin_frame(grey: &GreyImage, median: f32) -> ImageArea {
     let (w, h) = (grey.width as usize, grey.height as usize);
     let at = |x: usize, y: usize| grey.data[y * w + x];
-    let constant = |values: &mut dyn Iterator<Item = f32>, n: usize| values.filter(|v| (v - median).abs() <= SURROUND_TOLERANCE).count() as f64 >= FRAME_LINE_SHARE * n as f64;
+    // The share of a line's pixels within the tolerance of the median.
+    let share = |values: &mut dyn Iterator<Item = f32>, n: usize| values.filter(|v| (v - median).abs() <= SURROUND_TOLERANCE).count() as f64 / n as f64;
     let max_depth = MAX_FRAME_DEPTH.min(w / 4).min(h / 4);
-    // How many lines from the side inwards are frame: `None` when none is, or more than the most.
-    let depth = |line: &dyn Fn(usize) -> bool| -> Option<usize> {
-        let d = (0..=max_depth).take_while(|&k| line(k)).count();
-        (1..=max_depth).contains(&d).then_some(d)
+    // How many lines from the side inwards are frame: `None` when none is, more than the most
+    // are, or the line after them is still mostly the frame's colour.
+    let depth = |line: &dyn Fn(usize) -> f64| -> Option<usize> {
+        let d = (0..=max_depth).take_while(|&k| line(k) >= FRAME_LINE_SHARE).count();
+        ((1..=max_depth).contains(&d) && line(d) <= FRAME_END_SHARE).then_some(d)
     };
-    let top = depth(&|k| constant(&mut (0..w).map(|x| at(x, k)), w));
-    let bottom = depth(&|k| constant(&mut (0..w).map(|x| at(x, h - 1 - k)), w));
-    let left = depth(&|k| constant(&mut (0..h).map(|y| at(k, y)), h));
-    let right = depth(&|k| constant(&mut (0..h).map(|y| at(w - 1 - k, y)), h));
-    match (top, bottom, left, right) {
-        (Some(t), Some(b), Some(l), Some(r)) => ImageArea::Rectangle { x0: l as f64, y0: t as f64, x1: (w - 1 - r) as f64, y1: (h - 1 - b) as f64 },
-        _ => ImageArea::Whole,
+    let top = depth(&|k| share(&mut (0..w).map(|x| at(x, k)), w));
+    let bottom = depth(&|k| share(&mut (0..w).map(|x| at(x, h - 1 - k)), w));
+    let left = depth(&|k| share(&mut (0..h).map(|y| at(k, y)), h));
+    let right = depth(&|k| share(&mut (0..h).map(|y| at(w - 1 - k, y)), h));
+    if [left, top, right, bottom].iter().all(Option::is_none) {
+        return ImageArea::Whole;
+    }
+    let inset = |d: Option<usize>| d.unwrap_or(0) as f64;
+    ImageArea::Rectangle {
+        x0: inset(left),
+        y0: inset(top),
+        x1: (w - 1) as f64 - inset(right),
+        y1: (h - 1) as f64 - inset(bottom),
+        rim: [left.is_some(), top.is_some(), right.is_some(), bottom.is_some()],
     }
 }
 
@@ -320,7 +344,7 @@ fn fit_rectangle(points: &[(f64, f64)], (x0, y0, x1, y1): (usize, usize, usize, 
         .sum::<f64>()
         / n;
     if ms.sqrt() <= MAX_FIT_RMS_PX {
-        ImageArea::Rectangle { x0: x0 as f64, y0: y0 as f64, x1: x1 as f64, y1: y1 as f64 }
+        ImageArea::Rectangle { x0: x0 as f64, y0: y0 as f64, x1: x1 as f64, y1: y1 as f64, rim: [true; 4] }
     } else {
         ImageArea::Whole
     }
@@ -361,6 +385,39 @@ mod tests {
             }
         }
         n
+    }
+
+    /// The black corners of a circular fisheye whose circle the fill did not fit
+    /// (`fisheye_circ_boofcv/17.jpg`): its outermost columns are black for nearly all their
+    /// height, the next ones a little less, and so on into the picture. That is no thin frame,
+    /// whose picture begins at once: taken for one, its rim dropped the corners' edge points, and
+    /// the grid of the gate's figures lost its corners, where that view's model (p1 = 268) ran
+    /// to infinity, and a correction 250 px wrong was accepted. The same columns ending at
+    /// once are a frame on those two sides.
+    #[test]
+    fn dark_corners_that_fade_into_the_picture_are_no_thin_frame() {
+        let (w, h) = (640usize, 720usize);
+        let image = |black_rows: &dyn Fn(usize) -> usize| {
+            let data = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let side = x.min(w - 1 - x);
+                    let rows = black_rows(side);
+                    if y < rows.div_ceil(2) || y >= h - rows / 2 {
+                        0.0
+                    } else {
+                        100.0 + ((x * 7 + y * 13) % 50) as f32
+                    }
+                })
+                .collect();
+            GreyImage { width: w as u32, height: h as u32, data }
+        };
+        // Column k from a side is black over 100 %, 97 %, 93 %, ... of its height.
+        let fading = image(&|side| h.saturating_sub(h * side * 35 / 1000));
+        assert_eq!(thin_frame(&fading, 0.0), ImageArea::Whole);
+        // Two black columns at each side, then the picture.
+        let framed = image(&|side| if side < 2 { h } else { 0 });
+        assert_eq!(thin_frame(&framed, 0.0), ImageArea::Rectangle { x0: 2.0, y0: 0.0, x1: 637.0, y1: 719.0, rim: [true, false, true, false] });
     }
 
     #[test]

@@ -291,7 +291,7 @@ pub fn uncertainty(model: &DistortionModel, lines: &[LinePoints], width: u32, he
 fn edge_point(area: &ImageArea, w: f64, h: f64, centre: DVec2) -> DVec2 {
     let candidates: Vec<DVec2> = match *area {
         ImageArea::Whole => vec![DVec2::ZERO, DVec2::new(w, 0.0), DVec2::new(0.0, h), DVec2::new(w, h)],
-        ImageArea::Rectangle { x0, y0, x1, y1 } => vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x0, y1), DVec2::new(x1, y1)],
+        ImageArea::Rectangle { x0, y0, x1, y1, .. } => vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x0, y1), DVec2::new(x1, y1)],
         ImageArea::Circle { cx, cy, radius } => (0..256)
             .map(|k| {
                 let t = std::f64::consts::TAU * f64::from(k) / 256.0;
@@ -320,12 +320,18 @@ fn aligned_rms(a: &[DVec2], b: &[DVec2]) -> Option<f64> {
     Some((b.iter().zip(a).map(|(&y, &x)| (y - (x * s + t)).length_squared()).sum::<f64>() / a.len() as f64).sqrt())
 }
 
-/// The FIELD_GRID × FIELD_GRID points spread over [0, w] × [0, h] (corners included) that lie
-/// inside the image area, where the field's figures are taken; `None` if fewer than four.
+/// The FIELD_GRID × FIELD_GRID points where the field's figures are taken: spread over the
+/// picture, corners included ([0, w] × [0, h], or a rectangular area's own bounds), those of a
+/// circular area inside its circle; `None` if fewer than four.
 fn picture_grid(w: f64, h: f64, area: &ImageArea) -> Option<Vec<DVec2>> {
+    let (x0, y0, x1, y1) = match *area {
+        ImageArea::Rectangle { x0, y0, x1, y1, .. } => (x0, y0, x1, y1),
+        _ => (0.0, 0.0, w, h),
+    };
+    let step = |a: f64, b: f64, i: usize| a + (b - a) * i as f64 / (FIELD_GRID - 1) as f64;
     let grid: Vec<DVec2> = (0..FIELD_GRID)
-        .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(w * i as f64 / (FIELD_GRID - 1) as f64, h * j as f64 / (FIELD_GRID - 1) as f64)))
-        .filter(|p| !area.near_rim(p.x, p.y, 0.0))
+        .flat_map(|j| (0..FIELD_GRID).map(move |i| DVec2::new(step(x0, x1, i), step(y0, y1, j))))
+        .filter(|p| matches!(area, ImageArea::Rectangle { .. }) || !area.near_rim(p.x, p.y, 0.0))
         .collect();
     (grid.len() >= 4).then_some(grid)
 }
@@ -356,6 +362,25 @@ mod tests {
 
     fn division(k1: f64, cx: f64, cy: f64) -> DistortionModel {
         DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None }
+    }
+
+    #[test]
+    fn the_grid_of_a_framed_picture_reaches_its_corners() {
+        // The picture inside a one-pixel frame: the whole grid, corners included, over the
+        // rectangle (before, the grid over the frame lost its outer ring to the frame, and with
+        // it the corners, where a correction is largest and least certain).
+        let framed = ImageArea::Rectangle { x0: 1.0, y0: 1.0, x1: 638.0, y1: 478.0, rim: [true; 4] };
+        let grid = picture_grid(639.0, 479.0, &framed).unwrap_or_default();
+        assert_eq!(grid.len(), FIELD_GRID * FIELD_GRID);
+        for corner in [DVec2::new(1.0, 1.0), DVec2::new(638.0, 1.0), DVec2::new(1.0, 478.0), DVec2::new(638.0, 478.0)] {
+            assert!(grid.contains(&corner), "{corner}");
+        }
+        assert!(grid.iter().all(|p| (1.0..=638.0).contains(&p.x) && (1.0..=478.0).contains(&p.y)));
+        // The whole image, and a circle: the points inside it only.
+        assert_eq!(picture_grid(639.0, 479.0, &ImageArea::Whole).map(|g| g.len()), Some(FIELD_GRID * FIELD_GRID));
+        let circle = ImageArea::Circle { cx: 319.5, cy: 239.5, radius: 200.0 };
+        let inside = picture_grid(639.0, 479.0, &circle).unwrap_or_default();
+        assert!(!inside.is_empty() && inside.len() < FIELD_GRID * FIELD_GRID && inside.iter().all(|p| p.distance(DVec2::new(319.5, 239.5)) < 200.0));
     }
 
     #[test]

@@ -223,18 +223,32 @@ fn a_thin_frame_with_a_dark_band_is_found_and_is_no_image_circle() {
     // noisy frame pixels joining the picture at the sides. A band darker than the picture but
     // outside the tolerance (9, as left01's rows 1-3): the fill covers the frame alone, too
     // little for an area, and the thin frame gives it.
-    for (band, expected) in [(3.0, ImageArea::Rectangle { x0: 0.0, y0: 4.0, x1: 639.0, y1: 479.0 }), (9.0, ImageArea::Rectangle { x0: 1.0, y0: 1.0, x1: 638.0, y1: 478.0 })] {
+    for (band, expected) in [
+        (3.0, ImageArea::Rectangle { x0: 0.0, y0: 4.0, x1: 639.0, y1: 479.0, rim: [true; 4] }),
+        (9.0, ImageArea::Rectangle { x0: 1.0, y0: 1.0, x1: 638.0, y1: 478.0, rim: [true; 4] }),
+    ] {
         let found = framed_with([true; 4], band);
         assert_eq!(found, expected, "band {band}");
         assert!(!found.near_rim(320.0, 240.0, 8.0) && !found.near_rim(320.0, 20.0, 8.0), "the picture is kept: {found:?}");
         assert!(found.near_rim(1.0, 240.0, 8.0) && found.near_rim(638.0, 240.0, 8.0) && found.near_rim(320.0, 478.0, 8.0), "the frame's edges are its rim: {found:?}");
     }
+    // A frame on three sides (a rectified stereo camera's, `bumblebee2_left/`): the side without
+    // one is the image's own edge, whose edge points stay; the others are a rim.
     let framed = |sides: [bool; 4]| framed_with(sides, 9.0);
     for open in 0..4 {
         let mut sides = [true; 4];
         sides[open] = false;
-        assert_eq!(framed(sides), ImageArea::Whole, "no frame on side {open}");
+        let found = framed(sides);
+        let inset = |side: usize| if side == open { 0.0 } else { 1.0 };
+        let expected = ImageArea::Rectangle { x0: inset(0), y0: inset(1), x1: 639.0 - inset(2), y1: 479.0 - inset(3), rim: sides };
+        assert_eq!(found, expected, "no frame on side {open}");
+        // A point 3 px inside each side: dropped at a framed side, kept at the open one.
+        for (side, (x, y)) in [(4.0, 240.0), (320.0, 4.0), (635.0, 240.0), (320.0, 475.0)].into_iter().enumerate() {
+            assert_eq!(found.near_rim(x, y, 8.0), side != open, "side {side}, open {open}: {found:?}");
+        }
     }
+    // No frame at all, and the picture's own pattern at the border: none.
+    assert_eq!(framed([false; 4]), ImageArea::Whole);
     assert_eq!(frame::find_image_area(&fisheye_frame(640, 480, 320.0, 240.0, 1e9)), ImageArea::Whole);
 }
 
