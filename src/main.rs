@@ -233,6 +233,11 @@ struct EstimationArgs {
     /// Weight of a Hough vote: the authors' (distance and angle) or the paper's Alg. 12 (distance).
     #[arg(long, value_enum, default_value_t = HoughParams::default().vote_weight)]
     vote_weight: VoteWeight,
+    /// Drop the edge points within PX pixels of the rim of a constant surround (a circular
+    /// fisheye's black border, a letterbox, a thin frame on any side: the JSON's `frame`); 0
+    /// keeps them, as the paper.
+    #[arg(long, value_name = "PX", default_value_t = straighten::params::CleanParams::default().rim_margin_px, allow_negative_numbers = true)]
+    rim_margin: f64,
     /// Refuse an estimate whose centre or edge uncertainty (one sigma, pixels) exceeds PX
     /// (default: refuse a correction whose uncertainty over the picture is over three quarters of
     /// the correction and over 1.5 % of the diagonal, a lens whose lines straighten only far beyond the
@@ -372,6 +377,7 @@ impl EstimationArgs {
         p.hough.max_distance_px = self.max_distance;
         p.hough.max_angle_deg = self.max_angle;
         p.hough.vote_weight = self.vote_weight;
+        p.clean.rim_margin_px = self.rim_margin;
         if self.no_centre_opt {
             p.solver.centre = straighten::CentreStrategy::Fixed;
         }

@@ -71,6 +71,11 @@ pub struct EstimateReport {
     /// The centre held at Alg. 5's start because the optimised one was not significantly
     /// elsewhere ([`CentreFallback`]); `None` when the optimised centre was kept.
     pub centre_fallback: Option<CentreFallback>,
+    /// The thin frame or band around the picture whose rim's edge points were dropped
+    /// ([`crate::frame`]), when every image has the same one; `None` otherwise (none found, a
+    /// circular fisheye's circle, which the model states, or frames that differ between the
+    /// images of a joint estimate).
+    pub frame: Option<crate::frame::FrameReport>,
     /// Each round of Alg. 5 in detail.
     pub round_details: Vec<RoundDetail>,
     /// Newton iterations over all minimisations.
@@ -319,6 +324,9 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
         EstimateReport { canny_points: sets.iter().map(|e| e.canny_count).sum(), edge_points: sets.iter().map(|e| e.points.len()).sum(), ..Default::default() };
     if report.edge_points == 0 {
         return Err(Error::failed("no edges found"));
+    }
+    if sets.iter().all(|e| e.area == first_set.area) {
+        report.frame = crate::frame::FrameReport::new(&first_set.area, sets.iter().map(|e| e.rim_points).sum());
     }
 
     // Stage 2: the improved Hough transform over every distortion slice.

@@ -10,6 +10,8 @@
 //! anything else (a uniform sky or wall touching the border) is left alone, so that scenes
 //! without a surround are unaffected.
 
+use serde::{Deserialize, Serialize};
+
 use crate::edges::{EdgePoint, GreyImage};
 use crate::model::ImageCircle;
 use crate::solver::solve;
@@ -83,6 +85,36 @@ impl ImageArea {
                 outside || (left && x <= x0 + margin) || (right && x >= x1 - margin) || (top && y <= y0 + margin) || (bottom && y >= y1 - margin)
             }
         }
+    }
+}
+
+/// A frame or band found around the picture (a rectangular [`ImageArea`]), as the JSON states it
+/// (`frame`): the picture's bounds (pixel centres, inclusive), the sides whose rim was dropped,
+/// and how many edge points were dropped on it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameReport {
+    /// Left column of the picture.
+    pub x0: f64,
+    /// Top row.
+    pub y0: f64,
+    /// Right column.
+    pub x1: f64,
+    /// Bottom row.
+    pub y1: f64,
+    /// The sides with a frame or band: `left`, `top`, `right`, `bottom` (the others are the
+    /// image's own edges).
+    pub sides: Vec<String>,
+    /// Edge points dropped on the frame's rim.
+    pub dropped_points: usize,
+}
+
+impl FrameReport {
+    /// The report of `area` with `dropped` points dropped on its rim; `None` unless the area is a
+    /// rectangle.
+    pub fn new(area: &ImageArea, dropped: usize) -> Option<Self> {
+        let ImageArea::Rectangle { x0, y0, x1, y1, rim } = *area else { return None };
+        let sides = ["left", "top", "right", "bottom"].iter().zip(rim).filter(|(_, r)| *r).map(|(s, _)| s.to_string()).collect();
+        Some(FrameReport { x0, y0, x1, y1, sides, dropped_points: dropped })
     }
 }
 

@@ -383,6 +383,9 @@ impl EstimateParams {
         if c.min_point_distance_px > 50 {
             return Err(Error::param("min-distance-point", c.min_point_distance_px, "must be at most 50"));
         }
+        if !(c.rim_margin_px.is_finite() && (0.0..=1000.0).contains(&c.rim_margin_px)) {
+            return Err(Error::param("rim-margin", c.rim_margin_px, "must be a number of pixels from 0 to 1000"));
+        }
 
         let h = &self.hough;
         check_finite("p-min", h.p_min)?;

@@ -83,6 +83,10 @@ pub struct EstimateSummary {
     /// was kept.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub centre_fallback: Option<CentreFallback>,
+    /// The thin frame or band found around the picture, whose rim's edge points were dropped
+    /// ([`crate::frame::FrameReport`]); absent when none was.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub frame: Option<crate::frame::FrameReport>,
     /// Rounds of the iterative optimisation.
     pub rounds: u32,
     /// Files written for this image, if any.
@@ -106,6 +110,7 @@ impl EstimateSummary {
             start_p: e.report.start_p(),
             refused_start: e.report.refused_start.clone(),
             centre_fallback: e.report.centre_fallback,
+            frame: e.report.frame.clone(),
             rounds: e.report.rounds,
             outputs: Vec::new(),
         }

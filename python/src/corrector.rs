@@ -242,6 +242,14 @@ impl Estimate {
         let d = self.dict(py, None)?;
         Ok(d.get_item("centre_fallback").ok().filter(|v| !v.is_none()))
     }
+    /// The thin frame or band found around the picture, whose rim's edge points were dropped:
+    /// the JSON's `frame` (the picture's `x0`, `y0`, `x1`, `y1`, its framed `sides` and the
+    /// `dropped_points`), else None.
+    #[getter]
+    fn frame<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let d = self.dict(py, None)?;
+        Ok(d.get_item("frame").ok().filter(|v| !v.is_none()))
+    }
     /// Rounds of the iterative optimisation.
     #[getter]
     fn rounds(&self) -> u32 {

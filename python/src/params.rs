@@ -13,7 +13,7 @@ use crate::model::parse_kind;
 
 /// The estimation options of `straighten estimate` / `correct`, as keyword arguments.
 pub const ESTIMATE_OPTIONS: &[&str] =
-    &["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "no_centre_opt", "no_center_opt", "vote_weight", "max_uncertainty"];
+    &["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "no_centre_opt", "no_center_opt", "vote_weight", "max_uncertainty", "rim_margin"];
 
 /// The library's value of an option from its name (the library's `FromStr`: one spelling for
 /// the CLI, the package and the JSON), with the package's message naming every value.
@@ -51,6 +51,7 @@ pub fn estimate_params(model: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyRes
                 }
             }
             "max_uncertainty" => p.max_uncertainty_px = Some(number(&name, &v)?),
+            "rim_margin" => p.clean.rim_margin_px = number(&name, &v)?,
             "vote_weight" => {
                 let s: String = v.extract().map_err(|_| errors::param(format!("invalid parameter vote_weight = {v}: must be a string")))?;
                 p.hough.vote_weight = choice("vote_weight", &s.replace('_', "-"), VoteWeight::ALL)?;

@@ -52,7 +52,7 @@ def array(r):
 
 
 def params(r):
-    keys = ["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "max_uncertainty", "vote_weight", "no_centre_opt", "bogus"]
+    keys = ["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "max_uncertainty", "vote_weight", "no_centre_opt", "rim_margin", "bogus"]
     out = {}
     for k in r.sample(keys, r.randrange(0, 4)):
         out[k] = r.choice([number(r), "distance", "x", True, None, [1, 2]])

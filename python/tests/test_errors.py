@@ -80,7 +80,7 @@ def test_an_image_without_lines(corrector):
         corrector.estimate(np.full((64, 64, 3), 128, np.uint8))
 
 
-@pytest.mark.parametrize("name", ["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle"])
+@pytest.mark.parametrize("name", ["canny_high", "canny_low", "p_min", "p_max", "max_distance", "max_angle", "rim_margin"])
 def test_nan_parameters(corrector, grey, name):
     with pytest.raises(straighten.InvalidParameter, match="NaN"):
         corrector.estimate(grey, **{name: math.nan})

@@ -42,7 +42,7 @@ def test_the_native_and_kernel_gradients_give_the_same_estimate(corrector):
 
 
 def test_the_cli_options_map_onto_the_same_parameters(corrector):
-    options = dict(canny_high=0.85, canny_low=0.6, p_min=0.1, p_max=2.0, max_distance=2.5, max_angle=8.0, no_center_opt=True, vote_weight="distance")
+    options = dict(canny_high=0.85, canny_low=0.6, p_min=0.1, p_max=2.0, max_distance=2.5, max_angle=8.0, no_center_opt=True, vote_weight="distance", rim_margin=4.0)
     flags = ["--model", "polynomial"]
     for k, v in options.items():
         flag = "--" + k.replace("_", "-")
@@ -183,6 +183,7 @@ def test_the_cpu_backend_has_no_device_and_the_cpu_stages_results():
     assert a.start_p is None and "start_p" not in a.to_dict()
     assert a.centre_fallback is None and "centre_fallback" not in a.to_dict()
     assert a.refused_start is None and "refused_start" not in a.to_dict()
+    assert a.frame is None and "frame" not in a.to_dict()
     with pytest.raises(straighten.NoAdapter, match="needs a device"):
         straighten.Corrector(backend="cpu", voter="gpu")
 
@@ -202,14 +203,27 @@ def test_a_centre_held_at_the_image_centre_is_reported_as_the_cli_does():
 
 
 
-def test_a_model_refused_for_its_shape_is_refined_from_the_top_as_the_cli_does():
-    """bumblebee2_left/left07 (a real view of the accuracy benchmark): the model from the best
-    slice (p = 0.3) is a pincushion inside a strong barrel, which the gate refuses; Alg. 5 from the
-    top of the range gives the model kept, and `refused_start` and `start_p` say so, as the CLI's
-    JSON does."""
-    view = ROOT / "tests" / "realcam" / "data" / "bumblebee2_left" / "left07.jpg"
+def test_a_frame_on_three_sides_is_reported_as_the_cli_does():
+    """A rectified stereo camera's view, a two-pixel black frame at its top, left and right: the
+    frame is found on those sides (its rim's edge points dropped), and `frame` says so, as the
+    CLI's JSON does."""
+    view = ROOT / "tests" / "realcam" / "data" / "bumblebee2_left" / "left02.jpg"
     e = straighten.Corrector(backend="cpu").estimate(view)
+    f = e.frame
+    assert f is not None and f["sides"] == ["left", "top", "right"], f
+    assert (f["x0"], f["y0"], f["x1"], f["y1"]) == (2.0, 2.0, 637.0, 479.0) and f["dropped_points"] > 0
+    cli = json.loads(run_cli("estimate", "--json", "-q", view).stdout.splitlines()[0])
+    assert cli["frame"] == f and cli["model"] == e.to_dict()["model"]
+
+
+def test_a_model_refused_for_its_shape_is_refined_from_the_top_as_the_cli_does():
+    """bumblebee2_left/left07 (a real view of the accuracy benchmark), the edges of its
+    three-sided frame kept (`rim_margin=0`): the model from the best slice (p = 0.3) is a
+    pincushion inside a strong barrel, which the gate refuses; Alg. 5 from the top of the range
+    gives the model kept, and `refused_start` and `start_p` say so, as the CLI's JSON does."""
+    view = ROOT / "tests" / "realcam" / "data" / "bumblebee2_left" / "left07.jpg"
+    e = straighten.Corrector(backend="cpu").estimate(view, rim_margin=0)
     rs = e.refused_start
     assert rs is not None and rs["test"] == "pincushion inside a barrel" and rs["p"] == e.start_p == 3.0
-    cli = json.loads(run_cli("estimate", "--json", "-q", view).stdout.splitlines()[0])
+    cli = json.loads(run_cli("estimate", "--json", "-q", "--rim-margin", "0", view).stdout.splitlines()[0])
     assert cli["refused_start"] == rs and cli["model"] == e.to_dict()["model"]

@@ -213,6 +213,8 @@ def test_a_frame_on_three_sides_is_not_a_line_of_the_scene(cams, camera, view):
     truth's strength, by the default gate."""
     obj = estimate(camera, view)
     assert not obj.get("failed"), obj.get("reason")
+    sides = {"bumblebee2_left": ["left", "top", "right"], "bumblebee2_right": ["left", "right", "bottom"]}[camera]
+    assert obj["frame"]["sides"] == sides and obj["frame"]["dropped_points"] > 0, obj.get("frame")
     s = score.score_model(cams[camera], obj, [view])
     assert s["board_rms"] < 1.0, s
     assert 0.9 < s["strength_est"] / s["strength_truth"] < 1.1, s
@@ -305,32 +307,34 @@ def test_a_pincushion_inside_a_strong_barrel_is_refused(cams, tmp_path):
 
 def test_the_strong_barrel_rule_holds_on_a_camera_it_was_not_made_on(cams, tmp_path):
     """bumblebee2_left/left07.jpg (a Bumblebee2 stereo camera's left lens, k1 -0.36: a strong
-    barrel; its set was added after the rule was made on fisheye640 and the circular fisheye):
-    ungated, Alg. 5 from the best slice ends at k1 > 0 > k2, pincushion near a centre 143 px off
-    the truth's, the strength at the board 75 % short (0.031 against 0.122), 3.2 px over the
-    boards where the camera's ten other views give a median of 0.52 px. The gate refuses that
-    model by the same test (exit 1, the reason in the JSON, no image), as it does with
-    --no-refused-start; by default Alg. 5 then runs from the top of the range, and that model is
-    kept (next test)."""
+    barrel; its set was added after the rule was made on fisheye640 and the circular fisheye),
+    with the edges of its three-sided frame kept as lines (`--rim-margin 0`, as before the frame
+    was found on three sides; by default the frame's rim is dropped and the best slice's model
+    is accepted at once, 1.2 px): ungated, Alg. 5 from the best slice ends at k1 > 0 > k2,
+    pincushion near a centre 143 px off the truth's, the strength at the board 75 % short (0.031
+    against 0.122), 3.2 px over the boards. The gate refuses that model by the same test (exit 1,
+    the reason in the JSON, no image), as it does with --no-refused-start; by default Alg. 5 then
+    runs from the top of the range, and that model is kept (next test)."""
     src = ROOT / "tests/realcam/data/bumblebee2_left/left07.jpg"
-    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre", "--no-refused-start")
-    ungated = estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf", "--no-refused-start")
+    refused_by_correct(src, tmp_path, "unreliable estimate: the correction is pincushion near the centre", "--no-refused-start", "--rim-margin", "0")
+    ungated = estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf", "--no-refused-start", "--rim-margin", "0")
     s = score.score_model(cams["bumblebee2_left"], ungated, ["left07.jpg"])
     assert ungated["model"]["k1"] > 0 > ungated["model"]["k2"], ungated
     assert s["strength_est"] < 0.5 * s["strength_truth"] and s["board_rms"] > 2.0, s
 
 
 def test_a_model_refused_for_its_shape_is_refined_again_from_the_top(cams, tmp_path):
-    """bumblebee2_left/left07.jpg (above): the model from the best slice (p = 0.3) is refused for
-    its shape, a pincushion inside a strong barrel, which is where Alg. 5 went from there, not what
-    the lines say. Alg. 5 from the top of the range (p = 3) gives a barrel that the gate accepts
-    and that straightens its lines far better (E per point 0.057 against 0.277 px²): kept, the
-    JSON says so (start_p, refused_start with the first model's test), the strength within 10 %
-    of the truth, 1.7 px over the boards, the true error within 3 sigma_board; `correct` writes
-    the image. The gate off gives the same model: the default gate's tests of shape choose the
-    start whatever gate is asked for."""
-    obj = estimate("bumblebee2_left", "left07.jpg")
-    assert estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf")["model"] == obj["model"]
+    """bumblebee2_left/left07.jpg, its frame's edges kept (above): the model from the best slice
+    (p = 0.3) is refused for its shape, a pincushion inside a strong barrel, which is where Alg. 5
+    went from there, not what the lines say. Alg. 5 from the top of the range (p = 3) gives a
+    barrel that the gate accepts and that straightens its lines far better (E per point 0.057
+    against 0.277 px²): kept, the JSON says so (start_p, refused_start with the first model's
+    test), the strength within 10 % of the truth, 1.7 px over the boards, the true error within 3
+    sigma_board; `correct` writes the image. The gate off gives the same model: the default
+    gate's tests of shape choose the start whatever gate is asked for. By default (the frame's
+    rim dropped) the best slice's model is accepted at once, under 1.5 px."""
+    obj = estimate("bumblebee2_left", "left07.jpg", "--rim-margin", "0")
+    assert estimate("bumblebee2_left", "left07.jpg", "--max-uncertainty", "inf", "--rim-margin", "0")["model"] == obj["model"]
     assert not obj.get("failed"), obj.get("reason")
     assert obj["hough_p"] < 1.0 and obj["start_p"] == 3.0, obj
     assert obj["refused_start"]["test"] == "pincushion inside a barrel", obj
@@ -338,8 +342,12 @@ def test_a_model_refused_for_its_shape_is_refined_again_from_the_top(cams, tmp_p
     assert 0.9 < s["strength_est"] / s["strength_truth"] < 1.1, s
     assert s["board_rms"] < 2.0 and s["within_3sigma_board"], s
     src = ROOT / "tests/realcam/data/bumblebee2_left/left07.jpg"
-    p = subprocess.run([str(BIN), "correct", "-q", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
+    p = subprocess.run([str(BIN), "correct", "-q", "--rim-margin", "0", "-o", str(tmp_path), str(src)], capture_output=True, text=True, check=False)
     assert p.returncode == 0 and (tmp_path / "left07_corrected.jpg").exists(), (p.stderr, list(tmp_path.iterdir()))
+    # By default the frame's rim is dropped, and the model from the best slice is kept at once.
+    default = estimate("bumblebee2_left", "left07.jpg")
+    assert "refused_start" not in default and "start_p" not in default and default["frame"]["sides"] == ["left", "top", "right"], default
+    assert score.score_model(cams["bumblebee2_left"], default, ["left07.jpg"])["board_rms"] < 1.5
 
 
 @pytest.mark.parametrize(

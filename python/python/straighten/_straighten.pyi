@@ -185,6 +185,11 @@ class Estimate:
         the optimised one was not significantly elsewhere: the optimised centre cx, cy, its
         distance in sigma (significance) and the limit; else None."""
     @property
+    def frame(self) -> Optional[Dict[str, Any]]:
+        """The thin frame or band found around the picture, whose rim's edge points were
+        dropped: the picture's x0, y0, x1, y1, the framed sides ("left", "top", "right",
+        "bottom") and dropped_points; else None."""
+    @property
     def rounds(self) -> int:
         """Rounds of the iterative optimisation."""
     @property
@@ -249,6 +254,7 @@ class Corrector:
         no_center_opt: bool = False,
         max_uncertainty: float | None = None,
         vote_weight: Literal["distance-and-angle", "distance"] = "distance-and-angle",
+        rim_margin: float = 8.0,
     ) -> Estimate:
         """Estimate the distortion model of an image; the keywords are the CLI's estimation
         options with their defaults.

@@ -38,6 +38,8 @@ struct JointSummary<'a> {
     refused_start: Option<straighten::estimate::RefusedStart>,
     #[serde(skip_serializing_if = "Option::is_none")]
     centre_fallback: Option<straighten::estimate::CentreFallback>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    frame: Option<straighten::frame::FrameReport>,
     rounds: u32,
     images: Vec<JointImage<'a>>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -169,6 +171,7 @@ impl JointTask<'_> {
             start_p: e.report.start_p(),
             refused_start: e.report.refused_start.clone(),
             centre_fallback: e.report.centre_fallback,
+            frame: e.report.frame.clone(),
             rounds: e.report.rounds,
             images,
             outputs,
