@@ -41,7 +41,7 @@ fn a_batch_killed_at_any_moment_resumes_to_the_uninterrupted_outputs() {
     // The second as the killed runs below are started (no pipes to read).
     let start = Instant::now();
     let status = Command::new(BIN).current_dir(p).args(crate::common::ungated(&args)).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap();
-    let took = start.elapsed().min(first);
+    let mut took = start.elapsed().min(first);
     assert!(status.success(), "{status:?}");
     assert!(bytes_of(&p.join("out")) == reference, "a second uninterrupted run gives the same outputs");
     let mut resume = args.clone();
@@ -58,6 +58,11 @@ fn a_batch_killed_at_any_moment_resumes_to_the_uninterrupted_outputs() {
         let status = child.wait().unwrap();
         if status.code().is_none() {
             interrupted += 1;
+        } else {
+            // The run ended before the kill: the machine is quicker now than when the run was
+            // timed (other tests had loaded it then), so the later moments are drawn from a
+            // shorter run, to fall inside one.
+            took = took.min(at.mul_f64(0.9));
         }
         let r = run(p, &resume);
         assert_eq!(r.code, Some(0), "moment {k} ({at:?}): {}", r.stderr);
