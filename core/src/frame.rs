@@ -174,6 +174,20 @@ pub fn find_image_area(grey: &GreyImage) -> ImageArea {
     }
     match fit_rectangle(&boundary, (bx0, by0, bx1, by1)) {
         ImageArea::Whole => thin_frame(grey, median),
+        ImageArea::Rectangle { x0, y0, x1, y1, .. } => {
+            // A side where the picture reaches the image's edge (a letterbox's left and right)
+            // is that edge, not a rim, unless its outermost line is mostly surround (a frame
+            // whose noisy pixels joined the picture).
+            let surround_share = |line: &mut dyn Iterator<Item = usize>, n: usize| line.filter(|&i| mask[i]).count() as f64 / n as f64;
+            let rim_at = |inset: f64, line: &mut dyn Iterator<Item = usize>, n: usize| inset > 0.0 || surround_share(line, n) > FRAME_END_SHARE;
+            let rim = [
+                rim_at(x0, &mut (0..h).map(|y| y * w), h),
+                rim_at(y0, &mut (0..w), w),
+                rim_at((w - 1) as f64 - x1, &mut (0..h).map(|y| y * w + w - 1), h),
+                rim_at((h - 1) as f64 - y1, &mut (0..w).map(|x| (h - 1) * w + x), w),
+            ];
+            ImageArea::Rectangle { x0, y0, x1, y1, rim }
+        }
         area => area,
     }
 }

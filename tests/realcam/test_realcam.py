@@ -25,7 +25,7 @@ BIN = Path(os.environ.get("STRAIGHTEN_BIN", ROOT / "target" / "release" / "strai
 # 0.49 px with the points at pixel centres, `--no-subpixel-refinement`: the bound of 0.55 px
 # needs the sub-pixel refinement); wide1280 1.63, 1.65, 1.61 px; fisheye640 1.68, 1.59, 1.40 px;
 # bumblebee2_right (a strong barrel, added after the estimator and the gate were made) 0.86, 0.19,
-# 0.13 px (0.24, 0.19, 0.13 px before its three-sided frame was found, stop 35: the camera's mean
+# 0.22 px (0.24, 0.19, 0.13 px before its three-sided frame was found, stop 35: the camera's mean
 # 0.72 -> 0.39 px, right02 among the few worse); trinocular_middle (a narrow lens, 1224x1024,
 # added then too) 0.30, 0.31, 0.32 px, its bound no correction's 0.62 px: the correction must do
 # better than none; gopro_hero4_udacity (an action camera, 1280x960, added in stop 33, the

@@ -174,7 +174,20 @@ fn the_rim_of_a_circular_fisheye_is_found_and_its_edges_dropped() {
             *v = 0.0;
         }
     }
-    assert!(matches!(frame::find_image_area(&boxed), ImageArea::Rectangle { y0, y1, .. } if y0 == 40.0 && y1 == 259.0));
+    let letterbox = frame::find_image_area(&boxed);
+    assert_eq!(letterbox, ImageArea::Rectangle { x0: 0.0, y0: 40.0, x1: 399.0, y1: 259.0, rim: [false, true, false, true] });
+    // The bands' inner edges are its rim; the picture's left and right are the image's own
+    // edges, whose edge points stay.
+    assert!(letterbox.near_rim(200.0, 44.0, 8.0) && letterbox.near_rim(200.0, 255.0, 8.0) && letterbox.near_rim(200.0, 20.0, 8.0));
+    assert!(!letterbox.near_rim(3.0, 150.0, 8.0) && !letterbox.near_rim(396.0, 150.0, 8.0));
+    // Pillarboxing, the same turned: the bands' sides are the rim.
+    let mut pillared = fisheye_frame(400, 300, 200.0, 150.0, 1e9);
+    for (i, v) in pillared.data.iter_mut().enumerate() {
+        if !(50..350).contains(&(i % 400)) {
+            *v = 0.0;
+        }
+    }
+    assert_eq!(frame::find_image_area(&pillared), ImageArea::Rectangle { x0: 50.0, y0: 0.0, x1: 349.0, y1: 299.0, rim: [true, false, true, false] });
     // A uniform region that touches the border but is not a circle or a band (a sky over a
     // roofline) is left alone, and so is a photo without a surround.
     let sky = GreyImage {
