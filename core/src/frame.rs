@@ -215,8 +215,9 @@ fn thin_frame(grey: &GreyImage, median: f32) -> ImageArea {
     // How many lines from the side inwards are frame: `None` when none is, more than the most
     // are, or the line after them is still mostly the frame's colour.
     let depth = |line: &dyn Fn(usize) -> f64| -> Option<usize> {
-        let d = (0..=max_depth).take_while(|&k| line(k) >= FRAME_LINE_SHARE).count();
-        ((1..=max_depth).contains(&d) && line(d) <= FRAME_END_SHARE).then_some(d)
+        // The first line that is not frame, and its share (each line's share taken once).
+        let (d, after) = (0..=max_depth).map(|k| (k, line(k))).find(|&(_, share)| share < FRAME_LINE_SHARE)?;
+        (d >= 1 && after <= FRAME_END_SHARE).then_some(d)
     };
     let top = depth(&|k| share(&mut (0..w).map(|x| at(x, k)), w));
     let bottom = depth(&|k| share(&mut (0..w).map(|x| at(x, h - 1 - k)), w));
