@@ -170,6 +170,11 @@ impl Estimate {
     fn dict<'py>(&self, py: Python<'py>, input: Option<&str>) -> PyResult<Bound<'py, PyAny>> {
         py.import("json")?.call_method1("loads", (self.json(input),))
     }
+
+    /// The JSON's object `key`, or None where the JSON leaves it out.
+    fn json_field<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+        Ok(self.dict(py, None)?.get_item(key).ok().filter(|v| !v.is_none()))
+    }
 }
 
 #[pymethods]
@@ -231,24 +236,21 @@ impl Estimate {
     /// None.
     #[getter]
     fn refused_start<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
-        let d = self.dict(py, None)?;
-        Ok(d.get_item("refused_start").ok().filter(|v| !v.is_none()))
+        self.json_field(py, "refused_start")
     }
     /// Where the model's centre was held at the image centre (or the image circle's) because the
     /// optimised one was not significantly elsewhere: the JSON's `centre_fallback` (the optimised
     /// centre `cx`, `cy`, its distance `significance` in sigma and the `limit`), else None.
     #[getter]
     fn centre_fallback<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
-        let d = self.dict(py, None)?;
-        Ok(d.get_item("centre_fallback").ok().filter(|v| !v.is_none()))
+        self.json_field(py, "centre_fallback")
     }
     /// The thin frame or band found around the picture, whose rim's edge points were dropped:
     /// the JSON's `frame` (the picture's `x0`, `y0`, `x1`, `y1`, its framed `sides` and the
     /// `dropped_points`), else None.
     #[getter]
     fn frame<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
-        let d = self.dict(py, None)?;
-        Ok(d.get_item("frame").ok().filter(|v| !v.is_none()))
+        self.json_field(py, "frame")
     }
     /// Rounds of the iterative optimisation.
     #[getter]
@@ -263,8 +265,7 @@ impl Estimate {
     /// The "uncertainty" object of the CLI's JSON where the library computes one, else None.
     #[getter]
     fn uncertainty<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
-        let d = self.dict(py, None)?;
-        Ok(d.get_item("uncertainty").ok().filter(|v| !v.is_none()))
+        self.json_field(py, "uncertainty")
     }
 
     /// The JSON of `straighten estimate --json` for this image, through the same library code;
