@@ -63,6 +63,22 @@ fn stages(c: &mut Criterion) {
     for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter().unwrap() as &dyn HoughVoter)] {
         g.bench_function(BenchmarkId::new("hough_first_31_slices", name), |b| b.iter(|| hough::hough(&cleaned.points, &first_call, voter).unwrap()));
     }
+    // The line selection of one slice (Alg. 4's n best lines and their butterflies), the
+    // identity slice's points in angle order, as a Hough call hands them over.
+    let grid = hough::HoughGrid::new(&p.hough, f64::from(w - 1).hypot(f64::from(h - 1)));
+    let mut slice: Vec<hough::VotePoint> = cleaned
+        .points
+        .iter()
+        .map(|e| {
+            let t = glam::DVec2::new(f64::from(e.tx), f64::from(e.ty));
+            let t = if t.y < 0.0 { -t } else { t };
+            hough::VotePoint { x: (e.position().x - cx) as f32, y: (e.position().y - cy) as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+        })
+        .collect();
+    slice.sort_by_key(|q| q.angle);
+    let min_score = (p.hough.min_peak_score * f64::from(hough::VOTE_SCALE)) as u32;
+    let peaks = cpu.vote(&grid, std::slice::from_ref(&slice), min_score).unwrap().remove(0);
+    g.bench_function("select_lines", |b| b.iter(|| hough::select_lines(&grid, black_box(&slice), &peaks, &p.hough)));
     let first = hough::hough(&cleaned.points, &first_call, &cpu).unwrap();
     let model = first.slice_model;
     for (name, voter) in [("cpu", &cpu as &dyn HoughVoter), ("gpu", corrector.hough_voter().unwrap() as &dyn HoughVoter)] {
