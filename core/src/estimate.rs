@@ -333,25 +333,40 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     let t = Instant::now();
     let identity = DistortionModel::identity(kind, cx, cy).within(circle);
     let slices = params.hough.slices();
-    let vote = |slices: &[f64]| -> Result<(Vec<hough::HoughVotes>, Vec<f64>)> {
+    // The v_i of every slice summed over the images, and of the `probe` slices voted with them
+    // (`None` where an image has no one-to-one probe slice).
+    let vote = |slices: &[f64], probe: &[f64]| -> Result<(Vec<hough::HoughVotes>, Vec<f64>, Option<Vec<f64>>)> {
         let call = HoughCall { initial: identity, kind, slices, params: &params.hough, width, height };
-        let votes: Vec<hough::HoughVotes> = sets.iter().map(|e| hough::hough_votes(&e.points, &call, voter)).collect::<Result<_>>()?;
+        let mut votes = Vec::with_capacity(sets.len());
         let mut total = vec![0.0; slices.len()];
-        for v in &votes {
+        let mut probe_total = Some(vec![0.0; probe.len()]);
+        for e in sets {
+            let (v, probe_scores) = hough::hough_votes_with_probe(&e.points, &call, probe, voter)?;
             for (t, s) in total.iter_mut().zip(v.scores()) {
                 *t += s;
             }
+            probe_total = probe_total.zip(probe_scores).map(|(mut t, p)| {
+                t.iter_mut().zip(p).for_each(|(t, s)| *t += s);
+                t
+            });
+            votes.push(v);
         }
-        Ok((votes, total))
+        Ok((votes, total, probe_total))
     };
-    let (mut votes, mut total) = vote(&slices)?;
+    // The slices far beyond the range, for the default gate only (it alone tests them), and only
+    // when the range's best is a barrel slice of a range that has a top (tested below): voted
+    // with the range's slices, in the same voter call (as a call of their own they took 15–20 %
+    // of the first call's time on two cores, for 10 % of its slices).
+    let far: Vec<f64> =
+        if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 { BEYOND_RANGE_FACTORS.iter().map(|f| f * params.hough.p_max).collect() } else { Vec::new() };
+    let (mut votes, mut total, far_total) = vote(&slices, &far)?;
     let mut slices = slices;
     // Pincushion search (not in the paper, whose range starts at p = 0): when v_i still rises
     // towards p = 0, the data asks for p < 0, and the slices below 0 are voted too; they win if
     // one of them is more reliable than every slice of the range.
     if params.hough.search_pincushion && params.hough.p_min == 0.0 && params.hough.p_step > 0.0 && total.len() >= 2 && total[0] >= total[1] {
         let below: Vec<f64> = (1..=PINCUSHION_SLICES).rev().map(|k| -(k as f64) * params.hough.p_step).collect();
-        let (neg_votes, neg_total) = vote(&below)?;
+        let (neg_votes, neg_total, _) = vote(&below, &[])?;
         let best_here = total[hough::best_of(&total)];
         let best_below = neg_total[hough::best_of(&neg_total)];
         report.pincushion_searched = true;
@@ -372,13 +387,12 @@ pub fn estimate_joint_from_edges(sets: &[&Edges], params: &EstimateParams, voter
     // Whether the top of the paper's range is another start than the best slice: for the second
     // start on refusal ([`RefusedStart`]).
     let top_is_another_start = top != best && slices.get(top).is_some_and(|&pt| (pt - params.hough.p_max).abs() <= 0.5 * params.hough.p_step);
-    // The slices far beyond the range, for the default gate only (it alone tests them), and only
-    // when the range's best is a barrel slice of a range that has a top. A probe that cannot be
-    // voted (no far slice one-to-one for this image) tests nothing: it never fails the estimate.
+    // The far slices' evidence, where the range's best is a barrel slice. A probe that could not
+    // be voted (no far slice one-to-one for this image) tests nothing: it never fails the
+    // estimate.
     report.first_p = slices.get(best).copied().unwrap_or(0.0);
-    if params.max_uncertainty_px.is_none() && params.hough.p_max > 0.0 && report.first_p >= 0.0 {
-        let far: Vec<f64> = BEYOND_RANGE_FACTORS.iter().map(|f| f * params.hough.p_max).collect();
-        if let Ok((_, far_total)) = vote(&far) {
+    if report.first_p >= 0.0 {
+        if let Some(far_total) = far_total.filter(|t| !t.is_empty()) {
             let i = hough::best_of(&far_total);
             report.beyond_range = Some(BeyondRange { p: far[i], score: far_total[i], range_score: total[best], p_max: params.hough.p_max });
         }

@@ -216,7 +216,19 @@ fn sort_by_angle(points: Vec<VotePoint>, cells: u32) -> Vec<VotePoint> {
 
 /// The voting half of [`hough`].
 pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) -> Result<HoughVotes> {
-    let HoughCall { initial, kind, slices, params, width, height } = *call;
+    hough_votes_with_probe(edges, call, &[], voter).map(|(votes, _)| votes)
+}
+
+/// [`hough_votes`], and the reliability v_i of the slices `probe` voted with the call's own (in
+/// the same voter call, so that they share its points and its threads), which are no candidates
+/// for the call's best slice: for the default gate's slices far beyond the range
+/// ([`crate::estimate::BEYOND_RANGE_FACTORS`]). `None` when no probe slice gives a one-to-one
+/// model for the image (or `probe` is empty), where [`hough_votes`] of the probe alone would fail.
+/// The call's own slices and their results are those of [`hough_votes`].
+pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: &[f64], voter: &dyn HoughVoter) -> Result<(HoughVotes, Option<Vec<f64>>)> {
+    let HoughCall { initial, kind, slices: own, params, width, height } = *call;
+    let slices: Vec<f64> = own.iter().chain(probe).copied().collect();
+    let n = own.len();
     let centre = DVec2::new(initial.cx, initial.cy);
     let r1 = initial.r_max(width, height);
     let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
@@ -242,11 +254,11 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
     let slice_models: Vec<DistortionModel> =
         slices.iter().map(|&p| DistortionModel::one_parameter(kind, p, centre.x, centre.y, r1).within(initial.circle)).collect();
     let usable: Vec<bool> = slice_models.iter().map(|m| m.is_invertible(width, height)).collect();
-    if !usable.iter().any(|&u| u) {
+    if !usable[..n].iter().any(|&u| u) {
         return Err(crate::error::Error::failed(format!(
             "no distortion slice in p = [{}, {}] gives a one-to-one {} model for this image",
-            slices.first().copied().unwrap_or(0.0),
-            slices.last().copied().unwrap_or(0.0),
+            own.first().copied().unwrap_or(0.0),
+            own.last().copied().unwrap_or(0.0),
             kind
         )));
     }
@@ -278,14 +290,69 @@ pub fn hough_votes(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughV
 
     let min_score = (params.min_peak_score * f64::from(VOTE_SCALE)).floor().max(0.0) as u32;
     let candidates = if prepared.is_empty() { vec![Vec::new(); slices.len()] } else { voter.vote(&grid, &all_points, min_score)? };
-    let selections: Vec<(Vec<SelectedLine>, f64)> =
+    let mut selections: Vec<(Vec<SelectedLine>, f64)> =
         candidates.par_iter().zip(all_points.par_iter()).map(|(c, pts)| select_lines(&grid, pts, c, params)).collect();
-    Ok(HoughVotes { prepared, grid, centre, slices: slices.to_vec(), slice_models, selections, kind })
+    let probe_scores = usable[n..].iter().any(|&u| u).then(|| selections[n..].iter().map(|s| s.1).collect());
+    selections.truncate(n);
+    let mut slice_models = slice_models;
+    slice_models.truncate(n);
+    Ok((HoughVotes { prepared, grid, centre, slices: own.to_vec(), slice_models, selections, kind }, probe_scores))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::edges::EdgePoint;
+
+    /// Edge points along a grid of straight lines bent by a division model's correction with
+    /// p = −1.5 (a barrel, which the slices p > 0 straighten), on 400×300.
+    fn bent_grid() -> (Vec<EdgePoint>, DistortionModel) {
+        let (w, h) = (400u32, 300u32);
+        let truth = DistortionModel::one_parameter(ModelKind::Division, -1.5, 200.0, 150.0, DistortionModel::identity(ModelKind::Division, 200.0, 150.0).r_max(w, h));
+        let mut edges = Vec::new();
+        let mut add = |a: DVec2, b: DVec2| {
+            for i in 0..=400 {
+                let u = a + (b - a) * (f64::from(i) / 400.0);
+                let (x, y) = truth.undistort(u.x, u.y);
+                let (x2, y2) = truth.undistort(u.x + (b - a).x * 1e-3, u.y + (b - a).y * 1e-3);
+                let t = DVec2::new(x2 - x, y2 - y).normalize();
+                if x >= 0.0 && y >= 0.0 && x < f64::from(w) && y < f64::from(h) {
+                    edges.push(EdgePoint::at(x.round() as u32, y.round() as u32, t.x as f32, t.y as f32));
+                }
+            }
+        };
+        for k in 0..7 {
+            let v = 40.0 + 50.0 * f64::from(k);
+            add(DVec2::new(v, -60.0), DVec2::new(v, 360.0));
+            add(DVec2::new(-60.0, 25.0 + 40.0 * f64::from(k)), DVec2::new(460.0, 25.0 + 40.0 * f64::from(k)));
+        }
+        (edges, DistortionModel::identity(ModelKind::Division, 200.0, 150.0))
+    }
+
+    #[test]
+    fn slices_voted_as_a_probe_are_those_voted_alone() {
+        let (edges, identity) = bent_grid();
+        let params = HoughParams::default();
+        let call = |slices: &'static [f64]| HoughCall { initial: identity, kind: ModelKind::Division, slices, params: &params, width: 400, height: 300 };
+        let (own, probe): (&[f64], &[f64]) = (&[0.0, 0.5, 1.0, 1.5, 2.0], &[9.0, 18.0, 30.0]);
+        let voter = CpuVoter::default();
+        let (with, probe_scores) = hough_votes_with_probe(&edges, &call(own), probe, &voter).unwrap();
+        let alone = hough_votes(&edges, &call(own), &voter).unwrap();
+        assert_eq!(with.scores(), alone.scores());
+        assert_eq!(with.best(), alone.best());
+        assert!(with.scores()[with.best()] > 0.0);
+        let (a, b) = (with.lines(with.best(), &params), alone.lines(alone.best(), &params));
+        assert_eq!((a.best_p, a.slice_model, a.point_count(), a.lines.len()), (b.best_p, b.slice_model, b.point_count(), b.lines.len()));
+        let probe_alone = hough_votes(&edges, &call(probe), &voter).unwrap().scores();
+        assert_eq!(probe_scores, Some(probe_alone));
+        // No probe, or none of it one-to-one for the image: no scores.
+        assert_eq!(hough_votes_with_probe(&edges, &call(own), &[], &voter).unwrap().1, None);
+        assert!(hough_votes(&edges, &call(&[-0.9]), &voter).is_err(), "p = -0.9 is one-to-one");
+        assert_eq!(hough_votes_with_probe(&edges, &call(own), &[-0.9], &voter).unwrap().1, None);
+        // The call's own slices must have one that is one-to-one, whatever the probe.
+        let err = hough_votes_with_probe(&edges, &call(&[-0.9]), &[0.0], &voter).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains("no distortion slice in p = [-0.9, -0.9]"), "{err}");
+    }
 
     #[test]
     fn sorting_by_angle_is_the_stable_sort() {
