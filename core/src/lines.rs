@@ -120,20 +120,22 @@ pub struct CapturePoint {
 /// `max_angle` of the point's and which passes within `max_distance` of it, then Alg. 15: in
 /// each line, drop the points whose edge polarity is the minority one.
 pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f64, max_angle_deg: f64) -> Vec<LinePoints> {
+    use rayon::prelude::*;
     let dot_min = max_angle_deg.to_radians().cos();
     let mut out: Vec<LinePoints> = lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
-    for p in points {
-        for (k, l) in lines.iter().enumerate() {
-            if l.direction().dot(p.corrected_tangent).abs() < dot_min {
-                continue;
-            }
-            if l.eval(p.corrected).abs() < max_distance {
-                let lp = &mut out[k];
-                lp.original.push(p.original);
-                lp.corrected.push(p.corrected);
-                lp.tangents.push(p.tangent);
-                break;
-            }
+    // Each point's line, on every thread (points × lines tests: 1.3 M for the example), then the
+    // points handed to their lines in their order, as one loop over them did.
+    // A NaN orientation passes the angle test, as the loop's `continue` on `< dot_min` let it.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    let line_of = |p: &CapturePoint| -> Option<usize> {
+        lines.iter().position(|l| !(l.direction().dot(p.corrected_tangent).abs() < dot_min) && l.eval(p.corrected).abs() < max_distance)
+    };
+    let chosen: Vec<Option<usize>> = points.par_iter().with_min_len(1024).map(line_of).collect();
+    for (p, k) in points.iter().zip(chosen) {
+        if let Some(lp) = k.and_then(|k| out.get_mut(k)) {
+            lp.original.push(p.original);
+            lp.corrected.push(p.corrected);
+            lp.tangents.push(p.tangent);
         }
     }
     for lp in &mut out {
@@ -206,8 +208,9 @@ pub fn remove_and_join(lines: &mut Vec<LinePoints>, max_distance: f64, max_angle
         }
         k += 1;
     }
-    for lp in lines.iter_mut() {
-        lp.refit();
+    {
+        use rayon::prelude::*;
+        lines.par_iter_mut().for_each(|lp| lp.refit());
     }
 }
 

@@ -43,6 +43,10 @@ pub trait HoughVoter {
     fn vote(&self, grid: &HoughGrid, slices: &[Vec<VotePoint>], min_score: u32) -> Result<Vec<Vec<Peak>>>;
 }
 
+/// The fewest points a task of the per-point maps takes (the corrections of Alg. 9–11): below
+/// it, a map stays on one thread.
+const POINTS_A_TASK: usize = 2048;
+
 /// Alg. 9: the orientation of a tangent `t` at `p` after correction by `model`.
 pub fn orientation_update(model: &DistortionModel, p: DVec2, t: DVec2) -> DVec2 {
     let (ax, ay) = model.undistort(p.x, p.y);
@@ -143,12 +147,14 @@ impl HoughVotes {
     /// Alg. 4 after the choice of the slice: capture the points of slice `best`'s lines with its
     /// model (Alg. 13, 15), refit (Alg. 19), remove and join (Alg. 17–18).
     pub fn lines(&self, best: usize, params: &HoughParams) -> HoughResult {
+        use rayon::prelude::*;
         let centre = self.centre;
         let model = self.slice_models.get(best).copied().unwrap_or_else(|| DistortionModel::identity(self.kind, centre.x, centre.y));
         let equations: Vec<LineEquation> = self.selections.get(best).map(|s| s.0.iter().map(|l| l.equation(&self.grid, centre)).collect()).unwrap_or_default();
         let capture_points: Vec<CapturePoint> = self
             .prepared
-            .iter()
+            .par_iter()
+            .with_min_len(POINTS_A_TASK)
             .map(|pp| {
                 let (corrected, corrected_tangent) = correct_point(&model, pp.corrected, pp.corrected_tangent);
                 CapturePoint { original: pp.original, tangent: pp.tangent, corrected, corrected_tangent }
@@ -156,9 +162,7 @@ impl HoughVotes {
             .collect();
         let mut found = lines::capture(&equations, &capture_points, params.max_distance_px, params.max_angle_deg);
         // Alg. 19, then Alg. 17–18 (which refits again).
-        for l in &mut found {
-            l.refit();
-        }
+        found.par_iter_mut().for_each(|l| l.refit());
         lines::remove_and_join(&mut found, params.max_distance_px, params.max_angle_deg);
         HoughResult {
             lines: found,
@@ -234,9 +238,12 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
     let diagonal = f64::from(width.max(1) - 1).hypot(f64::from(height.max(1) - 1));
     let grid = HoughGrid::new(params, diagonal);
 
-    // Alg. 10: correct positions and orientations with the initial model.
+    use rayon::prelude::*;
+    // Alg. 10: correct positions and orientations with the initial model (on every thread, in
+    // the points' order).
     let prepared: Vec<PreparedPoint> = edges
-        .iter()
+        .par_iter()
+        .with_min_len(POINTS_A_TASK)
         .map(|e| {
             let p = e.position();
             let t = DVec2::new(f64::from(e.tx), f64::from(e.ty));
@@ -266,7 +273,8 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
     // Alg. 11: each slice's points, corrected by the slice's model.
     let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
         prepared
-            .iter()
+            .par_iter()
+            .with_min_len(POINTS_A_TASK)
             .map(|pp| {
                 let (q, t) = correct_point(m, pp.corrected, pp.corrected_tangent);
                 let rel = q - centre;
@@ -274,7 +282,6 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
             })
             .collect()
     };
-    use rayon::prelude::*;
     // Sorted by angle: neighbouring points vote into neighbouring columns (cache locality on
     // CPUs, fewer conflicting atomics on GPUs). The integer sums do not depend on the order.
     let all_points: Vec<Vec<VotePoint>> = slice_models
