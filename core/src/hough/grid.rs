@@ -174,10 +174,15 @@ impl HoughGrid {
                 let base = atan_unit(ax / ay);
                 if x > 0.0 { std::f64::consts::FRAC_PI_2 - base } else { std::f64::consts::FRAC_PI_2 + base }
             };
-            let v = theta / self.angle_step;
-            let frac = v - v.floor();
+            // v ≥ 0, so the cast truncates to its floor (without SSE4.1, `floor` and `round` are
+            // library calls).
+            // (A product by 1/Δθ: within an ulp of the quotient, far inside the margin.)
+            let v = theta * (1.0 / self.angle_step);
+            let whole = v as i64;
+            let frac = v - whole as f64;
             if (frac - 0.5).abs() > margin {
-                return (v.round() as i64).rem_euclid(i64::from(self.angle_cells)) as u32;
+                let a = if frac > 0.5 { whole + 1 } else { whole };
+                return a.rem_euclid(i64::from(self.angle_cells)) as u32;
             }
         }
         self.angle_of_tangent_exact(t)
@@ -218,8 +223,9 @@ pub const ATAN_UNIT_ERROR: f64 = 2.0e-6;
 #[inline(always)]
 fn atan_unit(q: f64) -> f64 {
     const C: [f64; 6] = [0.999_979_834_012_258_3, -0.332_655_482_732_351_9, 0.193_670_316_140_424_5, -0.116_651_116_323_223_5, 0.052_823_487_849_918_1, -0.011_770_499_896_161_4];
+    // Products and sums (without FMA in the build, `mul_add` is a library call).
     let q2 = q * q;
-    let p = C[5].mul_add(q2, C[4]).mul_add(q2, C[3]).mul_add(q2, C[2]).mul_add(q2, C[1]).mul_add(q2, C[0]);
+    let p = ((((C[5] * q2 + C[4]) * q2 + C[3]) * q2 + C[2]) * q2 + C[1]) * q2 + C[0];
     q * p
 }
 
