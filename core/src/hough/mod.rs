@@ -71,6 +71,74 @@ fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) 
     }
 }
 
+/// [`correct_point`] of the corrected positions and tangents of `pts` (Alg. 9–11 of one slice),
+/// four points at a time in AVX2 vectors where the CPU has them: the same operations lane by
+/// lane as [`DistortionModel::undistort`] and [`orientation_update`] (products, sums, quotients
+/// and the square root, each correctly rounded, in their order; the branches as selections), so
+/// the same bits (tested).
+fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2, DVec2)> {
+    let mut out = Vec::with_capacity(pts.len());
+    let mut rest = pts;
+    #[cfg(target_arch = "x86_64")]
+    if !model.is_identity() && std::arch::is_x86_feature_detected!("avx2") {
+        let groups = pts.len() / 4;
+        for g in pts.chunks_exact(4) {
+            // SAFETY: the CPU has AVX2; `g` holds four points.
+            out.extend(unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) });
+        }
+        rest = &pts[4 * groups..];
+    }
+    out.extend(rest.iter().map(|pp| correct_point(model, pp.corrected, pp.corrected_tangent)));
+    out
+}
+
+/// [`correct_point`] (not the identity) of four points in AVX2 lanes.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn correct4_avx2(model: &DistortionModel, pts: [&PreparedPoint; 4]) -> [(DVec2, DVec2); 4] {
+    use std::arch::x86_64::*;
+    let lane = |f: fn(&PreparedPoint) -> f64| _mm256_setr_pd(f(pts[0]), f(pts[1]), f(pts[2]), f(pts[3]));
+    let (px, py) = (lane(|p| p.corrected.x), lane(|p| p.corrected.y));
+    let (tx, ty) = (lane(|p| p.corrected_tangent.x), lane(|p| p.corrected_tangent.y));
+    let (cx, cy, k1, k2, one) = (_mm256_set1_pd(model.cx), _mm256_set1_pd(model.cy), _mm256_set1_pd(model.k1), _mm256_set1_pd(model.k2), _mm256_set1_pd(1.0));
+    let division = model.kind == ModelKind::Division;
+    // `undistort`: 1 + r²(k1 + r²k2), then the centre plus the offset over (division; the point
+    // itself where that is 0) or times (polynomial) it.
+    let undistort = |x: __m256d, y: __m256d| -> (__m256d, __m256d) {
+        let (dx, dy) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy));
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+        let p = _mm256_add_pd(one, _mm256_mul_pd(r2, _mm256_add_pd(k1, _mm256_mul_pd(r2, k2))));
+        if division {
+            let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(p, _mm256_setzero_pd());
+            let (ux, uy) = (_mm256_add_pd(cx, _mm256_div_pd(dx, p)), _mm256_add_pd(cy, _mm256_div_pd(dy, p)));
+            (_mm256_blendv_pd(ux, x, zero), _mm256_blendv_pd(uy, y, zero))
+        } else {
+            (_mm256_add_pd(cx, _mm256_mul_pd(dx, p)), _mm256_add_pd(cy, _mm256_mul_pd(dy, p)))
+        }
+    };
+    let (ax, ay) = undistort(px, py);
+    // `orientation_update`: the difference of the corrected ends of the tangent, over its length
+    // where that is positive and finite, else the tangent.
+    let (bx, by) = undistort(_mm256_add_pd(px, tx), _mm256_add_pd(py, ty));
+    let (dx, dy) = (_mm256_sub_pd(bx, ax), _mm256_sub_pd(by, ay));
+    let n2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+    let ok = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(n2, _mm256_setzero_pd()), _mm256_cmp_pd::<_CMP_LT_OQ>(n2, _mm256_set1_pd(f64::INFINITY)));
+    let len = _mm256_sqrt_pd(n2);
+    let (nx, ny) = (_mm256_blendv_pd(tx, _mm256_div_pd(dx, len), ok), _mm256_blendv_pd(ty, _mm256_div_pd(dy, len), ok));
+    let (mut v, mut out) = ([[0.0f64; 4]; 4], [(DVec2::ZERO, DVec2::ZERO); 4]);
+    for (dst, src) in v.iter_mut().zip([ax, ay, nx, ny]) {
+        // SAFETY: four f64.
+        unsafe { _mm256_storeu_pd(dst.as_mut_ptr(), src) };
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = (DVec2::new(v[0][i], v[1][i]), DVec2::new(v[2][i], v[3][i]));
+    }
+    out
+}
+
 /// The arguments of one call of the improved Hough transform (Alg. 4).
 #[derive(Clone, Copy, Debug)]
 pub struct HoughCall<'a> {
@@ -273,12 +341,12 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
     // Alg. 11: each slice's points, corrected by the slice's model.
     let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
         prepared
-            .par_iter()
-            .with_min_len(POINTS_A_TASK)
-            .map(|pp| {
-                let (q, t) = correct_point(m, pp.corrected, pp.corrected_tangent);
-                let rel = q - centre;
-                VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+            .par_chunks(POINTS_A_TASK)
+            .flat_map_iter(|chunk| {
+                correct_points(m, chunk).into_iter().map(|(q, t)| {
+                    let rel = q - centre;
+                    VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+                })
             })
             .collect()
     };
@@ -334,6 +402,39 @@ mod tests {
             add(DVec2::new(-60.0, 25.0 + 40.0 * f64::from(k)), DVec2::new(460.0, 25.0 + 40.0 * f64::from(k)));
         }
         (edges, DistortionModel::identity(ModelKind::Division, 200.0, 150.0))
+    }
+
+    #[test]
+    fn the_points_corrected_four_at_a_time_are_those_corrected_one_by_one() {
+        let mut next = crate::testing::xorshift(5150);
+        let mut unit = move || (next() % 1_000_003) as f64 / 1_000_003.0;
+        let mut pts: Vec<PreparedPoint> = (0..1003)
+            .map(|_| {
+                let p = DVec2::new(unit() * 800.0 - 100.0, unit() * 600.0 - 100.0);
+                let a = unit() * std::f64::consts::TAU;
+                PreparedPoint { original: p, tangent: DVec2::ZERO, corrected: p, corrected_tangent: DVec2::new(a.cos(), a.sin()) }
+            })
+            .collect();
+        // The centre itself, a point where the division's denominator vanishes (r² = 1/−k1 for
+        // k1 < 0), non-finite inputs.
+        let (cx, cy) = (300.0, 200.0);
+        let k1 = -1.0 / 250.0f64.powi(2);
+        pts[0].corrected = DVec2::new(cx, cy);
+        pts[1].corrected = DVec2::new(cx + 250.0, cy);
+        pts[2].corrected = DVec2::new(f64::NAN, 1.0);
+        pts[3].corrected_tangent = DVec2::new(f64::INFINITY, 0.0);
+        pts[4].corrected_tangent = DVec2::ZERO;
+        for m in [
+            DistortionModel { kind: ModelKind::Division, k1: 3e-7, k2: -2e-13, cx, cy, circle: None },
+            DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None },
+            DistortionModel { kind: ModelKind::Polynomial, k1: -4e-7, k2: 1e-13, cx, cy, circle: None },
+            DistortionModel::identity(ModelKind::Division, cx, cy),
+        ] {
+            let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
+            let fast: Vec<_> = correct_points(&m, &pts).into_iter().map(|(q, t)| (bits(q), bits(t))).collect();
+            let one: Vec<_> = pts.iter().map(|p| correct_point(&m, p.corrected, p.corrected_tangent)).map(|(q, t)| (bits(q), bits(t))).collect();
+            assert_eq!(fast, one, "{m:?}");
+        }
     }
 
     #[test]
