@@ -156,8 +156,8 @@ impl HoughGrid {
     ///
     /// The cell is found from a polynomial arctangent first ([`atan_unit`], within
     /// [`ATAN_UNIT_ERROR`] of the true angle), which decides it wherever the angle lies farther
-    /// than [`Self::angle_margin`] from a boundary between two cells; nearer (about 2 % of the
-    /// tangents at 0.1°), and for the axes and non-finite tangents, the library's `atan2` does, as
+    /// than [`Self::angle_margin`] from a boundary between two cells; nearer (0.84 % of evenly spread
+    /// angles at 0.1°: twice the margin), and for the axes and non-finite tangents, the library's `atan2` does, as
     /// everywhere before. So the cells are those of `atan2` (tested along every boundary), at a
     /// fraction of its cost: the points of every slice of every Hough call take one each.
     pub fn angle_of_tangent(&self, t: DVec2) -> u32 {

@@ -80,10 +80,10 @@ fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2,
     let mut out = Vec::with_capacity(pts.len());
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
-    if !model.is_identity() && std::arch::is_x86_feature_detected!("avx2") {
+    if !model.is_identity() && gather::has_fma() {
         let groups = pts.len() / 4;
         for g in pts.chunks_exact(4) {
-            // SAFETY: the CPU has AVX2; `g` holds four points.
+            // SAFETY: the CPU has AVX2 (`has_fma`); `g` holds four points.
             out.extend(unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) });
         }
         rest = &pts[4 * groups..];
