@@ -156,10 +156,12 @@ impl HoughGrid {
     ///
     /// The cell is found from a polynomial arctangent first ([`atan_unit`], within
     /// [`ATAN_UNIT_ERROR`] of the true angle), which decides it wherever the angle lies farther
-    /// than [`Self::angle_margin`] from a boundary between two cells; nearer (0.84 % of evenly spread
-    /// angles at 0.1°: twice the margin), and for the axes and non-finite tangents, the library's `atan2` does, as
-    /// everywhere before. So the cells are those of `atan2` (tested along every boundary), at a
-    /// fraction of its cost: the points of every slice of every Hough call take one each.
+    /// than [`Self::angle_margin`] from a boundary between two cells; nearer (0.84 % of evenly
+    /// spread angles at 0.1°: twice the margin), and for the axes and non-finite tangents, the
+    /// library's `atan2` does, as everywhere before. So the cells are those of `atan2` (tested
+    /// along every boundary), at a fraction of its cost: the points of every slice of every Hough
+    /// call take one each. Inlined, so that a loop computes the margin and 1/Δθ once.
+    #[inline]
     pub fn angle_of_tangent(&self, t: DVec2) -> u32 {
         let (y, x) = (-t.x, t.y);
         let margin = self.angle_margin();
@@ -174,9 +176,9 @@ impl HoughGrid {
                 let base = atan_unit(ax / ay);
                 if x > 0.0 { std::f64::consts::FRAC_PI_2 - base } else { std::f64::consts::FRAC_PI_2 + base }
             };
-            // v ≥ 0, so the cast truncates to its floor (without SSE4.1, `floor` and `round` are
-            // library calls).
-            // (A product by 1/Δθ: within an ulp of the quotient, far inside the margin.)
+            // A product by 1/Δθ (within an ulp of the quotient, far inside the margin); v ≥ 0, so
+            // the cast truncates to its floor (without SSE4.1, `floor` and `round` are library
+            // calls).
             let v = theta * (1.0 / self.angle_step);
             let whole = v as i64;
             let frac = v - whole as f64;
@@ -202,6 +204,7 @@ impl HoughGrid {
     /// How close to a boundary between two angle cells (in cells) [`Self::angle_of_tangent`]
     /// leaves the cell to `atan2`: four times the polynomial's error bound and the rounding of
     /// the sums around it, in cells (0.0042 cells at the default 0.1°).
+    #[inline]
     fn angle_margin(&self) -> f64 {
         4.0 * (ATAN_UNIT_ERROR + 1e-12) / self.angle_step
     }
