@@ -42,6 +42,7 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
         std::borrow::Cow::Owned(v)
     };
     let points: &[VotePoint] = &sorted;
+    let soa = SortedPoints::new(points);
     let d = grid.distance_cells as usize;
     // start[a]..start[a+1]: the points of angle a.
     let mut start = vec![0usize; a_cells as usize + 1];
@@ -59,7 +60,9 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
     // the example 137–149 → 123–136 ms, while four at a time was slower than one). Column j + 2
     // is the furthest filled while column j is scanned, and takes the place of j − 2; a column
     // whose neighbour is across the seam of the angles is filled alone.
-    let mut cols = [vec![0u32; d], vec![0u32; d], vec![0u32; d], vec![0u32; d]];
+    let mut storage = [AlignedColumn::new(d), AlignedColumn::new(d), AlignedColumn::new(d), AlignedColumn::new(d)];
+    let [s0, s1, s2, s3] = &mut storage;
+    let mut cols = [s0.padded(), s1.padded(), s2.padded(), s3.padded()];
     let mut spans = [(0usize, 0usize); 4];
     let mut filled = 0u32;
     let mut out = Vec::new();
@@ -76,16 +79,17 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
                     _ => (c3, c0),
                 };
                 let (mut sa, mut sb) = (spans[k], spans[(k + 1) % 4]);
-                fill_pair(grid, points, &start, la, reach_span, a, &mut sa, b, &mut sb);
+                fill_pair(grid, &soa, &start, la, reach_span, a, &mut sa, b, &mut sb);
                 spans[k] = sa;
                 spans[(k + 1) % 4] = sb;
                 filled += 2;
             } else {
-                fill_angle(grid, points, &start, la, reach_span, &mut cols[k], &mut spans[k]);
+                fill_angle(grid, &soa, &start, la, reach_span, cols[k], &mut spans[k]);
                 filled += 1;
             }
         }
-        let (prev, cur, next) = (&cols[((j - 1) % 4) as usize], &cols[(j % 4) as usize], &cols[((j + 1) % 4) as usize]);
+        let column = |k: u32| &cols[(k % 4) as usize][MARGIN..MARGIN + d];
+        let (prev, cur, next) = (column(j - 1), column(j), column(j + 1));
         let (s0, s1) = spans[(j % 4) as usize];
         let la = angle_of(j);
         // Blocks of 16 cells with nothing above the minimum are skipped at once.
@@ -100,7 +104,7 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
             if block_max > min_score {
                 for di in b..e {
                     let v = cur[di];
-                    if v > min_score && is_local_max(grid, la, di as u32, v, prev, cur, next) {
+                    if v > min_score && local_max(grid, la, di, v, prev, cur, next) {
                         out.push(Peak { angle: la, distance: di as u32, score: v });
                     }
                 }
@@ -109,6 +113,19 @@ fn gather_chunk_generic(grid: &HoughGrid, points: &[VotePoint], first_angle: u32
         }
     }
     out
+}
+
+/// [`is_local_max`] (the kernels' tie rule: above the neighbours before it in (angle, distance)
+/// order, at least the ones after it), directly on the three columns where neither the seam of
+/// the angles nor the end of a column is among the neighbours, else by [`is_local_max`] itself.
+#[inline(always)]
+fn local_max(grid: &HoughGrid, la: u32, di: usize, v: u32, prev: &[u32], cur: &[u32], next: &[u32]) -> bool {
+    match (prev.get(di.wrapping_sub(1)..di + 2), cur.get(di.wrapping_sub(1)..di + 2), next.get(di.wrapping_sub(1)..di + 2)) {
+        (Some(&[p0, p1, p2]), Some(&[c0, _, c2]), Some(&[n0, n1, n2])) if la > 0 && la + 1 < grid.angle_cells => {
+            v > p0 && v > p1 && v > p2 && v > c0 && v >= c2 && v >= n0 && v >= n1 && v >= n2
+        }
+        _ => is_local_max(grid, la, di as u32, v, prev, cur, next),
+    }
 }
 
 /// The cells any vote of `points` can touch, at any angle: a point at distance r from the origin
@@ -122,27 +139,68 @@ fn reach_span(grid: &HoughGrid, points: &[VotePoint]) -> (usize, usize) {
     (centre.saturating_sub(cells), centre.saturating_add(cells).saturating_add(1).min(grid.distance_cells as usize))
 }
 
+/// The points of a gather call in angle order as three arrays (x, y and the angle cell), so that
+/// the first phase of a batch of votes reads eight points' coordinates in one load each.
+struct SortedPoints {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    angle: Vec<i32>,
+}
+
+impl SortedPoints {
+    fn new(points: &[VotePoint]) -> Self {
+        // Angles are below the number of angle cells (at most 36 000), so they fit an i32.
+        SortedPoints { x: points.iter().map(|p| p.x).collect(), y: points.iter().map(|p| p.y).collect(), angle: points.iter().map(|p| p.angle as i32).collect() }
+    }
+}
+
+/// Cells of margin on each side of a column buffer (a multiple of four): a vote's eight lanes
+/// start at most this far outside the column, so a vote is always one 8-lane addition; what
+/// lands in the margins is never read.
+const MARGIN: usize = 8;
+
+/// A column buffer of `len` cells and the margins, whose first cell is 16-byte aligned: the
+/// votes' 8-lane additions start at a multiple of four cells, so that fewer of them straddle two
+/// cache lines, and a vote that overlaps another either starts at the same cell or shares only
+/// half of its lanes with it.
+struct AlignedColumn {
+    quads: Vec<[u32; 4]>,
+    len: usize,
+}
+
+impl AlignedColumn {
+    fn new(len: usize) -> Self {
+        AlignedColumn { quads: vec![[0; 4]; (len + 2 * MARGIN).div_ceil(4)], len }
+    }
+
+    /// The column with its margins: its cells are `MARGIN..MARGIN + len`.
+    fn padded(&mut self) -> &mut [u32] {
+        &mut self.quads.as_flattened_mut()[..self.len + 2 * MARGIN]
+    }
+}
+
 /// Fill `buf` with the column of angle `la` from the points sorted by angle (`start[a]` is the
-/// first point of angle `a`). `reach` holds every cell a vote can touch; the buffer remembers in
-/// `span` the cells of its last fill (all others are zero): `reach`, or nothing when no point
-/// voted, so that refilling clears and scanning reads only that span.
+/// first point of angle `a`). The buffer is padded: the column's cells are `MARGIN..len − MARGIN`.
+/// `reach` holds every cell a vote can touch; the buffer remembers in `span` the cells of its
+/// last fill (all others are zero): `reach`, or nothing when no point voted, so that refilling
+/// clears and scanning reads only that span.
 #[inline(always)]
-fn fill_angle(grid: &HoughGrid, points: &[VotePoint], start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
+fn fill_angle(grid: &HoughGrid, points: &SortedPoints, start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
     let a_cells = grid.angle_cells;
     let window = i64::from(grid.window);
-    buf[span.0..span.1].fill(0);
+    buf[MARGIN + span.0..MARGIN + span.1].fill(0);
     *span = (0, 0);
     let lo = i64::from(la) - window;
     let hi = i64::from(la) + window;
     for (r0, r1, offset) in seam_runs(lo, hi, a_cells) {
         if r0 <= r1 {
-            let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+            let run = start[r0 as usize]..start[r1 as usize + 1];
             if !run.is_empty() {
                 // At the default resolution of 1 px the scaling is exact and is skipped.
                 if grid.resolution == 1.0 {
-                    fill_column::<true>(grid, run, la, offset, buf);
+                    fill_columns::<true, false>(grid, points, run, la, offset, buf, &mut []);
                 } else {
-                    fill_column::<false>(grid, run, la, offset, buf);
+                    fill_columns::<false, false>(grid, points, run, la, offset, buf, &mut []);
                 }
                 *span = reach;
             }
@@ -165,27 +223,14 @@ fn seam_runs(lo: i64, hi: i64, a_cells: u32) -> [(i64, i64, i32); 2] {
     }
 }
 
-/// A run of points in four far-apart streams of equal length, and the rest: consecutive points of
-/// one line hit the same or neighbouring cells, and a read of cells still being written by the
-/// previous vote stalls, so the votes of the four streams are made in turn.
-#[inline(always)]
-fn four_streams(run: &[VotePoint]) -> ([&[VotePoint]; 4], &[VotePoint]) {
-    let quarter = run.len() / 4;
-    let (s0, rest) = run.split_at(quarter);
-    let (s1, rest) = rest.split_at(quarter);
-    let (s2, rest) = rest.split_at(quarter);
-    let (s3, tail) = rest.split_at(quarter);
-    ([s0, s1, s2, s3], tail)
-}
-
 /// [`fill_angle`] for the columns of angles `la` and `la + 1` (< the number of angle cells) at
-/// once, into `a` and `b`: the points of the union of their windows, each voting in the column
-/// whose window covers it (a weight row past the window is none).
+/// once, into the padded buffers `a` and `b`: the points of the union of their windows, each voting in the column
+/// whose window covers it (the weights past the window are zeros).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn fill_pair(
     grid: &HoughGrid,
-    points: &[VotePoint],
+    points: &SortedPoints,
     start: &[usize],
     la: u32,
     reach: (usize, usize),
@@ -196,90 +241,25 @@ fn fill_pair(
 ) {
     let a_cells = grid.angle_cells;
     let window = i64::from(grid.window);
-    a[span_a.0..span_a.1].fill(0);
-    b[span_b.0..span_b.1].fill(0);
+    a[MARGIN + span_a.0..MARGIN + span_a.1].fill(0);
+    b[MARGIN + span_b.0..MARGIN + span_b.1].fill(0);
     *span_a = (0, 0);
     *span_b = (0, 0);
     let lo = i64::from(la) - window;
     let hi = i64::from(la) + 1 + window;
     for (r0, r1, offset) in seam_runs(lo, hi, a_cells) {
         if r0 <= r1 {
-            let run = &points[start[r0 as usize]..start[r1 as usize + 1]];
+            let run = start[r0 as usize]..start[r1 as usize + 1];
             if !run.is_empty() {
                 if grid.resolution == 1.0 {
-                    fill_column_pair::<true>(grid, run, la, offset, a, b);
+                    fill_columns::<true, true>(grid, points, run, la, offset, a, b);
                 } else {
-                    fill_column_pair::<false>(grid, run, la, offset, a, b);
+                    fill_columns::<false, true>(grid, points, run, la, offset, a, b);
                 }
                 *span_a = reach;
                 *span_b = reach;
             }
         }
-    }
-}
-
-/// [`fill_column`] for the columns `la` (into `a`) and `la + 1` (into `b`) in one pass: the same
-/// votes, each column's in the order of [`fill_column`].
-#[inline(always)]
-fn fill_column_pair<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, a: &mut [u32], b: &mut [u32]) {
-    let inv = 1.0 / grid.resolution as f32;
-    let [ca, sa] = grid.trig[la as usize];
-    let [cb, sb] = grid.trig[la as usize + 1];
-    let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
-    let base_a = offset - la as i32;
-    let base_b = base_a - 1;
-    let cell = |p: &VotePoint, c: f32, s: f32| {
-        let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
-        round_to_cell(rho).wrapping_add(first)
-    };
-    macro_rules! vote {
-        ($p:expr) => {{
-            let p: &VotePoint = $p;
-            if let Some(w) = grid.weights8.get((p.angle as i32 + base_a).unsigned_abs() as usize) {
-                add_vote(a, cell(p, ca, sa), w);
-            }
-            if let Some(w) = grid.weights8.get((p.angle as i32 + base_b).unsigned_abs() as usize) {
-                add_vote(b, cell(p, cb, sb), w);
-            }
-        }};
-    }
-    let ([s0, s1, s2, s3], tail) = four_streams(run);
-    let quarter = s0.len();
-    const K: usize = 16;
-    let mut starts_a = [0i32; 4 * K];
-    let mut rows_a = [0u32; 4 * K];
-    let mut starts_b = [0i32; 4 * K];
-    let mut rows_b = [0u32; 4 * K];
-    let batches = quarter / K;
-    for bi in 0..batches {
-        for (si, stream) in [s0, s1, s2, s3].iter().enumerate() {
-            let pts = &stream[bi * K..bi * K + K];
-            for (j, p) in pts.iter().enumerate() {
-                starts_a[si * K + j] = cell(p, ca, sa);
-                rows_a[si * K + j] = (p.angle as i32 + base_a).unsigned_abs();
-                starts_b[si * K + j] = cell(p, cb, sb);
-                rows_b[si * K + j] = (p.angle as i32 + base_b).unsigned_abs();
-            }
-        }
-        for j in 0..K {
-            for si in 0..4 {
-                if let Some(w) = grid.weights8.get(rows_a[si * K + j] as usize) {
-                    add_vote(a, starts_a[si * K + j], w);
-                }
-                if let Some(w) = grid.weights8.get(rows_b[si * K + j] as usize) {
-                    add_vote(b, starts_b[si * K + j], w);
-                }
-            }
-        }
-    }
-    for i in batches * K..quarter {
-        vote!(&s0[i]);
-        vote!(&s1[i]);
-        vote!(&s2[i]);
-        vote!(&s3[i]);
-    }
-    for p in tail {
-        vote!(p);
     }
 }
 
@@ -298,79 +278,122 @@ pub(super) fn has_fma() -> bool {
     }
 }
 
-/// Add the votes of `run` (points whose window covers angle `la`; their angle plus `offset` is
-/// within the window) to column `buf`.
+/// Add the votes of the points `run` (their window covers angle `la`, or with `PAIR` `la` or
+/// `la + 1`; their angle plus `offset` is within the window) to the padded column `a` (and with
+/// `PAIR` the column of `la + 1` to `b`, of the same length; otherwise `b` is unused).
+///
+/// The run is voted as four far-apart streams of equal length, and the rest: consecutive points
+/// of one line hit the same or neighbouring cells, and a read of cells still being written by
+/// the previous vote stalls, so the votes of the four streams are made in turn. They go in
+/// batches of K points of each stream in two phases: first the first cell and the weights of each
+/// vote (no memory written, so the compiler vectorises it over the points, eight to a load), then
+/// the additions, the four streams in turn. The additions' loop then keeps its few values in
+/// registers (the one-phase loop spilled its constants to the stack).
 #[inline(always)]
-fn fill_column<const UNIT_RESOLUTION: bool>(grid: &HoughGrid, run: &[VotePoint], la: u32, offset: i32, buf: &mut [u32]) {
+fn fill_columns<const UNIT_RESOLUTION: bool, const PAIR: bool>(
+    grid: &HoughGrid,
+    points: &SortedPoints,
+    run: std::ops::Range<usize>,
+    la: u32,
+    offset: i32,
+    a: &mut [u32],
+    b: &mut [u32],
+) {
     let inv = 1.0 / grid.resolution as f32;
-    let [c, s] = grid.trig[la as usize];
+    let [ca, sa] = grid.trig[la as usize];
+    let [cb, sb] = if PAIR { grid.trig[la as usize + 1] } else { [ca, sa] };
     // The first of the five cells of a vote, relative to the point's own cell.
     let first = grid.centre_cell as i32 - DISTANCE_WINDOW;
-    let base_angle = offset - la as i32;
-    macro_rules! vote {
-        ($p:expr) => {{
-            let p: &VotePoint = $p;
-            if let Some(w) = grid.weights8.get((p.angle as i32 + base_angle).unsigned_abs() as usize) {
-                let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
-                add_vote(buf, round_to_cell(rho).wrapping_add(first), w);
-            }
-        }};
-    }
-    let ([a, b, cc, dd], tail) = four_streams(run);
-    let quarter = a.len();
-    // Batches of K points of each stream in two phases: first the first cell and the weight row
-    // of each of the 4·K votes (no memory written, so the compiler vectorises it over the
-    // points), then the additions, the four streams in turn. The additions' loop then keeps its
-    // few values in registers (the one-phase loop spilled its constants to the stack): a quarter
-    // less time for the first Hough call on the example.
+    let base_a = offset - la as i32;
+    let base_b = base_a - 1;
+    let outside = grid.window + 1;
+    let weights = &grid.weights_shifted[..];
+    let (xs, ys, angles) = (&points.x[run.clone()], &points.y[run.clone()], &points.angle[run]);
+    let cells = (a.len() - 2 * MARGIN) as i32;
+    let column_a = VoteColumn { c: ca, s: sa, base: base_a, first, inv, cells, outside };
+    let column_b = VoteColumn { c: cb, s: sb, base: base_b, ..column_a };
+    let quarter = xs.len() / 4;
     const K: usize = 16;
-    let mut starts = [0i32; 4 * K];
-    let mut rows = [0u32; 4 * K];
+    let mut starts_a = [0u32; 4 * K];
+    let mut rows_a = [0u32; 4 * K];
+    let mut starts_b = [0u32; 4 * K];
+    let mut rows_b = [0u32; 4 * K];
     let batches = quarter / K;
     for bi in 0..batches {
-        for (si, stream) in [a, b, cc, dd].iter().enumerate() {
-            let pts = &stream[bi * K..bi * K + K];
-            for (j, p) in pts.iter().enumerate() {
-                let rho = if UNIT_RESOLUTION { p.x.mul_add(c, p.y * s) } else { p.x.mul_add(c, p.y * s) * inv };
-                starts[si * K + j] = round_to_cell(rho).wrapping_add(first);
-                rows[si * K + j] = (p.angle as i32 + base_angle).unsigned_abs();
+        for si in 0..4 {
+            let o = si * quarter + bi * K;
+            let (x, y, an) = (&xs[o..o + K], &ys[o..o + K], &angles[o..o + K]);
+            for j in 0..K {
+                (starts_a[si * K + j], rows_a[si * K + j]) = column_a.target::<UNIT_RESOLUTION>(x[j], y[j], an[j]);
+                if PAIR {
+                    (starts_b[si * K + j], rows_b[si * K + j]) = column_b.target::<UNIT_RESOLUTION>(x[j], y[j], an[j]);
+                }
             }
         }
         for j in 0..K {
             for si in 0..4 {
-                if let Some(w) = grid.weights8.get(rows[si * K + j] as usize) {
-                    add_vote(buf, starts[si * K + j], w);
+                add_vote(a, starts_a[si * K + j], &weights[rows_a[si * K + j] as usize]);
+                if PAIR {
+                    add_vote(b, starts_b[si * K + j], &weights[rows_b[si * K + j] as usize]);
                 }
             }
         }
     }
-    for i in batches * K..quarter {
-        vote!(&a[i]);
-        vote!(&b[i]);
-        vote!(&cc[i]);
-        vote!(&dd[i]);
-    }
-    for p in tail {
-        vote!(p);
+    // The rest, one by one (a loop body rather than a closure, which would be compiled without
+    // the caller's CPU features).
+    let rest = (batches * K..quarter).flat_map(|i| [i, quarter + i, 2 * quarter + i, 3 * quarter + i]).chain(4 * quarter..xs.len());
+    for i in rest {
+        let (cell, row) = column_a.target::<UNIT_RESOLUTION>(xs[i], ys[i], angles[i]);
+        add_vote(a, cell, &weights[row as usize]);
+        if PAIR {
+            let (cell, row) = column_b.target::<UNIT_RESOLUTION>(xs[i], ys[i], angles[i]);
+            add_vote(b, cell, &weights[row as usize]);
+        }
     }
 }
 
-/// One vote of [`fill_column`]: the five weights of `w` and three zeros added to the cells from
-/// `start` on, as one 8-lane addition where all eight are inside the column (one bounds check:
-/// `start as u32` is huge for a negative start), else cell by cell where they fall inside.
+/// The constants of one column's votes in [`fill_columns`].
+#[derive(Clone, Copy)]
+struct VoteColumn {
+    /// cos and sin of the column's angle.
+    c: f32,
+    s: f32,
+    /// Added to a point's angle cell, its absolute value is the point's angle offset.
+    base: i32,
+    /// The first of the five cells of a vote, relative to the point's own cell.
+    first: i32,
+    /// 1 / Δρ.
+    inv: f32,
+    /// Cells of the column.
+    cells: i32,
+    /// The angle offset whose weights are zeros (window + 1).
+    outside: u32,
+}
+
+impl VoteColumn {
+    /// A vote's first lane in the padded buffer (a multiple of four) and its entry in
+    /// `weights_shifted`. A first cell more than MARGIN cells outside the column (all five
+    /// outside; garbage from a non-finite point too) is moved to MARGIN cells outside: its
+    /// weights then land in a margin as well.
+    #[inline(always)]
+    fn target<const UNIT_RESOLUTION: bool>(&self, x: f32, y: f32, angle: i32) -> (u32, u32) {
+        let rho = if UNIT_RESOLUTION { x.mul_add(self.c, y * self.s) } else { x.mul_add(self.c, y * self.s) * self.inv };
+        let cell = round_to_cell(rho).wrapping_add(self.first).clamp(-(MARGIN as i32), self.cells);
+        let row = (angle + self.base).unsigned_abs().min(self.outside);
+        (((cell & !3) + MARGIN as i32) as u32, row * 4 + (cell & 3) as u32)
+    }
+}
+
+/// One vote of [`fill_columns`]: the eight lanes of `w` (five weights, three zeros) added to the
+/// padded column from lane `start` on (inside the buffer by construction), as one 8-lane
+/// addition. The sums wrap: the margins are never cleared (the column's own cells never come
+/// near 2^32).
 #[inline(always)]
-fn add_vote(buf: &mut [u32], start: i32, w: &[u32; 8]) {
-    if let Some(cells) = buf.get_mut(start as u32 as usize..(start as u32 as usize).wrapping_add(8)) {
+fn add_vote(buf: &mut [u32], start: u32, w: &[u32; 8]) {
+    let start = start as usize;
+    if let Some(cells) = buf.get_mut(start..start + 8) {
         for j in 0..8 {
-            cells[j] += w[j];
-        }
-    } else {
-        let d = buf.len();
-        for (j, wj) in w[..5].iter().enumerate() {
-            let q = start.wrapping_add(j as i32);
-            if q >= 0 && (q as usize) < d {
-                buf[q as usize] += wj;
-            }
+            cells[j] = cells[j].wrapping_add(w[j]);
         }
     }
 }
@@ -529,18 +552,20 @@ mod tests {
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
         vote_chunk(g, &pts, &chunk, &mut acc);
         let stride = g.distance_cells as usize;
-        let (mut buf, mut last) = (vec![0u32; stride], (0, 0));
+        let padded = stride + 2 * MARGIN;
+        let (mut buf, mut last) = (vec![0u32; padded], (0, 0));
+        let soa = SortedPoints::new(&pts);
         for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
-            fill_angle(g, &pts, &start, la, span, &mut buf, &mut last);
-            assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "angle {la}");
+            fill_angle(g, &soa, &start, la, span, &mut buf, &mut last);
+            assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "angle {la}");
         }
         // Two columns in one pass, refilled pair after pair, at and near the seam too.
-        let (mut other, mut last_other) = (vec![0u32; stride], (0, 0));
+        let (mut other, mut last_other) = (vec![0u32; padded], (0, 0));
         let last_pair = g.angle_cells - 2;
         for la in [5u32, 900, last_pair, 0, 450, 1250, g.window - 1, g.window, last_pair - g.window, 600] {
-            fill_pair(g, &pts, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
-            assert_eq!(buf, acc[(la as usize + 1) * stride..][..stride], "pair at {la}, first");
-            assert_eq!(other, acc[(la as usize + 2) * stride..][..stride], "pair at {la}, second");
+            fill_pair(g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+            assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "pair at {la}, first");
+            assert_eq!(other[MARGIN..MARGIN + stride], acc[(la as usize + 2) * stride..][..stride], "pair at {la}, second");
         }
     }
 

@@ -111,9 +111,11 @@ pub struct HoughGrid {
     pub weights: Vec<u32>,
     /// Entries per angle offset in `weights` (DISTANCE_WINDOW + 1).
     pub weight_row: u32,
-    /// The weights of the five distance cells d−2 … d+2 of a vote, by angle offset, padded with
-    /// three zeros (the CPU voter's layout of `weights`: one 8-lane addition a vote).
-    pub weights8: Vec<[u32; 8]>,
+    /// The CPU voter's layout of `weights`: one 8-lane addition a vote, at a first cell that is
+    /// a multiple of four. Entry `4·o + s` holds the weights of the five distance cells d−2 …
+    /// d+2 of a vote at angle offset o in lanes s … s + 4, zeros in the other three; the four
+    /// entries after the last offset (o = window + 1) are zero: a point outside the window.
+    pub weights_shifted: Vec<[u32; 8]>,
 }
 
 impl HoughGrid {
@@ -142,8 +144,19 @@ impl HoughGrid {
                 weights.push((f64::from(VOTE_SCALE) / (1.0 + d)).round() as u32);
             }
         }
-        let weights8 = weights.chunks_exact(weight_row as usize).map(|w| [w[2], w[1], w[0], w[1], w[2], 0, 0, 0]).collect();
-        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights8 }
+        let weights_shifted = weights
+            .chunks_exact(weight_row as usize)
+            .map(|w| [w[2], w[1], w[0], w[1], w[2]])
+            .chain(std::iter::once([0; 5]))
+            .flat_map(|five| {
+                (0..4).map(move |s| {
+                    let mut lanes = [0u32; 8];
+                    lanes[s..s + 5].copy_from_slice(&five);
+                    lanes
+                })
+            })
+            .collect();
+        HoughGrid { angle_cells, window, distance_cells: 2 * half + 1, centre_cell: half, resolution: res, angle_step, trig, weights, weight_row, weights_shifted }
     }
 
     /// Cells of one chunk of `angles` interior angle cells (halo included).
