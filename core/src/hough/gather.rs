@@ -570,6 +570,60 @@ mod tests {
     }
 
     #[test]
+    fn votes_past_the_ends_of_a_column_are_dropped_as_the_twin_drops_them() {
+        // A grid far smaller than the points' spread: votes fall off both ends of the columns,
+        // from one lane past either end (the first cells at -4 ... -1 and near the last cell
+        // share a group of four lanes with cells inside) to far beyond (moved into the margins).
+        let g = HoughGrid::new(&HoughParams::default(), 20.0);
+        let edge = g.centre_cell as f32 * g.resolution as f32;
+        let mut rnd = uniform(31u64, 100_000);
+        let mut pts: Vec<VotePoint> = (0..4000u32)
+            .map(|i| {
+                let t = rnd() * std::f32::consts::TAU;
+                // Radii sweeping the last cells of the column and past them, a few far outside.
+                let r = if i % 10 == 0 { edge * (2.0 + 8.0 * rnd()) } else { edge - 8.0 + 20.0 * rnd() };
+                VotePoint { x: r * t.cos(), y: r * t.sin(), angle: (rnd() * 1799.0) as u32, _pad: 0 }
+            })
+            .collect();
+        pts.sort_by_key(|p| p.angle);
+        let chunk =
+            ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
+        let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
+        vote_chunk(&g, &pts, &chunk, &mut acc);
+        let stride = g.distance_cells as usize;
+        // Both ends of the column carry votes, so the comparison below can fail at either.
+        let column = |la: usize| &acc[(la + 1) * stride..][..stride];
+        assert!((0..g.angle_cells as usize).any(|la| column(la)[0] > 0 && column(la)[stride - 1] > 0));
+        let mut start = vec![0usize; g.angle_cells as usize + 1];
+        for p in &pts {
+            start[p.angle as usize + 1] += 1;
+        }
+        for a in 0..g.angle_cells as usize {
+            start[a + 1] += start[a];
+        }
+        let (soa, span) = (SortedPoints::new(&pts), reach_span(&g, &pts));
+        let padded = stride + 2 * MARGIN;
+        let (mut buf, mut last, mut other, mut last_other) = (vec![0u32; padded], (0, 0), vec![0u32; padded], (0, 0));
+        for la in [0u32, 7, 900, 1797, 1798] {
+            fill_angle(&g, &soa, &start, la, span, &mut buf, &mut last);
+            assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "angle {la}");
+            fill_pair(&g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+            assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "pair at {la}, first");
+            assert_eq!(other[MARGIN..MARGIN + stride], *column(la as usize + 1), "pair at {la}, second");
+        }
+        let whole = gather_chunk(&g, &pts, 0, g.angle_cells, 0);
+        assert_eq!(whole, peaks(peaks_chunk(&g, &chunk, 0, &acc, 0)));
+        // Non-finite points vote nowhere (the garbage of their cells lands in the margins).
+        let mut with_garbage = pts.clone();
+        for (i, bad) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, -1e30].into_iter().enumerate() {
+            with_garbage.push(VotePoint { x: bad, y: 1.0, angle: 300 * i as u32, _pad: 0 });
+            with_garbage.push(VotePoint { x: 1.0, y: bad, angle: 300 * i as u32 + 7, _pad: 0 });
+        }
+        with_garbage.sort_by_key(|p| p.angle);
+        assert_eq!(gather_chunk(&g, &with_garbage, 0, g.angle_cells, 0), whole);
+    }
+
+    #[test]
     fn rounding_to_a_cell_is_round_ties_even_and_garbage_never_lands_inside() {
         // Exact on ties, halves of every sign and magnitude, and a dense sweep of ordinary values.
         let mut xs: Vec<f32> = (-4000..=4000).map(|i| i as f32 * 0.5).collect();
