@@ -32,6 +32,7 @@
 #![deny(missing_docs)]
 
 pub mod correct;
+mod cpu;
 pub mod diagnostics;
 pub mod edges;
 pub mod error;

@@ -163,6 +163,27 @@ impl DistortionModel {
         }
     }
 
+    /// [`undistort`](Self::undistort) of every point of `points`, appended to `out` in their
+    /// order: four at a time in AVX2 vectors where the CPU has them, with the same operations
+    /// lane by lane (each correctly rounded, in their order; the branch as a selection), so the
+    /// same bits (tested).
+    pub fn undistort_into(&self, points: &[glam::DVec2], out: &mut Vec<glam::DVec2>) {
+        let start = out.len();
+        out.resize(start + points.len(), glam::DVec2::ZERO);
+        let dst = &mut out[start..];
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::has_avx2_fma() {
+            // SAFETY: the CPU has AVX2 (`has_avx2_fma`).
+            unsafe { lanes::undistort_groups(self, points, dst) };
+            done = points.len() / 4 * 4;
+        }
+        for (d, p) in dst[done..].iter_mut().zip(&points[done..]) {
+            let (x, y) = self.undistort(p.x, p.y);
+            *d = glam::DVec2::new(x, y);
+        }
+    }
+
     /// r₁ for this model's centre and the given image size: the distance to the furthest point
     /// of the image domain ([`domain_radius`]: the furthest corner, or of the image circle).
     pub fn r_max(&self, width: u32, height: u32) -> f64 {
@@ -365,9 +386,95 @@ impl InverseLut {
     }
 }
 
+/// [`DistortionModel::undistort`] in AVX2 lanes.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod lanes {
+    use std::arch::x86_64::*;
+
+    use super::{DistortionModel, ModelKind};
+
+    /// [`DistortionModel::undistort`] of the four points `(x, y)`: 1 + r²(k1 + r²k2), then the
+    /// centre plus the offset over (division; the point itself where that is 0) or times
+    /// (polynomial) it, each operation as the scalar code does it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn undistort4(model: &DistortionModel, x: __m256d, y: __m256d) -> (__m256d, __m256d) {
+        let (cx, cy, k1, k2, one) = (_mm256_set1_pd(model.cx), _mm256_set1_pd(model.cy), _mm256_set1_pd(model.k1), _mm256_set1_pd(model.k2), _mm256_set1_pd(1.0));
+        let (dx, dy) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy));
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+        let p = _mm256_add_pd(one, _mm256_mul_pd(r2, _mm256_add_pd(k1, _mm256_mul_pd(r2, k2))));
+        match model.kind {
+            ModelKind::Division => {
+                let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(p, _mm256_setzero_pd());
+                let (ux, uy) = (_mm256_add_pd(cx, _mm256_div_pd(dx, p)), _mm256_add_pd(cy, _mm256_div_pd(dy, p)));
+                (_mm256_blendv_pd(ux, x, zero), _mm256_blendv_pd(uy, y, zero))
+            }
+            ModelKind::Polynomial => (_mm256_add_pd(cx, _mm256_mul_pd(dx, p)), _mm256_add_pd(cy, _mm256_mul_pd(dy, p))),
+        }
+    }
+
+    /// [`undistort4`] of every whole group of four points of `points`, into the same places of
+    /// `out` (as long as `points`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn undistort_groups(model: &DistortionModel, points: &[glam::DVec2], out: &mut [glam::DVec2]) {
+        for (g, o) in points.chunks_exact(4).zip(out.chunks_exact_mut(4)) {
+            // SAFETY: `DVec2` is `repr(C)` (x, y), so four of them are eight f64 in a row; the
+            // caller's CPU has AVX2. The lanes of x and y are points 0, 2, 1, 3 (the unpacking's
+            // order), which the unpacking back restores.
+            unsafe {
+                let (src, dst) = (g.as_ptr() as *const f64, o.as_mut_ptr() as *mut f64);
+                let (a, b) = (_mm256_loadu_pd(src), _mm256_loadu_pd(src.add(4)));
+                let (ux, uy) = undistort4(model, _mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b));
+                _mm256_storeu_pd(dst, _mm256_unpacklo_pd(ux, uy));
+                _mm256_storeu_pd(dst.add(4), _mm256_unpackhi_pd(ux, uy));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn undistorting_many_points_is_undistorting_each() {
+        // Both kinds, strong and mild coefficients of both signs, points where the division's
+        // denominator vanishes (on the circle 1 + k1 r^2 = 0 of a negative k1, and the centre of a
+        // model whose denominator is 0 there), NaN and infinite points, and every count of points
+        // up to two groups of four past a multiple of four (the rest done one by one).
+        let bits = |p: glam::DVec2| (p.x.to_bits(), p.y.to_bits());
+        let mut rnd = crate::testing::xorshift(77);
+        let mut unit = move || (rnd() % 1_000_000) as f64 / 1_000_000.0;
+        let mut pts: Vec<glam::DVec2> = (0..203).map(|_| glam::DVec2::new(unit() * 1000.0 - 100.0, unit() * 700.0 - 50.0)).collect();
+        let (cx, cy, k1) = (400.0, 300.0, -1.0 / 250.0f64.powi(2));
+        pts.extend([glam::DVec2::new(cx + 250.0, cy), glam::DVec2::new(cx, cy - 250.0), glam::DVec2::new(f64::NAN, 3.0), glam::DVec2::new(f64::INFINITY, 1.0)]);
+        let models = [
+            DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None },
+            DistortionModel { kind: ModelKind::Division, k1: 3e-7, k2: -2e-13, cx, cy, circle: None },
+            DistortionModel { kind: ModelKind::Polynomial, k1: -4e-7, k2: 5e-13, cx, cy, circle: None },
+            DistortionModel { kind: ModelKind::Polynomial, k1: 2e-6, k2: 0.0, cx: 10.5, cy: -3.25, circle: None },
+        ];
+        let mut out = Vec::new();
+        for m in &models {
+            for n in (0..=12).chain([pts.len()]) {
+                out.clear();
+                m.undistort_into(&pts[..n], &mut out);
+                let one: Vec<_> = pts[..n].iter().map(|p| m.undistort(p.x, p.y)).map(|(x, y)| bits(glam::DVec2::new(x, y))).collect();
+                assert_eq!(out.iter().map(|&p| bits(p)).collect::<Vec<_>>(), one, "{m:?}, {n} points");
+            }
+        }
+        // A denominator of exactly 0 gives the point itself in both.
+        let flat = DistortionModel { kind: ModelKind::Division, k1: -1.0, k2: 0.0, cx: 0.0, cy: 0.0, circle: None };
+        out.clear();
+        flat.undistort_into(&[glam::DVec2::new(1.0, 0.0); 5], &mut out);
+        assert_eq!(out, vec![glam::DVec2::new(1.0, 0.0); 5]);
+    }
 
     #[test]
     fn corner_distance_uses_pixel_centres() {

@@ -20,7 +20,7 @@ use crate::error::Result;
 /// are ignored.
 pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
     #[cfg(target_arch = "x86_64")]
-    if has_fma() {
+    if crate::cpu::has_avx2_fma() {
         #[target_feature(enable = "fma,sse4.1,avx2")]
         unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
             gather_chunk_generic(grid, points, first_angle, angles, min_score)
@@ -260,21 +260,6 @@ fn fill_pair(
                 *span_b = reach;
             }
         }
-    }
-}
-
-/// Whether the CPU runs the versions of the hot loops compiled with FMA, SSE4.1 and AVX2
-/// ([`gather_chunk`], the butterfly of [`super::select_lines`]): there `mul_add` and `round_ties_even`
-/// are single instructions instead of library calls, a vote is one 8-lane addition, and the
-/// column scan uses unsigned vector maxima. The results are the same either way.
-pub(super) fn has_fma() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
     }
 }
 

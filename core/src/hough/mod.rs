@@ -80,10 +80,10 @@ fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2,
     let mut out = Vec::with_capacity(pts.len());
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
-    if !model.is_identity() && gather::has_fma() {
+    if !model.is_identity() && crate::cpu::has_avx2_fma() {
         let groups = pts.len() / 4;
         for g in pts.chunks_exact(4) {
-            // SAFETY: the CPU has AVX2 (`has_fma`); `g` holds four points.
+            // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
             out.extend(unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) });
         }
         rest = &pts[4 * groups..];
@@ -103,22 +103,8 @@ unsafe fn correct4_avx2(model: &DistortionModel, pts: [&PreparedPoint; 4]) -> [(
     let lane = |f: fn(&PreparedPoint) -> f64| _mm256_setr_pd(f(pts[0]), f(pts[1]), f(pts[2]), f(pts[3]));
     let (px, py) = (lane(|p| p.corrected.x), lane(|p| p.corrected.y));
     let (tx, ty) = (lane(|p| p.corrected_tangent.x), lane(|p| p.corrected_tangent.y));
-    let (cx, cy, k1, k2, one) = (_mm256_set1_pd(model.cx), _mm256_set1_pd(model.cy), _mm256_set1_pd(model.k1), _mm256_set1_pd(model.k2), _mm256_set1_pd(1.0));
-    let division = model.kind == ModelKind::Division;
-    // `undistort`: 1 + r²(k1 + r²k2), then the centre plus the offset over (division; the point
-    // itself where that is 0) or times (polynomial) it.
-    let undistort = |x: __m256d, y: __m256d| -> (__m256d, __m256d) {
-        let (dx, dy) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy));
-        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
-        let p = _mm256_add_pd(one, _mm256_mul_pd(r2, _mm256_add_pd(k1, _mm256_mul_pd(r2, k2))));
-        if division {
-            let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(p, _mm256_setzero_pd());
-            let (ux, uy) = (_mm256_add_pd(cx, _mm256_div_pd(dx, p)), _mm256_add_pd(cy, _mm256_div_pd(dy, p)));
-            (_mm256_blendv_pd(ux, x, zero), _mm256_blendv_pd(uy, y, zero))
-        } else {
-            (_mm256_add_pd(cx, _mm256_mul_pd(dx, p)), _mm256_add_pd(cy, _mm256_mul_pd(dy, p)))
-        }
-    };
+    // SAFETY: the CPU has AVX2 (this function's own requirement).
+    let undistort = |x: __m256d, y: __m256d| unsafe { crate::model::lanes::undistort4(model, x, y) };
     let (ax, ay) = undistort(px, py);
     // `orientation_update`: the difference of the corrected ends of the tangent, over its length
     // where that is positive and finite, else the tangent.

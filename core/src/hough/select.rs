@@ -5,7 +5,7 @@
 
 use glam::DVec2;
 
-use super::gather::has_fma;
+use crate::cpu::has_avx2_fma;
 use super::grid::{HoughGrid, Peak, VotePoint, DISTANCE_WINDOW, VOTE_SCALE};
 use crate::lines::LineEquation;
 use crate::params::HoughParams;
@@ -214,7 +214,7 @@ impl Along {
 /// The end points of the segment formed by the points that voted for `line`'s cell.
 fn butterfly(grid: &HoughGrid, runs: &AngleRuns<'_>, line: &SelectedLine) -> Option<Butterfly> {
     #[cfg(target_arch = "x86_64")]
-    if has_fma() {
+    if has_avx2_fma() {
         #[target_feature(enable = "fma,sse4.1,avx2")]
         unsafe fn fast(grid: &HoughGrid, runs: &AngleRuns<'_>, line: &SelectedLine) -> Option<Butterfly> {
             butterfly_generic(grid, runs, line)
@@ -261,7 +261,7 @@ fn butterfly_generic(grid: &HoughGrid, runs: &AngleRuns<'_>, line: &SelectedLine
         }
         let pts = runs.cells(a as u32, b as u32);
         #[cfg(target_arch = "x86_64")]
-        let pts = if has_fma() {
+        let pts = if has_avx2_fma() {
             // SAFETY: the CPU has AVX2 and FMA.
             let (lanes, rest) = unsafe { along.extent_avx2(pts) };
             (smin, smax) = (smin.min(lanes.0), smax.max(lanes.1));

@@ -1,0 +1,17 @@
+//! What the CPU can run: the one check behind every hand-vectorised loop of the crate.
+
+/// Whether the CPU runs the versions of the hot loops compiled with FMA, SSE4.1 and AVX2 (the
+/// Hough gather and the butterfly of line selection, the corrections of points four at a time):
+/// there `mul_add` and `round_ties_even` are single instructions instead of library calls, a vote
+/// is one 8-lane addition, and four points are corrected in one vector. The results are the same
+/// either way.
+pub(crate) fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
