@@ -33,6 +33,45 @@ impl LineEquation {
     /// eigenvector of the smallest eigenvalue of the scatter matrix) and the sum of squared
     /// distances. `None` with fewer than two distinct points.
     pub fn fit(points: impl Iterator<Item = DVec2> + Clone) -> Option<(LineEquation, f64)> {
+        Scatter::of(points)?.line()
+    }
+
+    /// [`fit`](Self::fit)'s sum of squared distances of each point set of `sets` (0 where it
+    /// gives no line), the same bits: the sets' sums are accumulated four sets at a time, each
+    /// in its own order (four independent chains of additions, where one set's chain waits on
+    /// each addition's latency), the sets taken in order of length so that four run side by side
+    /// for most of their points.
+    pub fn residuals(sets: &[&[DVec2]]) -> Vec<f64> {
+        let mut out = vec![0.0; sets.len()];
+        let mut order: Vec<usize> = (0..sets.len()).collect();
+        order.sort_by_key(|&i| sets[i].len());
+        let mut groups = order.chunks_exact(4);
+        for g in &mut groups {
+            let scatters = Scatter::of_four([sets[g[0]], sets[g[1]], sets[g[2]], sets[g[3]]]);
+            for (&i, sc) in g.iter().zip(scatters) {
+                out[i] = sc.and_then(|sc| sc.line()).map_or(0.0, |(_, ss)| ss);
+            }
+        }
+        for &i in groups.remainder() {
+            out[i] = Self::fit(sets[i].iter().copied()).map_or(0.0, |(_, ss)| ss);
+        }
+        out
+    }
+}
+
+/// The sums of [`LineEquation::fit`]: the number of points, their mean and the centred second
+/// moments (the scatter matrix [[sxx, sxy], [sxy, syy]]).
+#[derive(Clone, Copy, Debug)]
+struct Scatter {
+    mean: DVec2,
+    sxx: f64,
+    sxy: f64,
+    syy: f64,
+}
+
+impl Scatter {
+    /// The sums of `points`, in their order; `None` with fewer than two.
+    fn of(points: impl Iterator<Item = DVec2> + Clone) -> Option<Self> {
         let mut n = 0usize;
         let mut mean = DVec2::ZERO;
         for p in points.clone() {
@@ -50,6 +89,48 @@ impl LineEquation {
             sxy += d.x * d.y;
             syy += d.y * d.y;
         }
+        Some(Scatter { mean, sxx, sxy, syy })
+    }
+
+    /// [`Scatter::of`] of four point sets: the same additions, set by set in the same order,
+    /// interleaved over the points the four have in common and then each set's rest.
+    fn of_four(sets: [&[DVec2]; 4]) -> [Option<Self>; 4] {
+        let common = sets.iter().map(|s| s.len()).min().unwrap_or(0);
+        let heads = sets.map(|s| &s[..common]);
+        let mut sums = [DVec2::ZERO; 4];
+        for i in 0..common {
+            for k in 0..4 {
+                sums[k] += heads[k][i];
+            }
+        }
+        for k in 0..4 {
+            for &p in &sets[k][common..] {
+                sums[k] += p;
+            }
+        }
+        let means: [DVec2; 4] = std::array::from_fn(|k| sums[k] / sets[k].len() as f64);
+        let mut moments = [[0.0f64; 3]; 4];
+        let add = |m: &mut [f64; 3], d: DVec2| {
+            m[0] += d.x * d.x;
+            m[1] += d.x * d.y;
+            m[2] += d.y * d.y;
+        };
+        for i in 0..common {
+            for k in 0..4 {
+                add(&mut moments[k], heads[k][i] - means[k]);
+            }
+        }
+        for k in 0..4 {
+            for &p in &sets[k][common..] {
+                add(&mut moments[k], p - means[k]);
+            }
+        }
+        std::array::from_fn(|k| (sets[k].len() >= 2).then_some(Scatter { mean: means[k], sxx: moments[k][0], sxy: moments[k][1], syy: moments[k][2] }))
+    }
+
+    /// The line and the sum of squared distances; `None` when the points all coincide.
+    fn line(&self) -> Option<(LineEquation, f64)> {
+        let Scatter { mean, sxx, sxy, syy } = *self;
         if sxx + syy <= 0.0 {
             return None;
         }
@@ -260,6 +341,34 @@ fn nearest_distance(points: &[DVec2], p: DVec2) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn residuals_of_many_sets_are_those_of_each_fit() {
+        // Sets of every size from 0 to 40 points and a few long ones, in shuffled order (so that
+        // the groups of four mix lengths and the common part of a group is short), points on and
+        // near lines, coincident points (no line: 0), and a NaN.
+        let mut rnd = crate::testing::xorshift(4242);
+        let mut unit = move || (rnd() % 1_000_000) as f64 / 1_000_000.0;
+        let mut sets: Vec<Vec<DVec2>> = (0..41usize)
+            .chain([200, 513, 77, 1000])
+            .map(|n| {
+                let (a, b, c) = (unit() * 6.0, unit() * 900.0, unit() * 600.0);
+                (0..n).map(|i| DVec2::new(b + i as f64 * a.cos() + unit() - 0.5, c + i as f64 * a.sin() + unit() * 0.1)).collect()
+            })
+            .collect();
+        sets.push(vec![DVec2::new(3.0, 4.0); 9]);
+        sets.push(vec![DVec2::new(1.0, 2.0), DVec2::new(f64::NAN, 0.0), DVec2::new(2.0, 5.0)]);
+        let mut order: Vec<usize> = (0..sets.len()).collect();
+        for i in (1..order.len()).rev() {
+            order.swap(i, (unit() * (i + 1) as f64) as usize % (i + 1));
+        }
+        let sets: Vec<&[DVec2]> = order.iter().map(|&i| &sets[i][..]).collect();
+        let each: Vec<u64> = sets.iter().map(|s| LineEquation::fit(s.iter().copied()).map_or(0.0, |(_, ss)| ss).to_bits()).collect();
+        let many: Vec<u64> = LineEquation::residuals(&sets).into_iter().map(f64::to_bits).collect();
+        assert_eq!(many, each);
+        assert!(each.iter().filter(|&&b| b == 0).count() >= 3, "the sets of 0 and 1 point and the coincident ones have no line");
+        assert!(LineEquation::residuals(&[]).is_empty());
+    }
 
     #[test]
     fn tls_fit_recovers_a_line_and_its_residual() {

@@ -14,19 +14,22 @@ use rayon::prelude::*;
 /// Eq. (5): the sum over lines of the squared distances from the corrected points to the
 /// total-least-squares line through them.
 pub fn energy(lines: &[LinePoints], model: &DistortionModel) -> f64 {
-    // Each point is corrected once (the fit reads its points twice).
-    let mut corrected: Vec<DVec2> = Vec::new();
-    lines
+    // Each point is corrected once (the fit reads its points twice), all lines into one buffer.
+    let mut corrected: Vec<DVec2> = Vec::with_capacity(count_points(lines));
+    for l in lines {
+        model.undistort_into(&l.original, &mut corrected);
+    }
+    let mut rest = &corrected[..];
+    let sets: Vec<&[DVec2]> = lines
         .iter()
         .map(|l| {
-            corrected.clear();
-            corrected.extend(l.original.iter().map(|p| {
-                let (x, y) = model.undistort(p.x, p.y);
-                DVec2::new(x, y)
-            }));
-            LineEquation::fit(corrected.iter().copied()).map_or(0.0, |(_, ss)| ss)
+            let (set, tail) = rest.split_at(l.original.len());
+            rest = tail;
+            set
         })
-        .sum()
+        .collect();
+    // The lines' residuals summed in the lines' order.
+    LineEquation::residuals(&sets).into_iter().sum()
 }
 
 /// Number of points on `lines`.
