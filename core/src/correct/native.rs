@@ -46,6 +46,55 @@ impl Tap {
     const BITS: u32 = 12;
 }
 
+/// The constants of [`SourceMap::rows`]: the distortion centre `c` and the output's `oc` (f32),
+/// the output's pixel size `s` in input pixels and the last input column and row.
+struct SourceFrame {
+    c: [f32; 2],
+    oc: [f32; 2],
+    s: f32,
+    xmax: f32,
+    ymax: f32,
+}
+
+impl SourceFrame {
+    /// The sources of output row `y` into `row` (NaN where there is none): the output pixel's
+    /// position in the undistorted image, its radius interpolated in the inverse table `lut`,
+    /// and that radius's point in the input when inside it. Written without a branch, so that
+    /// the compiler makes it a loop over eight pixels at once where the CPU allows; every
+    /// operation is the same either way (no fused multiply-add), so the same bits.
+    #[inline(always)]
+    fn row(&self, lut: &[f32], y: usize, row: &mut [[f32; 2]]) {
+        let SourceFrame { c, oc, s, xmax, ymax } = *self;
+        let last = lut.len().saturating_sub(2);
+        for (x, out) in row.iter_mut().enumerate() {
+            let t = [c[0] + (x as f32 - oc[0]) * s, c[1] + (y as f32 - oc[1]) * s];
+            let dv = [t[0] - c[0], t[1] - c[1]];
+            let r = (dv[0] * dv[0] + dv[1] * dv[1]).sqrt();
+            let fi = r.floor();
+            let i = fi as usize;
+            // Past the table (or no table): no source.
+            let inside_table = i + 1 < lut.len();
+            let k = i.min(last);
+            let (l0, l1) = (lut.get(k).copied().unwrap_or(f32::NAN), lut.get(k + 1).copied().unwrap_or(f32::NAN));
+            let w = r - fi;
+            let ratio = (1.0 - w) * l0 + w * l1;
+            let sp = [c[0] + dv[0] * ratio, c[1] + dv[1] * ratio];
+            let inside = inside_table && sp[0] >= 0.0 && sp[1] >= 0.0 && sp[0] <= xmax && sp[1] <= ymax;
+            *out = if inside { sp } else { [f32::NAN; 2] };
+        }
+    }
+
+    /// [`SourceFrame::row`] compiled for AVX2, FMA and SSE4.1 (a floor is one instruction).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2, FMA and SSE4.1.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,sse4.1")]
+    unsafe fn row_avx2(&self, lut: &[f32], y: usize, row: &mut [[f32; 2]]) {
+        self.row(lut, y, row)
+    }
+}
+
 impl SourceMap {
     /// The sources of `plan`'s output pixels (rows in parallel).
     pub fn new(plan: &RemapPlan) -> Result<Self> {
@@ -64,24 +113,17 @@ impl SourceMap {
         let s = plan.scale as f32;
         let (xmax, ymax) = ((iw.max(1) - 1) as f32, (ih.max(1) - 1) as f32);
         let mut source = crate::limits::try_filled("the correction's source map", ow * oh, [f32::NAN; 2])?;
+        let frame = SourceFrame { c, oc, s, xmax, ymax };
+        let fast = crate::cpu::has_avx2_fma();
         source.par_chunks_mut(ow.max(1)).enumerate().for_each(|(local, row)| {
             let y = first + local;
-            for (x, out) in row.iter_mut().enumerate() {
-                let t = [c[0] + (x as f32 - oc[0]) * s, c[1] + (y as f32 - oc[1]) * s];
-                let dv = [t[0] - c[0], t[1] - c[1]];
-                let r = (dv[0] * dv[0] + dv[1] * dv[1]).sqrt();
-                let fi = r.floor();
-                let i = fi as usize;
-                if !(i + 1 < lut.len()) {
-                    continue;
-                }
-                let w = r - fi;
-                let ratio = (1.0 - w) * lut[i] + w * lut[i + 1];
-                let sp = [c[0] + dv[0] * ratio, c[1] + dv[1] * ratio];
-                if sp[0] >= 0.0 && sp[1] >= 0.0 && sp[0] <= xmax && sp[1] <= ymax {
-                    *out = sp;
-                }
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                // SAFETY: the CPU has AVX2, FMA and SSE4.1 (`has_avx2_fma`).
+                return unsafe { frame.row_avx2(&lut, y, row) };
             }
+            let _ = fast;
+            frame.row(&lut, y, row);
         });
         Ok(SourceMap { width: ow, height: oh, source, in_size: (iw as usize, ih as usize), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() })
     }
