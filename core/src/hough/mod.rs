@@ -76,20 +76,33 @@ fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) 
 /// lane as [`DistortionModel::undistort`] and [`orientation_update`] (products, sums, quotients
 /// and the square root, each correctly rounded, in their order; the branches as selections), so
 /// the same bits (tested).
+#[cfg(test)]
 fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2, DVec2)> {
     let mut out = Vec::with_capacity(pts.len());
+    correct_points_each(model, pts, |q, t| out.push((q, t)));
+    out
+}
+
+/// [`correct_points`], each point's corrected position and tangent handed to `each` in the
+/// points' order.
+#[inline(always)]
+fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each: impl FnMut(DVec2, DVec2)) {
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
     if !model.is_identity() && crate::cpu::has_avx2_fma() {
         let groups = pts.len() / 4;
         for g in pts.chunks_exact(4) {
             // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
-            out.extend(unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) });
+            for (q, t) in unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) } {
+                each(q, t);
+            }
         }
         rest = &pts[4 * groups..];
     }
-    out.extend(rest.iter().map(|pp| correct_point(model, pp.corrected, pp.corrected_tangent)));
-    out
+    for pp in rest {
+        let (q, t) = correct_point(model, pp.corrected, pp.corrected_tangent);
+        each(q, t);
+    }
 }
 
 /// [`correct_point`] (not the identity) of four points in AVX2 lanes.
@@ -248,25 +261,27 @@ pub fn hough(edges: &[EdgePoint], call: &HoughCall<'_>, voter: &dyn HoughVoter) 
     Ok(votes.lines(votes.best(), call.params))
 }
 
-/// `points` in increasing angle, those of one angle in their order (a stable sort, as
-/// `sort_by_key` gives it), by counting: the angles are cells below `cells`.
-fn sort_by_angle(points: Vec<VotePoint>, cells: u32) -> Vec<VotePoint> {
-    if points.iter().any(|p| p.angle >= cells) {
-        let mut points = points;
+/// The points of `parts`, one after the other, in increasing angle, those of one angle in their
+/// order (a stable sort, as `sort_by_key` gives it), by counting: the angles are cells below
+/// `cells`.
+fn sort_by_angle(parts: &[Vec<VotePoint>], cells: u32) -> Vec<VotePoint> {
+    let all = || parts.iter().flatten();
+    if all().any(|p| p.angle >= cells) {
+        let mut points: Vec<VotePoint> = all().copied().collect();
         points.sort_by_key(|p| p.angle);
         return points;
     }
     let mut next = vec![0usize; cells as usize + 1];
-    for p in &points {
+    for p in all() {
         next[p.angle as usize + 1] += 1;
     }
     for a in 0..cells as usize {
         next[a + 1] += next[a];
     }
-    let mut out = vec![VotePoint { x: 0.0, y: 0.0, angle: 0, _pad: 0 }; points.len()];
-    for p in points {
+    let mut out = vec![VotePoint { x: 0.0, y: 0.0, angle: 0, _pad: 0 }; parts.iter().map(Vec::len).sum()];
+    for p in all() {
         let slot = &mut next[p.angle as usize];
-        out[*slot] = p;
+        out[*slot] = *p;
         *slot += 1;
     }
     out
@@ -324,15 +339,18 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
         )));
     }
 
-    // Alg. 11: each slice's points, corrected by the slice's model.
-    let slice_points = |m: &DistortionModel| -> Vec<VotePoint> {
+    // Alg. 11: each slice's points, corrected by the slice's model (in parts of the points, on
+    // every thread, put together by the sort below).
+    let slice_points = |m: &DistortionModel| -> Vec<Vec<VotePoint>> {
         prepared
             .par_chunks(POINTS_A_TASK)
-            .flat_map_iter(|chunk| {
-                correct_points(m, chunk).into_iter().map(|(q, t)| {
+            .map(|chunk| {
+                let mut part = Vec::with_capacity(chunk.len());
+                correct_points_each(m, chunk, |q, t| {
                     let rel = q - centre;
-                    VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
-                })
+                    part.push(VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 });
+                });
+                part
             })
             .collect()
     };
@@ -345,7 +363,7 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
             if !ok {
                 return Vec::new();
             }
-            sort_by_angle(slice_points(m), grid.angle_cells)
+            sort_by_angle(&slice_points(m), grid.angle_cells)
         })
         .collect();
 
@@ -456,10 +474,14 @@ mod tests {
             let pts: Vec<VotePoint> = (0..n).map(|i| VotePoint { x: i as f32, y: 0.0, angle: (rnd() % u64::from(cells)) as u32, _pad: 0 }).collect();
             let mut want = pts.clone();
             want.sort_by_key(|p| p.angle);
-            assert_eq!(sort_by_angle(pts, cells), want, "{n} points, {cells} cells");
+            // Whole, and cut into parts of uneven sizes (an empty one too) taken one after the other.
+            assert_eq!(sort_by_angle(std::slice::from_ref(&pts), cells), want, "{n} points, {cells} cells");
+            let cuts = [0, n / 7, n / 7, n / 2, n];
+            let parts: Vec<Vec<VotePoint>> = cuts.windows(2).map(|w| pts[w[0]..w[1]].to_vec()).collect();
+            assert_eq!(sort_by_angle(&parts, cells), want, "{n} points in parts, {cells} cells");
         }
         // An angle outside the cells: the comparison sort, the same order.
-        let pts = vec![VotePoint { x: 0.0, y: 0.0, angle: 9, _pad: 0 }, VotePoint { x: 1.0, y: 0.0, angle: 2, _pad: 0 }];
-        assert_eq!(sort_by_angle(pts, 5).iter().map(|p| p.angle).collect::<Vec<_>>(), [2, 9]);
+        let parts = vec![vec![VotePoint { x: 0.0, y: 0.0, angle: 9, _pad: 0 }], vec![VotePoint { x: 1.0, y: 0.0, angle: 2, _pad: 0 }]];
+        assert_eq!(sort_by_angle(&parts, 5).iter().map(|p| p.angle).collect::<Vec<_>>(), [2, 9]);
     }
 }

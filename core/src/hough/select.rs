@@ -48,7 +48,7 @@ impl<'a> AngleRuns<'a> {
         let points: std::borrow::Cow<'a, [VotePoint]> = if sorted {
             std::borrow::Cow::Borrowed(points)
         } else {
-            std::borrow::Cow::Owned(super::sort_by_angle(points.iter().filter(|p| p.angle < angle_cells).copied().collect(), angle_cells))
+            std::borrow::Cow::Owned(super::sort_by_angle(&[points.iter().filter(|p| p.angle < angle_cells).copied().collect()], angle_cells))
         };
         let mut start = vec![0u32; angle_cells as usize + 1];
         for p in points.iter() {
