@@ -265,7 +265,10 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         index[p.y as usize * w + p.x as usize] = i as u32;
     }
     let r = params.neighbourhood_radius_px as i64;
-    let neighbours = |index: &[u32], p: &EdgePoint, f: &mut dyn FnMut(u32)| {
+    /// `f` of the index of every other point within `r` of `p` (a square window), in raster
+    /// order; generic, so that `f` is inlined into the window's loops.
+    #[inline(always)]
+    fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
         let (x0, y0) = (p.x as i64, p.y as i64);
         for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
             for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
@@ -278,7 +281,8 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
                 }
             }
         }
-    };
+    }
+    let frame = (w, h, r);
 
     use rayon::prelude::*;
     // Every point's test reads the index as the pass before left it, so the points of a pass are
@@ -290,7 +294,7 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         .map(|p| {
             let mut sum = 0.0f64;
             let mut count = 0u32;
-            neighbours(&index, p, &mut |q| {
+            neighbours(&index, frame, p, |q| {
                 let o = &pts[q as usize];
                 sum += f64::from(p.tx) * f64::from(o.tx) + f64::from(p.ty) * f64::from(o.ty);
                 count += 1;
@@ -317,7 +321,7 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
                     return false;
                 }
                 let mut count = 0u32;
-                neighbours(&index, p, &mut |_| count += 1);
+                neighbours(&index, frame, p, |_| count += 1);
                 count < params.isolated_min_neighbors
             })
             .map(|(i, _)| i)
