@@ -149,7 +149,7 @@ struct SortedPoints {
 
 impl SortedPoints {
     fn new(points: &[VotePoint]) -> Self {
-        // Angles are below the number of angle cells (at most 36 000), so they fit an i32.
+        // Angles are below the number of angle cells (at most 18 000, at 0.01°), so they fit an i32.
         SortedPoints { x: points.iter().map(|p| p.x).collect(), y: points.iter().map(|p| p.y).collect(), angle: points.iter().map(|p| p.angle as i32).collect() }
     }
 }
