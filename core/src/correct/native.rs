@@ -580,6 +580,74 @@ mod tests {
         }
     }
 
+    /// The source map's rows, in either build, are the formula's bits pixel by pixel: the output
+    /// pixel in the undistorted frame, its radius interpolated in the table, its source where it
+    /// lies in the input, none past the table's last full interval (a table cut short, and an
+    /// empty or one-entry table) or outside the input.
+    #[test]
+    fn the_source_map_is_the_formula_pixel_by_pixel() {
+        let (w, h) = (97u32, 61u32);
+        let formula = |plan: &RemapPlan| -> Vec<[u32; 2]> {
+            let lut = plan.lut.to_f32();
+            let (c, oc, s) = ([plan.centre.x as f32, plan.centre.y as f32], [plan.out_centre.x as f32, plan.out_centre.y as f32], plan.scale as f32);
+            let (xmax, ymax) = ((w - 1) as f32, (h - 1) as f32);
+            let mut out = Vec::new();
+            for y in 0..plan.out_size.1 as usize {
+                for x in 0..plan.out_size.0 as usize {
+                    let dv = [(c[0] + (x as f32 - oc[0]) * s) - c[0], (c[1] + (y as f32 - oc[1]) * s) - c[1]];
+                    let r = (dv[0] * dv[0] + dv[1] * dv[1]).sqrt();
+                    let i = r.floor() as usize;
+                    let mut sp = [f32::NAN; 2];
+                    if i + 1 < lut.len() {
+                        let wgt = r - r.floor();
+                        let ratio = (1.0 - wgt) * lut[i] + wgt * lut[i + 1];
+                        let q = [c[0] + dv[0] * ratio, c[1] + dv[1] * ratio];
+                        if q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= xmax && q[1] <= ymax {
+                            sp = q;
+                        }
+                    }
+                    out.push([sp[0].to_bits(), sp[1].to_bits()]);
+                }
+            }
+            out
+        };
+        let bits = |map: &SourceMap| map.source.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect::<Vec<_>>();
+        for (kind, p1, p2) in [(ModelKind::Division, 0.8, 0.1), (ModelKind::Division, -0.2, 0.0), (ModelKind::Polynomial, 0.05, 0.0)] {
+            let model = DistortionModel::from_normalized(kind, p1, p2, 0.45 * f64::from(w), 0.55 * f64::from(h), w, h);
+            for framing in [Framing::Same, Framing::Authors, Framing::Fit] {
+                let mut params = CorrectParams::default();
+                params.framing = framing;
+                let mut plan = RemapPlan::new(&model, w, h, &params).unwrap();
+                let map = SourceMap::new(&plan).unwrap();
+                assert!(map.source.iter().any(|p| !p[0].is_nan()));
+                assert_eq!(bits(&map), formula(&plan), "{kind:?} {p1} {framing:?}");
+                // Both builds of a row, where the CPU has the vector one.
+                let frame = SourceFrame { c: [plan.centre.x as f32, plan.centre.y as f32], oc: [plan.out_centre.x as f32, plan.out_centre.y as f32], s: plan.scale as f32, xmax: (w - 1) as f32, ymax: (h - 1) as f32 };
+                let lut = plan.lut.to_f32();
+                for y in [0usize, 20, plan.out_size.1 as usize - 1] {
+                    let mut plain = vec![[0.0f32; 2]; plan.out_size.0 as usize];
+                    frame.row(&lut, y, &mut plain);
+                    #[cfg(target_arch = "x86_64")]
+                    if crate::cpu::has_avx2_fma() {
+                        let mut fast = vec![[1.0f32; 2]; plain.len()];
+                        // SAFETY: the CPU has AVX2, FMA and SSE4.1.
+                        unsafe { frame.row_avx2(&lut, y, &mut fast) };
+                        assert_eq!(fast.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect::<Vec<_>>(), plain.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect::<Vec<_>>());
+                    }
+                }
+                // The table cut to a third: the outer pixels have no source.
+                plan.lut.ratio.truncate(plan.lut.ratio.len() / 3);
+                let cut = SourceMap::new(&plan).unwrap();
+                assert!(cut.source.iter().filter(|p| p[0].is_nan()).count() > map.source.iter().filter(|p| p[0].is_nan()).count());
+                assert_eq!(bits(&cut), formula(&plan), "{kind:?} {p1} {framing:?}, table cut");
+                for n in [0, 1] {
+                    plan.lut.ratio.truncate(n);
+                    assert!(SourceMap::new(&plan).unwrap().source.iter().all(|p| p[0].is_nan() && p[1].is_nan()), "a table of {n}");
+                }
+            }
+        }
+    }
+
     /// The banded correction of a plan used once gives the whole map's values exactly: every
     /// filter, 8 and 16 bits, 1 to 4 channels, heights that are and are not a multiple of the band.
     #[test]
