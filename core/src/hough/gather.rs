@@ -141,6 +141,14 @@ mod block_masks {
         let len = c.len().min(p.len()).min(n.len());
         let mut o = 0;
         while o + 18 <= len {
+            // Four blocks at a time with nothing above the minimum (most of a column) are skipped
+            // on one maximum, the lanes reduced once.
+            if let Some(cells) = c.get(o + 1..o + 65).and_then(|c| <&[u32; 64]>::try_from(c).ok()) {
+                if cells.iter().fold(0, |m, &v| m.max(v)) <= min {
+                    o += 64;
+                    continue;
+                }
+            }
             if let (Some(p), Some(c), Some(n)) = (block18(p, o), block18(c, o), block18(n, o)) {
                 let hot = above::<AVX2>(c, min);
                 if hot != 0 {
@@ -743,11 +751,15 @@ mod tests {
         let g = grid();
         let d = g.distance_cells as usize;
         let mut next = crate::testing::xorshift(2024);
-        let mut column = |top: u64| (0..d).map(|_| (next() % top) as u32).collect::<Vec<u32>>();
+        // Dense (every cell 0 … top − 1) or sparse (one cell in 50 nonzero: runs of blocks with
+        // nothing above the minimum, which the scan skips four at a time).
+        let mut column = |top: u64, sparse: bool| {
+            (0..d).map(|_| if !sparse || next() % 50 == 0 { (next() % top) as u32 } else { 0 }).collect::<Vec<u32>>()
+        };
         let builds: &[bool] = if crate::cpu::has_avx2_fma() { &[false, true] } else { &[false] };
-        for (trial, la) in [0u32, 1, 2, 900, g.angle_cells - 2, g.angle_cells - 1].into_iter().enumerate() {
-            let top = [3u64, 4, 6][trial % 3];
-            let cols = [column(top), column(top), column(top)];
+        for (trial, la) in [0u32, 1, 2, 900, g.angle_cells - 2, g.angle_cells - 1, 3, 901].into_iter().enumerate() {
+            let (top, sparse) = if trial < 6 { ([3u64, 4, 6][trial % 3], false) } else { (5, true) };
+            let cols = [column(top, sparse), column(top, sparse), column(top, sparse)];
             let mut found = 0;
             for span in [(0, d), (1, d - 1), (0, 1), (3, 3), (5, 40), (17, d - 2), (d - 20, d)] {
                 for min_score in [0u32, 1] {
@@ -776,7 +788,7 @@ mod tests {
                     }
                 }
             }
-            assert!(found > 100, "la {la}: {found} peaks, a scan that finds few tests little");
+            assert!(found > if sparse { 10 } else { 100 }, "la {la}: {found} peaks, a scan that finds few tests little");
         }
     }
 
