@@ -203,6 +203,65 @@ impl HoughGrid {
         self.angle_of_tangent_exact(t)
     }
 
+    /// [`Self::angle_of_tangent`] of four tangents in AVX2 lanes: the same operations lane by
+    /// lane (sign flips, products, sums and quotients in their order, the branches as
+    /// selections, the truncation as a rounding toward zero), each lane near a boundary between
+    /// two cells, on an axis or not finite left to [`Self::angle_of_tangent_exact`] as there, so
+    /// the same cells (tested along every boundary).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn angles_of_tangents4_avx2(&self, t: [DVec2; 4]) -> [u32; 4] {
+        use std::arch::x86_64::*;
+        let margin = self.angle_margin();
+        if !(margin < 0.25) {
+            return t.map(|t| self.angle_of_tangent_exact(t));
+        }
+        let set = _mm256_set1_pd;
+        let sign = set(-0.0);
+        let (y0, x0) = (_mm256_xor_pd(_mm256_setr_pd(t[0].x, t[1].x, t[2].x, t[3].x), sign), _mm256_setr_pd(t[0].y, t[1].y, t[2].y, t[3].y));
+        let finite = |v: __m256d| _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, v), set(f64::INFINITY));
+        let nonzero = |v: __m256d| _mm256_cmp_pd::<_CMP_NEQ_UQ>(v, _mm256_setzero_pd());
+        let ok = _mm256_and_pd(_mm256_and_pd(nonzero(y0), nonzero(x0)), _mm256_and_pd(finite(y0), finite(x0)));
+        // The same angle modulo π from the upper half plane.
+        let flip = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(y0, _mm256_setzero_pd()), sign);
+        let (y, x) = (_mm256_xor_pd(y0, flip), _mm256_xor_pd(x0, flip));
+        let (ax, ay) = (_mm256_andnot_pd(sign, x), y);
+        let wide = _mm256_cmp_pd::<_CMP_GE_OQ>(ax, ay);
+        let q = _mm256_div_pd(_mm256_blendv_pd(ax, ay, wide), _mm256_blendv_pd(ay, ax, wide));
+        // `atan_unit`, its products and sums in their order.
+        let q2 = _mm256_mul_pd(q, q);
+        let mut p = _mm256_mul_pd(set(ATAN_UNIT_C[5]), q2);
+        for c in [ATAN_UNIT_C[4], ATAN_UNIT_C[3], ATAN_UNIT_C[2], ATAN_UNIT_C[1]] {
+            p = _mm256_mul_pd(_mm256_add_pd(p, set(c)), q2);
+        }
+        let base = _mm256_mul_pd(q, _mm256_add_pd(p, set(ATAN_UNIT_C[0])));
+        let right = _mm256_cmp_pd::<_CMP_GT_OQ>(x, _mm256_setzero_pd());
+        let (pi, half_pi) = (set(std::f64::consts::PI), set(std::f64::consts::FRAC_PI_2));
+        let theta_wide = _mm256_blendv_pd(_mm256_sub_pd(pi, base), base, right);
+        let theta_tall = _mm256_blendv_pd(_mm256_add_pd(half_pi, base), _mm256_sub_pd(half_pi, base), right);
+        let v = _mm256_mul_pd(_mm256_blendv_pd(theta_tall, theta_wide, wide), set(1.0 / self.angle_step));
+        let whole = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(v);
+        let frac = _mm256_sub_pd(v, whole);
+        let (mut w, mut f) = ([0.0f64; 4], [0.0f64; 4]);
+        // SAFETY: four f64 each.
+        unsafe {
+            _mm256_storeu_pd(w.as_mut_ptr(), whole);
+            _mm256_storeu_pd(f.as_mut_ptr(), frac);
+        }
+        let ok = _mm256_movemask_pd(ok);
+        std::array::from_fn(|i| {
+            if ok & (1 << i) != 0 && (f[i] - 0.5).abs() > margin {
+                let a = if f[i] > 0.5 { w[i] as i64 + 1 } else { w[i] as i64 };
+                a.rem_euclid(i64::from(self.angle_cells)) as u32
+            } else {
+                self.angle_of_tangent_exact(t[i])
+            }
+        })
+    }
+
     /// [`Self::angle_of_tangent`] by the library's `atan2` alone.
     pub fn angle_of_tangent_exact(&self, t: DVec2) -> u32 {
         // Normal (t.y, −t.x); its angle modulo π.
@@ -234,11 +293,14 @@ impl HoughGrid {
 /// A bound of |[`atan_unit`](q) − atan(q)| on [0, 1] (measured 1.8e-6 rad; tested).
 pub const ATAN_UNIT_ERROR: f64 = 2.0e-6;
 
+/// The coefficients of [`atan_unit`], in powers of q² from the lowest.
+const ATAN_UNIT_C: [f64; 6] = [0.999_979_834_012_258_3, -0.332_655_482_732_351_9, 0.193_670_316_140_424_5, -0.116_651_116_323_223_5, 0.052_823_487_849_918_1, -0.011_770_499_896_161_4];
+
 /// The arctangent of `q` in [0, 1] as an odd polynomial of degree 11 (least squares on Chebyshev
 /// nodes, fitted for this crate), within [`ATAN_UNIT_ERROR`].
 #[inline(always)]
 fn atan_unit(q: f64) -> f64 {
-    const C: [f64; 6] = [0.999_979_834_012_258_3, -0.332_655_482_732_351_9, 0.193_670_316_140_424_5, -0.116_651_116_323_223_5, 0.052_823_487_849_918_1, -0.011_770_499_896_161_4];
+    const C: [f64; 6] = ATAN_UNIT_C;
     // Products and sums (without FMA in the build, `mul_add` is a library call).
     let q2 = q * q;
     let p = ((((C[5] * q2 + C[4]) * q2 + C[3]) * q2 + C[2]) * q2 + C[1]) * q2 + C[0];
@@ -293,7 +355,11 @@ mod tests {
     #[test]
     fn the_angle_cell_is_atan2s_everywhere_and_at_every_boundary() {
         for g in [grid(), HoughGrid::new(&HoughParams { angle_resolution_deg: 0.37, ..Default::default() }, 200.0), HoughGrid::new(&HoughParams { angle_resolution_deg: 0.001, ..Default::default() }, 200.0)] {
-            let check = |t: DVec2| assert_eq!(g.angle_of_tangent(t), g.angle_of_tangent_exact(t), "t = {t:?}, {} cells", g.angle_cells);
+            let mut checked = Vec::new();
+            let mut check = |t: DVec2| {
+                assert_eq!(g.angle_of_tangent(t), g.angle_of_tangent_exact(t), "t = {t:?}, {} cells", g.angle_cells);
+                checked.push(t);
+            };
             // Directions on both sides of every boundary between two cells, in all four
             // quadrants of the tangent (the angle modulo π), from far to within rounding.
             for a in 0..g.angle_cells {
@@ -316,6 +382,19 @@ mod tests {
             }
             for t in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (-0.0, 1.0), (1.0, -0.0), (-0.0, -1.0), (0.0, 0.0), (f64::NAN, 1.0), (f64::INFINITY, 1.0), (1.0, 1.0)] {
                 check(DVec2::new(t.0, t.1));
+            }
+            // The AVX2 lanes give the same cells, four tangents at a time (each tangent in a
+            // different lane from one pass to the next).
+            #[cfg(target_arch = "x86_64")]
+            if crate::cpu::has_avx2_fma() {
+                for shift in 0..4 {
+                    for four in checked[shift..].chunks_exact(4) {
+                        let four = [four[0], four[1], four[2], four[3]];
+                        // SAFETY: the CPU has AVX2.
+                        let lanes = unsafe { g.angles_of_tangents4_avx2(four) };
+                        assert_eq!(lanes, four.map(|t| g.angle_of_tangent(t)), "{four:?}, {} cells", g.angle_cells);
+                    }
+                }
             }
         }
     }

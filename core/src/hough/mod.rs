@@ -85,6 +85,7 @@ fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2,
 
 /// [`correct_points`], each point's corrected position and tangent handed to `each` in the
 /// points' order.
+#[cfg(test)]
 #[inline(always)]
 fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each: impl FnMut(DVec2, DVec2)) {
     let mut rest = pts;
@@ -102,6 +103,41 @@ fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each:
     for pp in rest {
         let (q, t) = correct_point(model, pp.corrected, pp.corrected_tangent);
         each(q, t);
+    }
+}
+
+/// Alg. 11's vote points of one slice: `pts` corrected by the slice's `model` ([`correct_point`]),
+/// relative to `centre`, each with the angle cell of its corrected tangent
+/// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order. Four at a time in
+/// AVX2 lanes where the CPU has them ([`correct4_avx2`], [`HoughGrid::angles_of_tangents4_avx2`]):
+/// the same bits (tested).
+fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], out: &mut Vec<VotePoint>) {
+    let vote_point = |q: DVec2, angle: u32| {
+        let rel = q - centre;
+        VotePoint { x: rel.x as f32, y: rel.y as f32, angle, _pad: 0 }
+    };
+    let mut rest = pts;
+    #[cfg(target_arch = "x86_64")]
+    if crate::cpu::has_avx2_fma() {
+        let identity = model.is_identity();
+        for g in pts.chunks_exact(4) {
+            let corrected = if identity {
+                [0, 1, 2, 3].map(|i| (g[i].corrected, g[i].corrected_tangent))
+            } else {
+                // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
+                unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) }
+            };
+            // SAFETY: as above.
+            let angles = unsafe { grid.angles_of_tangents4_avx2(corrected.map(|c| c.1)) };
+            for ((q, _), angle) in corrected.into_iter().zip(angles) {
+                out.push(vote_point(q, angle));
+            }
+        }
+        rest = &pts[pts.len() / 4 * 4..];
+    }
+    for pp in rest {
+        let (q, t) = correct_point(model, pp.corrected, pp.corrected_tangent);
+        out.push(vote_point(q, grid.angle_of_tangent(t)));
     }
 }
 
@@ -346,10 +382,7 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
             .par_chunks(POINTS_A_TASK)
             .map(|chunk| {
                 let mut part = Vec::with_capacity(chunk.len());
-                correct_points_each(m, chunk, |q, t| {
-                    let rel = q - centre;
-                    part.push(VotePoint { x: rel.x as f32, y: rel.y as f32, angle: grid.angle_of_tangent(t), _pad: 0 });
-                });
+                push_vote_points(m, &grid, centre, chunk, &mut part);
                 part
             })
             .collect()
@@ -438,6 +471,20 @@ mod tests {
             let fast: Vec<_> = correct_points(&m, &pts).into_iter().map(|(q, t)| (bits(q), bits(t))).collect();
             let one: Vec<_> = pts.iter().map(|p| correct_point(&m, p.corrected, p.corrected_tangent)).map(|(q, t)| (bits(q), bits(t))).collect();
             assert_eq!(fast, one, "{m:?}");
+            // The vote points (four at a time where the CPU has AVX2) are each point's own.
+            let grid = HoughGrid::new(&HoughParams::default(), 1000.0);
+            let centre = DVec2::new(cx, cy);
+            let mut votes = Vec::new();
+            push_vote_points(&m, &grid, centre, &pts, &mut votes);
+            let each: Vec<VotePoint> = pts
+                .iter()
+                .map(|p| {
+                    let (q, t) = correct_point(&m, p.corrected, p.corrected_tangent);
+                    VotePoint { x: (q.x - cx) as f32, y: (q.y - cy) as f32, angle: grid.angle_of_tangent(t), _pad: 0 }
+                })
+                .collect();
+            let key = |v: &VotePoint| (v.x.to_bits(), v.y.to_bits(), v.angle);
+            assert_eq!(votes.iter().map(key).collect::<Vec<_>>(), each.iter().map(key).collect::<Vec<_>>(), "{m:?}");
         }
     }
 
