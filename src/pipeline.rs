@@ -409,24 +409,42 @@ impl Corrector {
     /// same size.
     pub fn estimate_joint(&self, images: &[&DynamicImage], params: &EstimateParams) -> Result<JointEstimate> {
         params.validate()?;
-        let mut timings = Timings::default();
-        let edges: Vec<Edges> = images
-            .iter()
-            .map(|img| {
-                edges::check_size(img.width(), img.height())?;
-                self.detect_edges(&GreyImage::from_image(img), params, &mut timings)
-            })
-            .collect::<Result<_>>()?;
-        let refs: Vec<&Edges> = edges.iter().collect();
-        estimate_joint_from_edges(&refs, params, self.voter()?, timings)
+        self.on_pool(|| {
+            let mut timings = Timings::default();
+            let edges: Vec<Edges> = images
+                .iter()
+                .map(|img| {
+                    edges::check_size(img.width(), img.height())?;
+                    self.detect_edges(&GreyImage::from_image(img), params, &mut timings)
+                })
+                .collect::<Result<_>>()?;
+            let refs: Vec<&Edges> = edges.iter().collect();
+            estimate_joint_from_edges(&refs, params, self.voter()?, timings)
+        })
     }
 
     /// Estimate from a grey image.
     pub fn estimate_grey(&self, grey: &GreyImage, params: &EstimateParams) -> Result<Estimate> {
         params.validate()?;
-        let mut timings = Timings::default();
-        let edges = self.detect_edges(grey, params, &mut timings)?;
-        estimate_from_edges(&edges, params, self.voter()?, timings)
+        self.on_pool(|| {
+            let mut timings = Timings::default();
+            let edges = self.detect_edges(grey, params, &mut timings)?;
+            estimate_from_edges(&edges, params, self.voter()?, timings)
+        })
+    }
+
+    /// `f` run on a thread of the rayon pool where the estimate runs on the CPU alone (the
+    /// gradient and the voter native), so that its many parallel loops split their work there
+    /// instead of each handing a job to the pool from outside and waiting for it (a sleep and a
+    /// wake-up of the calling thread per loop); else on the calling thread, which may wait on
+    /// the device without holding a thread of the pool.
+    fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        let native = self.native_gradient() && (self.voter == VoterChoice::Cpu || (self.voter == VoterChoice::Auto && self.is_cpu()));
+        if native && rayon::current_thread_index().is_none() {
+            rayon::join(f, || ()).0
+        } else {
+            f()
+        }
     }
 
     /// Correct an image with a model (stage 4), keeping its colour type and bit depth.
@@ -556,4 +574,34 @@ fn built<'a, T>(cell: &'a OnceLock<T>, make: impl FnOnce() -> Result<T>) -> Resu
     }
     let _ = cell.set(make()?);
     cell.get().ok_or_else(|| Error::Gpu { stage: "pipelines", reason: "a pipeline was built but not kept".into() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_native_estimate_runs_on_the_pool_and_one_that_may_wait_on_a_device_does_not() {
+        // On a thread of the pool, the estimate's parallel loops split there instead of each
+        // being handed over from outside and waited for.
+        let on_pool = |c: &Corrector| c.on_pool(|| rayon::current_thread_index().is_some());
+        assert!(on_pool(&Corrector::native()));
+        // Already on the pool: run where it is (no job handed over).
+        let here = rayon::scope(|_| (rayon::current_thread_index(), Corrector::native().on_pool(rayon::current_thread_index)));
+        assert_eq!(here.0, here.1);
+        assert!(here.0.is_some());
+        // A stage on the GPU waits on the device: on the calling thread.
+        let mut gpu_voter = Corrector::native();
+        gpu_voter.voter = VoterChoice::Gpu;
+        assert!(!on_pool(&gpu_voter));
+        assert!(!on_pool(&Corrector::native().with_gradient(GradientChoice::Gpu)));
+        // The estimate itself, on the pool, is the one made from its edges on this thread.
+        let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).unwrap();
+        let p = EstimateParams::default();
+        let c = Corrector::native();
+        let mut timings = Timings::default();
+        let edges = c.detect_edges(&GreyImage::from_image(&img), &p, &mut timings).unwrap();
+        let direct = estimate_from_edges(&edges, &p, c.voter().unwrap(), timings).unwrap();
+        assert_eq!(c.estimate(&img, &p).unwrap().model, direct.model);
+    }
 }
