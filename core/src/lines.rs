@@ -206,12 +206,8 @@ pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f6
     let mut out: Vec<LinePoints> = lines.iter().map(|&l| LinePoints { equation: Some(l), ..Default::default() }).collect();
     // Each point's line, on every thread (points × lines tests: 1.3 M for the example), then the
     // points handed to their lines in their order, as one loop over them did.
-    // A NaN orientation passes the angle test, as the loop's `continue` on `< dot_min` let it.
-    #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    let line_of = |p: &CapturePoint| -> Option<usize> {
-        lines.iter().position(|l| !(l.direction().dot(p.corrected_tangent).abs() < dot_min) && l.eval(p.corrected).abs() < max_distance)
-    };
-    let chosen: Vec<Option<usize>> = points.par_iter().with_min_len(1024).map(line_of).collect();
+    let tests = CaptureTests::new(lines, dot_min, max_distance);
+    let chosen: Vec<Option<usize>> = points.par_iter().with_min_len(1024).map(|p| tests.first_line(p)).collect();
     for (p, k) in points.iter().zip(chosen) {
         if let Some(lp) = k.and_then(|k| out.get_mut(k)) {
             lp.original.push(p.original);
@@ -223,6 +219,82 @@ pub fn capture(lines: &[LineEquation], points: &[CapturePoint], max_distance: f6
         ensure_consistent_orientation(lp);
     }
     out
+}
+
+/// Alg. 13's test of a point against the lines in their order: within `max_angle` of its
+/// orientation (`|direction · tangent| ≥ cos max_angle`; a NaN orientation passes, as the
+/// paper's loop let it) and within `max_distance`. Four lines at a time in AVX2 lanes where the
+/// CPU has them: the same products and sums in their order, so the same line (tested).
+struct CaptureTests<'a> {
+    lines: &'a [LineEquation],
+    dot_min: f64,
+    max_distance: f64,
+    /// The lines' a, b and c, four lines a group (the last padded with NaN lines, which no
+    /// point passes), where the CPU has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    groups: Option<Vec<[[f64; 4]; 3]>>,
+}
+
+impl<'a> CaptureTests<'a> {
+    fn new(lines: &'a [LineEquation], dot_min: f64, max_distance: f64) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        let groups = crate::cpu::has_avx2_fma().then(|| {
+            lines
+                .chunks(4)
+                .map(|four| {
+                    let lane = |f: fn(&LineEquation) -> f64| std::array::from_fn(|i| four.get(i).map_or(f64::NAN, f));
+                    [lane(|l| l.a), lane(|l| l.b), lane(|l| l.c)]
+                })
+                .collect()
+        });
+        CaptureTests {
+            lines,
+            dot_min,
+            max_distance,
+            #[cfg(target_arch = "x86_64")]
+            groups,
+        }
+    }
+
+    /// The first line that `p` passes.
+    fn first_line(&self, p: &CapturePoint) -> Option<usize> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(groups) = &self.groups {
+            // SAFETY: `groups` is made only where the CPU has AVX2.
+            return unsafe { self.first_line_avx2(groups, p) };
+        }
+        self.first_line_scalar(p)
+    }
+
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    fn first_line_scalar(&self, p: &CapturePoint) -> Option<usize> {
+        self.lines.iter().position(|l| !(l.direction().dot(p.corrected_tangent).abs() < self.dot_min) && l.eval(p.corrected).abs() < self.max_distance)
+    }
+
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn first_line_avx2(&self, groups: &[[[f64; 4]; 3]], p: &CapturePoint) -> Option<usize> {
+        use std::arch::x86_64::*;
+        let set = _mm256_set1_pd;
+        let (tx, ty, x, y) = (set(p.corrected_tangent.x), set(p.corrected_tangent.y), set(p.corrected.x), set(p.corrected.y));
+        let (dot_min, max_distance, sign) = (set(self.dot_min), set(self.max_distance), set(-0.0));
+        for (g, [a, b, c]) in groups.iter().enumerate() {
+            // SAFETY: four f64 each.
+            let (a, b, c) = unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr()), _mm256_loadu_pd(c.as_ptr())) };
+            // direction (b, −a) · tangent, then a·x + b·y + c, as `dot` and `eval` compute them.
+            let along = _mm256_add_pd(_mm256_mul_pd(b, tx), _mm256_mul_pd(_mm256_xor_pd(a, sign), ty));
+            let offset = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(a, x), _mm256_mul_pd(b, y)), c);
+            let angle_ok = _mm256_cmp_pd::<_CMP_NLT_UQ>(_mm256_andnot_pd(sign, along), dot_min);
+            let near = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, offset), max_distance);
+            let passed = _mm256_movemask_pd(_mm256_and_pd(angle_ok, near));
+            if passed != 0 {
+                return Some(4 * g + passed.trailing_zeros() as usize);
+            }
+        }
+        None
+    }
 }
 
 /// Alg. 15–16: the polarity of a point is the sign of b·cos − a·sin, its original tangent
@@ -445,5 +517,52 @@ mod tests {
         let out = capture(&lines, &pts, 3.5, 10.0);
         assert_eq!(out[0].len(), 20);
         assert_eq!(out[1].len(), 0);
+    }
+
+    #[test]
+    fn the_lines_tested_four_at_a_time_give_each_point_the_first_line_it_passes() {
+        // Random lines (7, 8 and 9 of them: the last group full or padded) and points near
+        // them, distances and angles on both sides of the limits and exactly at them, NaN and
+        // infinite tangents and positions; every point's line as the one-by-one test gives it.
+        let mut next = crate::testing::xorshift(1913);
+        let mut unit = move || (next() % 1_000_003) as f64 / 1_000_003.0;
+        for n in [1usize, 4, 7, 8, 9] {
+            let lines: Vec<LineEquation> = (0..n)
+                .map(|_| {
+                    let t = unit() * std::f64::consts::TAU;
+                    LineEquation { a: t.cos(), b: t.sin(), c: -(unit() * 200.0) }
+                })
+                .collect();
+            let dot_min = 10f64.to_radians().cos();
+            let mut pts: Vec<CapturePoint> = (0..4000)
+                .map(|i| {
+                    let l = lines[i % n];
+                    let along = DVec2::new(l.b, -l.a);
+                    let foot = DVec2::new(l.a, l.b) * -l.c + along * (unit() * 300.0 - 150.0);
+                    let p = foot + DVec2::new(l.a, l.b) * (unit() * 8.0 - 4.0);
+                    let turn = (unit() * 24.0 - 12.0).to_radians();
+                    let t = DVec2::new(along.x * turn.cos() - along.y * turn.sin(), along.x * turn.sin() + along.y * turn.cos());
+                    CapturePoint { original: p, tangent: t, corrected: p, corrected_tangent: t }
+                })
+                .collect();
+            for (i, bad) in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY].into_iter().enumerate() {
+                pts[i].corrected_tangent.x = bad;
+                pts[10 + i].corrected.y = bad;
+            }
+            // A NaN orientation on a line passes the angle test.
+            let l = lines[0];
+            let on = DVec2::new(l.a, l.b) * -l.c;
+            pts.push(CapturePoint { original: on, tangent: DVec2::NAN, corrected: on, corrected_tangent: DVec2::new(f64::NAN, 1.0) });
+            // Exactly at the distance limit (not within it).
+            let at = DVec2::new(l.a, l.b) * (3.0 - l.c);
+            pts.push(CapturePoint { original: at, tangent: DVec2::new(l.b, -l.a), corrected: at, corrected_tangent: DVec2::new(l.b, -l.a) });
+            let tests = CaptureTests::new(&lines, dot_min, 3.0);
+            let want: Vec<Option<usize>> = pts.iter().map(|p| tests.first_line_scalar(p)).collect();
+            let got: Vec<Option<usize>> = pts.iter().map(|p| tests.first_line(p)).collect();
+            assert_eq!(got, want, "{n} lines");
+            let taken = want.iter().filter(|k| k.is_some()).count();
+            assert!(taken > 1000 && taken < 3900, "{taken} of {} points taken: the limits are not tested", pts.len());
+            assert!(n == 1 || want.iter().any(|k| *k == Some(n - 1)), "the last line takes no point");
+        }
     }
 }
