@@ -13,7 +13,9 @@ use crate::model::{DistortionModel, InverseLut, ModelKind};
 use crate::params::{CorrectParams, Framing, Interpolation};
 
 mod native;
-pub use native::{nearest, remap_banded, remap_native, Sample, SourceMap};
+mod source_map;
+pub use native::{nearest, remap_banded, remap_native, Sample};
+pub use source_map::SourceMap;
 
 /// Everything the remap kernel needs for one image.
 #[derive(Clone, Debug, PartialEq)]
