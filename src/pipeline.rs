@@ -244,6 +244,15 @@ impl Corrector {
         }
     }
 
+    /// Whether [`estimate`](Self::estimate) votes with the native CPU voter.
+    pub fn native_voter(&self) -> bool {
+        match self.voter {
+            VoterChoice::Auto => self.is_cpu(),
+            VoterChoice::Gpu => false,
+            VoterChoice::Cpu => true,
+        }
+    }
+
     /// Whether [`correct`](Self::correct) runs natively on the CPU.
     pub fn native_remap(&self) -> bool {
         match self.remap_choice {
@@ -332,7 +341,7 @@ impl Corrector {
         let plan = RemapPlan::new(&DistortionModel::identity(crate::ModelKind::Division, 7.5, 7.5), w, h, &CorrectParams::default())?;
         self.remap_kernels()?.remap_rgba(&plan, &vec![0u8; (w * h * 4) as usize])?;
         self.remap_kernels()?.remap_rgba(&plan, &vec![0u16; (w * h * 4) as usize])?;
-        if hough || (self.voter == VoterChoice::Auto && !self.is_cpu()) || self.voter == VoterChoice::Gpu {
+        if hough || !self.native_voter() {
             let grid = hough::HoughGrid::new(&crate::HoughParams::default(), 20.0);
             let p = hough::VotePoint { x: 1.0, y: 2.0, angle: 3, _pad: 0 };
             self.hough_voter()?.vote(&grid, &[vec![p; 4]], 0)?;
@@ -343,12 +352,7 @@ impl Corrector {
     /// The voter that [`estimate`](Self::estimate) uses (building the GPU kernels if they are
     /// not built yet).
     pub fn voter(&self) -> Result<&dyn HoughVoter> {
-        Ok(match self.voter {
-            VoterChoice::Gpu => self.hough_voter()?,
-            VoterChoice::Cpu => &CPU_VOTER,
-            VoterChoice::Auto if self.is_cpu() => &CPU_VOTER,
-            VoterChoice::Auto => self.hough_voter()?,
-        })
+        Ok(if self.native_voter() { &CPU_VOTER } else { self.hough_voter()? })
     }
 
     /// The device context; `None` for a corrector without a device ([`Corrector::native`]).
@@ -439,8 +443,7 @@ impl Corrector {
     /// wake-up of the calling thread per loop); else on the calling thread, which may wait on
     /// the device without holding a thread of the pool.
     fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        let native = self.native_gradient() && (self.voter == VoterChoice::Cpu || (self.voter == VoterChoice::Auto && self.is_cpu()));
-        if native && rayon::current_thread_index().is_none() {
+        if self.native_gradient() && self.native_voter() && rayon::current_thread_index().is_none() {
             rayon::join(f, || ()).0
         } else {
             f()
