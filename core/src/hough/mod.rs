@@ -79,66 +79,65 @@ fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) 
 #[cfg(test)]
 fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2, DVec2)> {
     let mut out = Vec::with_capacity(pts.len());
-    correct_points_each(model, pts, |q, t| out.push((q, t)));
+    correct_points_each(model, pts, |c| match c {
+        Corrected::Four(four) => out.extend(four),
+        Corrected::One(one) => out.push(one),
+    });
     out
 }
 
-/// [`correct_points`], each point's corrected position and tangent handed to `each` in the
-/// points' order.
-#[cfg(test)]
-#[inline(always)]
-fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each: impl FnMut(DVec2, DVec2)) {
-    let mut rest = pts;
-    #[cfg(target_arch = "x86_64")]
-    if !model.is_identity() && crate::cpu::has_avx2_fma() {
-        let groups = pts.len() / 4;
-        for g in pts.chunks_exact(4) {
-            // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
-            for (q, t) in unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) } {
-                each(q, t);
-            }
-        }
-        rest = &pts[4 * groups..];
-    }
-    for pp in rest {
-        let (q, t) = correct_point(model, pp.corrected, pp.corrected_tangent);
-        each(q, t);
-    }
+/// Points corrected by [`correct_points_each`]: a group of four in AVX2 lanes (only where the
+/// CPU has AVX2), or one.
+enum Corrected {
+    Four([(DVec2, DVec2); 4]),
+    One((DVec2, DVec2)),
 }
 
-/// Alg. 11's vote points of one slice: `pts` corrected by the slice's `model` ([`correct_point`]),
-/// relative to `centre`, each with the angle cell of its corrected tangent
-/// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order. Four at a time in
-/// AVX2 lanes where the CPU has them ([`correct4_avx2`], [`HoughGrid::angles_of_tangents4_avx2`]):
-/// the same bits (tested).
-fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], out: &mut Vec<VotePoint>) {
-    let vote_point = |q: DVec2, angle: u32| {
-        let rel = q - centre;
-        VotePoint { x: rel.x as f32, y: rel.y as f32, angle, _pad: 0 }
-    };
+/// [`correct_points`], handed to `each` in the points' order: where the CPU has AVX2, every
+/// group of four as [`correct4_avx2`] corrects them (as they are for the identity), then the
+/// points after the last group one by one; elsewhere every point one by one.
+#[inline(always)]
+fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each: impl FnMut(Corrected)) {
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
     if crate::cpu::has_avx2_fma() {
         let identity = model.is_identity();
         for g in pts.chunks_exact(4) {
-            let corrected = if identity {
+            each(Corrected::Four(if identity {
                 [0, 1, 2, 3].map(|i| (g[i].corrected, g[i].corrected_tangent))
             } else {
                 // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
                 unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) }
-            };
-            // SAFETY: as above.
-            let angles = unsafe { grid.angles_of_tangents4_avx2(corrected.map(|c| c.1)) };
-            for ((q, _), angle) in corrected.into_iter().zip(angles) {
-                out.push(vote_point(q, angle));
-            }
+            }));
         }
         rest = &pts[pts.len() / 4 * 4..];
     }
     for pp in rest {
-        let (q, t) = correct_point(model, pp.corrected, pp.corrected_tangent);
-        out.push(vote_point(q, grid.angle_of_tangent(t)));
+        each(Corrected::One(correct_point(model, pp.corrected, pp.corrected_tangent)));
     }
+}
+
+/// Alg. 11's vote points of one slice: `pts` corrected by the slice's `model` ([`correct_point`]),
+/// relative to `centre`, each with the angle cell of its corrected tangent
+/// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order; four at a time in
+/// AVX2 lanes where the CPU has them ([`correct_points_each`],
+/// [`HoughGrid::angles_of_tangents4_avx2`]): the same bits (tested).
+fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], out: &mut Vec<VotePoint>) {
+    let vote_point = |q: DVec2, angle: u32| {
+        let rel = q - centre;
+        VotePoint { x: rel.x as f32, y: rel.y as f32, angle, _pad: 0 }
+    };
+    correct_points_each(model, pts, |c| match c {
+        #[cfg(target_arch = "x86_64")]
+        Corrected::Four(four) => {
+            // SAFETY: groups of four come only where the CPU has AVX2 (`correct_points_each`).
+            let angles = unsafe { grid.angles_of_tangents4_avx2(four.map(|c| c.1)) };
+            out.extend(four.into_iter().zip(angles).map(|((q, _), angle)| vote_point(q, angle)));
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Corrected::Four(four) => out.extend(four.into_iter().map(|(q, t)| vote_point(q, grid.angle_of_tangent(t)))),
+        Corrected::One((q, t)) => out.push(vote_point(q, grid.angle_of_tangent(t))),
+    });
 }
 
 /// [`correct_point`] (not the identity) of four points in AVX2 lanes.
