@@ -1,5 +1,6 @@
-//! The machinery of the command line, free of argument parsing (`main.rs` turns the parsed
-//! options into the plain types here):
+//! The machinery of the command line. Argument parsing is `args` alone (clap: the options, their
+//! help, and their conversion to the plain types of the other modules, which never see a clap
+//! type); `main.rs` runs the parsed command:
 //!
 //! - `inputs`: the list of input files; `names`: where their outputs go; `decode`: reading one;
 //! - `scheduler`: decode → task → write for every command, with the pixel budget, the device
@@ -11,6 +12,7 @@
 //!   `stop`: ending a batch cleanly on a signal or a closed stdout;
 //! - `video`: clips through the system's ffmpeg (estimate, correct, apply), one after another.
 
+pub mod args;
 pub mod decode;
 pub mod engine;
 pub mod error;
