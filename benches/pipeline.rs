@@ -7,8 +7,11 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
+#[path = "common/scene.rs"]
+mod scene;
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use image::{DynamicImage, GrayImage, Luma};
+use image::DynamicImage;
 
 use straighten::edges::{self, RecursiveGaussian};
 use straighten::hough::{self, CpuVoter, HoughCall, HoughVoter};
@@ -18,17 +21,6 @@ use straighten::{CorrectParams, Corrector, EstimateParams, GreyImage, RemapPlan,
 
 fn building() -> DynamicImage {
     image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).expect("examples/building.png")
-}
-
-/// A distorted checkerboard with a few rectangles: the scaling scene.
-fn scene(width: u32, height: u32) -> DynamicImage {
-    let m = DistortionModel::from_normalized(ModelKind::Division, 0.8, 0.1, 0.52 * f64::from(width), 0.47 * f64::from(height), width, height);
-    let cell = f64::from(width.max(height)) / 24.0;
-    DynamicImage::ImageLuma8(GrayImage::from_fn(width, height, |x, y| {
-        let (u, v) = m.undistort(f64::from(x), f64::from(y));
-        let (i, j) = ((u / cell).floor() as i64, (v / cell).floor() as i64);
-        Luma([if (i + j).rem_euclid(2) == 0 { 50 } else { 205 }])
-    }))
 }
 
 fn stages(c: &mut Criterion) {
@@ -153,10 +145,9 @@ fn scaling(c: &mut Criterion) {
     let mut g = c.benchmark_group("scaling");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));
-    for mp in [0.25f64, 1.0, 4.0, 12.0, 24.0] {
-        let w = (mp * 1e6 * 1.5).sqrt().round() as u32;
-        let h = (f64::from(w) / 1.5).round() as u32;
-        let img = scene(w, h);
+    for mp in scene::MEGAPIXELS {
+        let (w, h) = scene::size(mp);
+        let img = scene::scene(w, h);
         g.throughput(Throughput::Elements(u64::from(w) * u64::from(h)));
         g.bench_with_input(BenchmarkId::new("estimate_and_correct", format!("{mp}MP")), &img, |b, img| {
             b.iter(|| {
