@@ -252,6 +252,71 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     edges
 }
 
+/// `f` of the index of every other point within `r` of `p` (a square window) in `index` (the
+/// points' indices by pixel, `u32::MAX` where none), in raster order; generic, so that `f` is
+/// inlined into the window's loops. Where the window's rows lie inside the image's columns and
+/// `r` ≤ 3, each row's cells are tested at once (eight in two SSE2 compares, a bit mask of the
+/// points, its bits in order), the same calls in the same order.
+#[inline(always)]
+fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
+    let (x0, y0) = (p.x as i64, p.y as i64);
+    let rows = (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1);
+    #[cfg(target_arch = "x86_64")]
+    if (1..=3).contains(&r) && x0 >= r && x0 + r < w as i64 && (*rows.end() as usize * w + (x0 - r) as usize + 8) <= index.len() {
+        use std::arch::x86_64::*;
+        let lanes = (1u32 << (2 * r + 1)) - 1;
+        for y in rows {
+            let base = y as usize * w + (x0 - r) as usize;
+            // SAFETY: eight cells from `base`, inside `index` (tested above for the last row).
+            let mask = unsafe {
+                let none = _mm_set1_epi32(-1);
+                let ptr = index.as_ptr().add(base).cast::<__m128i>();
+                let (a, b) = (_mm_loadu_si128(ptr), _mm_loadu_si128(ptr.add(1)));
+                let empty = |v: __m128i| _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(v, none))) as u32;
+                !(empty(a) | (empty(b) << 4))
+            };
+            let mut points = mask & lanes;
+            if y == y0 {
+                points &= !(1 << r);
+            }
+            while points != 0 {
+                let k = points.trailing_zeros() as usize;
+                f(index[base + k]);
+                points &= points - 1;
+            }
+        }
+        return;
+    }
+    for y in rows {
+        for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
+            if x == x0 && y == y0 {
+                continue;
+            }
+            let q = index[y as usize * w + x as usize];
+            if q != u32::MAX {
+                f(q);
+            }
+        }
+    }
+}
+
+/// [`neighbours`] cell by cell: the reference its masks are tested against.
+#[cfg(test)]
+fn neighbours_one_by_one(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
+    let (x0, y0) = (p.x as i64, p.y as i64);
+    for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
+        for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
+            if x == x0 && y == y0 {
+                continue;
+            }
+            let q = index[y as usize * w + x as usize];
+            if q != u32::MAX {
+                f(q);
+            }
+        }
+    }
+}
+
 /// Alg. 3: remove edge points whose neighbourhood is too small or whose orientation varies too
 /// much (corners), then isolated points, then keep one point, the most stable, per
 /// (2d+1)×(2d+1) window (d = `min_point_distance_px`), the windows tiling the image from (0, 0).
@@ -265,23 +330,6 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         index[p.y as usize * w + p.x as usize] = i as u32;
     }
     let r = params.neighbourhood_radius_px as i64;
-    /// `f` of the index of every other point within `r` of `p` (a square window), in raster
-    /// order; generic, so that `f` is inlined into the window's loops.
-    #[inline(always)]
-    fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
-        let (x0, y0) = (p.x as i64, p.y as i64);
-        for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
-            for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
-                if x == x0 && y == y0 {
-                    continue;
-                }
-                let q = index[y as usize * w + x as usize];
-                if q != u32::MAX {
-                    f(q);
-                }
-            }
-        }
-    }
     let frame = (w, h, r);
 
     use rayon::prelude::*;
@@ -480,6 +528,33 @@ mod tests {
         }
         let off = canny(&gx, &gy, w, h, &EdgeParams::default());
         assert!(off.points.iter().all(|p| p.dx == 0.0 && p.dy == 0.0), "off by default");
+    }
+
+    /// The cleaning's neighbour walk by row masks calls its function with the same points in the
+    /// same order as cell by cell: every pixel of random index maps (empty to full, the image's
+    /// borders and last rows among them, a window reaching past every side) for radii 1–4.
+    #[test]
+    fn the_neighbours_by_row_masks_are_those_cell_by_cell() {
+        let mut next = crate::testing::xorshift(31337);
+        let mut calls = 0usize;
+        for (w, h) in [(1usize, 1usize), (3, 7), (7, 3), (17, 9), (64, 40), (9, 64)] {
+            for density in [0u64, 5, 30, 70, 100] {
+                let index: Vec<u32> = (0..w * h).map(|i| if next() % 100 < density { i as u32 } else { u32::MAX }).collect();
+                for r in 1..=4i64 {
+                    for y in 0..h {
+                        for x in 0..w {
+                            let p = EdgePoint::at(x as u32, y as u32, 1.0, 0.0);
+                            let (mut fast, mut slow) = (Vec::new(), Vec::new());
+                            neighbours(&index, (w, h, r), &p, |q| fast.push(q));
+                            neighbours_one_by_one(&index, (w, h, r), &p, |q| slow.push(q));
+                            assert_eq!(fast, slow, "{w}x{h}, {density} %, r = {r}, at ({x}, {y})");
+                            calls += slow.len();
+                        }
+                    }
+                }
+            }
+        }
+        assert!(calls > 100_000, "{calls}");
     }
 
     /// 16-bit samples are scaled by the bits the data use: 12-bit data in a 16-bit file give the
