@@ -287,21 +287,12 @@ fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut 
         }
         return;
     }
-    for y in rows {
-        for x in (x0 - r).max(0)..=(x0 + r).min(w as i64 - 1) {
-            if x == x0 && y == y0 {
-                continue;
-            }
-            let q = index[y as usize * w + x as usize];
-            if q != u32::MAX {
-                f(q);
-            }
-        }
-    }
+    neighbours_one_by_one(index, (w, h, r), p, f)
 }
 
-/// [`neighbours`] cell by cell: the reference its masks are tested against.
-#[cfg(test)]
+/// [`neighbours`] cell by cell: its walk elsewhere, and the reference its masks are tested
+/// against.
+#[inline(always)]
 fn neighbours_one_by_one(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
     let (x0, y0) = (p.x as i64, p.y as i64);
     for y in (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1) {
