@@ -106,7 +106,7 @@ impl SourceFrame {
         use std::arch::x86_64::*;
         // Widths and table lengths within f32's exact integers (2^24): the lanes' x and the
         // table's length as f32 are exact. Otherwise (never for a bounded image) the scalar loop.
-        if lut.len() < 2 || row.len() >= 1 << 24 || lut.len() >= 1 << 24 || lut.len() > i32::MAX as usize {
+        if lut.len() < 2 || row.len() >= 1 << 24 || lut.len() >= 1 << 24 {
             return self.row(lut, y, row);
         }
         let SourceFrame { c, oc, s, xmax, ymax } = *self;
@@ -278,7 +278,8 @@ unsafe fn taps_row_avx2(source: &[[f32; 2]], taps: &mut [Tap], iw: usize, ih: us
     let set = _mm256_set1_ps;
     let (zero, limit) = (_mm256_setzero_ps(), set(2_147_483_648.0));
     let (one, half) = (set((1u32 << Tap::BITS) as f32), set(0.5));
-    let (x_edge, y_edge) = (_mm256_set1_epi32(iw as i32 - 1), _mm256_set1_epi32(ih as i32 - 1));
+    // x0 + 1 >= iw, as x0 > iw − 2 (and likewise y0).
+    let (x_last, y_last) = (_mm256_set1_epi32(iw as i32 - 2), _mm256_set1_epi32(ih as i32 - 2));
     let (top, width) = (_mm256_set1_epi32(1 << Tap::BITS), _mm256_set1_epi32(iw as i32));
     let (none, edge) = (_mm256_set1_epi32(Tap::NONE as i32), _mm256_set1_epi32(Tap::EDGE as i32));
     // The eight lanes' x and y from the pixels' pairs (x0 y0 x1 y1 … in two registers).
@@ -300,8 +301,7 @@ unsafe fn taps_row_avx2(source: &[[f32; 2]], taps: &mut [Tap], iw: usize, ih: us
             continue;
         }
         let (x0, y0) = (_mm256_cvttps_epi32(sx), _mm256_cvttps_epi32(sy));
-        // x0 + 1 >= iw or y0 + 1 >= ih (both non-negative here).
-        let at_edge = _mm256_or_si256(_mm256_cmpgt_epi32(x0, _mm256_sub_epi32(x_edge, _mm256_set1_epi32(1))), _mm256_cmpgt_epi32(y0, _mm256_sub_epi32(y_edge, _mm256_set1_epi32(1))));
+        let at_edge = _mm256_or_si256(_mm256_cmpgt_epi32(x0, x_last), _mm256_cmpgt_epi32(y0, y_last));
         let weight = |v: __m256, v0: __m256i| {
             let t = _mm256_sub_ps(v, _mm256_cvtepi32_ps(v0));
             // `as u32` saturates a negative product to 0; then at most 4096.
