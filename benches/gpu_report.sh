@@ -43,20 +43,15 @@ done
 echo
 echo "| picture | pixels | estimate (median) | estimate per MP | first Hough | optimisation | remap kernel | remap GB/s |"
 echo "|---|---|---|---|---|---|---|---|"
-awk '
+awk -f benches/common/median.awk -f <(cat <<'AWK'
     # The number after `key` in the line (the first match), or -1.
     function after(key,    i) { i = index($0, key); if (!i) return -1; return substr($0, i + length(key)) + 0 }
-    function median(list,    v, k, i, j, t) {
-        k = split(list, v, " ")
-        for (i = 1; i <= k; i++) for (j = i + 1; j <= k; j++) if (v[j] + 0 < v[i] + 0) { t = v[i]; v[i] = v[j]; v[j] = t }
-        return k % 2 ? v[(k + 1) / 2] : (v[k / 2] + v[k / 2 + 1]) / 2
-    }
     {
         p = $1; split($2, wh, "x"); px[p] = wh[1] * wh[2]; dim[p] = $2
         if (!(p in seen)) { seen[p] = 1; order[++n] = p }
         est = after("gradient ") + after("canny ") + after("cleaning ") + after("first hough ") + after("optimisation ")
         e[p] = e[p] " " est; h[p] = h[p] " " after("first hough "); o[p] = o[p] " " after("optimisation ")
-        # The correction stage'"'"'s kernels: the last "(kernels" of the line, after "correct".
+        # The correction stage's kernels: the last "(kernels" of the line, after "correct".
         c = substr($0, index($0, "correct "))
         k[p] = k[p] " " (index(c, "(kernels ") ? substr(c, index(c, "(kernels ") + 9) + 0 : -1)
     }
@@ -64,10 +59,12 @@ awk '
         for (i = 1; i <= n; i++) {
             p = order[i]; mp = px[p] / 1e6
             em = median(e[p]); km = median(k[p])
-            # At 8 bits the kernels move 4 bytes a pixel in and out (the output is the input'"'"'s size
+            # At 8 bits the kernels move 4 bytes a pixel in and out (the output is the input's size
             # with the default framing).
             gbs = km > 0 ? sprintf("%.3g", 2 * 4 * px[p] / (km / 1e3) / 1e9) : "—"
             kms = km > 0 ? sprintf("%.2f ms", km) : "— (native)"
             printf "| %s (%s) | %.2f MP | %.1f ms | %.1f ms | %.1f ms | %.1f ms | %s | %s |\n", p, dim[p], mp, em, em / mp, median(h[p]), median(o[p]), kms, gbs
         }
-    }' "$work/times"
+    }
+AWK
+) "$work/times"

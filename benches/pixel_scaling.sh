@@ -32,15 +32,10 @@ echo "$("$bin" --version); $(nproc) cores; $(grep -m1 'model name' /proc/cpuinfo
 echo
 echo "| picture | pixels | wall (median) | CPU (median) | peak RSS |"
 echo "|---|---|---|---|---|"
-awk '
+awk -f benches/common/median.awk -f <(cat <<'AWK'
     { split($2, wh, "x"); mp[$1] = wh[1] * wh[2] / 1e6; dim[$1] = $2
       wall[$1] = wall[$1] " " $3; cpu[$1] = cpu[$1] " " ($4 + $5); if ($6 > rss[$1]) rss[$1] = $6
       if (!($1 in seen)) { seen[$1] = 1; order[++n] = $1 } }
-    function median(list,    v, k, i, j, t) {
-        k = split(list, v, " ")
-        for (i = 1; i <= k; i++) for (j = i + 1; j <= k; j++) if (v[j] + 0 < v[i] + 0) { t = v[i]; v[i] = v[j]; v[j] = t }
-        return k % 2 ? v[(k + 1) / 2] : (v[k / 2] + v[k / 2 + 1]) / 2
-    }
     function fit(what,    i, p, x, y, m, sx, sy, sxx, sxy, b, a, ss, st) {
         m = 0; sx = sy = sxx = sxy = 0
         for (i = 1; i <= n; i++) {
@@ -61,4 +56,6 @@ awk '
         print ""
         print "Least squares over the grey sizes:"
         fit("wall"); fit("CPU")
-    }' "$work/times"
+    }
+AWK
+) "$work/times"

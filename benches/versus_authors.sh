@@ -44,14 +44,8 @@ echo "$("$bin" --version); $(nproc) cores; $(grep -m1 'model name' /proc/cpuinfo
 echo
 echo "| program | wall median (range) | CPU median (range) | peak RSS | against the authors (wall / CPU) |"
 echo "|---|---|---|---|---|"
-awk '
+awk -f benches/common/median.awk -f <(cat <<'AWK'
     { wall[$1] = wall[$1] " " $2; cpu[$1] = cpu[$1] " " ($3 + $4); if ($5 > rss[$1]) rss[$1] = $5 }
-    function median(list,    v, n, i, j, t) {
-        n = split(list, v, " ")
-        for (i = 1; i <= n; i++) for (j = i + 1; j <= n; j++) if (v[j] + 0 < v[i] + 0) { t = v[i]; v[i] = v[j]; v[j] = t }
-        lo = v[1]; hi = v[n]
-        return n % 2 ? v[(n + 1) / 2] : (v[n / 2] + v[n / 2 + 1]) / 2
-    }
     END {
         aw = median(wall["authors"]); ac = median(cpu["authors"])
         split("authors straighten other", order, " ")
@@ -63,4 +57,6 @@ awk '
             ratio = p == "authors" ? "" : sprintf("%.1fx / %.1fx", aw / w, ac / c)
             printf "| %s | %.3f s (%.2f-%.2f) | %.3f s (%.2f-%.2f) | %.0f MB | %s |\n", p, w, wl, wh, c, cl, ch, rss[p] / 1024, ratio
         }
-    }' "$work/times"
+    }
+AWK
+) "$work/times"
