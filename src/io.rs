@@ -9,6 +9,8 @@ use image::{DynamicImage, ImageReader};
 
 use crate::error::{Error, Result};
 
+mod fast_png;
+
 /// What an image carries besides its pixels, copied to the corrected image where the output
 /// format can hold it.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -154,6 +156,18 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     if bytes.is_empty() {
         return Err(decode_error("empty file (0 bytes)"));
     }
+    // The common PNG (8 bits, not interlaced), read faster: the same pixels and metadata. Anything
+    // else, or anything wrong with it, is the general decoder's.
+    if let Some(png) = fast_png::decode(bytes, MAX_DECODED_BYTES, crate::limits::MAX_PIXELS) {
+        let mut exif = png.exif;
+        let orientation = exif_orientation(&mut exif).unwrap_or(image::metadata::Orientation::NoTransforms);
+        return Ok(upright(png.image, orientation, png.icc, exif, None));
+    }
+    decode_general(bytes, extension)
+}
+
+/// [`decode_bytes`] by the `image` crate's decoders, whatever the format.
+fn decode_general(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     let mut reader = ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| decode_error(io_reason(&e)))?;
     if reader.format().is_none() {
         if let Some(ext) = extension {
@@ -189,19 +203,31 @@ pub fn decode_bytes(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     }
     let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
     let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
-    let orientation = match exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e)) {
+    let tiff = format == image::ImageFormat::Tiff;
+    let orientation = match exif_orientation(&mut exif) {
         Some(o) => o,
         // A TIFF holds its orientation as a tag of its own image directory, not in an EXIF block.
-        None if format == image::ImageFormat::Tiff => image::ImageDecoder::orientation(&mut decoder).unwrap_or(image::metadata::Orientation::NoTransforms),
+        None if tiff => image::ImageDecoder::orientation(&mut decoder).unwrap_or(image::metadata::Orientation::NoTransforms),
         None => image::metadata::Orientation::NoTransforms,
     };
-    // Make and Model: in the first directory of the EXIF block, or of the TIFF file itself.
-    let tags = if format == image::ImageFormat::Tiff { Some(bytes) } else { exif.as_deref() };
+    let img = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(image_reason(&name, &e)))?;
+    Ok(upright(img, orientation, icc, exif, tiff.then_some(bytes)))
+}
+
+/// The orientation of an EXIF block, taken out of it (reset to "no transform": the pixels are
+/// made upright).
+fn exif_orientation(exif: &mut Option<Vec<u8>>) -> Option<image::metadata::Orientation> {
+    exif.as_mut().and_then(|e| image::metadata::Orientation::remove_from_exif_chunk(e))
+}
+
+/// The decoded pixels made upright, with the metadata kept for the output: Make and Model from the
+/// first directory of the EXIF block, or of the TIFF file itself (`tiff_file`).
+fn upright(mut image: DynamicImage, orientation: image::metadata::Orientation, icc: Option<Vec<u8>>, exif: Option<Vec<u8>>, tiff_file: Option<&[u8]>) -> Decoded {
+    let tags = tiff_file.or(exif.as_deref());
     let make = tags.and_then(|t| tiff_ascii_tag(t, 271));
     let model = tags.and_then(|t| tiff_ascii_tag(t, 272));
-    let mut img = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(image_reason(&name, &e)))?;
-    img.apply_orientation(orientation);
-    Ok(Decoded { image: img, metadata: Metadata { icc, exif, make, model } })
+    image.apply_orientation(orientation);
+    Decoded { image, metadata: Metadata { icc, exif, make, model } }
 }
 
 /// An ASCII tag of the first image directory of a TIFF structure (a TIFF file or an EXIF
@@ -282,7 +308,7 @@ fn image_reason(format: &str, e: &image::ImageError) -> String {
 mod tests {
     use super::*;
 
-    fn crc32(bytes: &[u8]) -> u32 {
+    pub(super) fn crc32(bytes: &[u8]) -> u32 {
         let mut c = !0u32;
         for &b in bytes {
             c ^= u32::from(b);

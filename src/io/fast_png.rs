@@ -1,0 +1,477 @@
+//! The common PNG, read faster: 8 bits a sample, grey, grey and alpha, RGB or RGBA, not
+//! interlaced, without a transparency key or an animation. The `png` crate reads the chunks
+//! before the image data (their CRCs, the header, the ICC profile, the EXIF block) as it does for
+//! the general decoder; the IDAT chunks are checked here (their CRCs), inflated whole by
+//! libdeflate, and unfiltered in place, each row moved to its place in the image first.
+//!
+//! Why: on a server without a GPU, `apply` spends most of an image's CPU in its PNG codecs.
+//! Inflating takes libdeflate 2.9 ms on the example against the `png` crate's inflater's 4.1 ms,
+//! and the Paeth unfilter of three-byte pixels, which the `png` crate moves through a vector
+//! register and the stack, takes half the time on general-purpose registers in the branch-free
+//! form of the public-domain `stb_image` ([`paeth`]).
+//!
+//! Anything else, and any file this reader finds wrong in any way (a bad CRC, a filter type over
+//! 4, image data that does not inflate to the image exactly, an ancillary chunk too large to
+//! inflate here), is left to the general decoder ([`decode`] returns `None`), which reads it, or
+//! says what is wrong, exactly as it did before this reader existed: the pixels and the metadata
+//! of every file are the general decoder's (tested on seeded random images of every filter, and
+//! on every cut and corrupted copy of one).
+
+use std::borrow::Cow;
+
+use image::{DynamicImage, ImageBuffer};
+use png::{chunk, BitDepth, ColorType, Decoded as Event, StreamingDecoder};
+
+/// What [`decode`] reads: the pixels, and the metadata the general decoder reads from the chunks
+/// before the image data.
+pub(super) struct Png {
+    pub image: DynamicImage,
+    pub icc: Option<Vec<u8>>,
+    pub exif: Option<Vec<u8>>,
+}
+
+/// The PNG signature.
+const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
+
+/// The largest compressed ancillary chunk (an ICC profile, compressed text) read here. The `png`
+/// crate's chunk reader, used here without the general decoder's allocation limit, inflates them
+/// whole: 64 KiB inflate to at most about 66 MB. A camera's profile is a few kilobytes.
+const MAX_COMPRESSED_CHUNK: u32 = 64 * 1024;
+
+/// Decode `bytes` if it is a PNG of the common kind (see the module), within `max_bytes` of
+/// pixels and `max_pixels`; `None` for anything else, to be read by the general decoder.
+pub(super) fn decode(bytes: &[u8], max_bytes: u64, max_pixels: u64) -> Option<Png> {
+    if !bytes.starts_with(&SIGNATURE) {
+        return None;
+    }
+    // The general decoder's options: text chunks read, the ICC profile read, CRCs checked.
+    let mut options = png::DecodeOptions::default();
+    options.set_ignore_text_chunk(false);
+    let mut decoder = StreamingDecoder::new_with_options(options);
+    let mut input = bytes;
+    // The chunks up to the first IDAT, whose length and type the reader has just read.
+    let first = loop {
+        let (used, event) = decoder.update(input, None).ok()?;
+        input = &input[used..];
+        match event {
+            Event::ChunkBegin(length, chunk::IDAT) => break length,
+            Event::ChunkBegin(length, kind) if [chunk::iCCP, chunk::zTXt, chunk::iTXt].contains(&kind) && length > MAX_COMPRESSED_CHUNK => return None,
+            Event::ChunkComplete(chunk::IEND) => return None,
+            _ if input.is_empty() => return None,
+            _ => {}
+        }
+    };
+    let info = decoder.info()?;
+    if info.interlaced || info.bit_depth != BitDepth::Eight || info.trns.is_some() || info.animation_control.is_some() {
+        return None;
+    }
+    let channels = match info.color_type {
+        ColorType::Grayscale => 1,
+        ColorType::GrayscaleAlpha => 2,
+        ColorType::Rgb => 3,
+        ColorType::Rgba => 4,
+        ColorType::Indexed => return None,
+    };
+    let (width, height) = (info.width, info.height);
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels == 0 || pixels > max_pixels || pixels * channels as u64 > max_bytes {
+        return None;
+    }
+    let icc = info.icc_profile.as_ref().map(|p| p.to_vec());
+    let exif = info.exif_metadata.as_ref().map(|e| e.to_vec());
+    let compressed = image_data(input, first)?;
+    let stride = usize::try_from(width).ok()? * channels;
+    let rows = usize::try_from(height).ok()?;
+    // The filtered rows, each a filter type and `stride` bytes, exactly.
+    let mut data = vec![0u8; rows * (stride + 1)];
+    let inflated = libdeflater::Decompressor::new().zlib_decompress(&compressed, &mut data).ok()?;
+    if inflated != data.len() {
+        return None;
+    }
+    let unfiltered = match channels {
+        1 => unfilter_rows::<1>(&mut data, stride),
+        2 => unfilter_rows::<2>(&mut data, stride),
+        3 => unfilter_rows::<3>(&mut data, stride),
+        _ => unfilter_rows::<4>(&mut data, stride),
+    };
+    if !unfiltered {
+        return None;
+    }
+    data.truncate(rows * stride);
+    let image = match channels {
+        1 => DynamicImage::ImageLuma8(ImageBuffer::from_raw(width, height, data)?),
+        2 => DynamicImage::ImageLumaA8(ImageBuffer::from_raw(width, height, data)?),
+        3 => DynamicImage::ImageRgb8(ImageBuffer::from_raw(width, height, data)?),
+        _ => DynamicImage::ImageRgba8(ImageBuffer::from_raw(width, height, data)?),
+    };
+    Some(Png { image, icc, exif })
+}
+
+/// The zlib stream of the run of IDAT chunks whose first holds `first` bytes and starts `input`
+/// (its length and type read), each chunk's CRC checked; `None` if one is wrong, or if the file
+/// ends before the length and type of the chunk after the run (the general decoder reads them to
+/// know that the run has ended). Borrowed when the run is one chunk.
+fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
+    let mut data: Cow<'_, [u8]> = Cow::Borrowed(&[]);
+    let (mut at, mut length) = (0usize, first as usize);
+    loop {
+        let payload = input.get(at..at.checked_add(length)?)?;
+        let stored = u32::from_be_bytes(input.get(at + length..at + length + 4)?.try_into().ok()?);
+        let mut crc = libdeflater::Crc::new();
+        crc.update(b"IDAT");
+        crc.update(payload);
+        if crc.sum() != stored {
+            return None;
+        }
+        if at == 0 {
+            data = Cow::Borrowed(payload);
+        } else {
+            data.to_mut().extend_from_slice(payload);
+        }
+        at += length + 4;
+        let next = input.get(at..at + 8)?;
+        if next[4..] != *b"IDAT" {
+            return Some(data);
+        }
+        length = u32::from_be_bytes(next[..4].try_into().ok()?) as usize;
+        // The PNG limit on a chunk's length (the `png` crate refuses more).
+        if length > i32::MAX as usize {
+            return None;
+        }
+        at += 8;
+    }
+}
+
+/// Unfilter the `stride + 1`-byte filtered rows of `data` in place, each moved to its place in
+/// the image (`stride` bytes a row, from the front) and then unfiltered against the row above it:
+/// false for a filter type over 4.
+fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
+    let zero = vec![0u8; stride];
+    let rows = data.len() / (stride + 1);
+    for y in 0..rows {
+        let from = y * (stride + 1);
+        let filter = data[from];
+        data.copy_within(from + 1..from + 1 + stride, y * stride);
+        let (done, rest) = data.split_at_mut(y * stride);
+        let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
+        if !unfilter::<BPP>(filter, above, &mut rest[..stride]) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The PNG predictor of filter type 4 (PNG spec. 9.4): of `a` (left), `b` (above) and `c` (above
+/// left), the one nearest `a + b - c`, ties to `a`, then `b`. In `stb_image`'s branch-free form
+/// (public domain), equal to the specification's on every input (tested on all 2^24).
+#[inline(always)]
+fn paeth(a: i32, b: i32, c: i32) -> i32 {
+    let threshold = 3 * c - (a + b);
+    let (lo, hi) = (a.min(b), a.max(b));
+    let nearer = if hi <= threshold { lo } else { c };
+    if threshold <= lo {
+        hi
+    } else {
+        nearer
+    }
+}
+
+/// Unfilter one row in place (PNG spec. 9.2): `row` holds the filtered bytes, `above` the
+/// unfiltered row above (zeros for the first). False for a filter type over 4. Each byte depends
+/// on the one `BPP` before it: the `BPP` channels are carried in separate registers, so that their
+/// chains run side by side.
+fn unfilter<const BPP: usize>(filter: u8, above: &[u8], row: &mut [u8]) -> bool {
+    let pixels = row.chunks_exact_mut(BPP).zip(above.chunks_exact(BPP));
+    match filter {
+        0 => {}
+        1 => {
+            let mut a = [0u8; BPP];
+            for (x, _) in pixels {
+                for k in 0..BPP {
+                    a[k] = x[k].wrapping_add(a[k]);
+                    x[k] = a[k];
+                }
+            }
+        }
+        2 => {
+            for (x, &b) in row.iter_mut().zip(above) {
+                *x = x.wrapping_add(b);
+            }
+        }
+        3 => {
+            let mut a = [0u8; BPP];
+            for (x, b) in pixels {
+                for k in 0..BPP {
+                    a[k] = x[k].wrapping_add(((u16::from(a[k]) + u16::from(b[k])) >> 1) as u8);
+                    x[k] = a[k];
+                }
+            }
+        }
+        4 => {
+            let (mut a, mut c) = ([0i32; BPP], [0i32; BPP]);
+            for (x, b) in pixels {
+                for k in 0..BPP {
+                    let b = i32::from(b[k]);
+                    a[k] = (i32::from(x[k]) + paeth(a[k], b, c[k])) & 0xff;
+                    x[k] = a[k] as u8;
+                    c[k] = b;
+                }
+            }
+        }
+        _ => return false,
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::{decode_bytes, decode_general, tests::crc32, Decoded, MAX_DECODED_BYTES};
+    use crate::limits::MAX_PIXELS;
+    use std::io::Write;
+
+    /// The specification's predictor (PNG spec. 9.4), as written there.
+    fn paeth_as_specified(a: i32, b: i32, c: i32) -> i32 {
+        let p = a + b - c;
+        let (pa, pb, pc) = ((p - a).abs(), (p - b).abs(), (p - c).abs());
+        if pa <= pb && pa <= pc {
+            a
+        } else if pb <= pc {
+            b
+        } else {
+            c
+        }
+    }
+
+    #[test]
+    fn the_branch_free_predictor_is_the_specified_one_on_every_input() {
+        for a in 0..256 {
+            for b in 0..256 {
+                for c in 0..256 {
+                    assert_eq!(paeth(a, b, c), paeth_as_specified(a, b, c), "a {a} b {b} c {c}");
+                }
+            }
+        }
+    }
+
+    /// SplitMix64: seeded, the same bytes on every machine.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+    }
+
+    /// Pixels that take every branch of every predictor: rows of noise, of flat runs, of ramps
+    /// (up and down, every channel its own) and of ramps with noise.
+    fn pixels(rng: &mut Rng, stride: usize, height: usize) -> Vec<u8> {
+        let mut v = Vec::with_capacity(stride * height);
+        for y in 0..height {
+            let kind = rng.below(4);
+            let level = rng.below(256);
+            for i in 0..stride {
+                let ramp = (level + i * (1 + y % 3)) as u8;
+                v.push(match kind {
+                    0 => rng.next() as u8,
+                    1 => level as u8,
+                    2 => ramp,
+                    _ => ramp.wrapping_add((rng.next() % 9) as u8),
+                });
+            }
+        }
+        v
+    }
+
+    /// A PNG written by the `png` crate: `filter`, IDAT chunks of `chunk` bytes, and whatever
+    /// `info` adds (metadata, depth, interlacing flag).
+    fn png_file(info: png::Info<'static>, filter: png::Filter, chunk: usize, data: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut encoder = png::Encoder::with_info(&mut out, info).unwrap();
+        encoder.set_filter(filter);
+        let mut writer = encoder.write_header().unwrap();
+        let mut stream = writer.stream_writer_with_size(chunk).unwrap();
+        stream.write_all(data).unwrap();
+        stream.finish().unwrap();
+        writer.finish().unwrap();
+        out
+    }
+
+    fn info(width: u32, height: u32, color: ColorType) -> png::Info<'static> {
+        let mut info = png::Info::with_size(width, height);
+        info.color_type = color;
+        info.bit_depth = BitDepth::Eight;
+        info
+    }
+
+    const COLOURS: [(ColorType, usize); 4] = [(ColorType::Grayscale, 1), (ColorType::GrayscaleAlpha, 2), (ColorType::Rgb, 3), (ColorType::Rgba, 4)];
+
+    /// The same outcome from `decode_bytes` as from the general decoder alone: the same pixels and
+    /// metadata, or the same error.
+    fn assert_same_outcome(bytes: &[u8], what: &str) {
+        match (decode_bytes(bytes, Some("png")), decode_general(bytes, Some("png"))) {
+            (Ok(Decoded { image: a, metadata: ma }), Ok(Decoded { image: b, metadata: mb })) => {
+                assert!(a == b, "{what}: pixels differ");
+                assert_eq!(ma, mb, "{what}: metadata differ");
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{what}"),
+            (a, b) => panic!("{what}: {:?} against the general decoder's {:?}", a.map(|d| d.image.dimensions()), b.map(|d| d.image.dimensions())),
+        }
+    }
+
+    use image::GenericImageView;
+
+    #[test]
+    fn every_filter_of_every_kind_gives_the_general_decoders_pixels() {
+        let mut rng = Rng(0x5EED_0F_F11E);
+        let filters = [png::Filter::NoFilter, png::Filter::Sub, png::Filter::Up, png::Filter::Avg, png::Filter::Paeth, png::Filter::Adaptive, png::Filter::MinEntropy];
+        // Sizes from one pixel to a 1200-pixel row; IDAT chunks of 1 byte (one zlib stream over
+        // thousands of chunks) to all in one (the stream borrowed from the file).
+        let sizes = [(1, 1, 1), (1, 9, 5), (2, 3, 4096), (5, 4, 7), (17, 11, 1), (64, 3, 64), (301, 203, 4096), (1200, 7, 1 << 20)];
+        let mut read = 0;
+        for (color, bpp) in COLOURS {
+            for filter in filters {
+                for (w, h, chunk) in sizes {
+                    let data = pixels(&mut rng, w * bpp, h);
+                    let bytes = png_file(info(w as u32, h as u32, color), filter, chunk, &data);
+                    let what = format!("{color:?} {filter:?} {w}x{h} in IDATs of {chunk}");
+                    let fast = decode(&bytes, MAX_DECODED_BYTES, MAX_PIXELS).unwrap_or_else(|| panic!("{what}: not read here"));
+                    let general = decode_general(&bytes, Some("png")).unwrap();
+                    assert!(fast.image == general.image, "{what}: pixels differ");
+                    assert_eq!(fast.image.as_bytes(), &data[..], "{what}: not the pixels written");
+                    assert_same_outcome(&bytes, &what);
+                    read += 1;
+                }
+            }
+        }
+        assert_eq!(read, 4 * 7 * 8);
+    }
+
+    /// A big-endian EXIF block (a TIFF directory): Make "Cam" and Orientation 6 (turn 90°).
+    fn exif_block() -> Vec<u8> {
+        let mut e = b"MM\0\x2a\0\0\0\x08\0\x02".to_vec();
+        e.extend_from_slice(&[0x01, 0x0F, 0, 2, 0, 0, 0, 4, b'C', b'a', b'm', 0]);
+        e.extend_from_slice(&[0x01, 0x12, 0, 3, 0, 0, 0, 1, 0, 6, 0, 0]);
+        e.extend_from_slice(&[0, 0, 0, 0]);
+        e
+    }
+
+    fn with_metadata(rng: &mut Rng, width: u32, height: u32, profile: usize, chunk: usize) -> Vec<u8> {
+        let mut i = info(width, height, ColorType::Rgb);
+        i.icc_profile = Some((0..profile).map(|_| rng.next() as u8).collect::<Vec<_>>().into());
+        i.exif_metadata = Some(exif_block().into());
+        let data = pixels(rng, width as usize * 3, height as usize);
+        png_file(i, png::Filter::Adaptive, chunk, &data)
+    }
+
+    #[test]
+    fn the_profile_the_exif_block_and_the_orientation_are_the_general_decoders() {
+        let mut rng = Rng(7);
+        let bytes = with_metadata(&mut rng, 23, 17, 3000, 64);
+        assert!(decode(&bytes, MAX_DECODED_BYTES, MAX_PIXELS).is_some(), "read here");
+        let d = decode_bytes(&bytes, Some("png")).unwrap();
+        // Turned upright (23 x 17 stored, orientation 6), the camera named, the profile kept.
+        assert_eq!(d.image.dimensions(), (17, 23));
+        assert_eq!(d.metadata.make.as_deref(), Some("Cam"));
+        assert_eq!(d.metadata.icc.as_ref().map(Vec::len), Some(3000));
+        assert_same_outcome(&bytes, "metadata");
+        // A compressed profile over the bound (random bytes do not compress) is the general
+        // decoder's to read.
+        let big = with_metadata(&mut rng, 23, 17, 100_000, 64);
+        assert!(decode(&big, MAX_DECODED_BYTES, MAX_PIXELS).is_none());
+        assert_same_outcome(&big, "a large profile");
+    }
+
+    /// Set a byte of an IHDR field and its CRC.
+    fn patch_header(bytes: &mut [u8], at: usize, value: u8) {
+        bytes[8 + 8 + at] = value;
+        let crc = crc32(&bytes[12..29]);
+        bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+    }
+
+    #[test]
+    fn what_is_not_read_here_is_read_by_the_general_decoder() {
+        let mut rng = Rng(11);
+        let data = pixels(&mut rng, 12 * 3, 9);
+        let rgb = png_file(info(12, 9, ColorType::Rgb), png::Filter::Paeth, 4096, &data);
+        let mut cases = Vec::new();
+        // Sixteen bits a sample.
+        let mut i = info(6, 9, ColorType::Rgb);
+        i.bit_depth = BitDepth::Sixteen;
+        cases.push(("16 bits", png_file(i, png::Filter::Paeth, 4096, &data)));
+        // A palette.
+        let mut i = info(36, 9, ColorType::Indexed);
+        i.palette = Some((0..768).map(|v| v as u8).collect::<Vec<_>>().into());
+        cases.push(("palette", png_file(i, png::Filter::Sub, 4096, &data)));
+        // A transparency key.
+        let mut i = info(12, 9, ColorType::Rgb);
+        i.trns = Some(vec![0, 1, 0, 2, 0, 3].into());
+        cases.push(("tRNS", png_file(i, png::Filter::Up, 4096, &data)));
+        // One bit a sample.
+        let mut i = info(288, 9, ColorType::Grayscale);
+        i.bit_depth = BitDepth::One;
+        cases.push(("1 bit", png_file(i, png::Filter::Avg, 4096, &data)));
+        // Flagged interlaced (the general decoder reads the rows as Adam7 passes).
+        let mut interlaced = rgb.clone();
+        patch_header(&mut interlaced, 12, 1);
+        cases.push(("interlaced", interlaced));
+        // An animation.
+        let mut out = Vec::new();
+        let mut encoder = png::Encoder::with_info(&mut out, info(12, 9, ColorType::Rgb)).unwrap();
+        encoder.set_animated(1, 0).unwrap();
+        let mut writer = encoder.write_header().unwrap();
+        writer.write_image_data(&data).unwrap();
+        writer.finish().unwrap();
+        cases.push(("APNG", out));
+        for (what, bytes) in &cases {
+            assert!(decode(bytes, MAX_DECODED_BYTES, MAX_PIXELS).is_none(), "{what}: read here");
+            assert_same_outcome(bytes, what);
+        }
+        // Over the bounds it is given.
+        assert!(decode(&rgb, 12 * 9 * 3 - 1, MAX_PIXELS).is_none());
+        assert!(decode(&rgb, MAX_DECODED_BYTES, 12 * 9 - 1).is_none());
+        assert!(decode(&rgb, 12 * 9 * 3, 12 * 9).is_some());
+    }
+
+    /// Every cut of a file, and seeded corruptions of every chunk with and without its CRC mended:
+    /// the same pixels or the same error as the general decoder's, never a panic.
+    #[test]
+    fn cut_and_corrupted_files_end_as_the_general_decoder_ends_them() {
+        let mut rng = Rng(13);
+        let bytes = with_metadata(&mut rng, 31, 19, 500, 97);
+        for cut in 1..bytes.len() {
+            assert_same_outcome(&bytes[..cut], &format!("cut at {cut}"));
+        }
+        // The chunks: (start of the length field, data length).
+        let mut chunks = Vec::new();
+        let mut at = 8;
+        while at + 12 <= bytes.len() {
+            let len = u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+            chunks.push((at, len));
+            at += 12 + len;
+        }
+        for n in 0..1500 {
+            let mut b = bytes.clone();
+            let (start, len) = chunks[rng.below(chunks.len())];
+            // Within the type and the data; the CRC mended on odd tries, so the corruption reaches
+            // the chunk's reader.
+            let at = start + 4 + rng.below(4 + len.max(1)).min(3 + len);
+            b[at] = match rng.below(3) {
+                0 => b[at] ^ (1 << rng.below(8)),
+                1 => rng.next() as u8,
+                _ => b[at].wrapping_add(1),
+            };
+            if n % 2 == 1 {
+                let crc = crc32(&b[start + 4..start + 8 + len]);
+                b[start + 8 + len..start + 12 + len].copy_from_slice(&crc.to_be_bytes());
+            }
+            assert_same_outcome(&b, &format!("corruption {n} at {at}"));
+        }
+    }
+}
