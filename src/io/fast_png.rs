@@ -329,7 +329,7 @@ mod tests {
 
     #[test]
     fn every_filter_of_every_kind_gives_the_general_decoders_pixels() {
-        let mut rng = Rng(0x5EED_0F_F11E);
+        let mut rng = Rng(0x5EED_F11E);
         let filters = [png::Filter::NoFilter, png::Filter::Sub, png::Filter::Up, png::Filter::Avg, png::Filter::Paeth, png::Filter::Adaptive, png::Filter::MinEntropy];
         // Sizes from one pixel to a 1200-pixel row; IDAT chunks of 1 byte (one zlib stream over
         // thousands of chunks) to all in one (the stream borrowed from the file).
