@@ -144,21 +144,112 @@ fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
 
 /// Unfilter the `stride + 1`-byte filtered rows of `data` in place, each moved to its place in
 /// the image (`stride` bytes a row, from the front) and then unfiltered against the row above it:
-/// false for a filter type over 4.
+/// false for a filter type over 4. Four Paeth rows in a row of three- or four-byte pixels go
+/// together where the CPU has AVX2 ([`paeth_four_rows`]).
 fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
     let zero = vec![0u8; stride];
     let rows = data.len() / (stride + 1);
-    for y in 0..rows {
-        let from = y * (stride + 1);
-        let filter = data[from];
-        data.copy_within(from + 1..from + 1 + stride, y * stride);
+    let four = cfg!(target_arch = "x86_64") && (BPP == 3 || BPP == 4) && stride / BPP >= PAETH_FOUR_MIN_WIDTH && has_avx2();
+    let mut y = 0;
+    while y < rows {
+        let filter_of = |data: &[u8], r: usize| data[r * (stride + 1)];
+        if four && y + 4 <= rows && (y..y + 4).all(|r| filter_of(data, r) == 4) {
+            for r in y..y + 4 {
+                data.copy_within(r * (stride + 1) + 1..(r + 1) * (stride + 1), r * stride);
+            }
+            let (done, rest) = data.split_at_mut(y * stride);
+            let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2 (`four`); the rows are 4 × stride bytes of pixels of BPP
+            // bytes, at least PAETH_FOUR_MIN_WIDTH of them, and `above` one row.
+            unsafe {
+                paeth_four_rows::<BPP>(above, &mut rest[..4 * stride], stride)
+            };
+            y += 4;
+            continue;
+        }
+        let filter = filter_of(data, y);
+        data.copy_within(y * (stride + 1) + 1..(y + 1) * (stride + 1), y * stride);
         let (done, rest) = data.split_at_mut(y * stride);
         let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
         if !unfilter::<BPP>(filter, above, &mut rest[..stride]) {
             return false;
         }
+        y += 1;
     }
     true
+}
+
+/// Whether the CPU has AVX2 (always false off x86-64).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// The narrowest row [`paeth_four_rows`] takes: its steady loop reads whole pixels of all four
+/// rows from the fourth step to the one before a row's last pixel.
+const PAETH_FOUR_MIN_WIDTH: usize = 5;
+
+/// Paeth-unfilter four consecutive rows in place (`rows`: 4 × `stride` bytes, pixels of `BPP` = 3
+/// or 4 bytes; `above`: the unfiltered row above them) in a wavefront: row r is `r` pixels behind
+/// row r − 1, so that a pixel's above and above-left neighbours are the outputs of the row above
+/// one step earlier. The four rows' pixels travel as four groups of four 16-bit lanes of one
+/// vector, the predictor as in [`paeth`]: one chain of dependent vector operations a step for four
+/// pixels where one row is a chain a pixel (a vector operation takes two cycles on some cores, so
+/// the three channels of one pixel in a vector are slower than on general registers). The same
+/// bytes as [`unfilter`] row by row (tested).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn paeth_four_rows<const BPP: usize>(above: &[u8], rows: &mut [u8], stride: usize) {
+    use std::arch::x86_64::*;
+    let width = stride / BPP;
+    // One pixel zero-extended into four bytes (its fourth byte zero for three-byte pixels).
+    let pixel = |bytes: &[u8]| -> i32 {
+        let mut v = 0u32;
+        for (k, &b) in bytes[..BPP].iter().enumerate() {
+            v |= u32::from(b) << (8 * k);
+        }
+        v as i32
+    };
+    let word = |bytes: &[u8], at: usize| i32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
+    let mut out = _mm256_setzero_si256();
+    let mut c = _mm256_setzero_si256();
+    // Step t: row r at pixel t − r. The steady steps (every row inside, no pixel at a row's end)
+    // read four bytes a pixel (for three-byte pixels the fourth is the next pixel's first, in a
+    // lane that is never stored); the others read whole pixels only.
+    for t in 0..width + 3 {
+        let steady = t >= 3 && t + 1 < width;
+        let at = |r: usize| (t >= r && t - r < width).then(|| r * stride + (t - r) * BPP);
+        let (x, b0) = if steady {
+            let x = |r: usize| word(rows, r * stride + (t - r) * BPP);
+            (_mm_set_epi32(x(3), x(2), x(1), x(0)), word(above, t * BPP))
+        } else {
+            let x = |r: usize| at(r).map_or(0, |o| pixel(&rows[o..]));
+            (_mm_set_epi32(x(3), x(2), x(1), x(0)), if t < width { pixel(&above[t * BPP..]) } else { 0 })
+        };
+        let x = _mm256_cvtepu8_epi16(x);
+        let b0 = _mm256_cvtepu8_epi16(_mm_cvtsi32_si128(b0));
+        // b: row 0's from the row above, rows 1–3 the outputs of rows 0–2 at the step before.
+        let b = _mm256_blend_epi32::<0b0000_0011>(_mm256_permute4x64_epi64::<0b10_01_00_00>(out), b0);
+        let a = out;
+        let threshold = _mm256_sub_epi16(_mm256_add_epi16(c, _mm256_add_epi16(c, c)), _mm256_add_epi16(a, b));
+        let (lo, hi) = (_mm256_min_epi16(a, b), _mm256_max_epi16(a, b));
+        let nearer = _mm256_blendv_epi8(lo, c, _mm256_cmpgt_epi16(hi, threshold));
+        let predicted = _mm256_blendv_epi8(hi, nearer, _mm256_cmpgt_epi16(threshold, lo));
+        // A row not started yet stays zeros (its left and above-left neighbours when it starts):
+        // its bytes read are zeros, and so are its neighbours.
+        out = _mm256_and_si256(_mm256_add_epi16(x, predicted), _mm256_set1_epi16(0xff));
+        c = b;
+        let bytes = _mm256_packus_epi16(out, out);
+        let lanes = [_mm256_extract_epi32::<0>(bytes), _mm256_extract_epi32::<1>(bytes), _mm256_extract_epi32::<4>(bytes), _mm256_extract_epi32::<5>(bytes)];
+        for (r, lane) in lanes.iter().enumerate() {
+            if let Some(o) = at(r) {
+                rows[o..o + BPP].copy_from_slice(&lane.to_le_bytes()[..BPP]);
+            }
+        }
+    }
 }
 
 /// The PNG predictor of filter type 4 (PNG spec. 9.4): of `a` (left), `b` (above) and `c` (above
@@ -351,6 +442,39 @@ mod tests {
             }
         }
         assert_eq!(read, 4 * 7 * 8);
+    }
+
+    /// Four Paeth rows at once give the bytes of the rows one by one: three- and four-byte
+    /// pixels, the narrowest rows taken and wider ones, random filters (groups of four between
+    /// other rows and leftovers), random bytes (every branch of the predictor).
+    #[test]
+    fn four_paeth_rows_at_once_are_the_rows_one_by_one() {
+        fn check<const BPP: usize>(rng: &mut Rng, width: usize, rows: usize) {
+            let stride = width * BPP;
+            // Three rows in four Paeth, the others Sub, Up or Avg.
+            let filters: Vec<u8> = (0..rows).map(|_| if rng.below(4) == 0 { 1 + rng.below(3) as u8 } else { 4 }).collect();
+            let filtered: Vec<u8> = (0..rows * (stride + 1)).map(|i| if i % (stride + 1) == 0 { filters[i / (stride + 1)] } else { rng.next() as u8 }).collect();
+            let mut ours = filtered.clone();
+            assert!(unfilter_rows::<BPP>(&mut ours, stride));
+            let mut reference = vec![0u8; rows * stride];
+            let zero = vec![0u8; stride];
+            for y in 0..rows {
+                let raw = &filtered[y * (stride + 1)..(y + 1) * (stride + 1)];
+                let (done, rest) = reference.split_at_mut(y * stride);
+                let row = &mut rest[..stride];
+                row.copy_from_slice(&raw[1..]);
+                let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
+                assert!(unfilter::<BPP>(raw[0], above, row));
+            }
+            assert_eq!(&ours[..rows * stride], &reference[..], "{BPP} bytes a pixel, {width} x {rows}");
+        }
+        let mut rng = Rng(17);
+        for width in (PAETH_FOUR_MIN_WIDTH - 1..=24).chain([97, 1072]) {
+            for rows in [4, 5, 6, 7, 11, 23] {
+                check::<3>(&mut rng, width, rows);
+                check::<4>(&mut rng, width, rows);
+            }
+        }
     }
 
     /// A big-endian EXIF block (a TIFF directory): Make "Cam" and Orientation 6 (turn 90°).
