@@ -144,12 +144,12 @@ fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
 
 /// Unfilter the `stride + 1`-byte filtered rows of `data` in place, each moved to its place in
 /// the image (`stride` bytes a row, from the front) and then unfiltered against the row above it:
-/// false for a filter type over 4. Four Paeth rows in a row of three- or four-byte pixels go
-/// together where the CPU has AVX2 ([`paeth_four_rows`]).
+/// false for a filter type over 4. Four Paeth rows in a row go together where the CPU has AVX2
+/// ([`paeth_four_rows`]).
 fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
     let zero = vec![0u8; stride];
     let rows = data.len() / (stride + 1);
-    let four = cfg!(target_arch = "x86_64") && (BPP == 3 || BPP == 4) && stride / BPP >= PAETH_FOUR_MIN_WIDTH && has_avx2();
+    let four = cfg!(target_arch = "x86_64") && stride / BPP >= PAETH_FOUR_MIN_WIDTH && has_avx2();
     let mut y = 0;
     while y < rows {
         let filter_of = |data: &[u8], r: usize| data[r * (stride + 1)];
@@ -160,8 +160,7 @@ fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
             let (done, rest) = data.split_at_mut(y * stride);
             let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the CPU has AVX2 (`four`); the rows are 4 × stride bytes of pixels of BPP
-            // bytes, at least PAETH_FOUR_MIN_WIDTH of them, and `above` one row.
+            // SAFETY: the CPU has AVX2 (`four`).
             unsafe {
                 paeth_four_rows::<BPP>(above, &mut rest[..4 * stride], stride)
             };
@@ -188,24 +187,23 @@ fn has_avx2() -> bool {
     false
 }
 
-/// The narrowest row [`paeth_four_rows`] takes: its steady loop reads whole pixels of all four
-/// rows from the fourth step to the one before a row's last pixel.
+/// The narrowest row [`paeth_four_rows`] is used for (its first and last three steps are partial).
 const PAETH_FOUR_MIN_WIDTH: usize = 5;
 
-/// Paeth-unfilter four consecutive rows in place (`rows`: 4 × `stride` bytes, pixels of `BPP` = 3
-/// or 4 bytes; `above`: the unfiltered row above them) in a wavefront: row r is `r` pixels behind
+/// Paeth-unfilter four consecutive rows in place (`rows`: 4 × `stride` bytes, pixels of `BPP` = 1
+/// to 4 bytes; `above`: the unfiltered row above them) in a wavefront: row r is `r` pixels behind
 /// row r − 1, so that a pixel's above and above-left neighbours are the outputs of the row above
 /// one step earlier. The four rows' pixels travel as four groups of four 16-bit lanes of one
 /// vector, the predictor as in [`paeth`]: one chain of dependent vector operations a step for four
 /// pixels where one row is a chain a pixel (a vector operation takes two cycles on some cores, so
-/// the three channels of one pixel in a vector are slower than on general registers). The same
-/// bytes as [`unfilter`] row by row (tested).
+/// the channels of one pixel in a vector are slower than on general registers). The same bytes as
+/// [`unfilter`] row by row (tested).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn paeth_four_rows<const BPP: usize>(above: &[u8], rows: &mut [u8], stride: usize) {
     use std::arch::x86_64::*;
     let width = stride / BPP;
-    // One pixel zero-extended into four bytes (its fourth byte zero for three-byte pixels).
+    // One pixel zero-extended into four bytes.
     let pixel = |bytes: &[u8]| -> i32 {
         let mut v = 0u32;
         for (k, &b) in bytes[..BPP].iter().enumerate() {
@@ -216,11 +214,11 @@ unsafe fn paeth_four_rows<const BPP: usize>(above: &[u8], rows: &mut [u8], strid
     let word = |bytes: &[u8], at: usize| i32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
     let mut out = _mm256_setzero_si256();
     let mut c = _mm256_setzero_si256();
-    // Step t: row r at pixel t − r. The steady steps (every row inside, no pixel at a row's end)
-    // read four bytes a pixel (for three-byte pixels the fourth is the next pixel's first, in a
-    // lane that is never stored); the others read whole pixels only.
+    // Step t: row r at pixel t − r. The steady steps (every row started, four bytes from each
+    // row's pixel within the row) read four bytes a pixel (past a pixel of fewer, the next
+    // pixel's, in lanes that are never stored); the others read whole pixels only.
     for t in 0..width + 3 {
-        let steady = t >= 3 && t + 1 < width;
+        let steady = t >= 3 && t * BPP + 4 <= stride;
         let at = |r: usize| (t >= r && t - r < width).then(|| r * stride + (t - r) * BPP);
         let (x, b0) = if steady {
             let x = |r: usize| word(rows, r * stride + (t - r) * BPP);
@@ -444,8 +442,8 @@ mod tests {
         assert_eq!(read, 4 * 7 * 8);
     }
 
-    /// Four Paeth rows at once give the bytes of the rows one by one: three- and four-byte
-    /// pixels, the narrowest rows taken and wider ones, random filters (groups of four between
+    /// Four Paeth rows at once give the bytes of the rows one by one: pixels of one to four
+    /// bytes, the narrowest rows taken and wider ones, random filters (groups of four between
     /// other rows and leftovers), random bytes (every branch of the predictor).
     #[test]
     fn four_paeth_rows_at_once_are_the_rows_one_by_one() {
@@ -471,6 +469,8 @@ mod tests {
         let mut rng = Rng(17);
         for width in (PAETH_FOUR_MIN_WIDTH - 1..=24).chain([97, 1072]) {
             for rows in [4, 5, 6, 7, 11, 23] {
+                check::<1>(&mut rng, width, rows);
+                check::<2>(&mut rng, width, rows);
                 check::<3>(&mut rng, width, rows);
                 check::<4>(&mut rng, width, rows);
             }
