@@ -204,50 +204,71 @@ unsafe fn paeth_four_rows<const BPP: usize>(above: &[u8], rows: &mut [u8], strid
     use std::arch::x86_64::*;
     let width = stride / BPP;
     // One pixel zero-extended into four bytes.
-    let pixel = |bytes: &[u8]| -> i32 {
+    let pixel = |bytes: &[u8], at: usize| -> i32 {
         let mut v = 0u32;
-        for (k, &b) in bytes[..BPP].iter().enumerate() {
+        for (k, &b) in bytes[at..at + BPP].iter().enumerate() {
             v |= u32::from(b) << (8 * k);
         }
         v as i32
     };
-    let word = |bytes: &[u8], at: usize| i32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
-    let mut out = _mm256_setzero_si256();
-    let mut c = _mm256_setzero_si256();
-    // Step t: row r at pixel t − r. The steady steps (every row started, four bytes from each
-    // row's pixel within the row) read four bytes a pixel (past a pixel of fewer, the next
-    // pixel's, in lanes that are never stored); the others read whole pixels only.
-    for t in 0..width + 3 {
-        let steady = t >= 3 && t * BPP + 4 <= stride;
-        let at = |r: usize| (t >= r && t - r < width).then(|| r * stride + (t - r) * BPP);
-        let (x, b0) = if steady {
-            let x = |r: usize| word(rows, r * stride + (t - r) * BPP);
-            (_mm_set_epi32(x(3), x(2), x(1), x(0)), word(above, t * BPP))
-        } else {
-            let x = |r: usize| at(r).map_or(0, |o| pixel(&rows[o..]));
-            (_mm_set_epi32(x(3), x(2), x(1), x(0)), if t < width { pixel(&above[t * BPP..]) } else { 0 })
-        };
-        let x = _mm256_cvtepu8_epi16(x);
-        let b0 = _mm256_cvtepu8_epi16(_mm_cvtsi32_si128(b0));
-        // b: row 0's from the row above, rows 1–3 the outputs of rows 0–2 at the step before.
-        let b = _mm256_blend_epi32::<0b0000_0011>(_mm256_permute4x64_epi64::<0b10_01_00_00>(out), b0);
-        let a = out;
-        let threshold = _mm256_sub_epi16(_mm256_add_epi16(c, _mm256_add_epi16(c, c)), _mm256_add_epi16(a, b));
-        let (lo, hi) = (_mm256_min_epi16(a, b), _mm256_max_epi16(a, b));
-        let nearer = _mm256_blendv_epi8(lo, c, _mm256_cmpgt_epi16(hi, threshold));
-        let predicted = _mm256_blendv_epi8(hi, nearer, _mm256_cmpgt_epi16(threshold, lo));
-        // A row not started yet stays zeros (its left and above-left neighbours when it starts):
-        // its bytes read are zeros, and so are its neighbours.
-        out = _mm256_and_si256(_mm256_add_epi16(x, predicted), _mm256_set1_epi16(0xff));
-        c = b;
-        let bytes = _mm256_packus_epi16(out, out);
-        let lanes = [_mm256_extract_epi32::<0>(bytes), _mm256_extract_epi32::<1>(bytes), _mm256_extract_epi32::<4>(bytes), _mm256_extract_epi32::<5>(bytes)];
+    // Four bytes from `at` (one bounds check, one load).
+    let word = |bytes: &[u8], at: usize| -> i32 {
+        let four: &[u8; 4] = bytes[at..at + 4].first_chunk().unwrap_or(&[0; 4]);
+        i32::from_le_bytes(*four)
+    };
+    let mut state = (_mm256_setzero_si256(), _mm256_setzero_si256());
+    // Step t: row r at pixel t − r. The steady steps (every row started, and four bytes from
+    // each row's pixel within the row) read four bytes a pixel (past a pixel of fewer, the next
+    // pixel's, in lanes that are never stored), and store every row's pixel; the others read and
+    // store only whole pixels of the rows at a pixel.
+    let steady = 3..(stride.saturating_sub(4) / BPP + 1).max(3);
+    let at = |t: usize, r: usize| (t >= r && t - r < width).then(|| r * stride + (t - r) * BPP);
+    for t in (0..steady.start).chain(steady.end..width + 3) {
+        let x = _mm_set_epi32(at(t, 3).map_or(0, |o| pixel(rows, o)), at(t, 2).map_or(0, |o| pixel(rows, o)), at(t, 1).map_or(0, |o| pixel(rows, o)), at(t, 0).map_or(0, |o| pixel(rows, o)));
+        let b0 = if t < width { pixel(above, t * BPP) } else { 0 };
+        let lanes = paeth_four_step(x, b0, &mut state);
         for (r, lane) in lanes.iter().enumerate() {
-            if let Some(o) = at(r) {
+            if let Some(o) = at(t, r) {
                 rows[o..o + BPP].copy_from_slice(&lane.to_le_bytes()[..BPP]);
             }
         }
+        if t + 1 == steady.start {
+            for t in steady.clone() {
+                let o = [t * BPP, stride + (t - 1) * BPP, 2 * stride + (t - 2) * BPP, 3 * stride + (t - 3) * BPP];
+                let x = _mm_set_epi32(word(rows, o[3]), word(rows, o[2]), word(rows, o[1]), word(rows, o[0]));
+                let lanes = paeth_four_step(x, word(above, t * BPP), &mut state);
+                for (&o, lane) in o.iter().zip(&lanes) {
+                    rows[o..o + BPP].copy_from_slice(&lane.to_le_bytes()[..BPP]);
+                }
+            }
+        }
     }
+}
+
+/// One step of [`paeth_four_rows`]: `x` the four rows' filtered pixels (four bytes each), `b0`
+/// the pixel above row 0's; `state` the outputs and the above neighbours of the step before.
+/// Returns the four rows' unfiltered pixels, four bytes each.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn paeth_four_step(x: std::arch::x86_64::__m128i, b0: i32, state: &mut (std::arch::x86_64::__m256i, std::arch::x86_64::__m256i)) -> [i32; 4] {
+    use std::arch::x86_64::*;
+    let (out, c) = *state;
+    let x = _mm256_cvtepu8_epi16(x);
+    let b0 = _mm256_cvtepu8_epi16(_mm_cvtsi32_si128(b0));
+    // b: row 0's from the row above, rows 1–3 the outputs of rows 0–2 at the step before.
+    let b = _mm256_blend_epi32::<0b0000_0011>(_mm256_permute4x64_epi64::<0b10_01_00_00>(out), b0);
+    let a = out;
+    let threshold = _mm256_sub_epi16(_mm256_add_epi16(c, _mm256_add_epi16(c, c)), _mm256_add_epi16(a, b));
+    let (lo, hi) = (_mm256_min_epi16(a, b), _mm256_max_epi16(a, b));
+    let nearer = _mm256_blendv_epi8(lo, c, _mm256_cmpgt_epi16(hi, threshold));
+    let predicted = _mm256_blendv_epi8(hi, nearer, _mm256_cmpgt_epi16(threshold, lo));
+    // A row not started yet stays zeros (its left and above-left neighbours when it starts): its
+    // bytes read are zeros, and so are its neighbours.
+    let out = _mm256_and_si256(_mm256_add_epi16(x, predicted), _mm256_set1_epi16(0xff));
+    *state = (out, b);
+    let bytes = _mm256_packus_epi16(out, out);
+    [_mm256_extract_epi32::<0>(bytes), _mm256_extract_epi32::<1>(bytes), _mm256_extract_epi32::<4>(bytes), _mm256_extract_epi32::<5>(bytes)]
 }
 
 /// The PNG predictor of filter type 4 (PNG spec. 9.4): of `a` (left), `b` (above) and `c` (above
