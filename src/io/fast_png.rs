@@ -13,11 +13,17 @@
 //! ([`paeth_four_rows`]). The example decodes in 0.6 of the image crate's time.
 //!
 //! Anything else, and any file this reader finds wrong in any way (a bad CRC, a filter type over
-//! 4, image data that does not inflate to the image exactly, an ancillary chunk too large to
-//! inflate here), is left to the general decoder ([`decode`] returns `None`), which reads it, or
+//! 4, image data that does not inflate to the image exactly or whose Adler-32 is wrong, chunks
+//! before the image data over a memory budget, a header claiming more pixels than its data can
+//! inflate to), is left to the general decoder ([`decode`] returns `None`), which reads it, or
 //! says what is wrong, exactly as it did before this reader existed: the pixels and the metadata
 //! of every file are the general decoder's (tested on seeded random images of every filter, and
-//! on every cut and corrupted copy of one).
+//! on every cut and corrupted copy of one). One difference, on crafted files only: a zlib stream
+//! that breaks RFC 1951 in ways libdeflate tolerates (more code lengths than symbols, all zero; a
+//! code of one codeword; length symbols 286–287 or distance symbols 30–31 in a fixed block), with
+//! a correct Adler-32, is read as libdeflate reads it, where the general decoder (and zlib)
+//! refuse it. No encoder writes such streams, and a damaged file's Adler-32 is wrong: this reader
+//! refuses more damaged files than the general decoder, which does not check it.
 
 use std::borrow::Cow;
 
@@ -35,10 +41,18 @@ pub(super) struct Png {
 /// The PNG signature.
 const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
 
-/// The largest compressed ancillary chunk (an ICC profile, compressed text) read here. The `png`
-/// crate's chunk reader, used here without the general decoder's allocation limit, inflates them
-/// whole: 64 KiB inflate to at most about 66 MB. A camera's profile is a few kilobytes.
-const MAX_COMPRESSED_CHUNK: u32 = 64 * 1024;
+/// The largest compressed ICC profile read here: the `png` crate's chunk reader, used here without
+/// the general decoder's allocation limit, inflates it whole, and 64 KiB inflate to at most about
+/// 66 MB. A camera's profile is a few kilobytes.
+const MAX_COMPRESSED_PROFILE: u32 = 64 * 1024;
+
+/// The most bytes of chunks before the image data read here (the chunk reader holds each whole,
+/// and text chunks are kept): the general decoder's limit is 1 GiB in all.
+const MAX_BEFORE_IMAGE: u64 = 64 << 20;
+
+/// Deflate's largest expansion, 1032 to 1 (a 258-byte match a 2-bit code): a header whose image
+/// cannot come out of its data is declined before its buffer is made.
+const MAX_INFLATION: u64 = 1032;
 
 /// Decode `bytes` if it is a PNG of the common kind (see the module), within `max_bytes` of
 /// pixels and `max_pixels`; `None` for anything else, to be read by the general decoder.
@@ -52,12 +66,18 @@ pub(super) fn decode(bytes: &[u8], max_bytes: u64, max_pixels: u64) -> Option<Pn
     let mut decoder = StreamingDecoder::new_with_options(options);
     let mut input = bytes;
     // The chunks up to the first IDAT, whose length and type the reader has just read.
+    let mut before = 0u64;
     let first = loop {
         let (used, event) = decoder.update(input, None).ok()?;
         input = &input[used..];
         match event {
             Event::ChunkBegin(length, chunk::IDAT) => break length,
-            Event::ChunkBegin(length, kind) if [chunk::iCCP, chunk::zTXt, chunk::iTXt].contains(&kind) && length > MAX_COMPRESSED_CHUNK => return None,
+            Event::ChunkBegin(length, kind) => {
+                before += u64::from(length);
+                if before > MAX_BEFORE_IMAGE || (kind == chunk::iCCP && length > MAX_COMPRESSED_PROFILE) {
+                    return None;
+                }
+            }
             Event::ChunkComplete(chunk::IEND) => return None,
             _ if input.is_empty() => return None,
             _ => {}
@@ -84,6 +104,9 @@ pub(super) fn decode(bytes: &[u8], max_bytes: u64, max_pixels: u64) -> Option<Pn
     let compressed = image_data(input, first)?;
     let stride = usize::try_from(width).ok()? * channels;
     let rows = usize::try_from(height).ok()?;
+    if (rows * (stride + 1)) as u64 > compressed.len() as u64 * MAX_INFLATION {
+        return None;
+    }
     // The filtered rows, each a filter type and `stride` bytes, exactly (where the memory cannot
     // be had, the general decoder says so).
     let mut data = Vec::new();
@@ -120,6 +143,10 @@ fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
     let mut data: Cow<'_, [u8]> = Cow::Borrowed(&[]);
     let (mut at, mut length) = (0usize, first as usize);
     loop {
+        // A chunk's length is below 2^31 (PNG spec. 5.3): longer is declined.
+        if length > i32::MAX as usize {
+            return None;
+        }
         let payload = input.get(at..at.checked_add(length)?)?;
         let stored = u32::from_be_bytes(input.get(at + length..at + length + 4)?.try_into().ok()?);
         let mut crc = libdeflater::Crc::new();
@@ -141,10 +168,6 @@ fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
             return Some(data);
         }
         length = u32::from_be_bytes(next[..4].try_into().ok()?) as usize;
-        // The PNG limit on a chunk's length (the `png` crate refuses more).
-        if length > i32::MAX as usize {
-            return None;
-        }
         at += 8;
     }
 }
@@ -475,6 +498,10 @@ mod tests {
     /// other rows and leftovers), random bytes (every branch of the predictor).
     #[test]
     fn four_paeth_rows_at_once_are_the_rows_one_by_one() {
+        if !has_avx2() {
+            eprintln!("skipped: this CPU has no AVX2, and the rows are unfiltered one by one");
+            return;
+        }
         fn check<const BPP: usize>(rng: &mut Rng, width: usize, rows: usize) {
             let stride = width * BPP;
             // Three rows in four Paeth, the others Sub, Up or Avg.
@@ -538,6 +565,86 @@ mod tests {
         let big = with_metadata(&mut rng, 23, 17, 100_000, 64);
         assert!(decode(&big, MAX_DECODED_BYTES, MAX_PIXELS).is_none());
         assert_same_outcome(&big, "a large profile");
+    }
+
+    /// A PNG of the given header fields and chunks, each with its CRC.
+    fn png_of(width: u32, height: u32, colour: u8, chunks: &[(&[u8; 4], &[u8])]) -> Vec<u8> {
+        let mut out = SIGNATURE.to_vec();
+        let mut header = [0u8; 13];
+        header[..4].copy_from_slice(&width.to_be_bytes());
+        header[4..8].copy_from_slice(&height.to_be_bytes());
+        header[8] = 8;
+        header[9] = colour;
+        for (kind, data) in [(b"IHDR", &header[..])].into_iter().chain(chunks.iter().copied()).chain([(b"IEND", &[][..])]) {
+            out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+            let start = out.len();
+            out.extend_from_slice(kind);
+            out.extend_from_slice(data);
+            let crc = crc32(&out[start..]);
+            out.extend_from_slice(&crc.to_be_bytes());
+        }
+        out
+    }
+
+    /// What a hostile file asks of memory is not given here: a header claiming more than its data
+    /// can inflate to (the buffer would be made before the data is read), and chunks before the
+    /// image data over the budget (the chunk reader holds each whole). The general decoder reads or
+    /// refuses both, as before; an image that compresses as well as deflate can is still read here.
+    #[test]
+    fn claims_beyond_the_data_and_chunks_beyond_the_budget_are_the_general_decoders() {
+        // 12000 x 13333 RGBA (640 MB) from 9 bytes of deflate.
+        let tiny = libdeflater::Compressor::new(libdeflater::CompressionLvl::default()).zlib_compress_bound(16);
+        let mut z = vec![0u8; tiny];
+        let n = libdeflater::Compressor::new(libdeflater::CompressionLvl::default()).zlib_compress(&[0u8; 16], &mut z).unwrap();
+        let claim = png_of(12000, 13333, 6, &[(b"IDAT", &z[..n])]);
+        assert!(decode(&claim, MAX_DECODED_BYTES, MAX_PIXELS).is_none());
+        assert_same_outcome(&claim, "a header claiming 640 MB");
+        // A text chunk over the budget before the image data.
+        let data = vec![7u8; 3 * 4 * 4];
+        let mut big = info(4, 4, ColorType::Rgb);
+        big.uncompressed_latin1_text.push(png::text_metadata::TEXtChunk::new("Comment", "x".repeat(MAX_BEFORE_IMAGE as usize)));
+        let bytes = png_file(big, png::Filter::Up, 4096, &data);
+        assert!(decode(&bytes, MAX_DECODED_BYTES, MAX_PIXELS).is_none());
+        assert_same_outcome(&bytes, "a text chunk of 64 MiB");
+        // Zeros at the best compression: still within deflate's expansion, read here.
+        let zeros = vec![0u8; 1500 * 1500 * 4];
+        let mut out = Vec::new();
+        {
+            let mut encoder = png::Encoder::with_info(&mut out, info(1500, 1500, ColorType::Rgba)).unwrap();
+            encoder.set_compression(png::Compression::High);
+            encoder.set_filter(png::Filter::NoFilter);
+            let mut writer = encoder.write_header().unwrap();
+            writer.write_image_data(&zeros).unwrap();
+        }
+        // 9 MB in under 10 KB: within a few per cent of deflate's bound.
+        assert!(out.len() < 10_000, "{} bytes", out.len());
+        let fast = decode(&out, MAX_DECODED_BYTES, MAX_PIXELS).expect("read here");
+        assert_eq!(fast.image.as_bytes(), &zeros[..]);
+    }
+
+    /// The one documented difference (see the module): a fixed-Huffman block with length symbol
+    /// 286 (outside RFC 1951), its Adler-32 right, is read as libdeflate reads it (length 258),
+    /// where the general decoder refuses it. This test notices if the inflater changes.
+    #[test]
+    fn a_stream_only_libdeflate_reads_is_read_here() {
+        // Bits least significant first; Huffman codes most significant first.
+        let mut bits: Vec<bool> = Vec::new();
+        let code = |bits: &mut Vec<bool>, value: u32, len: u32| bits.extend((0..len).rev().map(|i| value >> i & 1 == 1));
+        bits.extend([true, true, false]); // the last block, fixed Huffman codes
+        for _ in 0..10 {
+            code(&mut bits, 0x30, 8); // literal 0
+        }
+        code(&mut bits, 0b1100_0110, 8); // length symbol 286
+        code(&mut bits, 0, 5); // distance symbol 0: distance 1
+        code(&mut bits, 0, 7); // end of block
+        let mut stream = vec![0x78, 0x01];
+        stream.extend(bits.chunks(8).map(|byte| byte.iter().enumerate().fold(0u8, |v, (i, &b)| v | (u8::from(b) << i))));
+        let rows = vec![0u8; 10 + 258];
+        stream.extend_from_slice(&libdeflater::adler32(&rows).to_be_bytes());
+        let bytes = png_of(267, 1, 0, &[(b"IDAT", &stream)]);
+        assert!(decode_general(&bytes, Some("png")).is_err(), "the general decoder refuses it");
+        let read = decode_bytes(&bytes, Some("png")).expect("read here");
+        assert_eq!(read.image.as_bytes(), &rows[1..]);
     }
 
     /// Set a byte of an IHDR field and its CRC.
