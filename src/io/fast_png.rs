@@ -179,21 +179,20 @@ fn image_data(input: &[u8], first: u32) -> Option<Cow<'_, [u8]>> {
 fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
     let zero = vec![0u8; stride];
     let rows = data.len() / (stride + 1);
-    let four = cfg!(target_arch = "x86_64") && stride / BPP >= PAETH_FOUR_MIN_WIDTH && has_avx2();
+    #[cfg(target_arch = "x86_64")]
+    let four = stride / BPP >= PAETH_FOUR_MIN_WIDTH && has_avx2();
+    let filter_of = |data: &[u8], r: usize| data[r * (stride + 1)];
     let mut y = 0;
     while y < rows {
-        let filter_of = |data: &[u8], r: usize| data[r * (stride + 1)];
+        #[cfg(target_arch = "x86_64")]
         if four && y + 4 <= rows && (y..y + 4).all(|r| filter_of(data, r) == 4) {
             for r in y..y + 4 {
                 data.copy_within(r * (stride + 1) + 1..(r + 1) * (stride + 1), r * stride);
             }
             let (done, rest) = data.split_at_mut(y * stride);
             let above = if y == 0 { &zero[..] } else { &done[(y - 1) * stride..] };
-            #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU has AVX2 (`four`).
-            unsafe {
-                paeth_four_rows::<BPP>(above, &mut rest[..4 * stride], stride)
-            };
+            unsafe { paeth_four_rows::<BPP>(above, &mut rest[..4 * stride], stride) };
             y += 4;
             continue;
         }
@@ -210,6 +209,7 @@ fn unfilter_rows<const BPP: usize>(data: &mut [u8], stride: usize) -> bool {
 }
 
 /// Whether the CPU has AVX2 (always false off x86-64).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     return std::arch::is_x86_feature_detected!("avx2");
@@ -218,6 +218,7 @@ fn has_avx2() -> bool {
 }
 
 /// The narrowest row [`paeth_four_rows`] is used for (its first and last three steps are partial).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 const PAETH_FOUR_MIN_WIDTH: usize = 5;
 
 /// Paeth-unfilter four consecutive rows in place (`rows`: 4 × `stride` bytes, pixels of `BPP` = 1
