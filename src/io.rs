@@ -9,7 +9,43 @@ use image::{DynamicImage, ImageReader};
 
 use crate::error::{Error, Result};
 
+mod deflate;
 mod fast_png;
+mod png_write;
+
+/// Seeded inputs for the tests of the codecs.
+#[cfg(test)]
+mod testing {
+    /// SplitMix64: seeded, the same bytes on every machine.
+    pub(crate) struct Rng(pub(crate) u64);
+
+    impl Rng {
+        pub(crate) fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+
+        pub(crate) fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+    }
+
+    /// The Paeth predictor as PNG §9.4 writes it.
+    pub(crate) fn paeth_as_specified(a: i32, b: i32, c: i32) -> i32 {
+        let p = a + b - c;
+        let (pa, pb, pc) = ((p - a).abs(), (p - b).abs(), (p - c).abs());
+        if pa <= pb && pa <= pc {
+            a
+        } else if pb <= pc {
+            b
+        } else {
+            c
+        }
+    }
+}
 
 /// What an image carries besides its pixels, copied to the corrected image where the output
 /// format can hold it.
@@ -144,6 +180,23 @@ pub fn read_text_file(path: &Path) -> Result<String> {
         return Err(Error::FileTooLarge { bytes: bytes.len() as u64, max });
     }
     String::from_utf8(bytes).map_err(|_| io(std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8")))
+}
+
+/// The PNG of an 8-bit image (grey, grey-alpha, RGB or RGBA) with `metadata`'s ICC profile and
+/// EXIF block, from this crate's own writer: every row Paeth filtered, compressed with a
+/// Huffman code made for each block of rows (and runs of zeros), several times faster than a
+/// general compressor and about as small on photographs (benches/README.md, stop 41). `None`
+/// for other images (16-bit, float), for the image crate's encoder to write, and where memory
+/// cannot be reserved.
+pub fn encode_png(image: &DynamicImage, metadata: &Metadata) -> Option<Vec<u8>> {
+    let channels = match image {
+        DynamicImage::ImageLuma8(_) => 1,
+        DynamicImage::ImageLumaA8(_) => 2,
+        DynamicImage::ImageRgb8(_) => 3,
+        DynamicImage::ImageRgba8(_) => 4,
+        _ => return None,
+    };
+    png_write::encode(image.as_bytes(), image.width(), image.height(), channels, metadata.icc.as_deref(), metadata.exif.as_deref())
 }
 
 /// The largest decoded image accepted, in bytes: 1 GiB, five times a 24-megapixel 16-bit RGBA

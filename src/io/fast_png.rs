@@ -371,18 +371,7 @@ mod tests {
     use crate::limits::MAX_PIXELS;
     use std::io::Write;
 
-    /// The specification's predictor (PNG spec. 9.4), as written there.
-    fn paeth_as_specified(a: i32, b: i32, c: i32) -> i32 {
-        let p = a + b - c;
-        let (pa, pb, pc) = ((p - a).abs(), (p - b).abs(), (p - c).abs());
-        if pa <= pb && pa <= pc {
-            a
-        } else if pb <= pc {
-            b
-        } else {
-            c
-        }
-    }
+    use crate::io::testing::paeth_as_specified;
 
     #[test]
     fn the_branch_free_predictor_is_the_specified_one_on_every_input() {
@@ -395,20 +384,7 @@ mod tests {
         }
     }
 
-    /// SplitMix64: seeded, the same bytes on every machine.
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        fn below(&mut self, n: usize) -> usize {
-            (self.next() % n as u64) as usize
-        }
-    }
+    use crate::io::testing::Rng;
 
     /// Pixels that take every branch of every predictor: rows of noise, of flat runs, of ramps
     /// (up and down, every channel its own) and of ramps with noise.
