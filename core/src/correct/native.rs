@@ -134,10 +134,10 @@ pub fn remap_native<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], ch
 fn remap_channels<T: Sample>(plan: &RemapPlan, map: &SourceMap, data: &[T], out: &mut [T], channels: usize) {
     let (iw, ih) = (plan.in_size.0 as usize, plan.in_size.1 as usize);
     match channels {
-        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, out, true),
-        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, out, true),
-        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, out, true),
-        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, out, true),
+        1 => remap_rows::<T, 1>(plan.interpolation, iw, ih, map, data, out, Vectors::Widest),
+        2 => remap_rows::<T, 2>(plan.interpolation, iw, ih, map, data, out, Vectors::Widest),
+        3 => remap_rows::<T, 3>(plan.interpolation, iw, ih, map, data, out, Vectors::Widest),
+        _ => remap_rows::<T, 4>(plan.interpolation, iw, ih, map, data, out, Vectors::Widest),
     }
 }
 
@@ -172,10 +172,20 @@ pub fn remap_banded<T: Sample>(plan: &RemapPlan, data: &[T], channels: usize) ->
     Ok(out)
 }
 
-/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row; `vector`:
-/// the vector path of the 8-bit bilinear where the CPU has it (the tests compare it with the
-/// scalar loop).
-fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T], vector: bool) {
+/// Which vector path the 8-bit bilinear may take where the CPU has it: none (the scalar loop),
+/// SSE4.1 only, or the widest (AVX2, else SSE4.1). The tests run each against the scalar loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Vectors {
+    #[cfg_attr(not(test), allow(dead_code))]
+    None,
+    #[cfg_attr(not(test), allow(dead_code))]
+    Sse41,
+    Widest,
+}
+
+/// [`remap_native`] for `C` channels: rows in parallel, the filter chosen once per row; `vectors`:
+/// the vector path the 8-bit bilinear may take.
+fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: usize, map: &SourceMap, data: &[T], out: &mut [T], vectors: Vectors) {
     use rayon::prelude::*;
     let texel = |x: i32, y: i32, k: usize| -> f32 {
         let xc = x.clamp(0, iw as i32 - 1) as usize;
@@ -230,10 +240,11 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
             }
         };
         out.par_chunks_mut(width * C).zip(taps.par_chunks(width)).zip(map.source.par_chunks(width)).for_each(|((row, taps), sources)| {
-            // The same integers in SSE4.1 vectors where the CPU has them; the pixels they leave
-            // (no source, over the edge, at the end of the input) by the scalar code.
-            let left = match (vector, T::as_bytes(data), T::as_bytes_mut(row)) {
-                (true, Some(bytes), Some(out)) => bilinear_row_vector::<C>(out, taps, bytes, stride),
+            // The same integers in AVX2 or SSE4.1 vectors where the CPU has them; the pixels they
+            // leave (no source, over the edge, at the end of the input) by the scalar code.
+            let left = match (vectors, T::as_bytes(data), T::as_bytes_mut(row)) {
+                (Vectors::None, _, _) => None,
+                (v, Some(bytes), Some(out)) => bilinear_row_vector::<C>(out, taps, bytes, stride, v == Vectors::Widest),
                 _ => None,
             };
             if let Some(left) = left {
@@ -325,18 +336,24 @@ fn remap_rows<T: Sample, const C: usize>(filter: Interpolation, iw: usize, ih: u
 
 /// One row of the 8-bit fixed-point bilinear in SSE4.1 vectors, the scalar loop's integers
 /// exactly: a pixel's channels in four 32-bit lanes, the upper and lower rows' a·(1 − wx) + b·wx
-/// as one `pmaddwd` each, then (upper·(1 − wy) + lower·wy + ½) >> 24. Fills the pixels whose 2×2
-/// neighbourhood is inside the input and whose eight bytes from each of its rows can be read,
-/// and says whether it left any pixel with a source to the scalar code (over the edge, or at the
-/// input's end); `None` (nothing filled) where the CPU lacks the instructions.
-fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> Option<bool> {
+/// as one `pmaddwd` each, then (upper·(1 − wy) + lower·wy + ½) >> 24 (with `wide`, two pixels at
+/// a time in AVX2 vectors where the CPU has them). Fills the pixels whose 2×2 neighbourhood is
+/// inside the input and whose eight bytes from each of its rows can be read, and says whether it
+/// left any pixel with a source to the scalar code (over the edge, or at the input's end); `None`
+/// (nothing filled) where the CPU lacks the instructions.
+fn bilinear_row_vector<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize, wide: bool) -> Option<bool> {
+    #[cfg(target_arch = "x86_64")]
+    if wide && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: as below, with AVX2.
+        return Some(unsafe { bilinear_row_avx2::<C>(row, taps, data, stride) });
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("sse4.1") && std::arch::is_x86_feature_detected!("ssse3") {
         // SAFETY: the CPU has the instructions the function is compiled with; every read is of 8
         // bytes at an offset checked against the input's length.
         return Some(unsafe { bilinear_row_sse41::<C>(row, taps, data, stride) });
     }
-    let _ = (row, taps, data, stride);
+    let _ = (row, taps, data, stride, wide);
     None
 }
 
@@ -387,6 +404,69 @@ unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data:
     left
 }
 
+/// [`bilinear_row_sse41`] two pixels at a time in AVX2 vectors (a pixel in each 128-bit half),
+/// the same integers: the pair's taps loaded as one vector and their weights spread to the halves
+/// by one permutation each; a pixel whose pair cannot be read whole goes by the SSE4.1 path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn bilinear_row_avx2<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
+    use std::arch::x86_64::*;
+    let mut mask = [-128i8; 16];
+    for k in 0..C {
+        mask[4 * k] = k as i8;
+        mask[4 * k + 2] = (C + k) as i8;
+    }
+    let mask = _mm256_broadcastsi128_si256(_mm_loadu_si128(mask.as_ptr().cast()));
+    let half = _mm256_set1_epi32(1 << (2 * Tap::BITS - 1));
+    let one = _mm_set1_epi32(1 << Tap::BITS);
+    let low16 = _mm_set1_epi32(0xffff);
+    // Dword 1 (the first tap's weights) to the lower half, dword 3 to the upper.
+    let spread = _mm256_setr_epi32(1, 1, 1, 1, 3, 3, 3, 3);
+    let zero = _mm256_setzero_si256();
+    let n = taps.len().min(row.len() / C);
+    let readable = |t: &Tap| t.offset < Tap::EDGE && vector_reads(t.offset as usize * C, stride, data.len());
+    let mut left = false;
+    let mut i = 0;
+    while i < n {
+        if i + 1 < n && readable(&taps[i]) && readable(&taps[i + 1]) {
+            let (b0, b1) = (taps[i].offset as usize * C, taps[i + 1].offset as usize * C);
+            let p = data.as_ptr();
+            let top = _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(_mm_loadl_epi64(p.add(b0).cast())), _mm_loadl_epi64(p.add(b1).cast()));
+            let bottom = _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(_mm_loadl_epi64(p.add(b0 + stride).cast())), _mm_loadl_epi64(p.add(b1 + stride).cast()));
+            let (top, bottom) = (_mm256_shuffle_epi8(top, mask), _mm256_shuffle_epi8(bottom, mask));
+            // The two taps as dwords [offset, wx | wy << 16, offset, wx | wy << 16].
+            let t = _mm_loadu_si128(taps.as_ptr().add(i).cast());
+            let wx = _mm_and_si128(t, low16);
+            let wy = _mm_srli_epi32::<16>(t);
+            let xw = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(_mm_or_si128(_mm_slli_epi32::<16>(wx), _mm_sub_epi32(one, wx))), spread);
+            let upper = _mm256_madd_epi16(top, xw);
+            let lower = _mm256_madd_epi16(bottom, xw);
+            let vy = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(_mm_sub_epi32(one, wy)), spread);
+            let wy = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(wy), spread);
+            let sum = _mm256_add_epi32(_mm256_add_epi32(_mm256_mullo_epi32(upper, vy), _mm256_mullo_epi32(lower, wy)), half);
+            let v = _mm256_srli_epi32::<{ 2 * Tap::BITS as i32 }>(sum);
+            let bytes = _mm256_packus_epi16(_mm256_packus_epi32(v, zero), zero);
+            let first = (_mm256_cvtsi256_si32(bytes) as u32).to_le_bytes();
+            let second = (_mm256_extract_epi32::<4>(bytes) as u32).to_le_bytes();
+            // The first pixel as four bytes (its spare byte, where C < 4, is the second pixel's,
+            // written next), but one byte where C = 1; the second exactly.
+            let at = i * C;
+            if C >= 2 {
+                row[at..at + 4].copy_from_slice(&first);
+            } else {
+                row[at] = first[0];
+            }
+            row[at + C..at + 2 * C].copy_from_slice(&second[..C]);
+            i += 2;
+        } else {
+            // One pixel by the SSE4.1 path (which also skips and reports what it leaves).
+            left |= bilinear_row_sse41::<C>(&mut row[i * C..(i + 1) * C], &taps[i..i + 1], data, stride);
+            i += 1;
+        }
+    }
+    left
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -395,13 +475,16 @@ mod tests {
 
     /// The 8-bit bilinear of `data` (`c` channels, `iw`×`ih`) at `map`'s sources, by the vector
     /// path and by the scalar loop.
-    fn vector_and_scalar(c: usize, map: &SourceMap, data: &[u8], iw: usize, ih: usize) -> (Vec<u8>, Vec<u8>) {
-        fn run<const C: usize>(map: &SourceMap, data: &[u8], iw: usize, ih: usize, vector: bool) -> Vec<u8> {
-            let mut out = vec![0u8; map.width * map.height * C];
-            remap_rows::<u8, C>(Interpolation::Bilinear, iw, ih, map, data, &mut out, vector);
+    fn vector_and_scalar(c: usize, map: &SourceMap, data: &[u8], iw: usize, ih: usize) -> ([Vec<u8>; 2], Vec<u8>) {
+        fn run<const C: usize>(map: &SourceMap, data: &[u8], iw: usize, ih: usize, vectors: Vectors) -> Vec<u8> {
+            // Unmapped pixels keep what was there: a pattern, so that a stray write is seen.
+            let mut out: Vec<u8> = (0..map.width * map.height * C).map(|i| (i * 7 + 3) as u8).collect();
+            remap_rows::<u8, C>(Interpolation::Bilinear, iw, ih, map, data, &mut out, vectors);
             out
         }
-        let both = |f: fn(&SourceMap, &[u8], usize, usize, bool) -> Vec<u8>| (f(map, data, iw, ih, true), f(map, data, iw, ih, false));
+        let both = |f: fn(&SourceMap, &[u8], usize, usize, Vectors) -> Vec<u8>| {
+            ([f(map, data, iw, ih, Vectors::Sse41), f(map, data, iw, ih, Vectors::Widest)], f(map, data, iw, ih, Vectors::None))
+        };
         match c {
             1 => both(run::<1>),
             2 => both(run::<2>),
@@ -445,7 +528,10 @@ mod tests {
     fn the_vector_bilinear_equals_the_scalar_loop() {
         let (w, h) = (97u32, 61u32);
         #[cfg(target_arch = "x86_64")]
-        assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4).is_some(), "the test machine runs the vector path");
+        assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4, false).is_some(), "the test machine runs the vector path");
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 here: its path is the SSE4.1 path, tested as such");
+        }
         let mut seed = crate::testing::xorshift(7);
         let mut byte = || (seed() >> 24) as u8;
         let (mut edges, mut ends) = (0, 0);
@@ -458,9 +544,10 @@ mod tests {
                 let map = SourceMap::new(&plan).unwrap();
                 for c in 1..=4usize {
                     let data: Vec<u8> = (0..(w * h) as usize * c).map(|_| byte()).collect();
-                    let (fast, plain) = vector_and_scalar(c, &map, &data, w as usize, h as usize);
+                    let ([sse, widest], plain) = vector_and_scalar(c, &map, &data, w as usize, h as usize);
                     assert!(plain.iter().any(|&v| v != 0));
-                    assert_eq!(fast, plain, "{c} channels, p1 {p1}, {framing:?}");
+                    assert_eq!(sse, plain, "SSE4.1, {c} channels, p1 {p1}, {framing:?}");
+                    assert_eq!(widest, plain, "AVX2, {c} channels, p1 {p1}, {framing:?}");
                 }
                 let taps = map.taps().unwrap();
                 edges += taps.iter().filter(|t| t.offset == Tap::EDGE).count();
@@ -482,8 +569,9 @@ mod tests {
         let map = SourceMap { width: ow, height: oh, source, in_size: (iw, ih), taps: std::sync::OnceLock::new(), picks: std::sync::OnceLock::new() };
         for c in 1..=4usize {
             let data: Vec<u8> = (0..iw * ih * c).map(|_| byte()).collect();
-            let (fast, plain) = vector_and_scalar(c, &map, &data, iw, ih);
-            assert_eq!(fast, plain, "random sources, {c} channels");
+            let ([sse, widest], plain) = vector_and_scalar(c, &map, &data, iw, ih);
+            assert_eq!(sse, plain, "SSE4.1, random sources, {c} channels");
+            assert_eq!(widest, plain, "AVX2, random sources, {c} channels");
         }
         let taps = map.taps().unwrap();
         edges += taps.iter().filter(|t| t.offset == Tap::EDGE).count();
