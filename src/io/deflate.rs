@@ -48,6 +48,10 @@ const LENGTH_SYMBOL: [u8; 256] = {
     t
 };
 
+/// Blocks whose coded bits were not the number counted for them: none, ever.
+#[cfg(test)]
+static MISCOUNTED_BLOCKS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 /// The zlib stream being written: the bits not yet in whole bytes and the Adler-32 of the data.
 pub(crate) struct Deflater {
     bits: u64,
@@ -87,13 +91,19 @@ impl Deflater {
         coder.literal(END_OF_BLOCK);
         let w = coder.w;
         if w.short {
-            // Never: the buffer is sized from the exact count. Were it short, the block is stored.
-            debug_assert!(false, "the coded block overran its exact size");
+            // Never: the buffer is sized from the exact count. Were it short, the block is stored
+            // (the tests count miscounted blocks, and find none).
+            #[cfg(test)]
+            MISCOUNTED_BLOCKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             out.truncate(start);
             self.stored(out, data, last);
             return;
         }
         let (pos, bits, nbits) = (w.pos, w.bits, w.nbits);
+        #[cfg(test)]
+        if (pos as u64 * 8 + u64::from(nbits)).checked_sub(u64::from(self.nbits)) != Some(coded_bits) {
+            MISCOUNTED_BLOCKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
         out.truncate(start + pos);
         (self.bits, self.nbits) = (bits, nbits);
     }
@@ -622,6 +632,8 @@ mod tests {
                 assert_eq!(round_trip(data, block), *data, "case {i}, blocks of {block}");
             }
         }
+        // Every coded block was the size counted for it, to the bit.
+        assert_eq!(MISCOUNTED_BLOCKS.load(std::sync::atomic::Ordering::Relaxed), 0);
     }
 
     #[test]
