@@ -58,17 +58,19 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
         }};
     }
     match format {
-        // 8-bit images by the library's own writer (Paeth rows, a Huffman code per block: a
-        // third of fdeflate's time, a few per cent smaller; benches/README.md, stop 41).
-        ImageFormat::Png if let Some(png) = straighten::io::encode_png(&img, meta) => bytes = png,
-        // The rest (16-bit) by the png crate: fdeflate's fast deflate after the Paeth filter on
-        // every row, not the adaptive choice among the five filters (which filters each row five
-        // times): 6–15 % less time, within 0.4 % of the size (benches/README.md, stop 30).
-        ImageFormat::Png => with_meta!(
-            image::codecs::png::PngEncoder::new_with_quality(&mut bytes, image::codecs::png::CompressionType::Fast, image::codecs::png::FilterType::Paeth),
-            true,
-            true
-        ),
+        // 8-bit images by the library's own writer (Paeth rows, a Huffman code per block of
+        // rows: 0.6–1.0× the png crate's time, a few per cent smaller; benches/README.md, stop
+        // 41). The rest (16-bit) by the png crate: fdeflate's fast deflate after the Paeth filter
+        // on every row, not the adaptive choice among the five filters (which filters each row
+        // five times): 6–15 % less time, within 0.4 % of the size (benches/README.md, stop 30).
+        ImageFormat::Png => match straighten::io::encode_png(&img, meta) {
+            Some(png) => bytes = png,
+            None => with_meta!(
+                image::codecs::png::PngEncoder::new_with_quality(&mut bytes, image::codecs::png::CompressionType::Fast, image::codecs::png::FilterType::Paeth),
+                true,
+                true
+            ),
+        },
         ImageFormat::Jpeg => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
         ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,

@@ -8,8 +8,9 @@
 //! at a time.
 //!
 //! A block whose coded size would exceed its stored size (noise) is stored instead. Every code is
-//! complete, so every decoder reads the stream (tested against the image crate's, libdeflate and
-//! zlib in the tests of `png_write`).
+//! complete, so every decoder reads the stream (tested here and in `png_write` with libdeflate
+//! and the image crate's decoder, fdeflate's inflater; zlib and libpng by hand, benches/README.md,
+//! stop 41).
 
 /// Longest code of the literal/length alphabet: 14 bits (DEFLATE allows 15), so that four codes
 /// and the seven bits left over fit one 64-bit buffer.

@@ -19,7 +19,7 @@ const MAX_STRIDE: usize = 1 << 30;
 const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
 
 /// The PNG of `data` (`height` rows of `width` pixels of `channels` 8-bit samples, 1 … 4: grey,
-/// grey-alpha, RGB, RGBA), with the ICC profile and the EXIF block where given; `None` where
+/// grey-alpha, RGB, RGBA), with the ICC profile and the EXIF block where given (and not empty); `None` where
 /// the image is outside what this writer writes (another channel count, a size the PNG format
 /// or this writer cannot hold, `data` of the wrong length) or memory cannot be reserved.
 pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc: Option<&[u8]>, exif: Option<&[u8]>) -> Option<Vec<u8>> {
@@ -56,7 +56,8 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc:
     header[9] = colour_type;
     // Compression, filter and interlace methods 0 (deflate, adaptive filtering, none).
     chunk(&mut out, b"IHDR", |o| o.extend_from_slice(&header));
-    if let Some(profile) = icc {
+    // An empty profile or EXIF block is no chunk (as the png crate leaves them out).
+    if let Some(profile) = icc.filter(|p| !p.is_empty()) {
         let mut compressor = libdeflater::Compressor::new(libdeflater::CompressionLvl::default());
         let mut z = vec![0u8; compressor.zlib_compress_bound(profile.len())];
         let n = compressor.zlib_compress(profile, &mut z).ok()?;
@@ -66,7 +67,7 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc:
             o.extend_from_slice(&z[..n]);
         });
     }
-    if let Some(block) = exif {
+    if let Some(block) = exif.filter(|x| !x.is_empty()) {
         chunk(&mut out, b"eXIf", |o| o.extend_from_slice(block));
     }
     let mut deflater: Option<Deflater> = None;
@@ -228,6 +229,10 @@ mod tests {
         let ours = crate::io::decode_bytes(&png, Some("png")).expect("read back");
         assert_eq!(ours.metadata.icc, Some(icc));
         assert_eq!(ours.image.as_bytes(), &data[..]);
+        // An empty profile or block writes no chunk (libpng calls an empty iCCP too short).
+        let bare = encode(&data, 40, 30, 3, None, None).expect("written");
+        assert_eq!(encode(&data, 40, 30, 3, Some(&[]), Some(&[])).expect("written"), bare);
+        assert!(!bare.windows(4).any(|w| w == b"iCCP" || w == b"eXIf"));
     }
 
     #[test]
