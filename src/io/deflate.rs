@@ -285,9 +285,8 @@ impl Counts {
 impl Sink for Counts {
     #[inline(always)]
     fn eight(&mut self, word: u64) {
-        let b = word.to_le_bytes();
-        for k in 0..8 {
-            self.literals[k][usize::from(b[k])] += 1;
+        for (table, x) in self.literals.iter_mut().zip(word.to_le_bytes()) {
+            table[usize::from(x)] += 1;
         }
     }
 
