@@ -364,16 +364,23 @@ fn vector_reads(base: usize, stride: usize, len: usize) -> bool {
     base + stride + 8 <= len
 }
 
+/// The `pshufb` mask of the vector bilinear: bytes [a0 … aC−1 b0 … bC−1] of one input row (a
+/// pixel and its right neighbour) to the 16-bit pairs (a_k, b_k), k < C, the other lanes zero.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "ssse3,sse4.1")]
-unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
-    use std::arch::x86_64::*;
-    // Bytes [a0 … aC−1 b0 … bC−1] of one input row to 16-bit pairs (a_k, b_k), k < C.
+fn pair_mask<const C: usize>() -> [i8; 16] {
     let mut mask = [-128i8; 16];
     for k in 0..C {
         mask[4 * k] = k as i8;
         mask[4 * k + 2] = (C + k) as i8;
     }
+    mask
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "ssse3,sse4.1")]
+unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
+    use std::arch::x86_64::*;
+    let mask = pair_mask::<C>();
     let mask = _mm_loadu_si128(mask.as_ptr().cast());
     let half = _mm_set1_epi32(1 << (2 * Tap::BITS - 1));
     let one = 1u32 << Tap::BITS;
@@ -411,11 +418,7 @@ unsafe fn bilinear_row_sse41<const C: usize>(row: &mut [u8], taps: &[Tap], data:
 #[target_feature(enable = "avx2")]
 unsafe fn bilinear_row_avx2<const C: usize>(row: &mut [u8], taps: &[Tap], data: &[u8], stride: usize) -> bool {
     use std::arch::x86_64::*;
-    let mut mask = [-128i8; 16];
-    for k in 0..C {
-        mask[4 * k] = k as i8;
-        mask[4 * k + 2] = (C + k) as i8;
-    }
+    let mask = pair_mask::<C>();
     let mask = _mm256_broadcastsi128_si256(_mm_loadu_si128(mask.as_ptr().cast()));
     let half = _mm256_set1_epi32(1 << (2 * Tap::BITS - 1));
     let one = _mm_set1_epi32(1 << Tap::BITS);
