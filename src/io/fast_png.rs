@@ -304,9 +304,10 @@ unsafe fn paeth_four_step(x: std::arch::x86_64::__m128i, b0: i32, state: &mut (s
 
 /// The PNG predictor of filter type 4 (PNG spec. 9.4): of `a` (left), `b` (above) and `c` (above
 /// left), the one nearest `a + b - c`, ties to `a`, then `b`. In `stb_image`'s branch-free form
-/// (public domain), equal to the specification's on every input (tested on all 2^24).
+/// (public domain), equal to the specification's on every input (tested on all 2^24). The
+/// writer's filter (`png_write`) predicts with it too.
 #[inline(always)]
-fn paeth(a: i32, b: i32, c: i32) -> i32 {
+pub(super) fn paeth(a: i32, b: i32, c: i32) -> i32 {
     let threshold = 3 * c - (a + b);
     let (lo, hi) = (a.min(b), a.max(b));
     let nearer = if hi <= threshold { lo } else { c };

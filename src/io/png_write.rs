@@ -109,8 +109,9 @@ fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], fill: impl FnOnce(&mut Vec<u8>)) {
 }
 
 /// One row Paeth filtered (PNG §9.4: each byte less the predictor of its left, upper and
-/// upper-left neighbours, `bpp` bytes a pixel) into `out`. Branch-free per byte, so the compiler
-/// vectorises it (with AVX2 where the CPU has it).
+/// upper-left neighbours, `bpp` bytes a pixel) into `out`, with the reader's branch-free predictor
+/// ([`super::fast_png::paeth`], tested there against the specification's on every input), so the
+/// compiler vectorises it (with AVX2 where the CPU has it).
 fn paeth_filter(row: &[u8], prev: &[u8], bpp: usize, out: &mut [u8]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -135,42 +136,14 @@ fn paeth_filter_generic(row: &[u8], prev: &[u8], bpp: usize, out: &mut [u8]) {
     let (left, up_left) = (&row[..n - bpp], &prev[..n - bpp]);
     let (here, up) = (&row[bpp..n], &prev[bpp..n]);
     for ((o, (&x, &b)), (&a, &c)) in out[bpp..n].iter_mut().zip(here.iter().zip(up)).zip(left.iter().zip(up_left)) {
-        *o = x.wrapping_sub(paeth_predictor(a, b, c));
-    }
-}
-
-/// The Paeth predictor (PNG §9.4) in the form of its distances: |b − c|, |a − c| and
-/// |a + b − 2c| are |p − a|, |p − b| and |p − c| for p = a + b − c.
-#[inline(always)]
-fn paeth_predictor(a: u8, b: u8, c: u8) -> u8 {
-    let (a16, b16, c16) = (i16::from(a), i16::from(b), i16::from(c));
-    let pa = (b16 - c16).abs();
-    let pb = (a16 - c16).abs();
-    let pc = (a16 + b16 - 2 * c16).abs();
-    if pa <= pb && pa <= pc {
-        a
-    } else if pb <= pc {
-        b
-    } else {
-        c
+        *o = x.wrapping_sub(super::fast_png::paeth(i32::from(a), i32::from(b), i32::from(c)) as u8);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::io::testing::{paeth_as_specified, Rng};
-
-    #[test]
-    fn the_predictor_is_the_specified_one_on_every_input() {
-        for a in 0..=255u8 {
-            for b in 0..=255u8 {
-                for c in 0..=255u8 {
-                    assert_eq!(i32::from(paeth_predictor(a, b, c)), paeth_as_specified(a.into(), b.into(), c.into()), "a {a} b {b} c {c}");
-                }
-            }
-        }
-    }
+    use crate::io::testing::Rng;
 
     /// Pixels of every kind a filter meets: noise, flat runs (the coder's zero runs), ramps and
     /// ramps with noise, row by row.
