@@ -37,12 +37,15 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
     let img = storable(img, format);
     let (w, h, color) = (img.width(), img.height(), img.color().into());
     let data = img.as_bytes();
-    // Room for half the pixels' bytes (a photograph's PNG, a JPEG well within it): fewer copies
-    // of a growing buffer; what is not written is never touched.
-    let mut bytes = Vec::with_capacity(data.len() / 2 + 4096);
+    // The encoders that write into `bytes` get room for half the pixels' bytes first (a
+    // photograph's PNG, a JPEG well within it): fewer copies of a growing buffer; what is not
+    // written is never touched. (The PNG writer and the TIFF encoder make their own.)
+    let mut bytes = Vec::new();
+    let room = data.len() / 2 + 4096;
     let fail = |e: image::ImageError| format!("cannot encode the corrected image: {e}");
     macro_rules! with_meta {
         ($enc:expr, $icc:expr, $exif:expr) => {{
+            bytes.reserve(room);
             let mut enc = $enc;
             if $icc {
                 if let Some(p) = &meta.icc {
@@ -74,7 +77,10 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
         ImageFormat::Jpeg => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
         ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,
-        other => img.write_to(&mut std::io::Cursor::new(&mut bytes), other).map_err(fail)?,
+        other => {
+            bytes.reserve(room);
+            img.write_to(&mut std::io::Cursor::new(&mut bytes), other).map_err(fail)?
+        }
     }
     Ok(bytes)
 }
