@@ -15,3 +15,21 @@ pub(crate) fn has_avx2_fma() -> bool {
         false
     }
 }
+
+/// Whether the CPU also runs the builds compiled with AVX-512 (F, VL, BW and DQ) on top of
+/// [`has_avx2_fma`]'s features: the Hough gather, whose votes are then targeted sixteen points to
+/// a vector. The results are the same either way.
+pub(crate) fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        has_avx2_fma()
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}

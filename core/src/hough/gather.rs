@@ -1,7 +1,7 @@
 //! The native CPU voter of Alg. 11–12, chosen on CPU adapters (lavapipe, llvmpipe, WARP) where
 //! it beats the emulated atomics of the GPU kernels: a column gather, hand-arranged for speed
-//! (FMA/AVX2 builds of the hot loops, an 8-lane addition a vote), giving the same integer sums as
-//! the kernels' CPU twin ([`super::twin`]).
+//! (FMA/AVX2 and AVX-512 builds of the hot loops, an 8-lane addition a vote), giving the same
+//! integer sums as the kernels' CPU twin ([`super::twin`]).
 
 use super::grid::{split_slice, HoughGrid, Peak, VotePoint, DISTANCE_WINDOW};
 use super::HoughVoter;
@@ -22,21 +22,44 @@ use scan::scan_column;
 /// are ignored.
 pub fn gather_chunk(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
     #[cfg(target_arch = "x86_64")]
-    if crate::cpu::has_avx2_fma() {
-        #[target_feature(enable = "fma,sse4.1,avx2")]
-        unsafe fn fast(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
-            gather_chunk_generic::<true>(grid, points, first_angle, angles, min_score)
-        }
-        // SAFETY: the CPU supports the features the function is compiled with.
-        return unsafe { fast(grid, points, first_angle, angles, min_score) };
+    if crate::cpu::has_avx512() {
+        // SAFETY: the CPU has the build's features (`has_avx512`).
+        return unsafe { gather_chunk_avx512(grid, points, first_angle, angles, min_score) };
     }
-    gather_chunk_generic::<false>(grid, points, first_angle, angles, min_score)
+    #[cfg(target_arch = "x86_64")]
+    if crate::cpu::has_avx2_fma() {
+        // SAFETY: the CPU has the build's features (`has_avx2_fma`).
+        return unsafe { gather_chunk_avx2(grid, points, first_angle, angles, min_score) };
+    }
+    gather_chunk_generic::<false, false>(grid, points, first_angle, angles, min_score)
+}
+
+/// [`gather_chunk`] compiled with FMA and AVX2.
+///
+/// # Safety
+/// The CPU must have FMA, SSE4.1 and AVX2 ([`crate::cpu::has_avx2_fma`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,sse4.1,avx2")]
+unsafe fn gather_chunk_avx2(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+    gather_chunk_generic::<true, false>(grid, points, first_angle, angles, min_score)
+}
+
+/// [`gather_chunk`] compiled with AVX-512 as well, whose votes' cells and weights are found
+/// sixteen points to a vector ([`VoteColumn::targets16`]).
+///
+/// # Safety
+/// The CPU must have the features of [`crate::cpu::has_avx512`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,sse4.1,avx2,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn gather_chunk_avx512(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+    gather_chunk_generic::<true, true>(grid, points, first_angle, angles, min_score)
 }
 
 /// `AVX2`: the build compiled with AVX2 (called only where the CPU has it), whose peak test uses
-/// its intrinsics.
+/// its intrinsics; `AVX512`: the build compiled with AVX-512 too (only with `AVX2`), whose votes
+/// are targeted sixteen at a time.
 #[inline(always)]
-fn gather_chunk_generic<const AVX2: bool>(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+fn gather_chunk_generic<const AVX2: bool, const AVX512: bool>(grid: &HoughGrid, points: &[VotePoint], first_angle: u32, angles: u32, min_score: u32) -> Vec<Peak> {
     let a_cells = grid.angle_cells;
     let sorted: std::borrow::Cow<'_, [VotePoint]> = if points.windows(2).all(|w| w[0].angle <= w[1].angle) && points.last().is_none_or(|p| p.angle < a_cells) {
         std::borrow::Cow::Borrowed(points)
@@ -83,12 +106,12 @@ fn gather_chunk_generic<const AVX2: bool>(grid: &HoughGrid, points: &[VotePoint]
                     _ => (c3, c0),
                 };
                 let (mut sa, mut sb) = (spans[k], spans[(k + 1) % 4]);
-                fill_pair(grid, &soa, &start, la, reach_span, a, &mut sa, b, &mut sb);
+                fill_pair::<AVX512>(grid, &soa, &start, la, reach_span, a, &mut sa, b, &mut sb);
                 spans[k] = sa;
                 spans[(k + 1) % 4] = sb;
                 filled += 2;
             } else {
-                fill_angle(grid, &soa, &start, la, reach_span, cols[k], &mut spans[k]);
+                fill_angle::<AVX512>(grid, &soa, &start, la, reach_span, cols[k], &mut spans[k]);
                 filled += 1;
             }
         }
@@ -156,7 +179,7 @@ impl AlignedColumn {
 /// last fill (all others are zero): `reach`, or nothing when no point voted, so that refilling
 /// clears and scanning reads only that span.
 #[inline(always)]
-fn fill_angle(grid: &HoughGrid, points: &SortedPoints, start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
+fn fill_angle<const AVX512: bool>(grid: &HoughGrid, points: &SortedPoints, start: &[usize], la: u32, reach: (usize, usize), buf: &mut [u32], span: &mut (usize, usize)) {
     let a_cells = grid.angle_cells;
     let window = i64::from(grid.window);
     buf[MARGIN + span.0..MARGIN + span.1].fill(0);
@@ -169,9 +192,9 @@ fn fill_angle(grid: &HoughGrid, points: &SortedPoints, start: &[usize], la: u32,
             if !run.is_empty() {
                 // At the default resolution of 1 px the scaling is exact and is skipped.
                 if grid.resolution == 1.0 {
-                    fill_columns::<true, false>(grid, points, run, la, offset, buf, &mut []);
+                    fill_columns::<true, false, AVX512>(grid, points, run, la, offset, buf, &mut []);
                 } else {
-                    fill_columns::<false, false>(grid, points, run, la, offset, buf, &mut []);
+                    fill_columns::<false, false, AVX512>(grid, points, run, la, offset, buf, &mut []);
                 }
                 *span = reach;
             }
@@ -199,7 +222,7 @@ fn seam_runs(lo: i64, hi: i64, a_cells: u32) -> [(i64, i64, i32); 2] {
 /// whose window covers it (the weights past the window are zeros).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn fill_pair(
+fn fill_pair<const AVX512: bool>(
     grid: &HoughGrid,
     points: &SortedPoints,
     start: &[usize],
@@ -223,9 +246,9 @@ fn fill_pair(
             let run = start[r0 as usize]..start[r1 as usize + 1];
             if !run.is_empty() {
                 if grid.resolution == 1.0 {
-                    fill_columns::<true, true>(grid, points, run, la, offset, a, b);
+                    fill_columns::<true, true, AVX512>(grid, points, run, la, offset, a, b);
                 } else {
-                    fill_columns::<false, true>(grid, points, run, la, offset, a, b);
+                    fill_columns::<false, true, AVX512>(grid, points, run, la, offset, a, b);
                 }
                 *span_a = reach;
                 *span_b = reach;
@@ -246,7 +269,7 @@ fn fill_pair(
 /// the additions, the four streams in turn. The additions' loop then keeps its few values in
 /// registers (the one-phase loop spilled its constants to the stack).
 #[inline(always)]
-fn fill_columns<const UNIT_RESOLUTION: bool, const PAIR: bool>(
+fn fill_columns<const UNIT_RESOLUTION: bool, const PAIR: bool, const AVX512: bool>(
     grid: &HoughGrid,
     points: &SortedPoints,
     run: std::ops::Range<usize>,
@@ -279,6 +302,21 @@ fn fill_columns<const UNIT_RESOLUTION: bool, const PAIR: bool>(
         for si in 0..4 {
             let o = si * quarter + bi * K;
             let (x, y, an) = (&xs[o..o + K], &ys[o..o + K], &angles[o..o + K]);
+            #[cfg(target_arch = "x86_64")]
+            if AVX512 {
+                if let (Ok(x), Ok(y), Ok(an)) = (<&[f32; K]>::try_from(x), <&[f32; K]>::try_from(y), <&[i32; K]>::try_from(an)) {
+                    let lanes = si * K..si * K + K;
+                    // SAFETY: `AVX512` is true only in the build that runs where the CPU has
+                    // the features of `targets16` (`gather_chunk_avx512`).
+                    unsafe {
+                        column_a.targets16::<UNIT_RESOLUTION>(x, y, an, &mut starts_a[lanes.clone()], &mut rows_a[lanes.clone()]);
+                        if PAIR {
+                            column_b.targets16::<UNIT_RESOLUTION>(x, y, an, &mut starts_b[lanes.clone()], &mut rows_b[lanes]);
+                        }
+                    }
+                    continue;
+                }
+            }
             for j in 0..K {
                 (starts_a[si * K + j], rows_a[si * K + j]) = column_a.target::<UNIT_RESOLUTION>(x[j], y[j], an[j]);
                 if PAIR {
@@ -327,6 +365,43 @@ struct VoteColumn {
 }
 
 impl VoteColumn {
+    /// [`VoteColumn::target`] of sixteen points in AVX-512 lanes, the first lanes and entries
+    /// written to `starts` and `rows` (the first sixteen of each): the same operations lane by
+    /// lane (the FMA and the products in f32, the rounding as [`round_to_cell`]'s addition, the
+    /// clamp and the angle offset in i32), so the same integers (tested).
+    ///
+    /// # Safety
+    /// The CPU must have the features of [`crate::cpu::has_avx512`].
+    #[cfg(target_arch = "x86_64")]
+    #[inline]
+    #[target_feature(enable = "fma,avx2,avx512f,avx512vl,avx512bw,avx512dq")]
+    fn targets16<const UNIT_RESOLUTION: bool>(&self, x: &[f32; 16], y: &[f32; 16], angle: &[i32; 16], starts: &mut [u32], rows: &mut [u32]) {
+        use std::arch::x86_64::*;
+        const MAGIC: f32 = 12_582_912.0; // as in `round_to_cell`
+        // SAFETY: sixteen values each; the loads are unaligned.
+        let (x, y, angle) = unsafe { (_mm512_loadu_ps(x.as_ptr()), _mm512_loadu_ps(y.as_ptr()), _mm512_loadu_si512(angle.as_ptr().cast())) };
+        let mut rho = _mm512_fmadd_ps(x, _mm512_set1_ps(self.c), _mm512_mul_ps(y, _mm512_set1_ps(self.s)));
+        if !UNIT_RESOLUTION {
+            rho = _mm512_mul_ps(rho, _mm512_set1_ps(self.inv));
+        }
+        let rounded = _mm512_sub_epi32(_mm512_castps_si512(_mm512_add_ps(rho, _mm512_set1_ps(MAGIC))), _mm512_set1_epi32(MAGIC.to_bits() as i32));
+        let cell = _mm512_add_epi32(rounded, _mm512_set1_epi32(self.first));
+        let cell = _mm512_min_epi32(_mm512_max_epi32(cell, _mm512_set1_epi32(-(MARGIN as i32))), _mm512_set1_epi32(self.cells));
+        // The offset's absolute value as an unsigned integer (`vpabsd` leaves i32::MIN, which
+        // is 2^31 unsigned, as `unsigned_abs` does), then at most `outside`.
+        let offset = _mm512_min_epu32(_mm512_abs_epi32(_mm512_add_epi32(angle, _mm512_set1_epi32(self.base))), _mm512_set1_epi32(self.outside as i32));
+        let start = _mm512_add_epi32(_mm512_and_si512(cell, _mm512_set1_epi32(!3)), _mm512_set1_epi32(MARGIN as i32));
+        let row = _mm512_add_epi32(_mm512_slli_epi32::<2>(offset), _mm512_and_si512(cell, _mm512_set1_epi32(3)));
+        if let (Some(starts), Some(rows)) = (starts.get_mut(..16), rows.get_mut(..16)) {
+            // SAFETY: sixteen u32 each; the stores are unaligned.
+            unsafe {
+                _mm512_storeu_si512(starts.as_mut_ptr().cast(), start);
+                _mm512_storeu_si512(rows.as_mut_ptr().cast(), row);
+            }
+        }
+    }
+
+
     /// A vote's first lane in the padded buffer (a multiple of four) and its entry in
     /// `weights_shifted`. A first cell more than MARGIN cells outside the column (all five
     /// outside; garbage from a non-finite point too) is moved to MARGIN cells outside: its
@@ -407,6 +482,35 @@ mod tests {
         c.into_iter().map(Peak::from).collect()
     }
 
+    /// [`gather_chunk`] by every build this CPU runs (the plain one, the AVX2 and the AVX-512
+    /// builds where it has them), which must give the same candidates; those candidates.
+    fn every_build(g: &HoughGrid, pts: &[VotePoint], first: u32, angles: u32, min_score: u32) -> Vec<Peak> {
+        let plain = gather_chunk_generic::<false, false>(g, pts, first, angles, min_score);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if crate::cpu::has_avx2_fma() {
+                // SAFETY: the CPU has the build's features.
+                assert_eq!(unsafe { gather_chunk_avx2(g, pts, first, angles, min_score) }, plain, "the AVX2 build");
+            }
+            if crate::cpu::has_avx512() {
+                // SAFETY: as above.
+                assert_eq!(unsafe { gather_chunk_avx512(g, pts, first, angles, min_score) }, plain, "the AVX-512 build");
+            }
+        }
+        assert_eq!(gather_chunk(g, pts, first, angles, min_score), plain);
+        plain
+    }
+
+    /// The builds of [`fill_angle`] and [`fill_pair`] this CPU runs: `false` (the votes targeted
+    /// one point at a time), and `true` (sixteen at a time, AVX-512) where it has the features.
+    fn fill_builds() -> Vec<bool> {
+        let mut b = vec![false];
+        if crate::cpu::has_avx512() {
+            b.push(true);
+        }
+        b
+    }
+
     /// A seeded xorshift stream of values in [0, 1), `steps` apart.
     fn uniform(seed: u64, steps: u64) -> impl FnMut() -> f32 {
         let mut next = crate::testing::xorshift(seed);
@@ -425,9 +529,9 @@ mod tests {
     }
 
     #[test]
-    fn plain_and_fma_builds_of_the_gather_agree() {
-        // `gather_chunk` runs the FMA build where the CPU has it; the plain build (called here
-        // directly, so compiled without the features) must give the same candidates, points near
+    fn plain_and_vector_builds_of_the_gather_agree() {
+        // `gather_chunk` runs the widest build the CPU has; the plain build (compiled without
+        // the features) and every other build it runs must give the same candidates, points near
         // the edges of the distance range included.
         let g = grid();
         let mut rnd = uniform(99u64, 100_000);
@@ -436,10 +540,11 @@ mod tests {
             (0..2000).map(|_| VotePoint { x: rnd() * 300.0 - 150.0, y: rnd() * 200.0 - 100.0, angle: (rnd() * 1799.0) as u32, _pad: 0 }).collect();
         pts.extend((0..200).map(|i| VotePoint { x: if i % 2 == 0 { reach - 1.0 } else { 1.0 - reach }, y: 0.0, angle: (i * 9) % 1800, _pad: 0 }));
         pts.sort_by_key(|p| p.angle);
-        let fast = gather_chunk(&g, &pts, 0, g.angle_cells, 0);
-        let plain = gather_chunk_generic::<false>(&g, &pts, 0, g.angle_cells, 0);
+        let fast = every_build(&g, &pts, 0, g.angle_cells, 0);
         assert!(!fast.is_empty());
-        assert_eq!(fast, plain);
+        // Chunks of the angles, each with the halo of its first and last column.
+        let parts: Vec<Peak> = [(0, 450), (450, 900), (1350, 450)].into_iter().flat_map(|(f, n)| every_build(&g, &pts, f, n, 0)).collect();
+        assert_eq!(parts, fast);
         let chunk =
             ChunkInfo { first_angle: 0, angles: g.angle_cells, columns: g.angle_cells + 2, acc_offset: 0, point_offset: 0, point_count: 0, _pad: [0; 2] };
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
@@ -457,9 +562,8 @@ mod tests {
             })
             .collect();
         ring.sort_by_key(|p| p.angle);
-        let fast = gather_chunk(&g, &ring, 0, g.angle_cells, 0);
+        let fast = every_build(&g, &ring, 0, g.angle_cells, 0);
         assert!(!fast.is_empty());
-        assert_eq!(fast, gather_chunk_generic::<false>(&g, &ring, 0, g.angle_cells, 0));
         let mut acc = vec![0u32; g.chunk_cells(g.angle_cells) as usize];
         vote_chunk(&g, &ring, &chunk, &mut acc);
         assert_eq!(peaks(peaks_chunk(&g, &chunk, 0, &acc, 0)), fast);
@@ -511,17 +615,27 @@ mod tests {
         let padded = stride + 2 * MARGIN;
         let (mut buf, mut last) = (vec![0u32; padded], (0, 0));
         let soa = SortedPoints::new(&pts);
-        for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
-            fill_angle(g, &soa, &start, la, span, &mut buf, &mut last);
-            assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "angle {la}");
-        }
-        // Two columns in one pass, refilled pair after pair, at and near the seam too.
         let (mut other, mut last_other) = (vec![0u32; padded], (0, 0));
         let last_pair = g.angle_cells - 2;
-        for la in [5u32, 900, last_pair, 0, 450, 1250, g.window - 1, g.window, last_pair - g.window, 600] {
-            fill_pair(g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
-            assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "pair at {la}, first");
-            assert_eq!(other[MARGIN..MARGIN + stride], acc[(la as usize + 2) * stride..][..stride], "pair at {la}, second");
+        for wide in fill_builds() {
+            for la in [5u32, 900, 1799, 0, 450, 451, 1250, 600, 1500] {
+                if wide {
+                    fill_angle::<true>(g, &soa, &start, la, span, &mut buf, &mut last);
+                } else {
+                    fill_angle::<false>(g, &soa, &start, la, span, &mut buf, &mut last);
+                }
+                assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "angle {la}, wide {wide}");
+            }
+            // Two columns in one pass, refilled pair after pair, at and near the seam too.
+            for la in [5u32, 900, last_pair, 0, 450, 1250, g.window - 1, g.window, last_pair - g.window, 600] {
+                if wide {
+                    fill_pair::<true>(g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+                } else {
+                    fill_pair::<false>(g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+                }
+                assert_eq!(buf[MARGIN..MARGIN + stride], acc[(la as usize + 1) * stride..][..stride], "pair at {la}, first, wide {wide}");
+                assert_eq!(other[MARGIN..MARGIN + stride], acc[(la as usize + 2) * stride..][..stride], "pair at {la}, second, wide {wide}");
+            }
         }
     }
 
@@ -560,14 +674,24 @@ mod tests {
         let (soa, span) = (SortedPoints::new(&pts), reach_span(&g, &pts));
         let padded = stride + 2 * MARGIN;
         let (mut buf, mut last, mut other, mut last_other) = (vec![0u32; padded], (0, 0), vec![0u32; padded], (0, 0));
-        for la in [0u32, 7, 900, 1797, 1798] {
-            fill_angle(&g, &soa, &start, la, span, &mut buf, &mut last);
-            assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "angle {la}");
-            fill_pair(&g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
-            assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "pair at {la}, first");
-            assert_eq!(other[MARGIN..MARGIN + stride], *column(la as usize + 1), "pair at {la}, second");
+        for wide in fill_builds() {
+            for la in [0u32, 7, 900, 1797, 1798] {
+                if wide {
+                    fill_angle::<true>(&g, &soa, &start, la, span, &mut buf, &mut last);
+                } else {
+                    fill_angle::<false>(&g, &soa, &start, la, span, &mut buf, &mut last);
+                }
+                assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "angle {la}, wide {wide}");
+                if wide {
+                    fill_pair::<true>(&g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+                } else {
+                    fill_pair::<false>(&g, &soa, &start, la, span, &mut buf, &mut last, &mut other, &mut last_other);
+                }
+                assert_eq!(buf[MARGIN..MARGIN + stride], *column(la as usize), "pair at {la}, first, wide {wide}");
+                assert_eq!(other[MARGIN..MARGIN + stride], *column(la as usize + 1), "pair at {la}, second, wide {wide}");
+            }
         }
-        let whole = gather_chunk(&g, &pts, 0, g.angle_cells, 0);
+        let whole = every_build(&g, &pts, 0, g.angle_cells, 0);
         assert_eq!(whole, peaks(peaks_chunk(&g, &chunk, 0, &acc, 0)));
         // Non-finite points vote nowhere (the garbage of their cells lands in the margins).
         let mut with_garbage = pts.clone();
@@ -576,7 +700,46 @@ mod tests {
             with_garbage.push(VotePoint { x: 1.0, y: bad, angle: 300 * i as u32 + 7, _pad: 0 });
         }
         with_garbage.sort_by_key(|p| p.angle);
-        assert_eq!(gather_chunk(&g, &with_garbage, 0, g.angle_cells, 0), whole);
+        assert_eq!(every_build(&g, &with_garbage, 0, g.angle_cells, 0), whole);
+    }
+
+    #[test]
+    fn votes_targeted_sixteen_at_a_time_are_those_targeted_one_by_one() {
+        if !crate::cpu::has_avx512() {
+            return;
+        }
+        let mut rnd = uniform(4242u64, 1_000_003);
+        // Coordinates of every scale (within the column, past its ends, at the limits of the
+        // rounding), halves of a cell (the ties), non-finite values; angle offsets within the
+        // window, at its edge and far beyond, of either sign.
+        let mut xs: Vec<f32> = (0..4000).map(|_| (rnd() - 0.5) * 4000.0).collect();
+        xs.extend((0..400).map(|i| i as f32 * 0.5 - 100.0));
+        xs.extend([0.0, -0.0, 1e9, -1e9, 4.2e6, -4.2e6, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, -f32::NAN, 1e-30]);
+        let n = xs.len() / 16 * 16;
+        let ys: Vec<f32> = (0..n).map(|i| if i % 7 == 0 { 0.0 } else { (rnd() - 0.5) * 3000.0 }).collect();
+        let angles: Vec<i32> = (0..n).map(|i| if i % 11 == 0 { i32::MAX / 2 } else { (rnd() * 1800.0) as i32 }).collect();
+        for (trig, inv, base, cells) in [([0.6f32, 0.8f32], 1.0f32, -900, 3001), ([1.0, 0.0], 1.0, 0, 17), ([-0.28, 0.96], 1.0 / 0.7, -1799, 4000), ([0.0, 1.0], 2.5, 1800, 3001)] {
+            let column = VoteColumn { c: trig[0], s: trig[1], base, first: cells / 2 - DISTANCE_WINDOW, inv, cells, outside: 101 };
+            for g in 0..n / 16 {
+                let r = g * 16..g * 16 + 16;
+                let (x, y, an): (&[f32; 16], &[f32; 16], &[i32; 16]) = (xs[r.clone()].try_into().unwrap(), ys[r.clone()].try_into().unwrap(), angles[r.clone()].try_into().unwrap());
+                for unit in [true, false] {
+                    let (mut starts, mut rows) = ([0u32; 16], [0u32; 16]);
+                    // SAFETY: the CPU has AVX-512 (checked above).
+                    unsafe {
+                        if unit {
+                            column.targets16::<true>(x, y, an, &mut starts, &mut rows);
+                        } else {
+                            column.targets16::<false>(x, y, an, &mut starts, &mut rows);
+                        }
+                    }
+                    for j in 0..16 {
+                        let one = if unit { column.target::<true>(x[j], y[j], an[j]) } else { column.target::<false>(x[j], y[j], an[j]) };
+                        assert_eq!((starts[j], rows[j]), one, "x {} y {} angle {} unit {unit}", x[j], y[j], an[j]);
+                    }
+                }
+            }
+        }
     }
 
     #[test]
