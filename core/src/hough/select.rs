@@ -5,8 +5,8 @@
 
 use glam::DVec2;
 
-use crate::cpu::has_avx2_fma;
 use super::grid::{HoughGrid, Peak, VotePoint, DISTANCE_WINDOW, VOTE_SCALE};
+use crate::cpu::has_avx2_fma;
 use crate::lines::LineEquation;
 use crate::params::HoughParams;
 
@@ -72,8 +72,51 @@ impl<'a> AngleRuns<'a> {
 struct Butterfly {
     angle: u32,
     theta: f64,
+    /// (cos θ, sin θ) of the line's own angle θ = `theta`.
+    normal: DVec2,
     end1: DVec2,
     end2: DVec2,
+}
+
+impl Butterfly {
+    /// Whether a candidate at distance `rho` (in the butterfly line's frame: negated past the
+    /// seam) and `delta` angle cells from the line lies within `margin` of the projections of the
+    /// segment on the candidate's normal, at θ = `theta + delta·Δθ` — the interval of distances
+    /// the line's own points voted into.
+    ///
+    /// `turn` holds (cos, sin) of `delta·Δθ`: the normal is first found by the angle-addition
+    /// formula from the line's own (cos, sin), within 1e-14 of the library's cos and sin of θ (a
+    /// few units in the last place of each of the six values; the test below bounds it), and the
+    /// projections from it. Wherever `rho` lies farther than [`Self::TOLERANCE`] (relative to the
+    /// magnitudes involved) from either end of the interval, that decides; nearer, and wherever a
+    /// value is not finite, the library's cos and sin of θ do, as the definition says. So the
+    /// answer is always the definition's, at a fraction of a sine and a cosine per test.
+    #[inline]
+    fn covers(&self, rho: f64, delta: i64, turn: DVec2, angle_step: f64, margin: f64) -> bool {
+        let n = DVec2::new(self.normal.x * turn.x - self.normal.y * turn.y, self.normal.y * turn.x + self.normal.x * turn.y);
+        let (e1, e2) = (self.end1.dot(n), self.end2.dot(n));
+        let (lo, hi) = (e1.min(e2) - margin, e1.max(e2) + margin);
+        let scale = 1.0 + self.end1.abs().element_sum() + self.end2.abs().element_sum() + margin.abs() + rho.abs();
+        let tolerance = Self::TOLERANCE * scale;
+        if (rho - lo).abs() > tolerance && (rho - hi).abs() > tolerance {
+            return rho >= lo && rho <= hi;
+        }
+        self.covers_by_definition(rho, delta, angle_step, margin)
+    }
+
+    /// [`Self::covers`] with the library's cos and sin of θ.
+    #[inline]
+    fn covers_by_definition(&self, rho: f64, delta: i64, angle_step: f64, margin: f64) -> bool {
+        let theta = self.theta + delta as f64 * angle_step;
+        let n = DVec2::new(theta.cos(), theta.sin());
+        let (e1, e2) = (self.end1.dot(n), self.end2.dot(n));
+        rho >= e1.min(e2) - margin && rho <= e1.max(e2) + margin
+    }
+
+    /// How near the end of the interval (relative to the sum of the magnitudes of the segment's
+    /// coordinates, the margin and the distance, plus one) [`Self::covers`] asks the definition:
+    /// 10⁴ times its normal's bound of 1e-14, far beyond the rounding of the projections too.
+    const TOLERANCE: f64 = 1e-10;
 }
 
 /// Select up to `max_lines` lines of one slice from its candidates (Alg. 4's "n lines with the
@@ -89,6 +132,13 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Peak],
     let margin = params.max_distance_px + 2.0 * grid.resolution;
     let a_cells = grid.angle_cells as i64;
     let half = a_cells / 2;
+    // (cos, sin) of every angle offset of the window, for `Butterfly::covers`.
+    let turns: Vec<DVec2> = (-i64::from(grid.window)..=i64::from(grid.window))
+        .map(|d| {
+            let a = d as f64 * grid.angle_step;
+            DVec2::new(a.cos(), a.sin())
+        })
+        .collect();
     let mut taken: Vec<(SelectedLine, Butterfly)> = Vec::new();
     let mut v = 0.0;
     for c in order {
@@ -104,10 +154,10 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Peak],
             }
             let unwrapped = i64::from(b.angle) + delta;
             let rho = if (0..a_cells).contains(&unwrapped) { rho_c } else { -rho_c };
-            let theta = b.theta + delta as f64 * grid.angle_step;
-            let n = DVec2::new(theta.cos(), theta.sin());
-            let (e1, e2) = (b.end1.dot(n), b.end2.dot(n));
-            rho >= e1.min(e2) - margin && rho <= e1.max(e2) + margin
+            match turns.get((delta + i64::from(grid.window)) as usize) {
+                Some(&turn) => b.covers(rho, delta, turn, grid.angle_step, margin),
+                None => b.covers_by_definition(rho, delta, grid.angle_step, margin),
+            }
         });
         if suppressed {
             continue;
@@ -275,7 +325,7 @@ fn butterfly_generic(grid: &HoughGrid, runs: &AngleRuns<'_>, line: &SelectedLine
     if smin > smax {
         return None;
     }
-    Some(Butterfly { angle: line.angle, theta, end1: n * rho + t * smin, end2: n * rho + t * smax })
+    Some(Butterfly { angle: line.angle, theta, normal: n, end1: n * rho + t * smin, end2: n * rho + t * smax })
 }
 
 #[cfg(test)]
@@ -283,6 +333,79 @@ mod tests {
     use super::*;
     use crate::hough::grid::grid;
     use crate::hough::{CpuVoter, HoughVoter};
+
+    #[test]
+    fn the_suppression_test_by_angle_addition_answers_as_the_definition() {
+        let g = grid();
+        let turns: Vec<DVec2> = (-i64::from(g.window)..=i64::from(g.window))
+            .map(|d| {
+                let a = d as f64 * g.angle_step;
+                DVec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        // The normal by angle addition within 1e-14 of the library's, at every line angle and
+        // every offset of the window (the bound `covers` relies on).
+        let mut worst = 0.0f64;
+        for angle in 0..g.angle_cells {
+            let theta = f64::from(angle) * g.angle_step;
+            let normal = DVec2::new(theta.cos(), theta.sin());
+            for (k, turn) in turns.iter().enumerate() {
+                let delta = k as i64 - i64::from(g.window);
+                let t = theta + delta as f64 * g.angle_step;
+                let fast = DVec2::new(normal.x * turn.x - normal.y * turn.y, normal.y * turn.x + normal.x * turn.y);
+                worst = worst.max((fast - DVec2::new(t.cos(), t.sin())).abs().max_element());
+            }
+        }
+        assert!(worst < 1e-14, "{worst:e}");
+        // Butterflies of every size and place, candidates anywhere and exactly at the ends of the
+        // definition's interval (and an ulp either side), where the normal's last bits decide.
+        let mut next = crate::testing::xorshift(2718);
+        let mut unit = move || (next() % 1_000_003) as f64 / 1_000_003.0;
+        let (mut fallbacks, mut tests, mut covered) = (0usize, 0usize, 0usize);
+        for _ in 0..4000 {
+            let angle = (unit() * f64::from(g.angle_cells)) as u32 % g.angle_cells;
+            let theta = f64::from(angle) * g.angle_step;
+            let normal = DVec2::new(theta.cos(), theta.sin());
+            let scale = [10.0, 700.0, 5000.0][(unit() * 3.0) as usize % 3];
+            let b = Butterfly {
+                angle,
+                theta,
+                normal,
+                end1: DVec2::new(unit() - 0.5, unit() - 0.5) * 2.0 * scale,
+                end2: DVec2::new(unit() - 0.5, unit() - 0.5) * 2.0 * scale,
+            };
+            let margin = 3.0 + unit();
+            for _ in 0..8 {
+                let delta = (unit() * f64::from(2 * g.window + 1)) as i64 - i64::from(g.window);
+                let turn = turns[(delta + i64::from(g.window)) as usize];
+                let t = theta + delta as f64 * g.angle_step;
+                let n = DVec2::new(t.cos(), t.sin());
+                let (e1, e2) = (b.end1.dot(n), b.end2.dot(n));
+                let (lo, hi) = (e1.min(e2) - margin, e1.max(e2) + margin);
+                let anywhere = lo + (hi - lo) * (unit() * 1.4 - 0.2);
+                for rho in [anywhere, lo, hi, lo.next_down(), lo.next_up(), hi.next_down(), hi.next_up(), -anywhere] {
+                    let (fast, exact) = (b.covers(rho, delta, turn, g.angle_step, margin), b.covers_by_definition(rho, delta, g.angle_step, margin));
+                    assert_eq!(fast, exact, "rho {rho} delta {delta} {:?} {:?} margin {margin}", b.end1, b.end2);
+                    tests += 1;
+                    covered += usize::from(exact);
+                    let scale = 1.0 + b.end1.abs().element_sum() + b.end2.abs().element_sum() + margin + rho.abs();
+                    fallbacks += usize::from((rho - lo).abs() <= 2.0 * Butterfly::TOLERANCE * scale || (rho - hi).abs() <= 2.0 * Butterfly::TOLERANCE * scale);
+                }
+            }
+        }
+        // Both answers occur, and the ends (three in four of the candidates above sit at or
+        // next to them) go to the definition.
+        assert!(covered > tests / 4 && covered < tests * 3 / 4, "{covered} of {tests}");
+        assert!(fallbacks >= tests / 2, "{fallbacks} of {tests}");
+        // Not finite: the definition decides.
+        for (end1, rho) in
+            [(DVec2::new(f64::NAN, 0.0), 0.0), (DVec2::new(f64::INFINITY, 1.0), 2.0), (DVec2::new(1.0, 2.0), f64::NAN), (DVec2::new(-1e300, 1e300), 5.0)]
+        {
+            let b = Butterfly { angle: 0, theta: 0.0, normal: DVec2::X, end1, end2: DVec2::new(1.0, 1.0) };
+            let turn = turns[(3 + g.window) as usize];
+            assert_eq!(b.covers(rho, 3, turn, g.angle_step, 3.0), b.covers_by_definition(rho, 3, g.angle_step, 3.0), "{end1:?} {rho}");
+        }
+    }
 
     /// The butterfly as its definition says, point by point over every point of the slice: the
     /// extent along the line of the points within the vote window whose cell at the line's angle
@@ -318,7 +441,8 @@ mod tests {
         let mut unit = move || (rnd() % 1_000_000) as f32 / 1_000_000.0;
         // Random points in any order, a line of them near every angle (the seam included), a
         // point whose position is not a number (its cell casts to 0, next to the centre cell).
-        let mut pts: Vec<VotePoint> = (0..4000).map(|_| VotePoint { x: unit() * 160.0 - 80.0, y: unit() * 120.0 - 60.0, angle: (unit() * 1799.99) as u32, _pad: 0 }).collect();
+        let mut pts: Vec<VotePoint> =
+            (0..4000).map(|_| VotePoint { x: unit() * 160.0 - 80.0, y: unit() * 120.0 - 60.0, angle: (unit() * 1799.99) as u32, _pad: 0 }).collect();
         for a in [0u32, 3, 450, 900, 1796, 1799] {
             let th = f64::from(a) * g.angle_step;
             let (n, t) = (DVec2::new(th.cos(), th.sin()), DVec2::new(-th.sin(), th.cos()));
