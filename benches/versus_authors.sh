@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # End to end against the authors' program (issue 18, item 5): `straighten correct` on the example
 # side by side with the IPOL 2016.130 program on the same image, interleaved runs, wall and CPU
-# time and peak RSS (`/usr/bin/time`), medians and the ratios.
+# time (to the microsecond, `benches/common/rusage.py`) and peak RSS, medians and the ratios.
 #
 #     cargo build --release && benches/versus_authors.sh AUTHORS_BIN [RUNS] [OTHER_STRAIGHTEN]
 #
@@ -21,7 +21,8 @@ bin=${STRAIGHTEN_BIN:-target/release/straighten}
 [ -x "$authors" ] || { echo "no authors' program at $authors" >&2; exit 2; }
 [ -x "$bin" ] || { echo "no binary at $bin: cargo build --release first" >&2; exit 2; }
 [ -z "$other" ] || [ -x "$other" ] || { echo "no binary at $other" >&2; exit 2; }
-command -v /usr/bin/time > /dev/null || { echo "needs /usr/bin/time (apt-get install time)" >&2; exit 2; }
+command -v python3 > /dev/null || { echo "needs python3 (for benches/common/rusage.py)" >&2; exit 2; }
+rusage=$(realpath benches/common/rusage.py)
 authors=$(realpath "$authors")
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -30,7 +31,7 @@ cp examples/building.png "$work/b.png"
 timed() { # label command...
     local label=$1
     shift
-    /usr/bin/time -f "$label %e %U %S %M" -a -o "$work/times" "$@" > /dev/null 2>&1
+    python3 "$rusage" "$work/times" "$label" "$@"
 }
 for _ in $(seq 1 "$runs"); do
     (cd "$work" && timed authors "$authors" b.png c.png h.png o.png 0.8 0.0 3.0 3.0 10.0 div True p.txt)
