@@ -5,6 +5,7 @@
 /// there `mul_add` and `round_ties_even` are single instructions instead of library calls, a vote
 /// is one 8-lane addition, and four points are corrected in one vector. The results are the same
 /// either way.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -19,6 +20,7 @@ pub(crate) fn has_avx2_fma() -> bool {
 /// Whether the CPU also runs the builds compiled with AVX-512 (F, VL, BW and DQ) on top of
 /// [`has_avx2_fma`]'s features: the Hough gather, whose votes are then targeted sixteen points to
 /// a vector. The results are the same either way.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]
     {

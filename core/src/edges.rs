@@ -258,7 +258,9 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
 /// `r` ≤ 3, each row's cells are tested at once (eight in two SSE2 compares, a bit mask of the
 /// points, its bits in order), the same calls in the same order.
 #[inline(always)]
-fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut f: impl FnMut(u32)) {
+fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, f: impl FnMut(u32)) {
+    #[cfg(target_arch = "x86_64")]
+    let mut f = f;
     let (x0, y0) = (p.x as i64, p.y as i64);
     let rows = (y0 - r).max(0)..=(y0 + r).min(h as i64 - 1);
     #[cfg(target_arch = "x86_64")]
@@ -287,6 +289,8 @@ fn neighbours(index: &[u32], (w, h, r): (usize, usize, i64), p: &EdgePoint, mut 
         }
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (x0, y0, rows);
     neighbours_one_by_one(index, (w, h, r), p, f)
 }
 

@@ -532,6 +532,7 @@ mod tests {
         let (w, h) = (97u32, 61u32);
         #[cfg(target_arch = "x86_64")]
         assert!(bilinear_row_vector::<3>(&mut [0u8; 3], &[Tap { offset: Tap::NONE, wx: 0, wy: 0 }], &[0u8; 16], 4, false).is_some(), "the test machine runs the vector path");
+        #[cfg(target_arch = "x86_64")]
         if !std::arch::is_x86_feature_detected!("avx2") {
             eprintln!("no AVX2 here: its path is the SSE4.1 path, tested as such");
         }

@@ -703,6 +703,7 @@ mod tests {
         assert_eq!(every_build(&g, &with_garbage, 0, g.angle_cells, 0), whole);
     }
 
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn votes_targeted_sixteen_at_a_time_are_those_targeted_one_by_one() {
         if !crate::cpu::has_avx512() {

@@ -6,6 +6,7 @@
 use glam::DVec2;
 
 use super::grid::{HoughGrid, Peak, VotePoint, DISTANCE_WINDOW, VOTE_SCALE};
+#[cfg(target_arch = "x86_64")]
 use crate::cpu::has_avx2_fma;
 use crate::lines::LineEquation;
 use crate::params::HoughParams;
