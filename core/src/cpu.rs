@@ -35,3 +35,31 @@ pub(crate) fn has_avx512() -> bool {
         false
     }
 }
+
+/// How many f64 lanes the hand-vectorised corrections of points use: eight (AVX-512), four
+/// (AVX2) or one. Every width gives the same bits; tests run each the CPU has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Lanes {
+    One,
+    Four,
+    Eight,
+}
+
+impl Lanes {
+    /// The widest this CPU runs.
+    pub(crate) fn widest() -> Self {
+        if has_avx512() {
+            Lanes::Eight
+        } else if has_avx2_fma() {
+            Lanes::Four
+        } else {
+            Lanes::One
+        }
+    }
+
+    /// Every width this CPU runs, narrowest first (for tests).
+    #[cfg(test)]
+    pub(crate) fn all() -> Vec<Self> {
+        [Lanes::One, Lanes::Four, Lanes::Eight].into_iter().filter(|&l| l <= Self::widest()).collect()
+    }
+}

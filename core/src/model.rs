@@ -11,6 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::cpu::Lanes;
 use crate::error::{Error, Result};
 
 /// Which shape L(r) the model has (eq. 2 and 3).
@@ -168,15 +169,30 @@ impl DistortionModel {
     /// lane by lane (each correctly rounded, in their order; the branch as a selection), so the
     /// same bits (tested).
     pub fn undistort_into(&self, points: &[glam::DVec2], out: &mut Vec<glam::DVec2>) {
+        self.undistort_into_lanes(points, out, Lanes::widest());
+    }
+
+    /// [`undistort_into`](Self::undistort_into) in vectors of at most `width` points (and at most
+    /// the CPU's widest): groups of eight (AVX-512), then of four (AVX2), then one by one.
+    pub(crate) fn undistort_into_lanes(&self, points: &[glam::DVec2], out: &mut Vec<glam::DVec2>, width: Lanes) {
+        let width = width.min(Lanes::widest());
         let start = out.len();
         out.resize(start + points.len(), glam::DVec2::ZERO);
         let dst = &mut out[start..];
+        #[allow(unused_mut)]
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if crate::cpu::has_avx2_fma() {
-            // SAFETY: the CPU has AVX2 (`has_avx2_fma`).
-            unsafe { lanes::undistort_groups(self, points, dst) };
-            done = points.len() / 4 * 4;
+        {
+            if width >= Lanes::Eight {
+                // SAFETY: eight lanes only where the CPU has AVX-512 (`Lanes::widest`).
+                unsafe { lanes::undistort_groups8(self, points, dst) };
+                done = points.len() / 8 * 8;
+            }
+            if width >= Lanes::Four {
+                // SAFETY: four lanes only where the CPU has AVX2 (`Lanes::widest`).
+                unsafe { lanes::undistort_groups(self, &points[done..], &mut dst[done..]) };
+                done += (points.len() - done) / 4 * 4;
+            }
         }
         for (d, p) in dst[done..].iter_mut().zip(&points[done..]) {
             let (x, y) = self.undistort(p.x, p.y);
@@ -416,6 +432,48 @@ pub(crate) mod lanes {
         }
     }
 
+    /// [`undistort4`] in AVX-512 lanes: eight points, the same operations lane by lane.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512 F ([`crate::cpu::has_avx512`]).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(crate) unsafe fn undistort8(model: &DistortionModel, x: __m512d, y: __m512d) -> (__m512d, __m512d) {
+        let (cx, cy, k1, k2, one) = (_mm512_set1_pd(model.cx), _mm512_set1_pd(model.cy), _mm512_set1_pd(model.k1), _mm512_set1_pd(model.k2), _mm512_set1_pd(1.0));
+        let (dx, dy) = (_mm512_sub_pd(x, cx), _mm512_sub_pd(y, cy));
+        let r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+        let p = _mm512_add_pd(one, _mm512_mul_pd(r2, _mm512_add_pd(k1, _mm512_mul_pd(r2, k2))));
+        match model.kind {
+            ModelKind::Division => {
+                let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(p, _mm512_setzero_pd());
+                let (ux, uy) = (_mm512_add_pd(cx, _mm512_div_pd(dx, p)), _mm512_add_pd(cy, _mm512_div_pd(dy, p)));
+                (_mm512_mask_blend_pd(zero, ux, x), _mm512_mask_blend_pd(zero, uy, y))
+            }
+            ModelKind::Polynomial => (_mm512_add_pd(cx, _mm512_mul_pd(dx, p)), _mm512_add_pd(cy, _mm512_mul_pd(dy, p))),
+        }
+    }
+
+    /// [`undistort8`] of every whole group of eight points of `points`, into the same places of
+    /// `out` (as long as `points`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512 F.
+    #[target_feature(enable = "avx512f")]
+    pub(crate) unsafe fn undistort_groups8(model: &DistortionModel, points: &[glam::DVec2], out: &mut [glam::DVec2]) {
+        for (g, o) in points.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
+            // SAFETY: as in `undistort_groups`, sixteen f64 in a row; the caller's CPU has
+            // AVX-512 F. The unpacking takes the x and the y of points 0, 4, 1, 5, 2, 6, 3, 7 to
+            // the lanes, and the unpacking back restores their order.
+            unsafe {
+                let (src, dst) = (g.as_ptr() as *const f64, o.as_mut_ptr() as *mut f64);
+                let (a, b) = (_mm512_loadu_pd(src), _mm512_loadu_pd(src.add(8)));
+                let (ux, uy) = undistort8(model, _mm512_unpacklo_pd(a, b), _mm512_unpackhi_pd(a, b));
+                _mm512_storeu_pd(dst, _mm512_unpacklo_pd(ux, uy));
+                _mm512_storeu_pd(dst.add(8), _mm512_unpackhi_pd(ux, uy));
+            }
+        }
+    }
+
     /// [`undistort4`] of every whole group of four points of `points`, into the same places of
     /// `out` (as long as `points`).
     ///
@@ -453,7 +511,13 @@ mod tests {
         let mut unit = move || (rnd() % 1_000_000) as f64 / 1_000_000.0;
         let mut pts: Vec<glam::DVec2> = (0..203).map(|_| glam::DVec2::new(unit() * 1000.0 - 100.0, unit() * 700.0 - 50.0)).collect();
         let (cx, cy, k1) = (400.0, 300.0, -1.0 / 250.0f64.powi(2));
-        pts.extend([glam::DVec2::new(cx + 250.0, cy), glam::DVec2::new(cx, cy - 250.0), glam::DVec2::new(f64::NAN, 3.0), glam::DVec2::new(f64::INFINITY, 1.0)]);
+        let special = [glam::DVec2::new(cx + 250.0, cy), glam::DVec2::new(cx, cy - 250.0), glam::DVec2::new(f64::NAN, 3.0), glam::DVec2::new(f64::INFINITY, 1.0)];
+        // At the end (one by one, or in the last group of four), and among the first eight (in
+        // the first group of eight, or of four).
+        pts.extend(special);
+        for (i, p) in special.into_iter().enumerate() {
+            pts[2 * i + 1] = p;
+        }
         let models = [
             DistortionModel { kind: ModelKind::Division, k1, k2: 0.0, cx, cy, circle: None },
             DistortionModel { kind: ModelKind::Division, k1: 3e-7, k2: -2e-13, cx, cy, circle: None },
@@ -462,10 +526,15 @@ mod tests {
         ];
         let mut out = Vec::new();
         for m in &models {
-            for n in (0..=12).chain([pts.len()]) {
+            for n in (0..=20).chain([pts.len()]) {
+                let one: Vec<_> = pts[..n].iter().map(|p| m.undistort(p.x, p.y)).map(|(x, y)| bits(glam::DVec2::new(x, y))).collect();
+                for width in Lanes::all() {
+                    out.clear();
+                    m.undistort_into_lanes(&pts[..n], &mut out, width);
+                    assert_eq!(out.iter().map(|&p| bits(p)).collect::<Vec<_>>(), one, "{m:?}, {n} points, {width:?}");
+                }
                 out.clear();
                 m.undistort_into(&pts[..n], &mut out);
-                let one: Vec<_> = pts[..n].iter().map(|p| m.undistort(p.x, p.y)).map(|(x, y)| bits(glam::DVec2::new(x, y))).collect();
                 assert_eq!(out.iter().map(|&p| bits(p)).collect::<Vec<_>>(), one, "{m:?}, {n} points");
             }
         }

@@ -262,6 +262,62 @@ impl HoughGrid {
         })
     }
 
+    /// [`Self::angles_of_tangents4_avx2`] of eight tangents in AVX-512 lanes: the same operations
+    /// lane by lane (the selections by mask), so the same cells (tested along every boundary).
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512 F and DQ ([`crate::cpu::has_avx512`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    pub(super) unsafe fn angles_of_tangents8_avx512(&self, t: [DVec2; 8]) -> [u32; 8] {
+        use std::arch::x86_64::*;
+        let margin = self.angle_margin();
+        if !(margin < 0.25) {
+            return t.map(|t| self.angle_of_tangent_exact(t));
+        }
+        let set = _mm512_set1_pd;
+        let sign = set(-0.0);
+        let lane = |f: fn(&DVec2) -> f64| _mm512_setr_pd(f(&t[0]), f(&t[1]), f(&t[2]), f(&t[3]), f(&t[4]), f(&t[5]), f(&t[6]), f(&t[7]));
+        let (y0, x0) = (_mm512_xor_pd(lane(|t| t.x), sign), lane(|t| t.y));
+        let finite = |v: __m512d| _mm512_cmp_pd_mask::<_CMP_LT_OQ>(_mm512_andnot_pd(sign, v), set(f64::INFINITY));
+        let nonzero = |v: __m512d| _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(v, _mm512_setzero_pd());
+        let ok = nonzero(y0) & nonzero(x0) & finite(y0) & finite(x0);
+        // The same angle modulo π from the upper half plane.
+        let below = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(y0, _mm512_setzero_pd());
+        let (y, x) = (_mm512_mask_xor_pd(y0, below, y0, sign), _mm512_mask_xor_pd(x0, below, x0, sign));
+        let (ax, ay) = (_mm512_andnot_pd(sign, x), y);
+        let wide = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(ax, ay);
+        let q = _mm512_div_pd(_mm512_mask_blend_pd(wide, ax, ay), _mm512_mask_blend_pd(wide, ay, ax));
+        // `atan_unit`, its products and sums in their order.
+        let q2 = _mm512_mul_pd(q, q);
+        let mut p = _mm512_mul_pd(set(ATAN_UNIT_C[5]), q2);
+        for c in [ATAN_UNIT_C[4], ATAN_UNIT_C[3], ATAN_UNIT_C[2], ATAN_UNIT_C[1]] {
+            p = _mm512_mul_pd(_mm512_add_pd(p, set(c)), q2);
+        }
+        let base = _mm512_mul_pd(q, _mm512_add_pd(p, set(ATAN_UNIT_C[0])));
+        let right = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(x, _mm512_setzero_pd());
+        let (pi, half_pi) = (set(std::f64::consts::PI), set(std::f64::consts::FRAC_PI_2));
+        let theta_wide = _mm512_mask_blend_pd(right, _mm512_sub_pd(pi, base), base);
+        let theta_tall = _mm512_mask_blend_pd(right, _mm512_add_pd(half_pi, base), _mm512_sub_pd(half_pi, base));
+        let v = _mm512_mul_pd(_mm512_mask_blend_pd(wide, theta_tall, theta_wide), set(1.0 / self.angle_step));
+        let whole = _mm512_roundscale_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(v);
+        let frac = _mm512_sub_pd(v, whole);
+        let (mut w, mut f) = ([0.0f64; 8], [0.0f64; 8]);
+        // SAFETY: eight f64 each.
+        unsafe {
+            _mm512_storeu_pd(w.as_mut_ptr(), whole);
+            _mm512_storeu_pd(f.as_mut_ptr(), frac);
+        }
+        std::array::from_fn(|i| {
+            if ok & (1 << i) != 0 && (f[i] - 0.5).abs() > margin {
+                let a = if f[i] > 0.5 { w[i] as i64 + 1 } else { w[i] as i64 };
+                a.rem_euclid(i64::from(self.angle_cells)) as u32
+            } else {
+                self.angle_of_tangent_exact(t[i])
+            }
+        })
+    }
+
     /// [`Self::angle_of_tangent`] by the library's `atan2` alone.
     pub fn angle_of_tangent_exact(&self, t: DVec2) -> u32 {
         // Normal (t.y, −t.x); its angle modulo π.
@@ -393,6 +449,18 @@ mod tests {
                         // SAFETY: the CPU has AVX2.
                         let lanes = unsafe { g.angles_of_tangents4_avx2(four) };
                         assert_eq!(lanes, four.map(|t| g.angle_of_tangent(t)), "{four:?}, {} cells", g.angle_cells);
+                    }
+                }
+            }
+            // And the AVX-512 lanes, eight at a time.
+            #[cfg(target_arch = "x86_64")]
+            if crate::cpu::has_avx512() {
+                for shift in 0..8 {
+                    for eight in checked[shift..].chunks_exact(8) {
+                        let eight: [DVec2; 8] = std::array::from_fn(|i| eight[i]);
+                        // SAFETY: the CPU has AVX-512.
+                        let lanes = unsafe { g.angles_of_tangents8_avx512(eight) };
+                        assert_eq!(lanes, eight.map(|t| g.angle_of_tangent(t)), "{eight:?}, {} cells", g.angle_cells);
                     }
                 }
             }

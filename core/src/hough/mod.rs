@@ -29,6 +29,7 @@ pub use twin::{peaks_chunk, vote_chunk};
 
 use glam::DVec2;
 
+use crate::cpu::Lanes;
 use crate::edges::EdgePoint;
 use crate::error::Result;
 use crate::lines::{self, CapturePoint, LineEquation, LinePoints};
@@ -77,40 +78,60 @@ fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) 
 /// and the square root, each correctly rounded, in their order; the branches as selections), so
 /// the same bits (tested).
 #[cfg(test)]
-fn correct_points(model: &DistortionModel, pts: &[PreparedPoint]) -> Vec<(DVec2, DVec2)> {
+fn correct_points(model: &DistortionModel, pts: &[PreparedPoint], width: Lanes) -> Vec<(DVec2, DVec2)> {
     let mut out = Vec::with_capacity(pts.len());
-    correct_points_each(model, pts, |c| match c {
+    correct_points_each(model, pts, width, |c| match c {
+        Corrected::Eight(eight) => out.extend(eight),
         Corrected::Four(four) => out.extend(four),
         Corrected::One(one) => out.push(one),
     });
     out
 }
 
-/// Points corrected by [`correct_points_each`]: a group of four in AVX2 lanes (only where the
-/// CPU has AVX2), or one.
+/// Points corrected by [`correct_points_each`]: a group of eight in AVX-512 lanes or of four in
+/// AVX2 lanes (only where the CPU has them), or one.
 enum Corrected {
+    Eight([(DVec2, DVec2); 8]),
     Four([(DVec2, DVec2); 4]),
     One((DVec2, DVec2)),
 }
 
-/// [`correct_points`], handed to `each` in the points' order: where the CPU has AVX2, every
-/// group of four as [`correct4_avx2`] corrects them (as they are for the identity), then the
-/// points after the last group one by one; elsewhere every point one by one.
+/// [`correct_points`] in vectors of at most `width` points (and at most the CPU's widest),
+/// handed to `each` in the points' order: every group of eight as [`correct8_avx512`] corrects
+/// them, then every group of four of the rest as [`correct4_avx2`] does (as they are for the
+/// identity), then the points after the last group one by one.
 #[inline(always)]
-fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each: impl FnMut(Corrected)) {
+fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], width: Lanes, mut each: impl FnMut(Corrected)) {
+    let width = width.min(Lanes::widest());
+    #[allow(unused_mut)]
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
-    if crate::cpu::has_avx2_fma() {
+    {
         let identity = model.is_identity();
-        for g in pts.chunks_exact(4) {
-            each(Corrected::Four(if identity {
-                [0, 1, 2, 3].map(|i| (g[i].corrected, g[i].corrected_tangent))
-            } else {
-                // SAFETY: the CPU has AVX2 (`has_avx2_fma`); `g` holds four points.
-                unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) }
-            }));
+        if width >= Lanes::Eight {
+            for g in rest.chunks_exact(8) {
+                each(Corrected::Eight(if identity {
+                    std::array::from_fn(|i| (g[i].corrected, g[i].corrected_tangent))
+                } else {
+                    // SAFETY: eight lanes only where the CPU has AVX-512 (`Lanes::widest`); `g`
+                    // holds eight points.
+                    unsafe { correct8_avx512(model, std::array::from_fn(|i| &g[i])) }
+                }));
+            }
+            rest = &rest[rest.len() / 8 * 8..];
         }
-        rest = &pts[pts.len() / 4 * 4..];
+        if width >= Lanes::Four {
+            for g in rest.chunks_exact(4) {
+                each(Corrected::Four(if identity {
+                    [0, 1, 2, 3].map(|i| (g[i].corrected, g[i].corrected_tangent))
+                } else {
+                    // SAFETY: four lanes only where the CPU has AVX2 (`Lanes::widest`); `g` holds
+                    // four points.
+                    unsafe { correct4_avx2(model, [&g[0], &g[1], &g[2], &g[3]]) }
+                }));
+            }
+            rest = &rest[rest.len() / 4 * 4..];
+        }
     }
     for pp in rest {
         each(Corrected::One(correct_point(model, pp.corrected, pp.corrected_tangent)));
@@ -122,12 +143,20 @@ fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], mut each:
 /// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order; four at a time in
 /// AVX2 lanes where the CPU has them ([`correct_points_each`],
 /// [`HoughGrid::angles_of_tangents4_avx2`]): the same bits (tested).
-fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], out: &mut Vec<VotePoint>) {
+fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], width: Lanes, out: &mut Vec<VotePoint>) {
     let vote_point = |q: DVec2, angle: u32| {
         let rel = q - centre;
         VotePoint { x: rel.x as f32, y: rel.y as f32, angle, _pad: 0 }
     };
-    correct_points_each(model, pts, |c| match c {
+    correct_points_each(model, pts, width, |c| match c {
+        #[cfg(target_arch = "x86_64")]
+        Corrected::Eight(eight) => {
+            // SAFETY: groups of eight come only where the CPU has AVX-512 (`correct_points_each`).
+            let angles = unsafe { grid.angles_of_tangents8_avx512(eight.map(|c| c.1)) };
+            out.extend(eight.into_iter().zip(angles).map(|((q, _), angle)| vote_point(q, angle)));
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Corrected::Eight(eight) => out.extend(eight.into_iter().map(|(q, t)| vote_point(q, grid.angle_of_tangent(t)))),
         #[cfg(target_arch = "x86_64")]
         Corrected::Four(four) => {
             // SAFETY: groups of four come only where the CPU has AVX2 (`correct_points_each`).
@@ -138,6 +167,38 @@ fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pt
         Corrected::Four(four) => out.extend(four.into_iter().map(|(q, t)| vote_point(q, grid.angle_of_tangent(t)))),
         Corrected::One((q, t)) => out.push(vote_point(q, grid.angle_of_tangent(t))),
     });
+}
+
+/// [`correct4_avx2`] of eight points in AVX-512 lanes: the same operations lane by lane.
+///
+/// # Safety
+/// The CPU must have AVX-512 F ([`crate::cpu::has_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn correct8_avx512(model: &DistortionModel, pts: [&PreparedPoint; 8]) -> [(DVec2, DVec2); 8] {
+    use std::arch::x86_64::*;
+    let lane = |f: fn(&PreparedPoint) -> f64| _mm512_setr_pd(f(pts[0]), f(pts[1]), f(pts[2]), f(pts[3]), f(pts[4]), f(pts[5]), f(pts[6]), f(pts[7]));
+    let (px, py) = (lane(|p| p.corrected.x), lane(|p| p.corrected.y));
+    let (tx, ty) = (lane(|p| p.corrected_tangent.x), lane(|p| p.corrected_tangent.y));
+    // SAFETY: the CPU has AVX-512 F (this function's own requirement).
+    let undistort = |x: __m512d, y: __m512d| unsafe { crate::model::lanes::undistort8(model, x, y) };
+    let (ax, ay) = undistort(px, py);
+    // `orientation_update`, as in `correct4_avx2`.
+    let (bx, by) = undistort(_mm512_add_pd(px, tx), _mm512_add_pd(py, ty));
+    let (dx, dy) = (_mm512_sub_pd(bx, ax), _mm512_sub_pd(by, ay));
+    let n2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+    let ok = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(n2, _mm512_setzero_pd()) & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(n2, _mm512_set1_pd(f64::INFINITY));
+    let len = _mm512_sqrt_pd(n2);
+    let (nx, ny) = (_mm512_mask_blend_pd(ok, tx, _mm512_div_pd(dx, len)), _mm512_mask_blend_pd(ok, ty, _mm512_div_pd(dy, len)));
+    let (mut v, mut out) = ([[0.0f64; 8]; 4], [(DVec2::ZERO, DVec2::ZERO); 8]);
+    for (dst, src) in v.iter_mut().zip([ax, ay, nx, ny]) {
+        // SAFETY: eight f64.
+        unsafe { _mm512_storeu_pd(dst.as_mut_ptr(), src) };
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = (DVec2::new(v[0][i], v[1][i]), DVec2::new(v[2][i], v[3][i]));
+    }
+    out
 }
 
 /// [`correct_point`] (not the identity) of four points in AVX2 lanes.
@@ -381,7 +442,7 @@ pub fn hough_votes_with_probe(edges: &[EdgePoint], call: &HoughCall<'_>, probe: 
             .par_chunks(POINTS_A_TASK)
             .map(|chunk| {
                 let mut part = Vec::with_capacity(chunk.len());
-                push_vote_points(m, &grid, centre, chunk, &mut part);
+                push_vote_points(m, &grid, centre, chunk, Lanes::widest(), &mut part);
                 part
             })
             .collect()
@@ -467,14 +528,16 @@ mod tests {
             DistortionModel::identity(ModelKind::Division, cx, cy),
         ] {
             let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
-            let fast: Vec<_> = correct_points(&m, &pts).into_iter().map(|(q, t)| (bits(q), bits(t))).collect();
             let one: Vec<_> = pts.iter().map(|p| correct_point(&m, p.corrected, p.corrected_tangent)).map(|(q, t)| (bits(q), bits(t))).collect();
-            assert_eq!(fast, one, "{m:?}");
-            // The vote points (four at a time where the CPU has AVX2) are each point's own.
+            for width in Lanes::all() {
+                // 1003 points: eight at a time, then four, then three one by one, at the widest.
+                let fast: Vec<_> = correct_points(&m, &pts, width).into_iter().map(|(q, t)| (bits(q), bits(t))).collect();
+                assert_eq!(fast, one, "{m:?} {width:?}");
+            }
+            // The vote points (eight or four at a time where the CPU has the vectors) are each
+            // point's own.
             let grid = HoughGrid::new(&HoughParams::default(), 1000.0);
             let centre = DVec2::new(cx, cy);
-            let mut votes = Vec::new();
-            push_vote_points(&m, &grid, centre, &pts, &mut votes);
             let each: Vec<VotePoint> = pts
                 .iter()
                 .map(|p| {
@@ -483,7 +546,11 @@ mod tests {
                 })
                 .collect();
             let key = |v: &VotePoint| (v.x.to_bits(), v.y.to_bits(), v.angle);
-            assert_eq!(votes.iter().map(key).collect::<Vec<_>>(), each.iter().map(key).collect::<Vec<_>>(), "{m:?}");
+            for width in Lanes::all() {
+                let mut votes = Vec::new();
+                push_vote_points(&m, &grid, centre, &pts, width, &mut votes);
+                assert_eq!(votes.iter().map(key).collect::<Vec<_>>(), each.iter().map(key).collect::<Vec<_>>(), "{m:?} {width:?}");
+            }
         }
     }
 
