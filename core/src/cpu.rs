@@ -19,7 +19,8 @@ pub(crate) fn has_avx2_fma() -> bool {
 
 /// Whether the CPU also runs the builds compiled with AVX-512 (F, VL, BW and DQ) on top of
 /// [`has_avx2_fma`]'s features: the Hough gather, whose votes are then targeted sixteen points to
-/// a vector. The results are the same either way.
+/// a vector, and the corrections of points eight at a time ([`Lanes::Eight`]). The results are
+/// the same either way.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]

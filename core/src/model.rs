@@ -165,7 +165,8 @@ impl DistortionModel {
     }
 
     /// [`undistort`](Self::undistort) of every point of `points`, appended to `out` in their
-    /// order: four at a time in AVX2 vectors where the CPU has them, with the same operations
+    /// order: eight at a time in AVX-512 vectors, then four in AVX2 vectors, where the CPU has
+    /// them, with the same operations
     /// lane by lane (each correctly rounded, in their order; the branch as a selection), so the
     /// same bits (tested).
     pub fn undistort_into(&self, points: &[glam::DVec2], out: &mut Vec<glam::DVec2>) {
@@ -176,6 +177,8 @@ impl DistortionModel {
     /// the CPU's widest): groups of eight (AVX-512), then of four (AVX2), then one by one.
     pub(crate) fn undistort_into_lanes(&self, points: &[glam::DVec2], out: &mut Vec<glam::DVec2>, width: Lanes) {
         let width = width.min(Lanes::widest());
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = width;
         let start = out.len();
         out.resize(start + points.len(), glam::DVec2::ZERO);
         let dst = &mut out[start..];
@@ -402,7 +405,7 @@ impl InverseLut {
     }
 }
 
-/// [`DistortionModel::undistort`] in AVX2 lanes.
+/// [`DistortionModel::undistort`] in AVX2 and AVX-512 lanes.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod lanes {
     use std::arch::x86_64::*;

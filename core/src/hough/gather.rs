@@ -304,14 +304,21 @@ fn fill_columns<const UNIT_RESOLUTION: bool, const PAIR: bool, const AVX512: boo
             let (x, y, an) = (&xs[o..o + K], &ys[o..o + K], &angles[o..o + K]);
             #[cfg(target_arch = "x86_64")]
             if AVX512 {
-                if let (Ok(x), Ok(y), Ok(an)) = (<&[f32; K]>::try_from(x), <&[f32; K]>::try_from(y), <&[i32; K]>::try_from(an)) {
-                    let lanes = si * K..si * K + K;
+                let lanes = si * K..si * K + K;
+                if let (Ok(x), Ok(y), Ok(an), Ok(sa), Ok(ra)) = (
+                    <&[f32; K]>::try_from(x),
+                    <&[f32; K]>::try_from(y),
+                    <&[i32; K]>::try_from(an),
+                    <&mut [u32; K]>::try_from(&mut starts_a[lanes.clone()]),
+                    <&mut [u32; K]>::try_from(&mut rows_a[lanes.clone()]),
+                ) {
                     // SAFETY: `AVX512` is true only in the build that runs where the CPU has
                     // the features of `targets16` (`gather_chunk_avx512`).
-                    unsafe {
-                        column_a.targets16::<UNIT_RESOLUTION>(x, y, an, &mut starts_a[lanes.clone()], &mut rows_a[lanes.clone()]);
-                        if PAIR {
-                            column_b.targets16::<UNIT_RESOLUTION>(x, y, an, &mut starts_b[lanes.clone()], &mut rows_b[lanes]);
+                    unsafe { column_a.targets16::<UNIT_RESOLUTION>(x, y, an, sa, ra) };
+                    if PAIR {
+                        if let (Ok(sb), Ok(rb)) = (<&mut [u32; K]>::try_from(&mut starts_b[lanes.clone()]), <&mut [u32; K]>::try_from(&mut rows_b[lanes])) {
+                            // SAFETY: as above.
+                            unsafe { column_b.targets16::<UNIT_RESOLUTION>(x, y, an, sb, rb) };
                         }
                     }
                     continue;
@@ -375,7 +382,7 @@ impl VoteColumn {
     #[cfg(target_arch = "x86_64")]
     #[inline]
     #[target_feature(enable = "fma,avx2,avx512f,avx512vl,avx512bw,avx512dq")]
-    fn targets16<const UNIT_RESOLUTION: bool>(&self, x: &[f32; 16], y: &[f32; 16], angle: &[i32; 16], starts: &mut [u32], rows: &mut [u32]) {
+    fn targets16<const UNIT_RESOLUTION: bool>(&self, x: &[f32; 16], y: &[f32; 16], angle: &[i32; 16], starts: &mut [u32; 16], rows: &mut [u32; 16]) {
         use std::arch::x86_64::*;
         const MAGIC: f32 = 12_582_912.0; // as in `round_to_cell`
         // SAFETY: sixteen values each; the loads are unaligned.
@@ -392,15 +399,12 @@ impl VoteColumn {
         let offset = _mm512_min_epu32(_mm512_abs_epi32(_mm512_add_epi32(angle, _mm512_set1_epi32(self.base))), _mm512_set1_epi32(self.outside as i32));
         let start = _mm512_add_epi32(_mm512_and_si512(cell, _mm512_set1_epi32(!3)), _mm512_set1_epi32(MARGIN as i32));
         let row = _mm512_add_epi32(_mm512_slli_epi32::<2>(offset), _mm512_and_si512(cell, _mm512_set1_epi32(3)));
-        if let (Some(starts), Some(rows)) = (starts.get_mut(..16), rows.get_mut(..16)) {
-            // SAFETY: sixteen u32 each; the stores are unaligned.
-            unsafe {
-                _mm512_storeu_si512(starts.as_mut_ptr().cast(), start);
-                _mm512_storeu_si512(rows.as_mut_ptr().cast(), row);
-            }
+        // SAFETY: sixteen u32 each; the stores are unaligned.
+        unsafe {
+            _mm512_storeu_si512(starts.as_mut_ptr().cast(), start);
+            _mm512_storeu_si512(rows.as_mut_ptr().cast(), row);
         }
     }
-
 
     /// A vote's first lane in the padded buffer (a multiple of four) and its entry in
     /// `weights_shifted`. A first cell more than MARGIN cells outside the column (all five
@@ -410,7 +414,7 @@ impl VoteColumn {
     fn target<const UNIT_RESOLUTION: bool>(&self, x: f32, y: f32, angle: i32) -> (u32, u32) {
         let rho = if UNIT_RESOLUTION { x.mul_add(self.c, y * self.s) } else { x.mul_add(self.c, y * self.s) * self.inv };
         let cell = round_to_cell(rho).wrapping_add(self.first).clamp(-(MARGIN as i32), self.cells);
-        let row = (angle + self.base).unsigned_abs().min(self.outside);
+        let row = angle.wrapping_add(self.base).unsigned_abs().min(self.outside);
         (((cell & !3) + MARGIN as i32) as u32, row * 4 + (cell & 3) as u32)
     }
 }
@@ -707,18 +711,25 @@ mod tests {
     #[test]
     fn votes_targeted_sixteen_at_a_time_are_those_targeted_one_by_one() {
         if !crate::cpu::has_avx512() {
+            eprintln!("no AVX-512 here: the sixteen-lane targets are not built for this CPU");
             return;
         }
         let mut rnd = uniform(4242u64, 1_000_003);
         // Coordinates of every scale (within the column, past its ends, at the limits of the
-        // rounding), halves of a cell (the ties), non-finite values; angle offsets within the
-        // window, at its edge and far beyond, of either sign.
-        let mut xs: Vec<f32> = (0..4000).map(|_| (rnd() - 0.5) * 4000.0).collect();
+        // rounding), non-finite values (first, so that they are in the groups tested), halves
+        // of a cell (the ties); angle offsets within the window, at its edge and far beyond, of
+        // either sign.
+        let special = [0.0, -0.0, 1e9, -1e9, 4.2e6, -4.2e6, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, -f32::NAN, 1e-30];
+        let mut xs: Vec<f32> = special.to_vec();
+        xs.extend((0..4000).map(|_| (rnd() - 0.5) * 4000.0));
         xs.extend((0..400).map(|i| i as f32 * 0.5 - 100.0));
-        xs.extend([0.0, -0.0, 1e9, -1e9, 4.2e6, -4.2e6, f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, -f32::NAN, 1e-30]);
-        let n = xs.len() / 16 * 16;
-        let ys: Vec<f32> = (0..n).map(|i| if i % 7 == 0 { 0.0 } else { (rnd() - 0.5) * 3000.0 }).collect();
-        let angles: Vec<i32> = (0..n).map(|i| if i % 11 == 0 { i32::MAX / 2 } else { (rnd() * 1800.0) as i32 }).collect();
+        xs.resize(xs.len().div_ceil(16) * 16, 1.5);
+        let n = xs.len();
+        let mut ys: Vec<f32> = (0..n).map(|i| if i % 7 == 0 { 0.0 } else { (rnd() - 0.5) * 3000.0 }).collect();
+        // And the special values as y, for other x.
+        ys[16..16 + special.len()].copy_from_slice(&special);
+        let angles: Vec<i32> = (0..n).map(|i| if i % 11 == 0 { i32::MAX / 2 } else if i % 13 == 0 { -40_000 } else { (rnd() * 1800.0) as i32 }).collect();
+        let (mut tested, mut non_finite) = (0, 0);
         for (trig, inv, base, cells) in [([0.6f32, 0.8f32], 1.0f32, -900, 3001), ([1.0, 0.0], 1.0, 0, 17), ([-0.28, 0.96], 1.0 / 0.7, -1799, 4000), ([0.0, 1.0], 2.5, 1800, 3001)] {
             let column = VoteColumn { c: trig[0], s: trig[1], base, first: cells / 2 - DISTANCE_WINDOW, inv, cells, outside: 101 };
             for g in 0..n / 16 {
@@ -736,11 +747,26 @@ mod tests {
                     }
                     for j in 0..16 {
                         let one = if unit { column.target::<true>(x[j], y[j], an[j]) } else { column.target::<false>(x[j], y[j], an[j]) };
-                        assert_eq!((starts[j], rows[j]), one, "x {} y {} angle {} unit {unit}", x[j], y[j], an[j]);
+                        tested += 1;
+                        if x[j].mul_add(column.c, y[j] * column.s).is_nan() {
+                            // A NaN's cell depends on its sign, which the language leaves to
+                            // the instruction that made it: both builds put its five cells
+                            // outside the column (in a margin), with the same angle offset.
+                            non_finite += 1;
+                            let outside = |(start, row): (u32, u32)| {
+                                let cell = start as i64 - MARGIN as i64 + i64::from(row & 3);
+                                cell + 5 <= 0 || cell >= i64::from(cells)
+                            };
+                            assert!(outside((starts[j], rows[j])) && outside(one), "x {} y {}: {:?} {one:?}", x[j], y[j], (starts[j], rows[j]));
+                            assert_eq!(rows[j] >> 2, one.1 >> 2);
+                        } else {
+                            assert_eq!((starts[j], rows[j]), one, "x {} y {} angle {} unit {unit}", x[j], y[j], an[j]);
+                        }
                     }
                 }
             }
         }
+        assert!(non_finite > 8 && tested > 30_000, "{non_finite} of {tested}");
     }
 
     #[test]

@@ -73,7 +73,8 @@ fn correct_point(model: &DistortionModel, p: DVec2, t: DVec2) -> (DVec2, DVec2) 
 }
 
 /// [`correct_point`] of the corrected positions and tangents of `pts` (Alg. 9–11 of one slice),
-/// four points at a time in AVX2 vectors where the CPU has them: the same operations lane by
+/// eight points at a time in AVX-512 vectors or four in AVX2 vectors where the CPU has them (at
+/// most `width`): the same operations lane by
 /// lane as [`DistortionModel::undistort`] and [`orientation_update`] (products, sums, quotients
 /// and the square root, each correctly rounded, in their order; the branches as selections), so
 /// the same bits (tested).
@@ -90,6 +91,7 @@ fn correct_points(model: &DistortionModel, pts: &[PreparedPoint], width: Lanes) 
 
 /// Points corrected by [`correct_points_each`]: a group of eight in AVX-512 lanes or of four in
 /// AVX2 lanes (only where the CPU has them), or one.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 enum Corrected {
     Eight([(DVec2, DVec2); 8]),
     Four([(DVec2, DVec2); 4]),
@@ -103,6 +105,8 @@ enum Corrected {
 #[inline(always)]
 fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], width: Lanes, mut each: impl FnMut(Corrected)) {
     let width = width.min(Lanes::widest());
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = width;
     #[allow(unused_mut)]
     let mut rest = pts;
     #[cfg(target_arch = "x86_64")]
@@ -140,8 +144,9 @@ fn correct_points_each(model: &DistortionModel, pts: &[PreparedPoint], width: La
 
 /// Alg. 11's vote points of one slice: `pts` corrected by the slice's `model` ([`correct_point`]),
 /// relative to `centre`, each with the angle cell of its corrected tangent
-/// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order; four at a time in
-/// AVX2 lanes where the CPU has them ([`correct_points_each`],
+/// ([`HoughGrid::angle_of_tangent`]), pushed to `out` in the points' order; eight at a time in
+/// AVX-512 lanes or four in AVX2 lanes where the CPU has them (at most `width`;
+/// [`correct_points_each`], [`HoughGrid::angles_of_tangents8_avx512`],
 /// [`HoughGrid::angles_of_tangents4_avx2`]): the same bits (tested).
 fn push_vote_points(model: &DistortionModel, grid: &HoughGrid, centre: DVec2, pts: &[PreparedPoint], width: Lanes, out: &mut Vec<VotePoint>) {
     let vote_point = |q: DVec2, angle: u32| {
@@ -502,10 +507,10 @@ mod tests {
     }
 
     #[test]
-    fn the_points_corrected_four_at_a_time_are_those_corrected_one_by_one() {
+    fn the_points_corrected_in_lanes_are_those_corrected_one_by_one() {
         let mut next = crate::testing::xorshift(5150);
         let mut unit = move || (next() % 1_000_003) as f64 / 1_000_003.0;
-        let mut pts: Vec<PreparedPoint> = (0..1003)
+        let mut pts: Vec<PreparedPoint> = (0..1007)
             .map(|_| {
                 let p = DVec2::new(unit() * 800.0 - 100.0, unit() * 600.0 - 100.0);
                 let a = unit() * std::f64::consts::TAU;
@@ -530,7 +535,7 @@ mod tests {
             let bits = |v: DVec2| (v.x.to_bits(), v.y.to_bits());
             let one: Vec<_> = pts.iter().map(|p| correct_point(&m, p.corrected, p.corrected_tangent)).map(|(q, t)| (bits(q), bits(t))).collect();
             for width in Lanes::all() {
-                // 1003 points: eight at a time, then four, then three one by one, at the widest.
+                // 1007 points: at the widest, eight at a time, then four, then three one by one.
                 let fast: Vec<_> = correct_points(&m, &pts, width).into_iter().map(|(q, t)| (bits(q), bits(t))).collect();
                 assert_eq!(fast, one, "{m:?} {width:?}");
             }

@@ -133,13 +133,10 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Peak],
     let margin = params.max_distance_px + 2.0 * grid.resolution;
     let a_cells = grid.angle_cells as i64;
     let half = a_cells / 2;
-    // (cos, sin) of every angle offset of the window, for `Butterfly::covers`.
-    let turns: Vec<DVec2> = (-i64::from(grid.window)..=i64::from(grid.window))
-        .map(|d| {
-            let a = d as f64 * grid.angle_step;
-            DVec2::new(a.cos(), a.sin())
-        })
-        .collect();
+    // (cos, sin) of the angle offsets of the window (−window ..= window), for
+    // `Butterfly::covers`: each found where a candidate first needs it (NaN until then), so that
+    // a fine grid's wide window costs only the offsets its candidates meet.
+    let mut turns = vec![DVec2::NAN; 2 * grid.window as usize + 1];
     let mut taken: Vec<(SelectedLine, Butterfly)> = Vec::new();
     let mut v = 0.0;
     for c in order {
@@ -155,8 +152,14 @@ pub fn select_lines(grid: &HoughGrid, points: &[VotePoint], candidates: &[Peak],
             }
             let unwrapped = i64::from(b.angle) + delta;
             let rho = if (0..a_cells).contains(&unwrapped) { rho_c } else { -rho_c };
-            match turns.get((delta + i64::from(grid.window)) as usize) {
-                Some(&turn) => b.covers(rho, delta, turn, grid.angle_step, margin),
+            match turns.get_mut((delta + i64::from(grid.window)) as usize) {
+                Some(turn) => {
+                    if turn.x.is_nan() {
+                        let a = delta as f64 * grid.angle_step;
+                        *turn = DVec2::new(a.cos(), a.sin());
+                    }
+                    b.covers(rho, delta, *turn, grid.angle_step, margin)
+                }
                 None => b.covers_by_definition(rho, delta, grid.angle_step, margin),
             }
         });
