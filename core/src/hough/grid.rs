@@ -251,10 +251,19 @@ impl HoughGrid {
             _mm256_storeu_pd(w.as_mut_ptr(), whole);
             _mm256_storeu_pd(f.as_mut_ptr(), frac);
         }
-        let ok = _mm256_movemask_pd(ok);
+        self.cells_of_lanes(&t, _mm256_movemask_pd(ok) as u32, &w, &f, margin)
+    }
+
+    /// The cells of the lanes of [`Self::angles_of_tangents4_avx2`] and
+    /// [`Self::angles_of_tangents8_avx512`]: lane i's from the whole part and the fraction of its
+    /// angle in cells where bit i of `ok` is set and the fraction lies farther than `margin` from
+    /// a half, else [`Self::angle_of_tangent_exact`]'s, as [`Self::angle_of_tangent`] decides.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn cells_of_lanes<const N: usize>(&self, t: &[DVec2; N], ok: u32, whole: &[f64; N], frac: &[f64; N], margin: f64) -> [u32; N] {
         std::array::from_fn(|i| {
-            if ok & (1 << i) != 0 && (f[i] - 0.5).abs() > margin {
-                let a = if f[i] > 0.5 { w[i] as i64 + 1 } else { w[i] as i64 };
+            if ok & (1 << i) != 0 && (frac[i] - 0.5).abs() > margin {
+                let a = if frac[i] > 0.5 { whole[i] as i64 + 1 } else { whole[i] as i64 };
                 a.rem_euclid(i64::from(self.angle_cells)) as u32
             } else {
                 self.angle_of_tangent_exact(t[i])
@@ -308,14 +317,7 @@ impl HoughGrid {
             _mm512_storeu_pd(w.as_mut_ptr(), whole);
             _mm512_storeu_pd(f.as_mut_ptr(), frac);
         }
-        std::array::from_fn(|i| {
-            if ok & (1 << i) != 0 && (f[i] - 0.5).abs() > margin {
-                let a = if f[i] > 0.5 { w[i] as i64 + 1 } else { w[i] as i64 };
-                a.rem_euclid(i64::from(self.angle_cells)) as u32
-            } else {
-                self.angle_of_tangent_exact(t[i])
-            }
-        })
+        self.cells_of_lanes(&t, u32::from(ok), &w, &f, margin)
     }
 
     /// [`Self::angle_of_tangent`] by the library's `atan2` alone.
