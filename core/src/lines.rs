@@ -49,7 +49,7 @@ impl LineEquation {
         for g in &mut groups {
             let scatters = Scatter::of_four([sets[g[0]], sets[g[1]], sets[g[2]], sets[g[3]]]);
             for (&i, sc) in g.iter().zip(scatters) {
-                out[i] = sc.and_then(|sc| sc.line()).map_or(0.0, |(_, ss)| ss);
+                out[i] = sc.map_or(0.0, |sc| sc.residual());
             }
         }
         for &i in groups.remainder() {
@@ -62,11 +62,11 @@ impl LineEquation {
 /// The sums of [`LineEquation::fit`]: the number of points, their mean and the centred second
 /// moments (the scatter matrix [[sxx, sxy], [sxy, syy]]).
 #[derive(Clone, Copy, Debug)]
-struct Scatter {
-    mean: DVec2,
-    sxx: f64,
-    sxy: f64,
-    syy: f64,
+pub(crate) struct Scatter {
+    pub(crate) mean: DVec2,
+    pub(crate) sxx: f64,
+    pub(crate) sxy: f64,
+    pub(crate) syy: f64,
 }
 
 impl Scatter {
@@ -126,6 +126,12 @@ impl Scatter {
             }
         }
         std::array::from_fn(|k| (sets[k].len() >= 2).then_some(Scatter { mean: means[k], sxx: moments[k][0], sxy: moments[k][1], syy: moments[k][2] }))
+    }
+
+    /// The sum of squared distances of [`Scatter::line`], 0 where it gives no line: a set's
+    /// residual in [`LineEquation::residuals`].
+    pub(crate) fn residual(&self) -> f64 {
+        self.line().map_or(0.0, |(_, ss)| ss)
     }
 
     /// The line and the sum of squared distances; `None` when the points all coincide.

@@ -6,10 +6,14 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
+use crate::cpu::Lanes;
 use crate::lines::{LineEquation, LinePoints};
 use crate::model::{DistortionModel, ImageCircle, ModelKind};
 use crate::params::SolverParams;
 use rayon::prelude::*;
+
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 
 /// Eq. (5): the sum over lines of the squared distances from the corrected points to the
 /// total-least-squares line through them.
@@ -30,6 +34,25 @@ pub fn energy(lines: &[LinePoints], model: &DistortionModel) -> f64 {
         .collect();
     // The lines' residuals summed in the lines' order.
     LineEquation::residuals(&sets).into_iter().sum()
+}
+
+/// [`energy`] of each of `models`, the same bits as one by one: where the CPU has AVX2 or
+/// AVX-512 and the models are of one kind, four or eight of them at a time, a model a lane (each
+/// line's points read once for all of them); the lines (or else the models) on rayon.
+pub fn energies(lines: &[LinePoints], models: &[DistortionModel]) -> Vec<f64> {
+    energies_lanes(lines, models, Lanes::widest())
+}
+
+/// [`energies`] in vectors of at most `width` models (and at most the CPU's widest).
+pub(crate) fn energies_lanes(lines: &[LinePoints], models: &[DistortionModel], width: Lanes) -> Vec<f64> {
+    let width = width.min(Lanes::widest());
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = width;
+    #[cfg(target_arch = "x86_64")]
+    if width >= Lanes::Four && models.windows(2).all(|w| w[0].kind == w[1].kind) {
+        return lanes::energies(lines, models, width);
+    }
+    models.par_iter().map(|m| energy(lines, m)).collect()
 }
 
 /// Number of points on `lines`.
@@ -152,7 +175,6 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
     for i in 0..4 {
         last_step[i] = tol * (d[i].abs() + 2.0);
     }
-    let eval = |v: &[f64; 4]| -> f64 { from_vars(kind, v, width, height, model.circle).map_or(f64::INFINITY, |m| energy(lines, &m)) };
     let mut iterations = 0;
     let mut accepted = 0;
     let converged = |s: &[f64; 4], d: &[f64; 4]| active.iter().all(|&i| s[i].abs() <= tol * (d[i].abs() + 1.0));
@@ -164,9 +186,9 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
             v[i] += s * step[i];
             v
         };
-        // The energies of the finite differences (Alg. 20 and 21): every shifted model at once,
-        // on rayon, each computed as alone and put back in its place, so the sums are the same
-        // bits in any order of their computation.
+        // The energies of the finite differences (Alg. 20 and 21): every shifted model at once
+        // (`energies`: a model a lane, the lines on rayon), each the same bits as alone and put
+        // back in its place; a shift that leaves the models' domain costs nothing and is ∞.
         let n = active.len();
         let mut probes: Vec<[f64; 4]> = Vec::with_capacity(2 * n + n * (n - 1) / 2);
         for &i in &active {
@@ -180,7 +202,10 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
                 probes.push(v);
             }
         }
-        let energies: Vec<f64> = probes.par_iter().map(eval).collect();
+        let models: Vec<Option<DistortionModel>> = probes.iter().map(|v| from_vars(kind, v, width, height, model.circle)).collect();
+        let valid: Vec<DistortionModel> = models.iter().flatten().copied().collect();
+        let mut valid_energies = energies(lines, &valid).into_iter();
+        let energies: Vec<f64> = models.iter().map(|m| m.map_or(f64::INFINITY, |_| valid_energies.next().unwrap_or(f64::INFINITY))).collect();
         let mut e_plus = [0.0; 4];
         let mut e_minus = [0.0; 4];
         for (a, &i) in active.iter().enumerate() {
@@ -241,6 +266,57 @@ pub fn minimise(model: &DistortionModel, lines: &[LinePoints], width: u32, heigh
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn energies_of_many_models_are_each_models_energy() {
+        // Lines of 0 to 513 points near straight lines, coincident points (no line), a NaN, and a
+        // point where the first division model's denominator is 0 (the point itself); models of
+        // both kinds with mild and strong coefficients of both signs and centres off the image's,
+        // every count up to a group of eight and a group of four past two groups of eight (the
+        // last group padded), and models of both kinds mixed (model by model).
+        let mut rnd = crate::testing::xorshift(9191);
+        let mut unit = move || (rnd() % 1_000_000) as f64 / 1_000_000.0;
+        let (cx, cy) = (400.0, 300.0);
+        let mut lines: Vec<LinePoints> = [0usize, 1, 2, 3, 5, 17, 40, 200, 513, 64]
+            .iter()
+            .map(|&n| {
+                let (a, b, c) = (unit() * 6.0, unit() * 700.0, unit() * 500.0);
+                let original = (0..n).map(|i| DVec2::new(b + i as f64 * a.cos() + unit() - 0.5, c + i as f64 * a.sin() + unit() * 0.2)).collect();
+                LinePoints { original, ..Default::default() }
+            })
+            .collect();
+        lines.push(LinePoints { original: vec![DVec2::new(3.0, 4.0); 9], ..Default::default() });
+        lines.push(LinePoints { original: vec![DVec2::new(1.0, 2.0), DVec2::new(f64::NAN, 0.0), DVec2::new(2.0, 5.0)], ..Default::default() });
+        lines[7].original[3] = DVec2::new(cx + 250.0, cy);
+        let mut models = |kind: ModelKind, n: usize| -> Vec<DistortionModel> {
+            (0..n)
+                .map(|i| {
+                    let scale = [1e-7, 1e-6, 4e-6][i % 3];
+                    let (k1, k2) = ((unit() - 0.5) * scale, (unit() - 0.5) * scale * 1e-6);
+                    DistortionModel { kind, k1, k2, cx: cx + (unit() - 0.5) * 80.0, cy: cy + (unit() - 0.5) * 60.0, circle: None }
+                })
+                .collect()
+        };
+        let bits = |v: &[f64]| v.iter().map(|e| e.to_bits()).collect::<Vec<_>>();
+        for kind in [ModelKind::Division, ModelKind::Polynomial] {
+            for n in (0..=9).chain([16, 17, 20]) {
+                let mut ms = models(kind, n);
+                if kind == ModelKind::Division && n > 0 {
+                    ms[0] = DistortionModel { kind, k1: -1.0 / 250.0f64.powi(2), k2: 0.0, cx, cy, circle: None };
+                }
+                let each: Vec<f64> = ms.iter().map(|m| energy(&lines, m)).collect();
+                assert!(each.iter().all(|e| !e.is_nan()), "{each:?}");
+                for width in Lanes::all() {
+                    assert_eq!(bits(&energies_lanes(&lines, &ms, width)), bits(&each), "{kind:?}, {n} models, {width:?}");
+                }
+            }
+        }
+        let mut mixed = models(ModelKind::Division, 5);
+        mixed.extend(models(ModelKind::Polynomial, 6));
+        let each: Vec<f64> = mixed.iter().map(|m| energy(&lines, m)).collect();
+        assert_eq!(bits(&energies(&lines, &mixed)), bits(&each));
+        assert_eq!(bits(&energies(&[], &mixed[..3])), bits(&[energy(&[], &mixed[0]); 3]));
+    }
 
     #[test]
     fn gauss_solves_a_4x4_system() {
