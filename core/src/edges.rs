@@ -12,7 +12,9 @@ use crate::params::{CleanParams, EdgeParams, EstimateParams};
 pub use crate::smoothing::{gradient, smooth_gradient, RecursiveGaussian, GRADIENT_CENTRE, GRADIENT_CORNER};
 
 mod percentile;
+mod suppression;
 use percentile::percentile_pair;
+use suppression::{suppress_row, STRONG, WEAK};
 pub use percentile::percentile;
 
 /// The smallest side (pixels) of an image that stage 1 takes.
@@ -139,9 +141,6 @@ pub fn subpixel_offset(norm: &[f32], width: usize, k: usize, gx: f32, gy: f32) -
     }
 }
 
-const STRONG: u8 = 2;
-const WEAK: u8 = 1;
-
 /// Canny (Alg. 2) from the gradient: percentile thresholds, non-maximum suppression along the
 /// gradient direction quantised to 0°, 45°, 90°, 135°, and hysteresis through 8-connected
 /// neighbours. The outer one-pixel frame is never an edge. With `params.subpixel`, each point
@@ -151,7 +150,8 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     // Rows in parallel where each row's result depends on its neighbours only (the norm, the
     // suppression, the points): the same values as in one pass. The hysteresis is one pass.
     // Pixels of a band of 64 rows, the parallel unit of the per-pixel passes.
-    let band = width.max(1) * 64;
+    const BAND_ROWS: usize = 64;
+    let band = width.max(1) * BAND_ROWS;
     let mut norm = vec![0.0f32; gx.len().min(gy.len())];
     norm.par_chunks_mut(band).enumerate().for_each(|(c, out)| {
         let at = c * band;
@@ -170,58 +170,26 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
 
     // Non-maximum suppression: mark strong and weak local maxima.
     let mut class = vec![0u8; width * height];
-    let diag = std::f32::consts::FRAC_1_SQRT_2;
     class.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-        if y == 0 || y == height - 1 {
-            return;
-        }
-        for x in 1..width - 1 {
-            let k = y * width + x;
-            let n = norm[k];
-            if !(n > low) {
-                continue;
-            }
-            let (a, b) = (gx[k], gy[k]);
-            let o = [a.abs(), b.abs(), (diag * (a + b)).abs(), (diag * (a - b)).abs()];
-            let mut best = 0;
-            for i in 1..4 {
-                if o[i] > o[best] {
-                    best = i;
-                }
-            }
-            let (n1, n2) = match best {
-                0 => (norm[k - 1], norm[k + 1]),
-                1 => (norm[k - width], norm[k + width]),
-                2 => (norm[k - width - 1], norm[k + width + 1]),
-                _ => (norm[k - width + 1], norm[k + width - 1]),
-            };
-            if n > n1 && n > n2 {
-                row[x] = if n >= high { STRONG } else { WEAK };
-            }
+        if y != 0 && y != height - 1 {
+            suppress_row(&norm, gx, gy, width, y, (low, high), row);
         }
     });
 
-    // Hysteresis: grow every strong point through connected weak local maxima.
+    // Hysteresis: grow every strong point through connected weak local maxima. Every marked
+    // pixel is interior (the suppression leaves the frame unmarked), so its eight neighbours are
+    // pixels of the image. The strong points are all taken as seeds at once (found eight classes
+    // at a time): the grown set is the same whatever the order of growth.
+    let w = width as isize;
+    let around = [-w - 1, -w, -w + 1, -1, 1, w - 1, w, w + 1];
     let mut stack: Vec<usize> = Vec::new();
-    for k in 0..class.len() {
-        if class[k] != STRONG {
-            continue;
-        }
-        stack.push(k);
-        while let Some(p) = stack.pop() {
-            let (px, py) = (p % width, p / width);
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    let (nx, ny) = (px as i64 + dx, py as i64 + dy);
-                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                        continue;
-                    }
-                    let q = ny as usize * width + nx as usize;
-                    if class[q] == WEAK {
-                        class[q] = STRONG;
-                        stack.push(q);
-                    }
-                }
+    for_each_strong(&class, |k| stack.push(k));
+    while let Some(p) = stack.pop() {
+        for d in around {
+            let q = p.wrapping_add_signed(d);
+            if let Some(c) = class.get_mut(q).filter(|c| **c == WEAK) {
+                *c = STRONG;
+                stack.push(q);
             }
         }
     }
@@ -231,18 +199,19 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
         .enumerate()
         .map(|(c, chunk)| {
             let mut out = Vec::new();
-            for (i, &cl) in chunk.iter().enumerate() {
-                if cl == STRONG {
-                    let k = c * band + i;
+            for (r, row) in chunk.chunks(width).enumerate() {
+                let y = c * BAND_ROWS + r;
+                for_each_strong(row, |x| {
+                    let k = y * width + x;
                     let inv = 1.0 / norm[k];
-                    let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
+                    let mut p = EdgePoint::at(x as u32, y as u32, -gy[k] * inv, gx[k] * inv);
                     let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
                     p.offset = [ox, oy];
                     if params.subpixel {
                         (p.dx, p.dy) = (ox, oy);
                     }
                     out.push(p);
-                }
+                });
             }
             out
         })
@@ -250,6 +219,30 @@ pub fn canny(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeP
     edges.points = found.concat();
     edges.canny_count = edges.points.len();
     edges
+}
+
+/// `f` of the index of every [`STRONG`] class of `classes`, in order: eight
+/// classes a word, a word without one skipped at once.
+#[inline]
+fn for_each_strong(classes: &[u8], mut f: impl FnMut(usize)) {
+    // Classes are 0, WEAK (1) and STRONG (2): bit 1 of a byte is set only in a strong one.
+    const STRONG_BITS: u64 = 0x0202_0202_0202_0202;
+    let words = classes.chunks_exact(8);
+    let tail = words.remainder();
+    for (i, word) in words.enumerate() {
+        let Ok(bytes) = <[u8; 8]>::try_from(word) else { continue };
+        let mut m = u64::from_le_bytes(bytes) & STRONG_BITS;
+        while m != 0 {
+            f(8 * i + (m.trailing_zeros() / 8) as usize);
+            m &= m - 1;
+        }
+    }
+    let at = classes.len() - tail.len();
+    for (i, &c) in tail.iter().enumerate() {
+        if c == STRONG {
+            f(at + i);
+        }
+    }
 }
 
 /// `f` of the index of every other point within `r` of `p` (a square window) in `index` (the
@@ -523,6 +516,86 @@ mod tests {
         }
         let off = canny(&gx, &gy, w, h, &EdgeParams::default());
         assert!(off.points.iter().all(|p| p.dx == 0.0 && p.dy == 0.0), "off by default");
+    }
+
+    /// Canny's points are those of the definition step by step: the thresholds, every interior
+    /// pixel suppressed by [`suppression`]'s definition, the hysteresis grown from each strong
+    /// pixel in raster order with the image's bounds tested, and the points in raster order. On
+    /// random noise (many short chains, grown across the word boundaries of the seed scan) and
+    /// on smoothed noise, at sizes from 3×3 to widths that are no multiple of eight and more than one
+    /// band of 64 rows.
+    #[test]
+    fn canny_is_the_definition_step_by_step() {
+        let mut next = crate::testing::xorshift(8642);
+        let mut points = 0usize;
+        for (w, h) in [(3usize, 3usize), (4, 9), (13, 5), (37, 23), (64, 64), (101, 47), (29, 150)] {
+            for smooth in [false, true] {
+                let mut grey: Vec<f32> = (0..w * h).map(|_| (next() % 256) as f32).collect();
+                if smooth {
+                    RecursiveGaussian::new(1.5, 3).apply(&mut grey, w, h);
+                }
+                let (gx, gy) = gradient(&grey, w, h);
+                let params = EdgeParams { subpixel: smooth, ..Default::default() };
+                let got = canny(&gx, &gy, w, h, &params);
+                let want = canny_one_by_one(&gx, &gy, w, h, &params);
+                let key = |p: &EdgePoint| (p.x, p.y, p.tx.to_bits(), p.ty.to_bits(), p.dx.to_bits(), p.dy.to_bits(), p.offset.map(f32::to_bits));
+                assert_eq!(got.thresholds, want.thresholds, "{w}x{h}");
+                assert_eq!(got.points.iter().map(key).collect::<Vec<_>>(), want.points.iter().map(key).collect::<Vec<_>>(), "{w}x{h}, smooth {smooth}");
+                assert_eq!(got.canny_count, want.points.len());
+                points += want.points.len();
+            }
+        }
+        assert!(points > 2000, "{points}");
+    }
+
+    /// [`canny`] as the definition, one pixel at a time.
+    fn canny_one_by_one(gx: &[f32], gy: &[f32], width: usize, height: usize, params: &EdgeParams) -> Edges {
+        let norm: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
+        let low = percentile(&norm, params.canny_low).max(params.min_low_threshold as f32);
+        let high = percentile(&norm, params.canny_high).max(params.min_high_threshold as f32);
+        let mut edges = Edges { width: width as u32, height: height as u32, thresholds: (low, high), ..Default::default() };
+        if width < 3 || height < 3 {
+            return edges;
+        }
+        let mut class = vec![0u8; width * height];
+        for y in 1..height - 1 {
+            for x in 1..width - 1 {
+                class[y * width + x] = suppression::class_of(&norm, gx, gy, width, y * width + x, low, high);
+            }
+        }
+        let mut stack = Vec::new();
+        for k in 0..class.len() {
+            if class[k] != STRONG {
+                continue;
+            }
+            stack.push(k);
+            while let Some(p) = stack.pop() {
+                let (px, py) = ((p % width) as i64, (p / width) as i64);
+                for (dx, dy) in (-1i64..=1).flat_map(|dy| (-1i64..=1).map(move |dx| (dx, dy))) {
+                    let (nx, ny) = (px + dx, py + dy);
+                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                        continue;
+                    }
+                    let q = ny as usize * width + nx as usize;
+                    if class[q] == WEAK {
+                        class[q] = STRONG;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+        for k in (0..class.len()).filter(|&k| class[k] == STRONG) {
+            let inv = 1.0 / norm[k];
+            let mut p = EdgePoint::at((k % width) as u32, (k / width) as u32, -gy[k] * inv, gx[k] * inv);
+            let (ox, oy) = subpixel_offset(&norm, width, k, gx[k], gy[k]);
+            p.offset = [ox, oy];
+            if params.subpixel {
+                (p.dx, p.dy) = (ox, oy);
+            }
+            edges.points.push(p);
+        }
+        edges.canny_count = edges.points.len();
+        edges
     }
 
     /// The cleaning's neighbour walk by row masks calls its function with the same points in the
