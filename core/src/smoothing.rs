@@ -57,25 +57,44 @@ impl RecursiveGaussian {
     /// of `cols` values at once: each step is one operation across a row (which the compiler
     /// vectorises), each column sees exactly the operations of `filter_line` in its order.
     fn filter_columns(&self, data: &mut [f32], cols: usize, rows: usize) {
+        let data = &mut data[..rows * cols];
+        // SAFETY: `data` holds `rows` rows of `cols` values (the slice above) and is borrowed
+        // mutably for the call.
+        unsafe { self.filter_columns_at(data.as_mut_ptr(), cols, cols, rows) }
+    }
+
+    /// [`filter_columns`](Self::filter_columns) on `cols` columns of `rows` rows that lie
+    /// `stride` values apart from `data` on: the columns of a strip of an image, in place.
+    ///
+    /// # Safety
+    /// `data` must be valid for reads and writes of the `cols` values at `data + i·stride` for
+    /// every row i < `rows`, and nothing else may read or write them during the call.
+    unsafe fn filter_columns_at(&self, data: *mut f32, stride: usize, cols: usize, rows: usize) {
         if rows == 0 || cols == 0 {
             return;
         }
+        // SAFETY (of `row` and `two`): rows i and j ≠ i are disjoint runs of `cols` values that
+        // the caller lends us; at most one of them is borrowed mutably at a time.
+        let row = |i: usize| unsafe { std::slice::from_raw_parts_mut(data.add(i * stride), cols) };
+        let two = |i: usize, j: usize| unsafe {
+            (std::slice::from_raw_parts_mut(data.add(i * stride), cols), &*std::slice::from_raw_parts(data.add(j * stride), cols))
+        };
         let l = self.lambda;
-        let data = &mut data[..rows * cols];
         for _ in 0..self.iterations {
-            data[..cols].iter_mut().for_each(|v| *v *= self.boundary);
+            scale(row(0), self.boundary);
             for i in 1..rows {
-                let (before, cur) = data.split_at_mut(i * cols);
-                let prev = &before[(i - 1) * cols..];
-                cur[..cols].iter_mut().zip(prev).for_each(|(c, p)| *c += l * *p);
+                let (cur, prev) = two(i, i - 1);
+                add_scaled(cur, prev, l);
             }
-            data[(rows - 1) * cols..].iter_mut().for_each(|v| *v *= self.boundary);
+            scale(row(rows - 1), self.boundary);
             for i in (0..rows - 1).rev() {
-                let (upto, after) = data.split_at_mut((i + 1) * cols);
-                upto[i * cols..].iter_mut().zip(&after[..cols]).for_each(|(c, n)| *c += l * *n);
+                let (cur, next) = two(i, i + 1);
+                add_scaled(cur, next, l);
             }
         }
-        data.iter_mut().for_each(|v| *v *= self.gain);
+        for i in 0..rows {
+            scale(row(i), self.gain);
+        }
     }
 
     /// CPU twin of the GPU Gaussian: rows, then columns.
@@ -87,6 +106,20 @@ impl RecursiveGaussian {
             self.filter_line(data, x, height, width);
         }
     }
+}
+
+/// `cur[i] += l·other[i]`, a product and a sum, value by value: one step of the recursion
+/// across a row of columns. A function of its own (not inlined), so that the compiler knows the
+/// two rows apart and vectorises the loop.
+#[inline(never)]
+fn add_scaled(cur: &mut [f32], other: &[f32], l: f32) {
+    cur.iter_mut().zip(other).for_each(|(c, o)| *c += l * *o);
+}
+
+/// `v[i] *= k`, value by value.
+#[inline(never)]
+fn scale(v: &mut [f32], k: f32) {
+    v.iter_mut().for_each(|x| *x *= k);
 }
 
 /// Coefficients of the paper's 3×3 gradient masks (§2.1 step 2), whose norm is invariant under
@@ -126,11 +159,12 @@ const STRIP_COLUMNS: usize = 64;
 /// of `grey` and the gradient of the result, **bit for bit** [`RecursiveGaussian::apply`]
 /// followed by [`gradient`] (the same operations on every value in the same order), on every
 /// core. The rows are filtered in parallel blocks of 16, each block turned on its side so that
-/// its 16 recursions run as one vectorised loop; then the image is cut into strips of
-/// [`STRIP_COLUMNS`] columns (plus the column each side the gradient reads), and each strip, in
-/// parallel, runs the column recursion down its rows a whole row of the strip at a time
-/// (vectorised) and takes the gradient of its own columns. What a CPU adapter (lavapipe,
-/// llvmpipe) runs instead of the emulated kernels, several times faster (bench report).
+/// its 16 recursions run as one vectorised loop; then the columns, in parallel strips of
+/// [`STRIP_COLUMNS`], each filtered in place down the image a whole row of the strip at a time
+/// (vectorised); then the gradient, rows in parallel, straight into its two outputs (the only
+/// buffers beside the smoothed image: a one-shot run's memory is first touched, at a page fault
+/// every 4 KB). What a CPU adapter (lavapipe, llvmpipe) runs instead of the emulated kernels,
+/// several times faster (bench report).
 ///
 /// `grey` must hold `width × height` values, with both sides at least 1.
 pub fn smooth_gradient(grey: &[f32], width: usize, height: usize, filter: &RecursiveGaussian) -> (Vec<f32>, Vec<f32>) {
@@ -158,56 +192,66 @@ pub fn smooth_gradient(grey: &[f32], width: usize, height: usize, filter: &Recur
             }
         }
     });
-    /// A strip's gradient: its first column, and gx, gy row by row over its own columns.
-    struct Strip {
-        x0: usize,
-        gx: Vec<f32>,
-        gy: Vec<f32>,
-    }
-    let strips: Vec<Strip> = (0..w.div_ceil(STRIP_COLUMNS))
-        .into_par_iter()
-        .map(|s| {
-            let (x0, x1) = (s * STRIP_COLUMNS, ((s + 1) * STRIP_COLUMNS).min(w));
-            // The strip with the column each side that the gradient reads.
-            let (l0, l1) = (x0.saturating_sub(1), (x1 + 1).min(w));
-            let lw = l1 - l0;
-            let mut local = Vec::with_capacity(lw * h);
-            for row in rows.chunks_exact(w) {
-                local.extend_from_slice(&row[l0..l1]);
-            }
-            filter.filter_columns(&mut local, lw, h);
-            let sw = x1 - x0;
-            let (mut gx, mut gy) = (vec![0.0f32; sw * h], vec![0.0f32; sw * h]);
-            for y in 0..h {
-                let ym = y.saturating_sub(1);
-                let yp = (y + 1).min(h - 1);
-                let (rm, r, rp) = (&local[ym * lw..][..lw], &local[y * lw..][..lw], &local[yp * lw..][..lw]);
-                for x in x0..x1 {
-                    let (xm, xp, c) = (x.saturating_sub(1) - l0, (x + 1).min(w - 1) - l0, x - l0);
-                    let dx_c = r[xp] - r[xm];
-                    let dx_k = (rm[xp] - rm[xm]) + (rp[xp] - rp[xm]);
-                    let dy_c = rp[c] - rm[c];
-                    let dy_k = (rp[xm] - rm[xm]) + (rp[xp] - rm[xp]);
-                    gx[y * sw + x - x0] = GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k;
-                    gy[y * sw + x - x0] = GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k;
-                }
-            }
-            Strip { x0, gx, gy }
-        })
-        .collect();
-    drop(rows);
-    let gather = |pick: fn(&Strip) -> &[f32]| {
-        let mut out = vec![0.0f32; w * h];
-        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for strip in &strips {
-                let part = pick(strip);
-                let sw = part.len() / h;
-                row[strip.x0..strip.x0 + sw].copy_from_slice(&part[y * sw..][..sw]);
-            }
-        });
-        out
+    // The columns, in strips of STRIP_COLUMNS in parallel, each strip filtered in place.
+    struct Image(*mut f32);
+    // SAFETY: the strips' tasks write disjoint columns through the pointer (below).
+    unsafe impl Sync for Image {}
+    let image = Image(rows.as_mut_ptr());
+    (0..w.div_ceil(STRIP_COLUMNS)).into_par_iter().for_each(|s| {
+        let (x0, x1) = (s * STRIP_COLUMNS, ((s + 1) * STRIP_COLUMNS).min(w));
+        let image = &image;
+        // SAFETY: `rows` holds h rows of w values and outlives the parallel loop, which is the
+        // only access to it meanwhile; the strips' columns x0..x1 are disjoint, so each task
+        // alone reads and writes its columns of every row.
+        unsafe { filter.filter_columns_at(image.0.add(x0), w, x1 - x0, h) };
+    });
+    let smooth = rows;
+    // The gradient, rows in parallel.
+    let (mut gx, mut gy) = (vec![0.0f32; w * h], vec![0.0f32; w * h]);
+    gx.par_chunks_mut(w).zip(gy.par_chunks_mut(w)).enumerate().for_each(|(y, (gx, gy))| {
+        let (ym, yp) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let (rm, r, rp) = (&smooth[ym * w..][..w], &smooth[y * w..][..w], &smooth[yp * w..][..w]);
+        gradient_row((rm, r, rp), gx, gy);
+    });
+    (gx, gy)
+}
+
+/// [`gradient`]'s row between the rows `rm` above and `rp` below (the same row at the image's
+/// top and bottom), the same operations in the same order; the interior pixels in one loop
+/// over shifted slices (which the compiler vectorises), the two ends with the border replicated.
+#[inline]
+fn gradient_row((rm, r, rp): (&[f32], &[f32], &[f32]), gx: &mut [f32], gy: &mut [f32]) {
+    let w = r.len().min(rm.len()).min(rp.len()).min(gx.len()).min(gy.len());
+    let pixel = |x: usize| -> (f32, f32) {
+        let (xm, xp) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let dx_c = r[xp] - r[xm];
+        let dx_k = (rm[xp] - rm[xm]) + (rp[xp] - rp[xm]);
+        let dy_c = rp[x] - rm[x];
+        let dy_k = (rp[xm] - rm[xm]) + (rp[xp] - rm[xp]);
+        (GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k, GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k)
     };
-    (gather(|s| &s.gx), gather(|s| &s.gy))
+    if w == 0 {
+        return;
+    }
+    (gx[0], gy[0]) = pixel(0);
+    if w >= 3 {
+        let n = w - 2;
+        let (ml, mc, mr) = (&rm[..n], &rm[1..n + 1], &rm[2..n + 2]);
+        let (cl, cr) = (&r[..n], &r[2..n + 2]);
+        let (pl, pc, pr) = (&rp[..n], &rp[1..n + 1], &rp[2..n + 2]);
+        let (ox, oy) = (&mut gx[1..n + 1], &mut gy[1..n + 1]);
+        for i in 0..n {
+            let dx_c = cr[i] - cl[i];
+            let dx_k = (mr[i] - ml[i]) + (pr[i] - pl[i]);
+            let dy_c = pc[i] - mc[i];
+            let dy_k = (pl[i] - ml[i]) + (pr[i] - mr[i]);
+            ox[i] = GRADIENT_CENTRE * dx_c + GRADIENT_CORNER * dx_k;
+            oy[i] = GRADIENT_CENTRE * dy_c + GRADIENT_CORNER * dy_k;
+        }
+    }
+    if w >= 2 {
+        (gx[w - 1], gy[w - 1]) = pixel(w - 1);
+    }
 }
 
 #[cfg(test)]
@@ -254,7 +298,17 @@ mod tests {
     fn smooth_gradient_is_the_twins_bit_for_bit() {
         let mut state = crate::testing::xorshift(0x9e37_79b9_7f4a_7c15);
         let mut next = move || (state() >> 40) as f32 / (1u64 << 24) as f32 * 255.0;
-        for (w, h, sigma, iterations) in [(1usize, 1usize, 2.0, 4), (1, 37, 2.0, 4), (29, 1, 1.0, 2), (64, 5, 2.0, 4), (65, 33, 2.0, 4), (130, 71, 3.5, 7), (200, 3, 0.5, 1)] {
+        for (w, h, sigma, iterations) in [
+            (1usize, 1usize, 2.0, 4),
+            (1, 37, 2.0, 4),
+            (2, 9, 2.0, 4),
+            (3, 2, 1.0, 2),
+            (29, 1, 1.0, 2),
+            (64, 5, 2.0, 4),
+            (65, 33, 2.0, 4),
+            (130, 71, 3.5, 7),
+            (200, 3, 0.5, 1),
+        ] {
             let img: Vec<f32> = (0..w * h).map(|_| next()).collect();
             let filter = RecursiveGaussian::new(sigma, iterations);
             let mut smooth = img.clone();
