@@ -347,28 +347,39 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     };
     sync(&mut index, &alive);
 
-    // Isolated points, a few passes.
+    // Isolated points, a few passes. A pass changes the neighbour count only of the points
+    // around those it removes (the windows are symmetric), and a point kept by the pass that last
+    // counted its neighbours keeps its count until one of them goes: so every pass after the
+    // first judges only the living neighbours of the points the pass before removed — the
+    // points a pass over all of them would remove, and no other.
+    let mut judged: Option<Vec<usize>> = None;
     for _ in 0..params.isolated_passes {
-        let removed: Vec<usize> = pts
-            .par_iter()
-            .enumerate()
-            .filter(|&(i, p)| {
-                if !alive[i] {
-                    return false;
-                }
-                let mut count = 0u32;
-                neighbours(&index, frame, p, |_| count += 1);
+        let isolated = |&i: &usize| {
+            let mut count = 0u32;
+            alive[i] && {
+                neighbours(&index, frame, &pts[i], |_| count += 1);
                 count < params.isolated_min_neighbors
-            })
-            .map(|(i, _)| i)
-            .collect();
+            }
+        };
+        let removed: Vec<usize> = match &judged {
+            None => (0..pts.len()).into_par_iter().filter(isolated).collect(),
+            Some(around) => around.par_iter().copied().filter(isolated).collect(),
+        };
         if removed.is_empty() {
             break;
         }
-        for i in removed {
+        for &i in &removed {
             alive[i] = false;
+            let p = &pts[i];
+            index[p.y as usize * w + p.x as usize] = u32::MAX;
         }
-        sync(&mut index, &alive);
+        let mut around: Vec<usize> = Vec::new();
+        for &i in &removed {
+            neighbours(&index, frame, &pts[i], |q| around.push(q as usize));
+        }
+        around.sort_unstable();
+        around.dedup();
+        judged = Some(around);
     }
 
     // One point per window: the one with the largest EOSM (the first in raster order on ties).
@@ -596,6 +607,124 @@ mod tests {
         }
         edges.canny_count = edges.points.len();
         edges
+    }
+
+    /// The cleaning is Alg. 3 as written, one point after another: every pass of the isolated
+    /// points judging every living point (not only those around the last pass's removals), cell
+    /// by cell. On random edge maps (sparse to dense, chains and clusters, random orientations)
+    /// with the default parameters and others (radii 1–3, up to five passes, one to three
+    /// neighbours, windows of 0–2).
+    #[test]
+    fn cleaning_is_alg_3_point_after_point() {
+        let mut next = crate::testing::xorshift(97531);
+        let mut removed_by_passes = 0usize;
+        for (w, h, density) in [(40usize, 30usize, 5u64), (64, 48, 15), (97, 61, 30), (50, 50, 60), (33, 80, 8)] {
+            let mut points = Vec::new();
+            for y in 0..h as u32 {
+                for x in 0..w as u32 {
+                    if next() % 100 < density {
+                        // Mostly one orientation (so that the orientation test keeps them), some any.
+                        let a = if next() % 5 == 0 { (next() % 6283) as f32 / 1000.0 } else { 0.7 + (next() % 600) as f32 / 1000.0 };
+                        points.push(EdgePoint::at(x, y, a.cos(), a.sin()));
+                    }
+                }
+            }
+            let edges = Edges { width: w as u32, height: h as u32, points, ..Default::default() };
+            for (radius, passes, min, window) in [(2u32, 4u32, 2u32, 1u32), (1, 5, 1, 0), (3, 3, 3, 2), (2, 0, 2, 1), (2, 5, 3, 0)] {
+                let params = CleanParams {
+                    neighbourhood_radius_px: radius,
+                    isolated_passes: passes,
+                    isolated_min_neighbors: min,
+                    min_point_distance_px: window,
+                    min_neighbor_points: 2,
+                    ..Default::default()
+                };
+                let mut got = edges.clone();
+                clean(&mut got, &params);
+                let (want, by_passes) = clean_point_after_point(&edges, &params);
+                removed_by_passes += by_passes;
+                let key = |p: &EdgePoint| (p.x, p.y, p.eosm.to_bits());
+                assert_eq!(got.points.iter().map(key).collect::<Vec<_>>(), want.iter().map(key).collect::<Vec<_>>(), "{w}x{h}, {density} %, {params:?}");
+            }
+        }
+        assert!(removed_by_passes > 100, "the isolated points' passes removed {removed_by_passes}");
+    }
+
+    /// [`clean`] as Alg. 3 reads, and how many points its isolated passes removed.
+    fn clean_point_after_point(edges: &Edges, params: &CleanParams) -> (Vec<EdgePoint>, usize) {
+        let (w, h) = (edges.width as usize, edges.height as usize);
+        let pts = &edges.points;
+        let mut index = vec![u32::MAX; w * h];
+        for (i, p) in pts.iter().enumerate() {
+            index[p.y as usize * w + p.x as usize] = i as u32;
+        }
+        let frame = (w, h, i64::from(params.neighbourhood_radius_px));
+        let mut eosm = vec![0.0f64; pts.len()];
+        let mut alive = vec![true; pts.len()];
+        for (i, p) in pts.iter().enumerate() {
+            let (mut sum, mut count) = (0.0f64, 0u32);
+            neighbours_one_by_one(&index, frame, p, |q| {
+                let o = &pts[q as usize];
+                sum += f64::from(p.tx) * f64::from(o.tx) + f64::from(p.ty) * f64::from(o.ty);
+                count += 1;
+            });
+            eosm[i] = sum;
+            alive[i] = !(count < params.min_neighbor_points || sum < f64::from(count) * params.min_orientation_value);
+        }
+        let unindex = |index: &mut [u32], alive: &[bool]| {
+            for (i, p) in pts.iter().enumerate() {
+                if !alive[i] {
+                    index[p.y as usize * w + p.x as usize] = u32::MAX;
+                }
+            }
+        };
+        unindex(&mut index, &alive);
+        let mut by_passes = 0;
+        for _ in 0..params.isolated_passes {
+            let removed: Vec<usize> = (0..pts.len())
+                .filter(|&i| {
+                    let mut count = 0;
+                    neighbours_one_by_one(&index, frame, &pts[i], |_| count += 1);
+                    alive[i] && count < params.isolated_min_neighbors
+                })
+                .collect();
+            if removed.is_empty() {
+                break;
+            }
+            by_passes += removed.len();
+            for i in removed {
+                alive[i] = false;
+            }
+            unindex(&mut index, &alive);
+        }
+        if params.min_point_distance_px > 0 {
+            let win = 2 * params.min_point_distance_px as usize + 1;
+            for ty in (0..h).step_by(win) {
+                for tx in (0..w).step_by(win) {
+                    let mut best: Option<usize> = None;
+                    for y in ty..(ty + win).min(h) {
+                        for x in tx..(tx + win).min(w) {
+                            let q = index[y * w + x];
+                            if q == u32::MAX {
+                                continue;
+                            }
+                            let q = q as usize;
+                            match best {
+                                Some(b) if eosm[q] <= eosm[b] => alive[q] = false,
+                                Some(b) => {
+                                    alive[b] = false;
+                                    best = Some(q);
+                                }
+                                None => best = Some(q),
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut kept: Vec<EdgePoint> = (0..pts.len()).filter(|&i| alive[i]).map(|i| EdgePoint { eosm: eosm[i] as f32, ..pts[i] }).collect();
+        kept.sort_by_key(|p| (p.y, p.x));
+        (kept, by_passes)
     }
 
     /// The cleaning's neighbour walk by row masks calls its function with the same points in the
