@@ -317,6 +317,7 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     for (i, p) in edges.points.iter().enumerate() {
         index[p.y as usize * w + p.x as usize] = i as u32;
     }
+    let every_point_indexed = edges.points.iter().enumerate().all(|(i, p)| index[p.y as usize * w + p.x as usize] == i as u32);
     let r = params.neighbourhood_radius_px as i64;
     let frame = (w, h, r);
 
@@ -351,7 +352,8 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
     // around those it removes (the windows are symmetric), and a point kept by the pass that last
     // counted its neighbours keeps its count until one of them goes: so every pass after the
     // first judges only the living neighbours of the points the pass before removed — the
-    // points a pass over all of them would remove, and no other.
+    // points a pass over all of them would remove, and no other. (Only where every point is its
+    // pixel's in the index: a second point on a pixel is in no window, so every pass judges all.)
     let mut judged: Option<Vec<usize>> = None;
     for _ in 0..params.isolated_passes {
         let isolated = |&i: &usize| {
@@ -379,43 +381,34 @@ pub fn clean(edges: &mut Edges, params: &CleanParams) {
         }
         around.sort_unstable();
         around.dedup();
-        judged = Some(around);
+        judged = every_point_indexed.then_some(around);
     }
 
     // One point per window: the one with the largest EOSM (the first in raster order on ties).
     if params.min_point_distance_px > 0 {
-        // Each window on its own (rows of windows in parallel): its points but the best lose.
+        // The living points of the index in raster order (Canny's order, else sorted), each
+        // against the best of its window so far: the points of a window come in the window's
+        // own raster order, so each window sees the comparisons of a walk over its cells, at
+        // the cost of the points rather than of every pixel.
         let win = 2 * params.min_point_distance_px as usize + 1;
-        let losers: Vec<Vec<usize>> = (0..h.div_ceil(win))
-            .into_par_iter()
-            .map(|band| {
-                let ty = band * win;
-                let mut lost = Vec::new();
-                for tx in (0..w).step_by(win) {
-                    let mut best: Option<usize> = None;
-                    for y in ty..(ty + win).min(h) {
-                        for x in tx..(tx + win).min(w) {
-                            let q = index[y * w + x];
-                            if q == u32::MAX {
-                                continue;
-                            }
-                            let q = q as usize;
-                            match best {
-                                Some(b) if eosm[q] <= eosm[b] => lost.push(q),
-                                Some(b) => {
-                                    lost.push(b);
-                                    best = Some(q);
-                                }
-                                None => best = Some(q),
-                            }
-                        }
-                    }
+        let across = w.div_ceil(win);
+        let mut best = vec![u32::MAX; across * h.div_ceil(win)];
+        let at = |p: &EdgePoint| p.y as usize * w + p.x as usize;
+        let mut order: Vec<usize> = (0..pts.len()).filter(|&i| alive[i] && index[at(&pts[i])] == i as u32).collect();
+        if !order.windows(2).all(|o| at(&pts[o[0]]) < at(&pts[o[1]])) {
+            order.sort_unstable_by_key(|&i| at(&pts[i]));
+        }
+        for q in order {
+            let p = &pts[q];
+            let window = &mut best[p.y as usize / win * across + p.x as usize / win];
+            match *window as usize {
+                b if b == u32::MAX as usize => *window = q as u32,
+                b if eosm[q] <= eosm[b] => alive[q] = false,
+                b => {
+                    alive[b] = false;
+                    *window = q as u32;
                 }
-                lost
-            })
-            .collect();
-        for q in losers.into_iter().flatten() {
-            alive[q] = false;
+            }
         }
     }
 
@@ -610,23 +603,41 @@ mod tests {
     }
 
     /// The cleaning is Alg. 3 as written, one point after another: every pass of the isolated
-    /// points judging every living point (not only those around the last pass's removals), cell
-    /// by cell. On random edge maps (sparse to dense, chains and clusters, random orientations)
-    /// with the default parameters and others (radii 1–3, up to five passes, one to three
-    /// neighbours, windows of 0–2).
+    /// points judging every living point (not only those around the last pass's removals), the
+    /// windows walked cell by cell. On random edge maps, sparse to dense, mostly of one
+    /// orientation (some of exactly one: ties between the EOSMs of a window) and some of any; in
+    /// raster order, and shuffled with some pixels twice. The default parameters and others
+    /// (radii 1–3, up to five passes, one to three neighbours, windows of 0–2).
     #[test]
     fn cleaning_is_alg_3_point_after_point() {
         let mut next = crate::testing::xorshift(97531);
         let mut removed_by_passes = 0usize;
-        for (w, h, density) in [(40usize, 30usize, 5u64), (64, 48, 15), (97, 61, 30), (50, 50, 60), (33, 80, 8)] {
+        for (w, h, density) in [(40usize, 30usize, 5u64), (64, 48, 15), (97, 61, 30), (50, 50, 60), (33, 80, 8), (45, 35, 40), (52, 31, 45)] {
             let mut points = Vec::new();
             for y in 0..h as u32 {
                 for x in 0..w as u32 {
                     if next() % 100 < density {
                         // Mostly one orientation (so that the orientation test keeps them), some any.
-                        let a = if next() % 5 == 0 { (next() % 6283) as f32 / 1000.0 } else { 0.7 + (next() % 600) as f32 / 1000.0 };
+                        // One orientation exactly in two maps: ties between the EOSMs of a window.
+                        let a = if density % 5 == 0 && density >= 40 {
+                            0.9
+                        } else if next() % 5 == 0 {
+                            (next() % 6283) as f32 / 1000.0
+                        } else {
+                            0.7 + (next() % 600) as f32 / 1000.0
+                        };
                         points.push(EdgePoint::at(x, y, a.cos(), a.sin()));
                     }
+                }
+            }
+            if density >= 30 {
+                // Out of raster order, and some pixels twice (the index holds the later point).
+                for i in 0..points.len() / 30 {
+                    let twin = EdgePoint { tx: -points[i * 30].tx, ..points[i * 30] };
+                    points.push(twin);
+                }
+                for i in (1..points.len()).rev() {
+                    points.swap(i, next() as usize % (i + 1));
                 }
             }
             let edges = Edges { width: w as u32, height: h as u32, points, ..Default::default() };
