@@ -308,9 +308,12 @@ fn neighbours_one_by_one(index: &[u32], (w, h, r): (usize, usize, i64), p: &Edge
 /// Alg. 3: remove edge points whose neighbourhood is too small or whose orientation varies too
 /// much (corners), then isolated points, then keep one point, the most stable, per
 /// (2d+1)×(2d+1) window (d = `min_point_distance_px`), the windows tiling the image from (0, 0).
+/// A point outside the `width × height` image (never one of Canny's) is in no neighbourhood and
+/// no window: it is removed first.
 pub fn clean(edges: &mut Edges, params: &CleanParams) {
     let (w, h) = (edges.width as usize, edges.height as usize);
-    if edges.points.is_empty() || w == 0 || h == 0 {
+    edges.points.retain(|p| (p.x as usize) < w && (p.y as usize) < h);
+    if edges.points.is_empty() {
         return;
     }
     let mut index = vec![u32::MAX; w * h];
@@ -608,6 +611,30 @@ mod tests {
     /// orientation (some of exactly one: ties between the EOSMs of a window) and some of any; in
     /// raster order, and shuffled with some pixels twice. The default parameters and others
     /// (radii 1–3, up to five passes, one to three neighbours, windows of 0–2).
+    /// Points outside the image (a caller's, never Canny's) are removed, not filed under another
+    /// pixel or a window past the last, and the points inside are cleaned as without them.
+    #[test]
+    fn cleaning_removes_the_points_outside_the_image() {
+        let point = |x: u32, y: u32| EdgePoint::at(x, y, 1.0, 0.0);
+        // Neighbours enough for (9, 7) beside column 8 to pass the tests before the windows.
+        let params =
+            CleanParams { neighbourhood_radius_px: 1, min_neighbor_points: 2, isolated_min_neighbors: 1, min_point_distance_px: 1, ..CleanParams::default() };
+        let inside: Vec<EdgePoint> = (6..9).flat_map(|y| (0..9).map(move |x| point(x, y))).collect();
+        let mut alone = Edges { points: inside.clone(), width: 9, height: 9, ..Edges::default() };
+        clean(&mut alone, &params);
+        assert!(!alone.points.is_empty());
+        // (9, 7) is pixel 72's index in a 9-wide image, (0, 8)'s, and its window the tenth of nine.
+        let outside = vec![point(9, 7), point(20, 0), point(3, 9), point(0, u32::MAX)];
+        for points in [[outside.clone(), inside.clone()].concat(), [inside.clone(), outside.clone()].concat()] {
+            let mut with = Edges { points, width: 9, height: 9, ..Edges::default() };
+            clean(&mut with, &params);
+            assert_eq!(with.points, alone.points);
+        }
+        let mut none = Edges { points: vec![point(0, 0)], width: 0, height: 0, ..Edges::default() };
+        clean(&mut none, &params);
+        assert!(none.points.is_empty());
+    }
+
     #[test]
     fn cleaning_is_alg_3_point_after_point() {
         let mut next = crate::testing::xorshift(97531);

@@ -67,8 +67,9 @@ impl RecursiveGaussian {
     /// `stride` values apart from `data` on: the columns of a strip of an image, in place.
     ///
     /// # Safety
-    /// `data` must be valid for reads and writes of the `cols` values at `data + i·stride` for
-    /// every row i < `rows`, and nothing else may read or write them during the call.
+    /// `stride` must be at least `cols` (so that the rows' runs are disjoint), `data` valid for
+    /// reads and writes of the `cols` values at `data + i·stride` for every row i < `rows`, and
+    /// nothing else may read or write them during the call.
     unsafe fn filter_columns_at(&self, data: *mut f32, stride: usize, cols: usize, rows: usize) {
         if rows == 0 || cols == 0 {
             return;
