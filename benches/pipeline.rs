@@ -118,6 +118,21 @@ fn stages(c: &mut Criterion) {
         eprintln!("encode_png_{name}: {} bytes", encode().len());
         g.bench_function(BenchmarkId::new("encode_png_level", name), |b| b.iter(encode));
     }
+    // JPEG at the CLI's default quality, 95 (stop 45): the library's writer, and the image
+    // crate's encoder that the CLI used before; each size printed once.
+    let no_metadata = straighten::io::Metadata::default();
+    let ours = || straighten::io::encode_jpeg(&corrected, &no_metadata, 95).unwrap();
+    let theirs = || {
+        use image::ImageEncoder;
+        let mut v = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut v, 95)
+            .write_image(corrected.as_bytes(), corrected.width(), corrected.height(), corrected.color().into())
+            .unwrap();
+        v
+    };
+    eprintln!("encode_jpeg: {} bytes; encode_jpeg_image_crate: {} bytes", ours().len(), theirs().len());
+    g.bench_function("encode_jpeg", |b| b.iter(ours));
+    g.bench_function("encode_jpeg_image_crate", |b| b.iter(theirs));
     g.finish();
 
     let mut g = c.benchmark_group("whole");

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 
 mod deflate;
 mod fast_png;
+mod jpeg_write;
 mod png_write;
 
 /// Seeded inputs for the tests of the codecs.
@@ -180,6 +181,21 @@ pub fn read_text_file(path: &Path) -> Result<String> {
         return Err(Error::FileTooLarge { bytes: bytes.len() as u64, max });
     }
     String::from_utf8(bytes).map_err(|_| io(std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8")))
+}
+
+/// The JPEG of an 8-bit grey or RGB image at `quality` (1–100) with `metadata`'s ICC profile and
+/// EXIF block, from this crate's own writer: baseline, YCbCr 4:4:4, the quantisation tables the
+/// image crate's encoder writes at the same quality, Huffman tables made for the picture; several
+/// times faster than the image crate's encoder and a few per cent smaller (benches/README.md,
+/// stop 45). `None` for other images and sizes (a side over 65,535, which JPEG cannot hold), for
+/// the image crate's encoder to write or refuse, and where memory cannot be reserved.
+pub fn encode_jpeg(image: &DynamicImage, metadata: &Metadata, quality: u8) -> Option<Vec<u8>> {
+    let channels = match image {
+        DynamicImage::ImageLuma8(_) => 1,
+        DynamicImage::ImageRgb8(_) => 3,
+        _ => return None,
+    };
+    jpeg_write::encode(image.as_bytes(), image.width(), image.height(), channels, quality, metadata.icc.as_deref(), metadata.exif.as_deref())
 }
 
 /// The PNG of an 8-bit image (grey, grey-alpha, RGB or RGBA) with `metadata`'s ICC profile and

@@ -74,7 +74,13 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
                 true
             ),
         },
-        ImageFormat::Jpeg => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
+        // Grey and RGB by the library's own writer (several times the image crate's encoder's
+        // speed, the same quantisation tables; benches/README.md, stop 45); what it declines (a
+        // side over 65,535) by the image crate's, which says why it cannot.
+        ImageFormat::Jpeg => match straighten::io::encode_jpeg(&img, meta, quality) {
+            Some(jpeg) => bytes = jpeg,
+            None => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
+        },
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
         ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,
         other => {

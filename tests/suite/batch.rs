@@ -221,6 +221,52 @@ fn colour_profiles_are_carried_over_and_models_exported() {
     assert_eq!(run(p, &["export", "a.json", "--to", "colmap", "-o", "x"]).code, Some(1), "no clobbering");
 }
 
+#[test]
+fn jpeg_outputs_keep_the_profile_and_the_exif_block_and_follow_the_quality() {
+    if gpu().is_none() {
+        return;
+    }
+    use image::ImageEncoder;
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    let icc: Vec<u8> = (0..600u32).map(|i| (i * 7 % 251) as u8).collect();
+    // A little-endian TIFF header with one IFD entry: Orientation = 1.
+    let exif =
+        vec![0x49, 0x49, 0x2A, 0x00, 0x08, 0x00, 0x00, 0x00, 0x01, 0x00, 0x12, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0];
+    let g = photo(71).to_rgb8();
+    {
+        let f = std::fs::File::create(p.join("a.jpg")).unwrap();
+        let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(f), 95);
+        enc.set_icc_profile(icc.clone()).unwrap();
+        enc.set_exif_metadata(exif.clone()).unwrap();
+        enc.write_image(g.as_raw(), 320, 240, image::ExtendedColorType::Rgb8).unwrap();
+    }
+    // The same pixels, losslessly: the model from it, and the correction to compare with.
+    image::open(p.join("a.jpg")).unwrap().save(p.join("b.png")).unwrap();
+    let Run { code, stderr: err, .. } = run(p, &["correct", "b.png", "-o", "o"]);
+    assert_eq!(code, Some(0), "{err}");
+    for (dir, quality) in [("q95", "95"), ("q50", "50")] {
+        let Run { code, stderr: err, .. } = run(p, &["apply", "--model", "o/b.json", "a.jpg", "b.png", "-o", dir, "--quality", quality]);
+        assert_eq!(code, Some(0), "{err}");
+    }
+    let bytes = |f: &str| std::fs::read(p.join(f)).unwrap();
+    let (high, low) = (bytes("q95/a_corrected.jpg"), bytes("q50/a_corrected.jpg"));
+    assert!(low.len() * 2 < high.len(), "quality 50: {} bytes, 95: {}", low.len(), high.len());
+    let mut dec = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(&high)).unwrap();
+    assert_eq!(image::ImageDecoder::icc_profile(&mut dec).unwrap(), Some(icc), "ICC profile kept");
+    assert_eq!(image::ImageDecoder::exif_metadata(&mut dec).unwrap(), Some(exif), "EXIF block kept");
+    // The JPEG holds the correction: against the PNG of the same pixels corrected by the same
+    // model, at quality 95 and (further off) at 50.
+    let png = image::open(p.join("q95/b_corrected.png")).unwrap().to_rgb8();
+    for (jpeg, min_db) in [(&high, 38.0), (&low, 30.0)] {
+        let j = image::load_from_memory(jpeg).unwrap().to_rgb8();
+        assert_eq!(j.dimensions(), png.dimensions());
+        let mse = j.as_raw().iter().zip(png.as_raw()).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum::<f64>() / png.as_raw().len() as f64;
+        let db = 10.0 * (255.0f64.powi(2) / mse).log10();
+        assert!(db > min_db, "{db:.1} dB");
+    }
+}
+
 /// The positions of `keys` in a JSON line, to check their order.
 fn key_order(line: &str, keys: &[&str]) -> Vec<usize> {
     keys.iter().map(|k| line.find(&format!("\"{k}\":")).unwrap_or_else(|| panic!("{k} in {line}"))).collect()
