@@ -183,11 +183,11 @@ fn extra(v: i32, s: u32) -> u32 {
 }
 
 impl Symbols {
-    /// The symbols of one block: its quantised coefficients `z` in zig-zag order and the mask of
-    /// the nonzero AC ones (bit k for position k), its DC difference from `predictor` (then
-    /// updated), with the tables `dc` and `dc + 1`.
+    /// The symbols of one block: its quantised coefficients `q` (in [`fdct`]'s layout) and the
+    /// mask of the nonzero AC ones in zig-zag order (bit k for position k), its DC difference
+    /// from `predictor` (then updated), with the tables `dc` and `dc + 1`.
     #[inline(always)]
-    fn block(&mut self, z: &[i32; 64], mut mask: u64, predictor: &mut i32, dc: usize) {
+    fn block(&mut self, q: &[i32; 64], mut mask: u64, predictor: &mut i32, dc: usize) {
         // At most 1 + 63 + 3 + 1 symbols a block (three runs of 16 zeros at most before a
         // coefficient, as 63 = 3 · 16 + 15), gathered here and appended at once.
         let mut out = [0u32; 68];
@@ -197,8 +197,8 @@ impl Symbols {
             out[n] = ((table as u32) << 24) | (symbol << 16) | bits;
             n += 1;
         };
-        let diff = z[0] - *predictor;
-        *predictor = z[0];
+        let diff = q[0] - *predictor;
+        *predictor = q[0];
         let s = category(diff);
         emit(&mut self.counts, dc, s, extra(diff, s));
         let mut last = 0u32; // the zig-zag position of the last coefficient coded
@@ -210,7 +210,7 @@ impl Symbols {
                 emit(&mut self.counts, dc + 1, 0xF0, 0);
                 run -= 16;
             }
-            let v = z[k as usize];
+            let v = q[usize::from(TRANSPOSED_ZIGZAG[k as usize] & 63)];
             let s = category(v);
             emit(&mut self.counts, dc + 1, (run << 4) | s, extra(v, s));
             last = k;
@@ -234,8 +234,51 @@ const TRANSPOSED_ZIGZAG: [u8; 64] = {
     t
 };
 
+/// For row v of [`fdct`]'s layout and the byte of its nonzero coefficients (bit u for vertical
+/// frequency u), those bits at their zig-zag positions: a block's mask in zig-zag order is eight
+/// lookups, not 64 coefficients moved into that order.
+static ZIGZAG_BITS: [[u64; 256]; 8] = {
+    let mut position = [0u8; 64]; // the zig-zag position of each place of fdct's layout
+    let mut k = 0;
+    while k < 64 {
+        position[TRANSPOSED_ZIGZAG[k] as usize] = k as u8;
+        k += 1;
+    }
+    let mut t = [[0u64; 256]; 8];
+    let mut v = 0;
+    while v < 8 {
+        let mut byte = 0;
+        while byte < 256 {
+            let mut bits = 0u64;
+            let mut u = 0;
+            while u < 8 {
+                if byte >> u & 1 == 1 {
+                    bits |= 1 << position[v * 8 + u];
+                }
+                u += 1;
+            }
+            t[v][byte] = bits;
+            byte += 1;
+        }
+        v += 1;
+    }
+    t
+};
+
+/// The mask of the nonzero AC coefficients in zig-zag order from the bytes of the nonzero ones
+/// of each row of [`fdct`]'s layout.
+#[inline(always)]
+fn zigzag_mask(rows: [u8; 8]) -> u64 {
+    let mut mask = 0;
+    for (v, &byte) in rows.iter().enumerate() {
+        mask |= ZIGZAG_BITS[v][usize::from(byte)];
+    }
+    mask & !1
+}
+
 /// The quantised coefficients of the block at column `x0` of the eight rows of `plane`
-/// (`padded` samples a row) in zig-zag order, and the mask of the nonzero AC ones: the DCT's
+/// (`padded` samples a row) in [`fdct`]'s layout, and the mask of the nonzero AC ones in zig-zag
+/// order: the DCT's
 /// output times the reciprocals, rounded to the nearest (ties to even), within ±1023 (baseline's
 /// AC sizes; the DC of an 8-bit block is within −1024 … 1016, and −1024, all black at quality
 /// 100, decodes as −1023 does).
@@ -251,12 +294,11 @@ fn quantise(plane: &[f32], padded: usize, x0: usize, recip: &[f32; 64]) -> ([i32
     for i in 0..64 {
         q[i] = (flat[i] * recip[i]).round_ties_even().clamp(-1023.0, 1023.0) as i32;
     }
-    let z = TRANSPOSED_ZIGZAG.map(|t| q[usize::from(t & 63)]);
-    let mut mask = 0u64;
-    for (k, &c) in z.iter().enumerate().skip(1) {
-        mask |= u64::from(c != 0) << k;
+    let mut rows = [0u8; 8];
+    for (i, &c) in q.iter().enumerate() {
+        rows[i / 8] |= u8::from(c != 0) << (i % 8);
     }
-    (z, mask)
+    (q, zigzag_mask(rows))
 }
 
 /// [`quantise`] in AVX2's registers: the same operations in the same order, the same bits.
@@ -316,14 +358,13 @@ fn quantise_avx2(plane: &[f32], padded: usize, x0: usize, recip: &[f32; 64]) -> 
             _mm256_storeu_si256(out.as_mut_ptr().cast(), _mm256_cvtps_epi32(_mm256_min_ps(_mm256_max_ps(x, lo), hi)));
         }
     }
-    let z = TRANSPOSED_ZIGZAG.map(|t| q[usize::from(t & 63)]);
-    let mut zero = 0u64;
-    for (k, part) in z.chunks_exact(8).enumerate() {
+    let mut rows = [0u8; 8];
+    for (byte, part) in rows.iter_mut().zip(q.chunks_exact(8)) {
         // SAFETY: eight i32 are read from `part`.
-        let m = unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_loadu_si256(part.as_ptr().cast()), _mm256_setzero_si256()))) };
-        zero |= u64::from(m as u8) << (8 * k);
+        let zero = unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_loadu_si256(part.as_ptr().cast()), _mm256_setzero_si256()))) };
+        *byte = !(zero as u8);
     }
-    (z, !zero & !1)
+    (q, zigzag_mask(rows))
 }
 
 /// The symbols of the whole picture: `channels` (1 or 3) 8-bit samples a pixel, `width` ×
@@ -407,8 +448,8 @@ fn symbols_generic(
         for bx in 0..padded / 8 {
             for (c, plane) in planes.iter().enumerate() {
                 let table = usize::from(c > 0);
-                let (z, mask) = quantise(plane, padded, bx * 8, &recips[table]);
-                symbols.block(&z, mask, &mut predictors[c], 2 * table);
+                let (q, mask) = quantise(plane, padded, bx * 8, &recips[table]);
+                symbols.block(&q, mask, &mut predictors[c], 2 * table);
             }
         }
     }
@@ -428,6 +469,10 @@ fn huffman_table(counts: &[u32; 256]) -> ([u8; 16], Vec<u8>) {
     let mut size = [0usize; 257];
     let mut others = [usize::MAX; 257];
     let live: Vec<usize> = (0..257).filter(|&v| freq[v] > 0).collect();
+    if live.len() == 1 {
+        // No symbol counted: no code (no block leaves a table it uses without one).
+        return ([0; 16], Vec::new());
+    }
     loop {
         let least = |skip: usize| {
             let mut best: Option<usize> = None;
@@ -792,10 +837,11 @@ mod tests {
             let table = scaled_table(&LUMA_QUANT, 90);
             let (q, mask) = quantise(s.as_flattened(), 8, 0, &reciprocals(&table));
             for (k, &n) in ZIGZAG.iter().enumerate() {
-                assert_eq!(mask >> k & 1 == 1, k > 0 && q[k] != 0);
                 let (u, v) = (n as usize / 8, n as usize % 8);
+                let c = q[v * 8 + u];
+                assert_eq!(mask >> k & 1 == 1, k > 0 && c != 0);
                 let exact = truth[u][v] / f64::from(table[n as usize]);
-                assert!((f64::from(q[k]) - exact).abs() <= 0.5 + 1e-3, "({u},{v}): {} against {exact}", q[k]);
+                assert!((f64::from(c) - exact).abs() <= 0.5 + 1e-3, "({u},{v}): {c} against {exact}");
             }
         }
     }
@@ -859,10 +905,11 @@ mod tests {
             (a, b) = (b, a.saturating_add(b));
         }
         check_table(&counts);
-        // One symbol: a code of one bit (the reserved symbol the other).
+        // One symbol: a code of one bit (the reserved symbol the other); none: no code.
         let mut one = [0u32; 256];
         one[0] = 5;
         assert_eq!(huffman_table(&one).0[0], 1);
+        assert_eq!(huffman_table(&[0; 256]), ([0; 16], Vec::new()));
     }
 
     #[test]
