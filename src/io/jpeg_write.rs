@@ -433,8 +433,9 @@ fn symbols_generic(
                 for (x, p) in row.chunks_exact(3).enumerate() {
                     let (rr, g, b) = (f32::from(p[0]), f32::from(p[1]), f32::from(p[2]));
                     // JFIF's conversion (ITU-R BT.601 full range) to 8-bit samples, rounded (as
-                    // libjpeg does: on the example 0.3 dB better and 11 % smaller than keeping
-                    // the fractions, which are noise to code), then level-shifted by 128.
+                    // libjpeg does: on the example at quality 95 0.38 dB closer to the picture
+                    // and 0.7 % smaller than keeping the fractions, which decoders round away),
+                    // then level-shifted by 128.
                     yo[x] = sample(0.299 * rr + 0.587 * g + 0.114 * b);
                     cbo[x] = sample(-0.168_736 * rr - 0.331_264 * g + 0.5 * b + 128.0);
                     cro[x] = sample(0.5 * rr - 0.418_688 * g - 0.081_312 * b + 128.0);
