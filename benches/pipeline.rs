@@ -174,5 +174,63 @@ fn scaling(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, stages, scaling);
+/// JPEG encoding (stop 45): the library's writer against the image crate's encoder on the example
+/// and, where `../shared/data` holds them, five other pictures (the sample pictures and one view
+/// of each real camera, one of them grey), at qualities 95 and 75; each pair's sizes and PSNR
+/// (decoded by the image crate) printed once.
+fn jpeg(c: &mut Criterion) {
+    use image::ImageEncoder;
+    let root = env!("CARGO_MANIFEST_DIR");
+    let shared = format!("{root}/../shared/data");
+    let pictures = [
+        format!("{root}/examples/building.png"),
+        format!("{shared}/chicago.png"),
+        format!("{shared}/checker_board.png"),
+        format!("{shared}/calib/opencv_left/left01.jpg"),
+        format!("{shared}/calib/wide1280/001.jpg"),
+        format!("{shared}/calib/fisheye640/04E6768321D0_07-27-2015_10-39-34.jpg"),
+    ];
+    let psnr = |a: &[u8], jpeg: &[u8]| {
+        let b = image::load_from_memory(jpeg).unwrap();
+        let mse = a.iter().zip(b.as_bytes()).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum::<f64>() / a.len() as f64;
+        10.0 * (255.0f64.powi(2) / mse).log10()
+    };
+    let none = straighten::io::Metadata::default();
+    let mut g = c.benchmark_group("jpeg");
+    for path in pictures.iter().filter(|p| std::path::Path::new(p).exists()) {
+        let decoded = straighten::io::decode_file(std::path::Path::new(path)).unwrap().image;
+        let img = if decoded.color().channel_count() == 1 {
+            image::DynamicImage::ImageLuma8(decoded.to_luma8())
+        } else {
+            image::DynamicImage::ImageRgb8(decoded.to_rgb8())
+        };
+        let name = std::path::Path::new(path).file_stem().unwrap().to_string_lossy().chars().take(12).collect::<String>();
+        for quality in [95u8, 75] {
+            let ours = || straighten::io::encode_jpeg(&img, &none, quality).unwrap();
+            let theirs = || {
+                let mut v = Vec::new();
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut v, quality)
+                    .write_image(img.as_bytes(), img.width(), img.height(), img.color().into())
+                    .unwrap();
+                v
+            };
+            let (a, b) = (ours(), theirs());
+            eprintln!(
+                "jpeg {name} {}x{}x{} q{quality}: ours {} B {:.2} dB, image crate {} B {:.2} dB",
+                img.width(),
+                img.height(),
+                img.color().channel_count(),
+                a.len(),
+                psnr(img.as_bytes(), &a),
+                b.len(),
+                psnr(img.as_bytes(), &b)
+            );
+            g.bench_function(BenchmarkId::new(format!("ours_q{quality}"), &name), |bench| bench.iter(ours));
+            g.bench_function(BenchmarkId::new(format!("image_crate_q{quality}"), &name), |bench| bench.iter(theirs));
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, stages, scaling, jpeg);
 criterion_main!(benches);

@@ -13,8 +13,8 @@
 //! lanes at once (AVX2's registers where the CPU has them; the same operations in the same order
 //! without, so the same bytes on every CPU), the coefficients are coded from a mask of the nonzero
 //! ones, and the symbols of the whole picture are kept (4 bytes each) to be coded once their
-//! tables are made. On six pictures: 0.19–0.22× the image crate's time, 0.70–0.99× its size, and
-//! its PSNR or better (benches/README.md, stop 45).
+//! tables are made. On six pictures: 0.12–0.23× the image crate's time, 0.70–0.99× its size, and
+//! its PSNR or better (criterion's `jpeg` group; benches/README.md, stop 45).
 
 /// The luminance quantisation table of T.81 Annex K.1 (Table K.1), in natural (row-major) order.
 const LUMA_QUANT: [u16; 64] = [
