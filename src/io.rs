@@ -270,9 +270,15 @@ fn decode_general(bytes: &[u8], extension: Option<&str>) -> Result<Decoded> {
     if pixels > crate::limits::MAX_PIXELS {
         return Err(decode_error(format!("image too large to decode ({w}x{h} {name} has {pixels} pixels; at most {})", crate::limits::MAX_PIXELS)));
     }
-    let icc = image::ImageDecoder::icc_profile(&mut decoder).ok().flatten();
-    let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
     let tiff = format == image::ImageFormat::Tiff;
+    // A TIFF's profile is read from its first directory here: the image crate's TIFF decoder
+    // answers none once its limits are set (image 0.25.10 with tiff 0.11), so TIFF outputs lost
+    // their input's profile.
+    let icc = match image::ImageDecoder::icc_profile(&mut decoder).ok().flatten() {
+        None if tiff => tiff_byte_tag(bytes, 34675, 7).or_else(|| tiff_byte_tag(bytes, 34675, 1)).map(<[u8]>::to_vec),
+        icc => icc,
+    };
+    let mut exif = image::ImageDecoder::exif_metadata(&mut decoder).ok().flatten();
     let orientation = match exif_orientation(&mut exif) {
         Some(o) => o,
         // A TIFF holds its orientation as a tag of its own image directory, not in an EXIF block.
@@ -302,6 +308,15 @@ fn upright(mut image: DynamicImage, orientation: image::metadata::Orientation, i
 /// An ASCII tag of the first image directory of a TIFF structure (a TIFF file or an EXIF
 /// block), trimmed of its terminating NULs and spaces. `None` when absent or malformed.
 pub fn tiff_ascii_tag(tiff: &[u8], tag: u16) -> Option<String> {
+    let raw = tiff_byte_tag(tiff, tag, 2)?;
+    let text = String::from_utf8_lossy(raw).trim_end_matches(['\0', ' ']).to_string();
+    (!text.is_empty()).then_some(text)
+}
+
+/// The value of a tag of the first image directory of a TIFF structure whose type is `kind`, a
+/// type of one-byte elements (1 BYTE, 2 ASCII, 7 UNDEFINED), as its bytes. `None` when absent, of
+/// another type or malformed.
+fn tiff_byte_tag(tiff: &[u8], tag: u16, kind: u16) -> Option<&[u8]> {
     let little = match tiff.get(0..4)? {
         [b'I', b'I', 42, 0] => true,
         [b'M', b'M', 0, 42] => false,
@@ -322,15 +337,13 @@ pub fn tiff_ascii_tag(tiff: &[u8], tag: u16) -> Option<String> {
         if u16_at(at)? != tag {
             continue;
         }
-        // Type 2 (ASCII), count bytes, inline when at most 4.
-        if u16_at(at + 2)? != 2 {
+        if u16_at(at + 2)? != kind {
             return None;
         }
+        // `count` bytes, in the entry itself when at most 4.
         let count = u32_at(at + 4)? as usize;
         let start = if count <= 4 { at + 8 } else { u32_at(at + 8)? as usize };
-        let raw = tiff.get(start..start.checked_add(count)?)?;
-        let text = String::from_utf8_lossy(raw).trim_end_matches(['\0', ' ']).to_string();
-        return (!text.is_empty()).then_some(text);
+        return tiff.get(start..start.checked_add(count)?);
     }
     None
 }

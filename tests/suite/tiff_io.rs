@@ -1,6 +1,6 @@
 //! TIFF: the Orientation tag of a TIFF input is applied before estimating (it is a tag of the
-//! image directory, not an EXIF block), and TIFF outputs keep Make, Model and the (reset)
-//! Orientation, compressed losslessly.
+//! image directory, not an EXIF block), and TIFF outputs keep the ICC profile, Make, Model and
+//! the (reset) Orientation, compressed losslessly.
 
 use image::{DynamicImage, RgbImage};
 use tiff::encoder::{colortype, TiffEncoder};
@@ -13,7 +13,13 @@ fn upright() -> DynamicImage {
     DynamicImage::ImageRgb8(RgbImage::from_fn(40, 24, |x, y| image::Rgb([(x * 6) as u8, (y * 10) as u8, ((x * 7 + y * 3) % 251) as u8])))
 }
 
-/// `stored` as a TIFF with the given Orientation, Make and Model tags.
+/// An ICC profile's bytes (not a real profile: the bytes are what is checked).
+fn profile() -> Vec<u8> {
+    (0..2900u32).map(|i| (i * 13 % 251) as u8).collect()
+}
+
+/// `stored` as a TIFF (the tiff crate's) with the given Orientation, Make and Model tags and
+/// [`profile`].
 fn tiff_with(stored: &DynamicImage, orientation: u16) -> Vec<u8> {
     let rgb = stored.to_rgb8();
     let mut bytes = Vec::new();
@@ -22,6 +28,7 @@ fn tiff_with(stored: &DynamicImage, orientation: u16) -> Vec<u8> {
     img.encoder().write_tag(Tag::Orientation, orientation).unwrap();
     img.encoder().write_tag(Tag::Make, "Acme Optics").unwrap();
     img.encoder().write_tag(Tag::Model, "Wide 1").unwrap();
+    img.encoder().write_tag(Tag::IccProfile, &profile()[..]).unwrap();
     img.write_data(rgb.as_raw()).unwrap();
     bytes
 }
@@ -35,6 +42,8 @@ fn a_tiff_orientation_tag_is_applied_and_make_and_model_are_read() {
         let d = straighten::io::decode_bytes(&tiff_with(&stored, orientation), Some("tif")).unwrap();
         assert_eq!(d.image.to_rgb8(), up.to_rgb8(), "orientation {orientation}");
         assert_eq!((d.metadata.make.as_deref(), d.metadata.model.as_deref()), (Some("Acme Optics"), Some("Wide 1")));
+        // The profile too (the image crate's TIFF decoder drops it once its limits are set).
+        assert_eq!(d.metadata.icc, Some(profile()), "orientation {orientation}");
     }
 }
 
@@ -59,6 +68,7 @@ fn tiff_outputs_keep_make_model_and_orientation_compressed_losslessly() {
     assert_eq!(dec.get_tag_ascii_string(Tag::Make).unwrap(), "Acme Optics");
     assert_eq!(dec.get_tag_ascii_string(Tag::Model).unwrap(), "Wide 1");
     assert_eq!(dec.get_tag_u32(Tag::Orientation).unwrap(), 1, "the pixels are upright");
+    assert_eq!(dec.get_tag_u8_vec(Tag::IccProfile).unwrap(), profile(), "the input's profile");
     // Deflate (8) with the horizontal predictor (2): lossless.
     assert_eq!((dec.get_tag_u32(Tag::Compression).unwrap(), dec.get_tag_u32(Tag::Predictor).unwrap()), (8, 2));
     let back = image::load_from_memory(&bytes).unwrap();
