@@ -13,6 +13,7 @@ mod deflate;
 mod fast_png;
 mod jpeg_write;
 mod png_write;
+mod tiff_write;
 
 /// Seeded inputs for the tests of the codecs.
 #[cfg(test)]
@@ -196,6 +197,30 @@ pub fn encode_jpeg(image: &DynamicImage, metadata: &Metadata, quality: u8) -> Op
         _ => return None,
     };
     jpeg_write::encode(image.as_bytes(), image.width(), image.height(), channels, quality, metadata.icc.as_deref(), metadata.exif.as_deref())
+}
+
+/// The TIFF of an image with `metadata`'s ICC profile, Make and Model, and Orientation 1, from
+/// this crate's own writer: lossless (the horizontal predictor and Deflate, each strip coded as
+/// the PNG writer codes its blocks), 8-bit and 16-bit grey, RGB and RGBA as they are, grey with
+/// alpha as RGBA and float images as 16-bit (the tiff crate's encoder, which this replaces, has
+/// no grey-alpha type); 1 % smaller than that encoder's level 6 and several times faster
+/// (benches/README.md, stop 45).
+/// `None` for a file over 4 GiB (classic TIFF's offsets) and where memory cannot be reserved.
+pub fn encode_tiff(image: &DynamicImage, metadata: &Metadata) -> Option<Vec<u8>> {
+    use DynamicImage as D;
+    let tags = tiff_write::Tags { icc: metadata.icc.as_deref(), make: metadata.make.as_deref(), model: metadata.model.as_deref() };
+    let (w, h) = (image.width(), image.height());
+    match image {
+        D::ImageLuma8(b) => tiff_write::encode(b.as_raw(), w, h, 1, &tags),
+        D::ImageRgb8(b) => tiff_write::encode(b.as_raw(), w, h, 3, &tags),
+        D::ImageRgba8(b) => tiff_write::encode(b.as_raw(), w, h, 4, &tags),
+        D::ImageLuma16(b) => tiff_write::encode(b.as_raw(), w, h, 1, &tags),
+        D::ImageRgb16(b) => tiff_write::encode(b.as_raw(), w, h, 3, &tags),
+        D::ImageRgba16(b) => tiff_write::encode(b.as_raw(), w, h, 4, &tags),
+        D::ImageLumaA8(_) => tiff_write::encode(image.to_rgba8().as_raw(), w, h, 4, &tags),
+        D::ImageLumaA16(_) | D::ImageRgba32F(_) => tiff_write::encode(image.to_rgba16().as_raw(), w, h, 4, &tags),
+        _ => tiff_write::encode(image.to_rgb16().as_raw(), w, h, 3, &tags),
+    }
 }
 
 /// The PNG of an 8-bit image (grey, grey-alpha, RGB or RGBA) with `metadata`'s ICC profile and

@@ -82,7 +82,13 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
             None => with_meta!(image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality), true, true),
         },
         ImageFormat::WebP => with_meta!(image::codecs::webp::WebPEncoder::new_lossless(&mut bytes), true, true),
-        ImageFormat::Tiff => bytes = encode_tiff(&img, meta)?,
+        // The library's own writer (the predictor, and libdeflate at the tiff crate's level 6 on
+        // every core: 1 % smaller and several times faster; benches/README.md, stop 45); the
+        // tiff crate's encoder for what it declines (a file over 4 GiB).
+        ImageFormat::Tiff => match straighten::io::encode_tiff(&img, meta) {
+            Some(tiff) => bytes = tiff,
+            None => bytes = encode_tiff(&img, meta)?,
+        },
         other => {
             bytes.reserve(room);
             img.write_to(&mut std::io::Cursor::new(&mut bytes), other).map_err(fail)?
