@@ -1,6 +1,6 @@
 //! The TIFF writer of the corrected image: baseline TIFF 6.0, little-endian, one image directory,
 //! 8- or 16-bit grey, RGB or RGBA samples (alpha as unassociated extra samples), interleaved, the
-//! horizontal predictor (2) and Adobe Deflate (8) in strips of about 256 KiB, each strip a zlib
+//! horizontal predictor (2) and Adobe Deflate (8) in strips of about 1 MiB, each strip a zlib
 //! stream of libdeflate's at level 6, the strips compressed on every core, with the ICC profile,
 //! Make, Model and Orientation 1 (the pixels are upright) and a resolution of 1/1 without a unit,
 //! as the tiff crate's encoder wrote them (which left out the ExtraSamples tag of RGBA's alpha).
@@ -13,8 +13,9 @@
 
 use rayon::prelude::*;
 
-/// Predicted bytes per strip (one zlib stream each).
-const STRIP_BYTES: usize = 256 * 1024;
+/// Predicted bytes per strip (one zlib stream each): about the tiff crate's 1 MB (256 KiB strips
+/// wrote 0.1–0.3 % more on the example and a 24 MP picture).
+const STRIP_BYTES: usize = 1 << 20;
 
 /// libdeflate's level: the tiff crate's `DeflateLevel::Balanced` (zlib's default).
 const LEVEL: i32 = 6;
@@ -244,8 +245,8 @@ mod tests {
     #[test]
     fn every_kind_and_size_reads_back_as_written() {
         let mut rng = Rng(45);
-        // One pixel to several strips (a strip is 256 KiB of samples).
-        for &(w, h) in &[(1usize, 1usize), (7, 3), (64, 17), (301, 1000), (1000, 301)] {
+        // One pixel to several strips (a strip is 1 MiB of samples).
+        for &(w, h) in &[(1usize, 1usize), (7, 3), (64, 17), (301, 1000), (1000, 301), (640, 1700)] {
             for channels in [1usize, 3, 4] {
                 let eight = samples(&mut rng, w * channels, h, |x| x as u8);
                 let tiff = encode(&eight, w as u32, h as u32, channels, &NONE).expect("written");
@@ -299,10 +300,12 @@ mod tests {
     #[test]
     fn the_bytes_do_not_depend_on_the_threads() {
         let mut rng = Rng(9);
-        let data = samples(&mut rng, 700 * 3, 400, |x| x as u8);
-        let here = encode(&data, 700, 400, 3, &NONE).expect("written");
+        // Four strips.
+        let data = samples(&mut rng, 1500 * 3, 800, |x| x as u8);
+        let here = encode(&data, 1500, 800, 3, &NONE).expect("written");
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a pool");
-        assert_eq!(pool.install(|| encode(&data, 700, 400, 3, &NONE)).expect("written"), here);
+        assert_eq!(pool.install(|| encode(&data, 1500, 800, 3, &NONE)).expect("written"), here);
+        assert_eq!(Decoder::new(std::io::Cursor::new(&here)).expect("a TIFF").get_tag_u32_vec(Tag::StripOffsets).expect("tag").len(), 4);
     }
 
     #[test]
