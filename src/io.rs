@@ -223,21 +223,35 @@ pub fn encode_tiff(image: &DynamicImage, metadata: &Metadata) -> Option<Vec<u8>>
     }
 }
 
-/// The PNG of an 8-bit image (grey, grey-alpha, RGB or RGBA) with `metadata`'s ICC profile and
-/// EXIF block, from this crate's own writer: every row Paeth filtered, compressed with a
-/// Huffman code made for each block of rows (and runs of zeros), several times faster than a
-/// general compressor and about as small on photographs (benches/README.md, stop 41). `None`
-/// for other images (16-bit, float), for the image crate's encoder to write, and where memory
-/// cannot be reserved.
+/// The PNG of an 8- or 16-bit image (grey, grey-alpha, RGB or RGBA) with `metadata`'s ICC
+/// profile and EXIF block, from this crate's own writer: every row Paeth filtered, compressed
+/// with a Huffman code made for each block of rows (and runs of zeros), several times faster
+/// than a general compressor and about as small on photographs (benches/README.md, stops 41 and
+/// 45). `None` for other images (float), for the image crate's encoder to write, and where
+/// memory cannot be reserved.
 pub fn encode_png(image: &DynamicImage, metadata: &Metadata) -> Option<Vec<u8>> {
-    let channels = match image {
-        DynamicImage::ImageLuma8(_) => 1,
-        DynamicImage::ImageLumaA8(_) => 2,
-        DynamicImage::ImageRgb8(_) => 3,
-        DynamicImage::ImageRgba8(_) => 4,
+    use DynamicImage as D;
+    let (channels, depth) = match image {
+        D::ImageLuma8(_) => (1, 8),
+        D::ImageLumaA8(_) => (2, 8),
+        D::ImageRgb8(_) => (3, 8),
+        D::ImageRgba8(_) => (4, 8),
+        D::ImageLuma16(_) => (1, 16),
+        D::ImageLumaA16(_) => (2, 16),
+        D::ImageRgb16(_) => (3, 16),
+        D::ImageRgba16(_) => (4, 16),
         _ => return None,
     };
-    png_write::encode(image.as_bytes(), image.width(), image.height(), channels, metadata.icc.as_deref(), metadata.exif.as_deref())
+    let (icc, exif) = (metadata.icc.as_deref(), metadata.exif.as_deref());
+    if depth == 8 {
+        return png_write::encode(image.as_bytes(), image.width(), image.height(), channels, 8, icc, exif);
+    }
+    // PNG's samples are big-endian.
+    let native = image.as_bytes();
+    let mut big = Vec::new();
+    big.try_reserve_exact(native.len()).ok()?;
+    big.extend(native.chunks_exact(2).flat_map(|b| u16::from_ne_bytes([b[0], b[1]]).to_be_bytes()));
+    png_write::encode(&big, image.width(), image.height(), channels, 16, icc, exif)
 }
 
 /// The largest decoded image accepted, in bytes: 1 GiB, five times a 24-megapixel 16-bit RGBA

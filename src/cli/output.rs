@@ -61,11 +61,11 @@ pub fn encode(img: &DynamicImage, format: ImageFormat, quality: u8, meta: &strai
         }};
     }
     match format {
-        // 8-bit images by the library's own writer (Paeth rows, a Huffman code per block of
-        // rows: 0.6–1.0× the png crate's time, a few per cent smaller; benches/README.md, stop
-        // 41). The rest (16-bit) by the png crate: fdeflate's fast deflate after the Paeth filter
-        // on every row, not the adaptive choice among the five filters (which filters each row
-        // five times): 6–15 % less time, within 0.4 % of the size (benches/README.md, stop 30).
+        // 8- and 16-bit images by the library's own writer (Paeth rows, a Huffman code per block
+        // of rows: at 8 bits 0.6–1.0× the png crate's time and a few per cent smaller,
+        // benches/README.md, stop 41; at 16 bits 10–12 % smaller, stop 45). What it declines
+        // (memory it cannot reserve) by the png crate: fdeflate's fast deflate after the Paeth
+        // filter on every row (stop 30).
         ImageFormat::Png => match straighten::io::encode_png(&img, meta) {
             Some(png) => bytes = png,
             None => with_meta!(

@@ -18,11 +18,12 @@ const MAX_STRIDE: usize = 1 << 30;
 
 const SIGNATURE: [u8; 8] = [137, 80, 78, 71, 13, 10, 26, 10];
 
-/// The PNG of `data` (`height` rows of `width` pixels of `channels` 8-bit samples, 1 … 4: grey,
-/// grey-alpha, RGB, RGBA), with the ICC profile and the EXIF block where given (and not empty); `None` where
-/// the image is outside what this writer writes (another channel count, a size the PNG format
-/// or this writer cannot hold, `data` of the wrong length) or memory cannot be reserved.
-pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc: Option<&[u8]>, exif: Option<&[u8]>) -> Option<Vec<u8>> {
+/// The PNG of `data` (`height` rows of `width` pixels of `channels` samples, 1 … 4: grey,
+/// grey-alpha, RGB, RGBA, of `depth` bits, 8 or 16: big-endian, as PNG stores them), with the ICC
+/// profile and the EXIF block where given (and not empty); `None` where the image is outside what
+/// this writer writes (another channel count or depth, a size the PNG format or this writer
+/// cannot hold, `data` of the wrong length) or memory cannot be reserved.
+pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, depth: u8, icc: Option<&[u8]>, exif: Option<&[u8]>) -> Option<Vec<u8>> {
     let colour_type = match channels {
         1 => 0u8,
         2 => 4,
@@ -30,11 +31,16 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc:
         4 => 6,
         _ => return None,
     };
+    let bytes_per_pixel = match depth {
+        8 => channels,
+        16 => 2 * channels,
+        _ => return None,
+    };
     let limit = i32::MAX as u32;
     if width == 0 || height == 0 || width > limit || height > limit {
         return None;
     }
-    let stride = (width as usize).checked_mul(channels).filter(|&s| s <= MAX_STRIDE)?;
+    let stride = (width as usize).checked_mul(bytes_per_pixel).filter(|&s| s <= MAX_STRIDE)?;
     let rows = height as usize;
     if stride.checked_mul(rows)? != data.len() {
         return None;
@@ -52,7 +58,7 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc:
     let mut header = [0u8; 13];
     header[..4].copy_from_slice(&width.to_be_bytes());
     header[4..8].copy_from_slice(&height.to_be_bytes());
-    header[8] = 8;
+    header[8] = depth;
     header[9] = colour_type;
     // Compression, filter and interlace methods 0 (deflate, adaptive filtering, none).
     chunk(&mut out, b"IHDR", |o| o.extend_from_slice(&header));
@@ -78,7 +84,7 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, icc:
             let y = first + k;
             let prev = if y == 0 { &zero_row[..] } else { &data[(y - 1) * stride..y * stride] };
             row[0] = 4;
-            paeth_filter(&data[y * stride..(y + 1) * stride], prev, channels, &mut row[1..]);
+            paeth_filter(&data[y * stride..(y + 1) * stride], prev, bytes_per_pixel, &mut row[1..]);
         }
         let last = first + n == rows;
         chunk(&mut out, b"IDAT", |o| {
@@ -176,13 +182,23 @@ mod tests {
         for (w, h) in [(1u32, 1u32), (1, 7), (7, 1), (3, 5), (64, 64), (257, 33), (1031, 300), (100_000, 3), (90, 3000)] {
             for channels in 1..=4usize {
                 let data = pixels(&mut rng, w as usize * channels, h as usize);
-                let png = encode(&data, w, h, channels, None, None).expect("written");
+                let png = encode(&data, w, h, channels, 8, None, None).expect("written");
                 let img = decoded(&png);
                 assert_eq!((img.width(), img.height(), usize::from(img.color().channel_count())), (w, h, channels));
                 assert_eq!(img.as_bytes(), &data[..], "{w}x{h}x{channels}, image crate");
                 // And through this crate's own reader (libdeflate), the fast path or not.
                 let ours = crate::io::decode_bytes(&png, Some("png")).expect("read back");
                 assert_eq!(ours.image.as_bytes(), &data[..], "{w}x{h}x{channels}, io::decode_bytes");
+                // 16 bits: the same pixels' bytes as big-endian samples.
+                if w * h <= 100_000 {
+                    let wide = pixels(&mut rng, w as usize * channels * 2, h as usize);
+                    let png = encode(&wide, w, h, channels, 16, None, None).expect("written");
+                    let img = decoded(&png);
+                    assert_eq!(img.color().bytes_per_pixel() as usize, 2 * channels, "{w}x{h}x{channels}, 16-bit");
+                    let samples: Vec<u16> = wide.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+                    let back: Vec<u16> = img.as_bytes().chunks_exact(2).map(|b| u16::from_ne_bytes([b[0], b[1]])).collect();
+                    assert_eq!(back, samples, "{w}x{h}x{channels}, 16-bit");
+                }
             }
         }
     }
@@ -194,7 +210,7 @@ mod tests {
         let icc: Vec<u8> = (0..3000).map(|i| (i % 251) as u8).collect();
         // A little-endian TIFF header with one IFD entry: Orientation = 1.
         let exif = vec![0x49, 0x49, 0x2A, 0x00, 0x08, 0x00, 0x00, 0x00, 0x01, 0x00, 0x12, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0];
-        let png = encode(&data, 40, 30, 3, Some(&icc), Some(&exif)).expect("written");
+        let png = encode(&data, 40, 30, 3, 8, Some(&icc), Some(&exif)).expect("written");
         let mut decoder = image::codecs::png::PngDecoder::new(std::io::Cursor::new(&png)).expect("a PNG");
         use image::ImageDecoder;
         assert_eq!(decoder.icc_profile().expect("read"), Some(icc.clone()));
@@ -203,20 +219,23 @@ mod tests {
         assert_eq!(ours.metadata.icc, Some(icc));
         assert_eq!(ours.image.as_bytes(), &data[..]);
         // An empty profile or block writes no chunk (libpng calls an empty iCCP too short).
-        let bare = encode(&data, 40, 30, 3, None, None).expect("written");
-        assert_eq!(encode(&data, 40, 30, 3, Some(&[]), Some(&[])).expect("written"), bare);
+        let bare = encode(&data, 40, 30, 3, 8, None, None).expect("written");
+        assert_eq!(encode(&data, 40, 30, 3, 8, Some(&[]), Some(&[])).expect("written"), bare);
         assert!(!bare.windows(4).any(|w| w == b"iCCP" || w == b"eXIf"));
     }
 
     #[test]
     fn shapes_outside_the_writer_are_declined() {
-        assert!(encode(&[0; 12], 2, 2, 3, None, None).is_some());
-        assert!(encode(&[0; 11], 2, 2, 3, None, None).is_none());
-        assert!(encode(&[0; 13], 2, 2, 3, None, None).is_none());
-        assert!(encode(&[0; 20], 2, 2, 5, None, None).is_none());
-        assert!(encode(&[], 0, 2, 3, None, None).is_none());
-        assert!(encode(&[], 2, 0, 3, None, None).is_none());
-        assert!(encode(&[0; 3], 1 << 31, 1, 3, None, None).is_none());
+        assert!(encode(&[0; 12], 2, 2, 3, 8, None, None).is_some());
+        assert!(encode(&[0; 11], 2, 2, 3, 8, None, None).is_none());
+        assert!(encode(&[0; 13], 2, 2, 3, 8, None, None).is_none());
+        assert!(encode(&[0; 20], 2, 2, 5, 8, None, None).is_none());
+        assert!(encode(&[0; 24], 2, 2, 3, 16, None, None).is_some());
+        assert!(encode(&[0; 12], 2, 2, 3, 16, None, None).is_none());
+        assert!(encode(&[0; 12], 2, 2, 3, 12, None, None).is_none());
+        assert!(encode(&[], 0, 2, 3, 8, None, None).is_none());
+        assert!(encode(&[], 2, 0, 3, 8, None, None).is_none());
+        assert!(encode(&[0; 3], 1 << 31, 1, 3, 8, None, None).is_none());
     }
 
     #[test]
@@ -225,7 +244,7 @@ mod tests {
         // output, the setting this writer replaces.
         let img = image::open(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/building.png")).expect("the example").to_rgb8();
         let (w, h) = img.dimensions();
-        let ours = encode(img.as_raw(), w, h, 3, None, None).expect("written");
+        let ours = encode(img.as_raw(), w, h, 3, 8, None, None).expect("written");
         let mut theirs = Vec::new();
         use image::ImageEncoder;
         image::codecs::png::PngEncoder::new_with_quality(&mut theirs, image::codecs::png::CompressionType::Fast, image::codecs::png::FilterType::Paeth)
