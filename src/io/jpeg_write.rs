@@ -377,16 +377,14 @@ fn symbols_of(data: &[u8], width: usize, height: usize, channels: usize, recips:
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2.
-        unsafe { symbols_avx2(&mut symbols, data, width, height, channels, recips) };
-        return Some(symbols);
+        return unsafe { symbols_avx2(&mut symbols, data, width, height, channels, recips) }.then_some(symbols);
     }
-    symbols_generic(&mut symbols, data, width, height, channels, recips, quantise);
-    Some(symbols)
+    symbols_generic(&mut symbols, data, width, height, channels, recips, quantise).then_some(symbols)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn symbols_avx2(symbols: &mut Symbols, data: &[u8], width: usize, height: usize, channels: usize, recips: &[[f32; 64]; 2]) {
+unsafe fn symbols_avx2(symbols: &mut Symbols, data: &[u8], width: usize, height: usize, channels: usize, recips: &[[f32; 64]; 2]) -> bool {
     symbols_generic(symbols, data, width, height, channels, recips, |p, n, x, r| quantise_avx2(p, n, x, r))
 }
 
@@ -397,7 +395,8 @@ fn sample(x: f32) -> f32 {
 }
 
 /// [`symbols_of`], by strips of eight rows: each converted to planes (Y or grey, Cb, Cr,
-/// level-shifted, the last column repeated to whole blocks), then coded block by block.
+/// level-shifted, the last column repeated to whole blocks), then coded block by block; false
+/// where memory for a strip's symbols cannot be reserved.
 #[inline(always)]
 fn symbols_generic(
     symbols: &mut Symbols,
@@ -407,12 +406,16 @@ fn symbols_generic(
     channels: usize,
     recips: &[[f32; 64]; 2],
     quantise: impl Fn(&[f32], usize, usize, &[f32; 64]) -> ([i32; 64], u64),
-) {
+) -> bool {
     let padded = width.div_ceil(8) * 8;
     let stride = width * channels;
     let mut planes = vec![vec![0f32; 8 * padded]; channels];
     let mut predictors = [0i32; 3];
     for strip in 0..height.div_ceil(8) {
+        // At most 64 symbols a block (see `Symbols::block`).
+        if symbols.codes.try_reserve(64 * channels * (padded / 8)).is_err() {
+            return false;
+        }
         for r in 0..8 {
             // Rows below the picture repeat its last row.
             let y = (strip * 8 + r).min(height - 1);
@@ -454,6 +457,7 @@ fn symbols_generic(
             }
         }
     }
+    true
 }
 
 /// A Huffman table of at most 16-bit codes for the symbols counted in `counts` (T.81 Annex K.2):
@@ -700,6 +704,17 @@ pub(crate) fn encode(data: &[u8], width: u32, height: u32, channels: usize, qual
     for (t, (lengths, values)) in huffman.iter().enumerate() {
         codes[t * 256..(t + 1) * 256].copy_from_slice(&codes_of(lengths, values));
     }
+    // The coded data's exact size from the counts (a code and its extra bits a symbol), and room
+    // for a stuffed byte in 64 and the end.
+    let mut coded_bits = 0u64;
+    for (t, counts) in symbols.counts[..used].iter().enumerate() {
+        for (symbol, &n) in counts.iter().enumerate() {
+            let extra_bits = if t.is_multiple_of(2) { symbol } else { symbol & 15 } as u64;
+            coded_bits += u64::from(n) * (u64::from(codes[t * 256 + symbol] >> 16) + extra_bits);
+        }
+    }
+    let coded = usize::try_from(coded_bits.div_ceil(8)).ok()?;
+    out.try_reserve(coded + coded / 64 + 16).ok()?;
     let mut writer = BitWriter { out: &mut out, acc: 0, bits: 0 };
     for &s in &symbols.codes {
         let table = (s >> 24) as usize;
@@ -1005,7 +1020,7 @@ mod tests {
             let recips = [reciprocals(&scaled_table(&LUMA_QUANT, 95)), reciprocals(&scaled_table(&CHROMA_QUANT, 95))];
             let fast = symbols_of(&data, 77, 45, channels, &recips).expect("symbols");
             let mut plain = Symbols { codes: Vec::new(), counts: [[0; 256]; 4] };
-            symbols_generic(&mut plain, &data, 77, 45, channels, &recips, quantise);
+            assert!(symbols_generic(&mut plain, &data, 77, 45, channels, &recips, quantise));
             assert_eq!(fast.codes, plain.codes);
             assert_eq!(fast.counts, plain.counts);
         }

@@ -44,8 +44,10 @@ fn longs(tag: u16, v: &[u32]) -> Entry {
     Entry { tag, kind: LONG, count: v.len() as u32, value: v.iter().flat_map(|x| x.to_le_bytes()).collect() }
 }
 
+/// An ASCII field (TIFF 6.0 §2: 7-bit ASCII, NUL-terminated): the text up to any NUL in it, each
+/// character outside ASCII written as `?`.
 fn ascii(tag: u16, s: &str) -> Entry {
-    let mut value = s.as_bytes().to_vec();
+    let mut value: Vec<u8> = s.chars().take_while(|&c| c != '\0').map(|c| if c.is_ascii() { c as u8 } else { b'?' }).collect();
     value.push(0);
     Entry { tag, kind: ASCII, count: value.len() as u32, value }
 }
@@ -285,6 +287,11 @@ mod tests {
         assert_eq!(d.get_tag_ascii_string(Tag::Make).expect("tag"), "Acme Optics");
         assert_eq!(d.get_tag_ascii_string(Tag::Model).expect("tag"), "Wide 1");
         assert_eq!(d.get_tag_u8_vec(Tag::IccProfile).expect("tag"), icc);
+        // Text outside 7-bit ASCII, or past a NUL, is not written as it is.
+        let odd = Tags { icc: None, make: Some("Caméra\0Ltd"), model: Some("Ünî 2") };
+        let mut d = Decoder::new(std::io::Cursor::new(encode(&data, 40, 30, 4, &odd).expect("written"))).expect("a TIFF");
+        assert_eq!(d.get_tag_ascii_string(Tag::Make).expect("tag"), "Cam?ra");
+        assert_eq!(d.get_tag_ascii_string(Tag::Model).expect("tag"), "?n? 2");
         let ours = crate::io::decode_bytes(&tiff, Some("tif")).expect("read back");
         assert_eq!((ours.metadata.make.as_deref(), ours.metadata.model.as_deref()), (Some("Acme Optics"), Some("Wide 1")));
         assert_eq!(ours.metadata.icc, Some(icc));
