@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The interop suite: every export loaded by the other tool's own code (OpenCV, pycolmap,
-# lensfunpy, OpenEXR, Hugin's nona), both directions against straighten's model.
+# lensfunpy, OpenEXR, Hugin's nona), both directions against straighten's model; and the JPEGs
+# and TIFFs straighten writes read by libjpeg and libtiff (OpenCV, Pillow).
 #   tests/interop/run.sh            (after cargo build --release; as root it installs hugin-tools)
 # The Python packages go into a virtual environment under target/ (STRAIGHTEN_INTEROP_VENV).
 set -euo pipefail
