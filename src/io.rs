@@ -18,6 +18,10 @@ mod tiff_write;
 /// Seeded inputs for the tests of the codecs.
 #[cfg(test)]
 mod testing {
+    /// A small EXIF block: a little-endian TIFF header with one IFD entry, Orientation = 1.
+    pub(crate) const EXIF_ORIENTATION_1: [u8; 26] =
+        [0x49, 0x49, 0x2A, 0x00, 0x08, 0x00, 0x00, 0x00, 0x01, 0x00, 0x12, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0];
+
     /// SplitMix64: seeded, the same bytes on every machine.
     pub(crate) struct Rng(pub(crate) u64);
 

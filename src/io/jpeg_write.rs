@@ -1032,9 +1032,7 @@ mod tests {
         let data = picture(&mut rng, 40, 30, 3);
         // A profile of three chunks (over 65,519 bytes a chunk) and a small EXIF block.
         let icc: Vec<u8> = (0..150_000).map(|i| (i % 251) as u8).collect();
-        let exif = vec![
-            0x49, 0x49, 0x2A, 0x00, 0x08, 0x00, 0x00, 0x00, 0x01, 0x00, 0x12, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0,
-        ];
+        let exif = crate::io::testing::EXIF_ORIENTATION_1.to_vec();
         let jpeg = encode(&data, 40, 30, 3, 95, Some(&icc), Some(&exif)).expect("written");
         let mut decoder = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(&jpeg)).expect("a JPEG");
         assert_eq!(decoder.icc_profile().expect("read"), Some(icc.clone()));

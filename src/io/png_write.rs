@@ -208,8 +208,7 @@ mod tests {
         let mut rng = Rng(5);
         let data = pixels(&mut rng, 40 * 3, 30);
         let icc: Vec<u8> = (0..3000).map(|i| (i % 251) as u8).collect();
-        // A little-endian TIFF header with one IFD entry: Orientation = 1.
-        let exif = vec![0x49, 0x49, 0x2A, 0x00, 0x08, 0x00, 0x00, 0x00, 0x01, 0x00, 0x12, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0];
+        let exif = crate::io::testing::EXIF_ORIENTATION_1.to_vec();
         let png = encode(&data, 40, 30, 3, 8, Some(&icc), Some(&exif)).expect("written");
         let mut decoder = image::codecs::png::PngDecoder::new(std::io::Cursor::new(&png)).expect("a PNG");
         use image::ImageDecoder;
